@@ -1,0 +1,712 @@
+#include "cpu_backend.hpp"
+
+#include <omp.h>
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include "core/physics/contact.hpp"
+#include "core/physics/lubrication.hpp"
+#include "core/physics/repulsion.hpp"
+
+namespace densus::cpu {
+namespace {
+
+constexpr std::size_t kStride = 12;  // two columns of six values per particle
+constexpr std::size_t kBlock = 256;  // fixed reduction blocks: sums independent of threads
+const Sym3 kUnitStrain{0, 0, 0, 0.5, 0, 0};  // E^inf at gamma_dot = 1 (§3)
+const Vec3 kUnitVorticity{0, 0, -0.5};       // Omega^inf at gamma_dot = 1
+
+template <class T, class RangeSum>
+T deterministicSum(std::size_t n, RangeSum&& rangeSum) {
+  const std::size_t blocks = (n + kBlock - 1) / kBlock;
+  std::vector<T> partial(blocks);
+#pragma omp parallel for schedule(static)
+  for (std::size_t b = 0; b < blocks; ++b)
+    partial[b] = rangeSum(b * kBlock, std::min(n, (b + 1) * kBlock));
+  T total{};
+  for (const T& t : partial) total += t;
+  return total;
+}
+
+struct Sums2 {
+  Pair2 a{0, 0}, b{0, 0};
+  Sums2& operator+=(const Sums2& o) {
+    for (int c = 0; c < 2; ++c) { a[c] += o.a[c]; b[c] += o.b[c]; }
+    return *this;
+  }
+};
+
+struct StressSums {
+  Sym3 propHydro, propContact, indepHydro, indepContact, indepRepulsion;
+  StressSums& operator+=(const StressSums& o) {
+    propHydro += o.propHydro; propContact += o.propContact; indepHydro += o.indepHydro;
+    indepContact += o.indepContact; indepRepulsion += o.indepRepulsion;
+    return *this;
+  }
+};
+
+double dragTranslation(double a) { return a; }                 // 6 pi eta_f a in code units
+double dragRotation(double a) { return 4.0 / 3.0 * a * a * a; }  // 8 pi eta_f a^3
+
+void store(std::vector<double>& v, std::size_t p, int column, const Vec6& x) {
+  double* d = v.data() + p * kStride + column * 6;
+  d[0] = x.lin.x; d[1] = x.lin.y; d[2] = x.lin.z; d[3] = x.ang.x; d[4] = x.ang.y; d[5] = x.ang.z;
+}
+
+class Timer {
+ public:
+  Timer() : start_(omp_get_wtime()) {}
+  double seconds() const { return omp_get_wtime() - start_; }
+ private:
+  double start_;
+};
+
+}  // namespace
+
+void CpuBackend::configure(const PhysicsParameters& parameters) { params_ = parameters; }
+
+void CpuBackend::setStiffnessScale(double kn, double kt) {
+  params_.contactLaw.kn = kn;
+  params_.contactLaw.kt = kt;
+}
+
+void CpuBackend::upload(const SimulationState& state) {
+  n_ = state.size();
+  position_ = state.position;
+  radius_ = state.radius;
+  partner_ = state.partner.empty() ? std::vector<int>(n_, -1) : state.partner;
+  box_ = state.box;
+  for (auto& v : vectors_) v.assign(n_ * kStride, 0.0);
+  lastVelocity_.assign(n_, Vec6{});
+  if (state.velocity.size() == n_) lastVelocity_ = state.velocity;
+  // The uploaded contacts become the "old" list that the first rebuild merges from.
+  pairs_ = PairList{};
+  flags_.clear();
+  stretch_.clear();
+  if (params_.contact) {
+    for (const ContactRecord& c : state.contacts) {
+      pairs_.i.push_back(c.i);
+      pairs_.j.push_back(c.j);
+      flags_.push_back(InContact | (c.sticking ? Sticking : 0));
+      stretch_.push_back(c.xi);
+    }
+  }
+  listValid_ = false;
+}
+
+void CpuBackend::download(SimulationState& state) {
+  state.position = position_;
+  state.box = box_;
+  state.velocity = lastVelocity_;
+  state.contacts.clear();
+  if (!params_.contact) return;
+  for (std::size_t k = 0; k < pairs_.size(); ++k)
+    if (flags_[k] & InContact)
+      state.contacts.push_back({pairs_.i[k], pairs_.j[k], stretch_[k], (flags_[k] & Sticking) != 0});
+}
+
+void CpuBackend::tally(const char* phase, double seconds) {
+  PhaseCounter& c = counters_.phases[phase];
+  ++c.calls;
+  c.seconds += seconds;
+}
+
+void CpuBackend::tallyEffect(const char* effect, double seconds) {
+  PhaseCounter& c = counters_.effects[effect];
+  ++c.calls;
+  c.seconds += seconds;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Pairs
+
+void CpuBackend::rebuildPairList() {
+  Timer timer;
+  PairList fresh = buildPairList(position_, radius_, partner_, box_, params_.interactionRange(),
+                                 params_.skin);
+  std::vector<std::uint8_t> flags(fresh.size(), 0);
+  std::vector<Vec3> stretch(params_.contact ? fresh.size() : 0);
+  // Contact history survives the rebuild: merge on the sorted key (i, j).
+  if (params_.contact) {
+    std::size_t o = 0;
+    for (std::size_t k = 0; k < fresh.size(); ++k) {
+      const auto key = [](std::uint32_t i, std::uint32_t j) {
+        return (static_cast<std::uint64_t>(i) << 32) | j;
+      };
+      const std::uint64_t want = key(fresh.i[k], fresh.j[k]);
+      while (o < pairs_.size() && key(pairs_.i[o], pairs_.j[o]) < want) ++o;
+      if (o < pairs_.size() && key(pairs_.i[o], pairs_.j[o]) == want) {
+        flags[k] = flags_[o] & (InContact | Sticking);
+        stretch[k] = stretch_[o];
+      }
+    }
+  }
+  pairs_ = std::move(fresh);
+  flags_ = std::move(flags);
+  stretch_ = std::move(stretch);
+  separation_.assign(pairs_.size(), Vec3{});
+  gap_.assign(pairs_.size(), 0.0);
+  if (params_.contact) {
+    ratePredictor_.assign(pairs_.size(), Vec3{});
+    rateCorrector_.assign(pairs_.size(), Vec3{});
+  }
+
+  rowStart_.assign(n_ + 1, 0);
+  for (std::size_t k = 0; k < pairs_.size(); ++k) {
+    ++rowStart_[pairs_.i[k] + 1];
+    ++rowStart_[pairs_.j[k] + 1];
+  }
+  for (std::size_t p = 0; p < n_; ++p) rowStart_[p + 1] += rowStart_[p];
+  rowPairs_.resize(rowStart_[n_]);
+  std::vector<std::size_t> fill(rowStart_.begin(), rowStart_.end() - 1);
+  for (std::size_t k = 0; k < pairs_.size(); ++k) {
+    rowPairs_[fill[pairs_.i[k]]++] = static_cast<std::uint32_t>(k << 1);
+    rowPairs_[fill[pairs_.j[k]]++] = static_cast<std::uint32_t>(k << 1 | 1);
+  }
+  displacementSinceBuild_.assign(n_, Vec3{});
+  strainSinceBuild_ = 0;
+  listValid_ = true;
+  tally("neighbour_search", timer.seconds());
+}
+
+void CpuBackend::computeGeometry() {
+  const auto count = static_cast<std::ptrdiff_t>(pairs_.size());
+#pragma omp parallel for schedule(static)
+  for (std::ptrdiff_t k = 0; k < count; ++k) {
+    const std::uint32_t i = pairs_.i[k], j = pairs_.j[k];
+    const Vec3 d = box_.minimumImage(position_[j] - position_[i]);
+    separation_[k] = d;
+    gap_[k] = 2 * (norm(d) - radius_[i] - radius_[j]) / (radius_[i] + radius_[j]);
+  }
+}
+
+void CpuBackend::updateContacts() {
+  const auto count = static_cast<std::ptrdiff_t>(pairs_.size());
+  const bool frictional = params_.contactLaw.mu > 0;
+#pragma omp parallel for schedule(static)
+  for (std::ptrdiff_t k = 0; k < count; ++k) {
+    const double h = gap_[k];
+    std::uint8_t f = flags_[k] & (InContact | Sticking);
+    if (params_.contact) {
+      if ((f & InContact) && h > 0) {  // §5.1: destroyed as soon as h > 0
+        f = 0;
+        stretch_[k] = Vec3{};
+      } else if (!(f & InContact) && h <= 0) {  // created with zero stretch
+        f = InContact | Sticking;
+        stretch_[k] = Vec3{};
+      }
+      if (f & InContact) {
+        if (frictional) {
+          const std::uint32_t i = pairs_.i[k], j = pairs_.j[k];
+          const Vec3 n = (1.0 / norm(separation_[k])) * separation_[k];
+          const bool sticks = contact::projectAndCoulomb(params_.contactLaw, radius_[i], radius_[j],
+                                                         h, n, stretch_[k]);
+          f = InContact | (sticks ? Sticking : 0);
+        } else {
+          stretch_[k] = Vec3{};
+        }
+      }
+    }
+    if (params_.lubrication && !(f & InContact) && h > 0 && h <= params_.lubricationRange)
+      f |= Lubricated;
+    if (params_.repulsion && h <= params_.repulsionLaw.cutoff) f |= Repulsive;
+    flags_[k] = f;
+  }
+}
+
+void CpuBackend::buildHydroRows() {
+  hydroPairs_.clear();
+  std::vector<std::uint32_t> blockOf(pairs_.size(), 0);
+  for (std::size_t k = 0; k < pairs_.size(); ++k)
+    if (flags_[k] & (Lubricated | InContact)) {
+      blockOf[k] = static_cast<std::uint32_t>(hydroPairs_.size());
+      hydroPairs_.push_back(static_cast<std::uint32_t>(k));
+    }
+  hydroStart_.assign(n_ + 1, 0);
+  for (std::uint32_t k : hydroPairs_) {
+    ++hydroStart_[pairs_.i[k] + 1];
+    ++hydroStart_[pairs_.j[k] + 1];
+  }
+  for (std::size_t p = 0; p < n_; ++p) hydroStart_[p + 1] += hydroStart_[p];
+  hydroRows_.resize(hydroStart_[n_]);
+  std::vector<std::size_t> fill(hydroStart_.begin(), hydroStart_.end() - 1);
+  for (std::uint32_t k : hydroPairs_) {
+    hydroRows_[fill[pairs_.i[k]]++] = {k, blockOf[k], true};
+    hydroRows_[fill[pairs_.j[k]]++] = {k, blockOf[k], false};
+  }
+}
+
+void CpuBackend::updatePairs(bool allowRebuild) {
+  bool rebuild = !listValid_;
+  if (!rebuild && allowRebuild) {
+    double maxDisplacement = 0;
+    for (const Vec3& d : displacementSinceBuild_) maxDisplacement = std::max(maxDisplacement, norm(d));
+    const double amax = n_ ? *std::max_element(radius_.begin(), radius_.end()) : 1.0;
+    const double reach = 2 * amax * (1 + 0.5 * params_.interactionRange()) + params_.skin;
+    // Margin for the moves of the next step, which are of order epsilon.
+    rebuild = 2 * maxDisplacement + strainSinceBuild_ * reach > 0.9 * params_.skin;
+  }
+  if (rebuild) rebuildPairList();
+  Timer timer;
+  computeGeometry();
+  updateContacts();
+  buildHydroRows();
+  tally("pair_geometry", timer.seconds());
+}
+
+PairStatistics CpuBackend::pairStatistics() {
+  PairStatistics s;
+  s.pairs = static_cast<int>(pairs_.size());
+  s.minGap = std::numeric_limits<double>::infinity();
+  for (std::size_t k = 0; k < pairs_.size(); ++k) {
+    const std::uint8_t f = flags_[k];
+    s.minGap = std::min(s.minGap, gap_[k]);
+    if (f & Lubricated) ++s.lubricated;
+    if (f & Repulsive) ++s.repulsive;
+    if (f & InContact) {
+      ++s.contacts;
+      if (params_.contactLaw.mu > 0) {
+        ++s.frictional;
+        if (!(f & Sticking)) ++s.sliding;
+      }
+    }
+  }
+  return s;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Right-hand sides (§9.1): column 0 = R_FE:E^ - R^C U^inf (gamma_dot = 1), column 1 = springs
+// and repulsion. Each particle gathers its own rows; each effect is its own pass.
+
+Vec6 CpuBackend::particleVelocity(const std::vector<double>& v, std::size_t p, int column) const {
+  const double* d = v.data() + p * kStride + column * 6;
+  return {{d[0], d[1], d[2]}, {d[3], d[4], d[5]}};
+}
+
+Vec3 CpuBackend::affineRelative(std::uint32_t k, double gammaDot) const {
+  return {gammaDot * separation_[k].y, 0, 0};
+}
+
+void CpuBackend::computeRhs() {
+  Timer timer;
+  std::vector<double>& B = vectors_[static_cast<int>(SolverVector::B)];
+  std::fill(B.begin(), B.end(), 0.0);
+  const auto n = static_cast<std::ptrdiff_t>(n_);
+
+  // Each pass adds one effect's rows: `term(k, first)` returns (column 0, column 1) on p.
+  auto gather = [&](std::uint8_t flag, const char* effect, auto&& term) {
+    Timer t;
+#pragma omp parallel for schedule(static)
+    for (std::ptrdiff_t p = 0; p < n; ++p) {
+      Vec6 c0 = particleVelocity(B, p, 0), c1 = particleVelocity(B, p, 1);
+      for (std::size_t e = rowStart_[p]; e < rowStart_[p + 1]; ++e) {
+        const std::uint32_t k = rowPairs_[e] >> 1;
+        if (!(flags_[k] & flag)) continue;
+        const auto [t0, t1] = term(k, (rowPairs_[e] & 1) == 0);
+        c0 += t0;
+        c1 += t1;
+      }
+      store(B, p, 0, c0);
+      store(B, p, 1, c1);
+    }
+    tallyEffect(effect, t.seconds());
+  };
+  auto unitNormal = [&](std::uint32_t k) { return (1.0 / norm(separation_[k])) * separation_[k]; };
+
+  if (params_.lubrication)
+    gather(Lubricated, "lubrication", [&](std::uint32_t k, bool first) {
+      const double ai = radius_[pairs_.i[k]], aj = radius_[pairs_.j[k]];
+      const auto c = lubrication::prefactors(ai, aj);
+      const auto f = lubrication::strainForce(c, unitNormal(k),
+                                              lubrication::gapFactors(gap_[k], params_.delta),
+                                              kUnitStrain);
+      return std::pair<Vec6, Vec6>{first ? Vec6{f.Fi, f.Ti} : Vec6{f.Fj, f.Tj}, Vec6{}};
+    });
+
+  if (params_.contact)
+    gather(InContact, "contact", [&](std::uint32_t k, bool first) {
+      const double ai = radius_[pairs_.i[k]], aj = radius_[pairs_.j[k]];
+      const Vec3 n = unitNormal(k);
+      // Dashpot on the affine motion, -R^C U^inf, in the frame where i's affine velocity is 0.
+      const auto res = contact::dashpotResistance(params_.contactLaw, ai, aj, n);
+      const Vec6 Ui{{}, kUnitVorticity}, Uj{affineRelative(k, 1.0), kUnitVorticity};
+      Vec6 dash = -1.0 * lubrication::applyRow(res, first, Ui, Uj);
+      if (params_.dashpotTorqueFromForce) {  // compat: the reference's a n x F torque (§5.4)
+        const Vec3 Fi = -1.0 * lubrication::applyRow(res, true, Ui, Uj).lin;
+        dash.ang = (first ? ai : aj) * cross(n, Fi);
+      }
+      const auto spring = contact::springForce(params_.contactLaw, ai, aj, gap_[k], n, stretch_[k]);
+      const Vec6 s = first ? Vec6{spring.Fi, spring.Ti} : Vec6{-spring.Fi, spring.Tj};
+      return std::pair<Vec6, Vec6>{dash, s};
+    });
+
+  if (params_.repulsion)
+    gather(Repulsive, "repulsion", [&](std::uint32_t k, bool first) {
+      const double ai = radius_[pairs_.i[k]], aj = radius_[pairs_.j[k]];
+      const Vec3 f = repulsion::forceOnI(params_.repulsionLaw, ai, aj, norm(separation_[k]),
+                                         unitNormal(k));
+      return std::pair<Vec6, Vec6>{Vec6{}, Vec6{first ? f : -f, {}}};
+    });
+  tally("rhs", timer.seconds());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Resistance operator (§4.1): drag plus the pair blocks of lubricated pairs and contacts.
+
+lubrication::PairResistance CpuBackend::resistanceOf(std::uint32_t k) const {
+  const double ai = radius_[pairs_.i[k]], aj = radius_[pairs_.j[k]];
+  const Vec3 d = box_.minimumImage(position_[pairs_.j[k]] - position_[pairs_.i[k]]);
+  const double r = norm(d);
+  const Vec3 n = (1.0 / r) * d;
+  if (flags_[k] & InContact) return contact::dashpotResistance(params_.contactLaw, ai, aj, n);
+  const double h = 2 * (r - ai - aj) / (ai + aj);
+  return lubrication::pairResistance(lubrication::prefactors(ai, aj), n,
+                                     lubrication::gapFactors(h, params_.delta));
+}
+
+void CpuBackend::prepareOperator() {
+  Timer timer;
+  const bool stored = params_.storedResistance;
+  if (stored) {
+    blocks_.resize(hydroPairs_.size());
+    const auto count = static_cast<std::ptrdiff_t>(hydroPairs_.size());
+#pragma omp parallel for schedule(static)
+    for (std::ptrdiff_t b = 0; b < count; ++b) blocks_[b] = resistanceOf(hydroPairs_[b]);
+  }
+  const int per = params_.blockJacobi ? 36 : 6;
+  preconditioner_.resize(n_ * per);
+  const auto n = static_cast<std::ptrdiff_t>(n_);
+#pragma omp parallel for schedule(static)
+  for (std::ptrdiff_t p = 0; p < n; ++p) {
+    double block[36] = {0};
+    for (int c = 0; c < 3; ++c) {
+      block[c * 7] = dragTranslation(radius_[p]);
+      block[(c + 3) * 7] = dragRotation(radius_[p]);
+    }
+    for (std::size_t e = hydroStart_[p]; e < hydroStart_[p + 1]; ++e) {
+      const HydroEntry& h = hydroRows_[e];
+      lubrication::addSelfBlock(stored ? blocks_[h.block] : resistanceOf(h.pair), h.first, block);
+    }
+    double* out = preconditioner_.data() + p * per;
+    if (params_.blockJacobi) {
+      Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>> M(block);
+      Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>> inverse(out);
+      inverse = M.llt().solve(Eigen::Matrix<double, 6, 6>::Identity());
+    } else {
+      for (int c = 0; c < 6; ++c) out[c] = 1.0 / block[c * 7];
+    }
+  }
+  // Storage per effect (peak), for the summary.
+  std::int64_t lubricated = 0, contacts = 0;
+  for (std::uint32_t k : hydroPairs_) (flags_[k] & InContact ? contacts : lubricated)++;
+  const std::int64_t blockBytes = stored ? sizeof(lubrication::PairResistance) : 0;
+  auto peak = [&](const char* effect, std::int64_t bytes) {
+    std::int64_t& b = counters_.storage_bytes[effect];
+    b = std::max(b, bytes);
+  };
+  if (params_.lubrication) peak("lubrication", lubricated * blockBytes);
+  if (params_.contact)
+    peak("contact", contacts * blockBytes +
+                        static_cast<std::int64_t>(stretch_.capacity() * sizeof(Vec3) * 5));
+  tally("prepare_operator", timer.seconds());
+}
+
+void CpuBackend::applyResistance(SolverVector in, SolverVector out) {
+  Timer timer;
+  const std::vector<double>& x = vectors_[static_cast<int>(in)];
+  std::vector<double>& y = vectors_[static_cast<int>(out)];
+  const bool stored = params_.storedResistance;
+  const auto n = static_cast<std::ptrdiff_t>(n_);
+#pragma omp parallel for schedule(static)
+  for (std::ptrdiff_t p = 0; p < n; ++p) {
+    const double at = dragTranslation(radius_[p]), ar = dragRotation(radius_[p]);
+    Vec6 y0 = particleVelocity(x, p, 0), y1 = particleVelocity(x, p, 1);
+    y0 = Vec6{at * y0.lin, ar * y0.ang};
+    y1 = Vec6{at * y1.lin, ar * y1.ang};
+    for (std::size_t e = hydroStart_[p]; e < hydroStart_[p + 1]; ++e) {
+      const HydroEntry& h = hydroRows_[e];
+      const std::uint32_t i = pairs_.i[h.pair], j = pairs_.j[h.pair];
+      const lubrication::PairResistance res = stored ? blocks_[h.block] : resistanceOf(h.pair);
+      y0 += lubrication::applyRow(res, h.first, particleVelocity(x, i, 0), particleVelocity(x, j, 0));
+      y1 += lubrication::applyRow(res, h.first, particleVelocity(x, i, 1), particleVelocity(x, j, 1));
+    }
+    store(y, p, 0, y0);
+    store(y, p, 1, y1);
+  }
+  tally("resistance_apply", timer.seconds());
+}
+
+void CpuBackend::applyPreconditioner(const std::vector<double>& r, std::vector<double>& z) const {
+  const auto n = static_cast<std::ptrdiff_t>(n_);
+  const bool block = params_.blockJacobi;
+#pragma omp parallel for schedule(static)
+  for (std::ptrdiff_t p = 0; p < n; ++p) {
+    for (int c = 0; c < 2; ++c) {
+      const double* rp = r.data() + p * kStride + c * 6;
+      double* zp = z.data() + p * kStride + c * 6;
+      if (block) {
+        const double* M = preconditioner_.data() + p * 36;
+        for (int a = 0; a < 6; ++a) {
+          double s = 0;
+          for (int b = 0; b < 6; ++b) s += M[a * 6 + b] * rp[b];
+          zp[a] = s;
+        }
+      } else {
+        const double* d = preconditioner_.data() + p * 6;
+        for (int a = 0; a < 6; ++a) zp[a] = d[a] * rp[a];
+      }
+    }
+  }
+}
+
+Pair2 CpuBackend::dot(SolverVector a, SolverVector b) {
+  const std::vector<double>& x = vectors_[static_cast<int>(a)];
+  const std::vector<double>& y = vectors_[static_cast<int>(b)];
+  const Sums2 s = deterministicSum<Sums2>(n_, [&](std::size_t begin, std::size_t end) {
+    Sums2 t;
+    for (std::size_t p = begin; p < end; ++p)
+      for (int c = 0; c < 2; ++c)
+        for (int k = 0; k < 6; ++k) {
+          const std::size_t idx = p * kStride + c * 6 + k;
+          t.a[c] += x[idx] * y[idx];
+        }
+    return t;
+  });
+  return s.a;
+}
+
+void CpuBackend::zero(SolverVector v) {
+  std::vector<double>& x = vectors_[static_cast<int>(v)];
+  std::fill(x.begin(), x.end(), 0.0);
+}
+
+void CpuBackend::scale(SolverVector v, const Pair2& factor) {
+  std::vector<double>& x = vectors_[static_cast<int>(v)];
+  for (std::size_t idx = 0; idx < x.size(); ++idx) x[idx] *= factor[(idx % kStride) / 6];
+}
+
+Pair2 CpuBackend::startResidual() {
+  Timer timer;
+  auto& B = vector(SolverVector::B);
+  auto& Q = vector(SolverVector::Q);
+  auto& R = vector(SolverVector::R);
+  auto& Z = vector(SolverVector::Z);
+  auto& P = vector(SolverVector::P);
+  const auto size = static_cast<std::ptrdiff_t>(R.size());
+#pragma omp parallel for schedule(static)
+  for (std::ptrdiff_t k = 0; k < size; ++k) R[k] = B[k] - Q[k];
+  applyPreconditioner(R, Z);
+  P = Z;
+  const Pair2 rz = dot(SolverVector::R, SolverVector::Z);
+  tally("cg_vector", timer.seconds());
+  return rz;
+}
+
+std::array<Pair2, 2> CpuBackend::updateIterate(const Pair2& alpha) {
+  Timer timer;
+  auto& X = vector(SolverVector::X);
+  auto& R = vector(SolverVector::R);
+  auto& Z = vector(SolverVector::Z);
+  const auto& P = vector(SolverVector::P);
+  const auto& Q = vector(SolverVector::Q);
+  const auto n = static_cast<std::ptrdiff_t>(n_);
+#pragma omp parallel for schedule(static)
+  for (std::ptrdiff_t p = 0; p < n; ++p)
+    for (int c = 0; c < 2; ++c)
+      for (int k = 0; k < 6; ++k) {
+        const std::size_t idx = p * kStride + c * 6 + k;
+        X[idx] += alpha[c] * P[idx];
+        R[idx] -= alpha[c] * Q[idx];
+      }
+  applyPreconditioner(R, Z);
+  const Sums2 s = deterministicSum<Sums2>(n_, [&](std::size_t begin, std::size_t end) {
+    Sums2 t;
+    for (std::size_t p = begin; p < end; ++p)
+      for (int c = 0; c < 2; ++c)
+        for (int k = 0; k < 6; ++k) {
+          const std::size_t idx = p * kStride + c * 6 + k;
+          t.a[c] += R[idx] * Z[idx];
+          t.b[c] += R[idx] * R[idx];
+        }
+    return t;
+  });
+  tally("cg_vector", timer.seconds());
+  return {s.a, s.b};
+}
+
+void CpuBackend::updateDirection(const Pair2& beta) {
+  Timer timer;
+  auto& P = vector(SolverVector::P);
+  const auto& Z = vector(SolverVector::Z);
+  const auto n = static_cast<std::ptrdiff_t>(n_);
+#pragma omp parallel for schedule(static)
+  for (std::ptrdiff_t p = 0; p < n; ++p)
+    for (int c = 0; c < 2; ++c)
+      for (int k = 0; k < 6; ++k) {
+        const std::size_t idx = p * kStride + c * 6 + k;
+        P[idx] = Z[idx] + beta[c] * P[idx];
+      }
+  tally("cg_vector", timer.seconds());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Stresslets (§4.6, §8, §9.2), each pair once, reduced over fixed blocks of pairs.
+
+StressSplit CpuBackend::stresslets() {
+  Timer timer;
+  const auto& X = vector(SolverVector::X);
+  const StressSums s = deterministicSum<StressSums>(pairs_.size(), [&](std::size_t b, std::size_t e) {
+    StressSums t;
+    for (std::size_t k = b; k < e; ++k) {
+      const std::uint8_t f = flags_[k];
+      if (!(f & (Lubricated | InContact | Repulsive))) continue;
+      const std::uint32_t i = pairs_.i[k], j = pairs_.j[k];
+      const double ai = radius_[i], aj = radius_[j];
+      const Vec3 d = separation_[k];
+      const double r = norm(d);
+      const Vec3 n = (1.0 / r) * d;
+      const Vec6 vi0 = particleVelocity(X, i, 0), vj0 = particleVelocity(X, j, 0);
+      const Vec6 vi1 = particleVelocity(X, i, 1), vj1 = particleVelocity(X, j, 1);
+      if (f & Lubricated) {
+        const auto c = lubrication::prefactors(ai, aj);
+        const auto L = lubrication::gapFactors(gap_[k], params_.delta);
+        const auto sp = lubrication::stresslet(c, n, L, vi0, vj0, kUnitStrain,
+                                               params_.stressletRotationUsesYM);
+        const auto si = lubrication::stresslet(c, n, L, vi1, vj1, Sym3{},
+                                               params_.stressletRotationUsesYM);
+        t.propHydro += sp.Si + sp.Sj;
+        t.indepHydro += si.Si + si.Sj;
+      }
+      if (f & InContact) {
+        const auto res = contact::dashpotResistance(params_.contactLaw, ai, aj, n);
+        // Prop part: dashpot on U^inf + V_prop (i's affine velocity taken as 0: rigid
+        // translation is a null mode of the dashpot).
+        const Vec6 Ui{vi0.lin, vi0.ang + kUnitVorticity};
+        const Vec6 Uj{vj0.lin + affineRelative(k, 1.0), vj0.ang + kUnitVorticity};
+        const Vec3 fProp = -1.0 * lubrication::applyRow(res, true, Ui, Uj).lin;
+        const Vec3 fIndep = -1.0 * lubrication::applyRow(res, true, vi1, vj1).lin;
+        const auto spring = contact::springForce(params_.contactLaw, ai, aj, gap_[k], n, stretch_[k]);
+        t.propContact += sym(d, fProp);
+        t.indepContact += sym(d, fIndep + spring.Fi);
+      }
+      if (f & Repulsive)
+        t.indepRepulsion += sym(d, repulsion::forceOnI(params_.repulsionLaw, ai, aj, r, n));
+    }
+    return t;
+  });
+  const double inverseVolume = 1.0 / (box_.L * box_.L * box_.L);
+  StressSplit split;
+  split.prop.solvent = Sym3{0, 0, 0, 2 * (1.0 / (6 * M_PI)) * 0.5, 0, 0};  // 2 eta_f E^
+  split.prop.hydrodynamic = inverseVolume * s.propHydro;
+  split.prop.contact = inverseVolume * s.propContact;
+  split.indep.hydrodynamic = inverseVolume * s.indepHydro;
+  split.indep.contact = inverseVolume * s.indepContact;
+  split.indep.repulsion = inverseVolume * s.indepRepulsion;
+  tally("stresslets", timer.seconds());
+  return split;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Time stepping
+
+std::vector<Vec6> CpuBackend::currentVelocity(double gammaDot) const {
+  const auto& X = vectors_[static_cast<int>(SolverVector::X)];
+  std::vector<Vec6> V(n_);
+  for (std::size_t p = 0; p < n_; ++p)
+    V[p] = gammaDot * particleVelocity(X, p, 0) + particleVelocity(X, p, 1);
+  return V;
+}
+
+Vec3 CpuBackend::slidingVelocity(std::uint32_t k, const std::vector<Vec6>& V, double gammaDot) const {
+  const std::uint32_t i = pairs_.i[k], j = pairs_.j[k];
+  const Vec3 n = (1.0 / norm(separation_[k])) * separation_[k];
+  const Vec3 du = V[j].lin - V[i].lin + affineRelative(k, gammaDot);
+  const Vec3 spin = gammaDot * kUnitVorticity;
+  return contact::slidingVelocity(n, du, V[i].ang + spin, V[j].ang + spin, radius_[i], radius_[j]);
+}
+
+double CpuBackend::maxVelocity(double gammaDot) {
+  const std::vector<Vec6> V = currentVelocity(gammaDot);
+  double vmax = 0;
+  for (const Vec6& v : V) vmax = std::max(vmax, norm(v.lin));
+  const double range = params_.interactionRange();
+  const bool frictional = params_.contact && params_.contactLaw.mu > 0;
+  for (std::size_t k = 0; k < pairs_.size(); ++k) {
+    const bool touching = flags_[k] & InContact;
+    if (gap_[k] > range && !touching) continue;
+    const std::uint32_t i = pairs_.i[k], j = pairs_.j[k];
+    const Vec3 n = (1.0 / norm(separation_[k])) * separation_[k];
+    vmax = std::max(vmax, std::fabs(densus::dot(n, V[j].lin - V[i].lin + affineRelative(k, gammaDot))));
+    if (touching && frictional)
+      vmax = std::max(vmax, norm(slidingVelocity(static_cast<std::uint32_t>(k), V, gammaDot)));
+  }
+  return vmax;
+}
+
+void CpuBackend::advanceSprings(const std::vector<Vec6>& V, double gammaDot, std::vector<Vec3>& rate) {
+  const bool frictional = params_.contactLaw.mu > 0;
+  for (std::size_t k = 0; k < pairs_.size(); ++k)
+    rate[k] = (frictional && (flags_[k] & InContact))
+                  ? slidingVelocity(static_cast<std::uint32_t>(k), V, gammaDot)
+                  : Vec3{};
+}
+
+void CpuBackend::beginStep() {
+  savedPosition_ = position_;
+  savedBox_ = box_;
+  if (params_.contact) {
+    savedStretch_ = stretch_;
+    savedFlags_ = flags_;
+  }
+}
+
+void CpuBackend::predictorMove(double gammaDot, double dt, double shiftDisplacement) {
+  Timer timer;
+  velocityPredictor_ = currentVelocity(gammaDot);
+  displacementPredictor_.resize(n_);
+  for (std::size_t p = 0; p < n_; ++p)
+    displacementPredictor_[p] =
+        dt * (velocityPredictor_[p].lin + Vec3{gammaDot * savedPosition_[p].y, 0, 0});
+  if (params_.contact) {
+    advanceSprings(velocityPredictor_, gammaDot, ratePredictor_);
+    for (std::size_t k = 0; k < pairs_.size(); ++k)
+      if (flags_[k] & InContact) stretch_[k] = savedStretch_[k] + dt * ratePredictor_[k];
+  }
+  box_ = savedBox_;
+  box_.advanceShift(shiftDisplacement);
+  for (std::size_t p = 0; p < n_; ++p) position_[p] = box_.wrap(savedPosition_[p] + displacementPredictor_[p]);
+  tally("move", timer.seconds());
+}
+
+void CpuBackend::correctorMove(double gammaDot, double dt, double shiftDisplacement) {
+  Timer timer;
+  const std::vector<Vec6> V = currentVelocity(gammaDot);
+  if (params_.contact) {
+    advanceSprings(V, gammaDot, rateCorrector_);
+    for (std::size_t k = 0; k < pairs_.size(); ++k) {
+      const bool atPredictor = flags_[k] & InContact;
+      flags_[k] = savedFlags_[k];
+      if (!(savedFlags_[k] & InContact)) continue;  // new contacts start next step (§10.3)
+      const Vec3 second = atPredictor ? rateCorrector_[k] : ratePredictor_[k];
+      stretch_[k] = savedStretch_[k] + (0.5 * dt) * (ratePredictor_[k] + second);
+    }
+  }
+  box_ = savedBox_;
+  box_.advanceShift(shiftDisplacement);
+  for (std::size_t p = 0; p < n_; ++p) {
+    const Vec3 affine{gammaDot * (savedPosition_[p].y + displacementPredictor_[p].y), 0, 0};
+    const Vec3 second = dt * (V[p].lin + affine);
+    position_[p] = box_.wrap(savedPosition_[p] + 0.5 * (displacementPredictor_[p] + second));
+    displacementSinceBuild_[p] += (0.5 * dt) * (velocityPredictor_[p].lin + V[p].lin);
+  }
+  strainSinceBuild_ += std::fabs(shiftDisplacement) / box_.L;
+  lastVelocity_ = V;
+  lastGammaDot_ = gammaDot;
+  tally("move", timer.seconds());
+}
+
+}  // namespace densus::cpu

@@ -1,0 +1,109 @@
+#pragma once
+// The reference backend: OpenMP loops over particles and pairs. Every per-particle sum is
+// gathered by the particle itself in a fixed order, and every global sum is reduced over fixed
+// blocks, so results do not depend on the number of threads.
+#include <cstdint>
+#include <vector>
+
+#include "cell_list.hpp"
+#include "core/backend.hpp"
+#include "core/physics/lubrication.hpp"
+
+namespace densus::cpu {
+
+class CpuBackend final : public Backend {
+ public:
+  std::string name() const override { return "cpu"; }
+  void configure(const PhysicsParameters& parameters) override;
+  void upload(const SimulationState& state) override;
+  void download(SimulationState& state) override;
+
+  void updatePairs(bool allowRebuild) override;
+  PairStatistics pairStatistics() override;
+  void computeRhs() override;
+  void prepareOperator() override;
+  void setStiffnessScale(double kn, double kt) override;
+
+  void applyResistance(SolverVector in, SolverVector out) override;
+  Pair2 dot(SolverVector a, SolverVector b) override;
+  void zero(SolverVector v) override;
+  void scale(SolverVector v, const Pair2& factor) override;
+  Pair2 startResidual() override;
+  std::array<Pair2, 2> updateIterate(const Pair2& alpha) override;
+  void updateDirection(const Pair2& beta) override;
+
+  StressSplit stresslets() override;
+  double maxVelocity(double gammaDot) override;
+
+  void beginStep() override;
+  void predictorMove(double gammaDot, double dt, double shiftDisplacement) override;
+  void correctorMove(double gammaDot, double dt, double shiftDisplacement) override;
+
+  const LeesEdwardsBox& box() const override { return box_; }
+  RunSummary& counters() override { return counters_; }
+
+  // For tests: the vectors are laid out particle by particle, 2 columns of 6 values each.
+  std::vector<double>& vector(SolverVector v) { return vectors_[static_cast<int>(v)]; }
+  const PairList& pairList() const { return pairs_; }
+
+ private:
+  enum PairFlag : std::uint8_t { Lubricated = 1, InContact = 2, Repulsive = 4, Sticking = 8 };
+  struct HydroEntry {   // one row entry of the compact operator: pair k seen from one side
+    std::uint32_t pair;
+    std::uint32_t block;  // index into blocks_ (stored mode)
+    bool first;
+  };
+
+  void rebuildPairList();
+  void computeGeometry();
+  void updateContacts();
+  void buildHydroRows();
+  lubrication::PairResistance resistanceOf(std::uint32_t k) const;
+  Vec6 particleVelocity(const std::vector<double>& v, std::size_t p, int column) const;
+  Vec3 affineRelative(std::uint32_t k, double gammaDot) const;
+  Vec3 slidingVelocity(std::uint32_t k, const std::vector<Vec6>& V, double gammaDot) const;
+  void advanceSprings(const std::vector<Vec6>& V, double gammaDot, std::vector<Vec3>& rate);
+  std::vector<Vec6> currentVelocity(double gammaDot) const;
+  void applyPreconditioner(const std::vector<double>& r, std::vector<double>& z) const;
+  void tally(const char* phase, double seconds);
+  void tallyEffect(const char* effect, double seconds);
+
+  PhysicsParameters params_;
+  std::size_t n_ = 0;
+  LeesEdwardsBox box_, savedBox_;
+  std::vector<Vec3> position_, savedPosition_;
+  std::vector<double> radius_;
+  std::vector<int> partner_;
+
+  // Neighbour list and its per-pair geometry and state.
+  PairList pairs_;
+  std::vector<std::size_t> rowStart_;  // per particle: its Verlet pairs (CSR)
+  std::vector<std::uint32_t> rowPairs_;  // pair index << 1 | (particle is j)
+  std::vector<Vec3> separation_;         // r_ij (minimum image)
+  std::vector<double> gap_;              // reduced gap h
+  std::vector<std::uint8_t> flags_;
+  std::vector<Vec3> displacementSinceBuild_;
+  double strainSinceBuild_ = 0;
+  bool listValid_ = false;
+
+  // Contact history (allocated only with contacts on).
+  std::vector<Vec3> stretch_, savedStretch_, ratePredictor_, rateCorrector_;
+  std::vector<std::uint8_t> savedFlags_;
+
+  // Compact operator rows over lubricated pairs and contacts.
+  std::vector<std::size_t> hydroStart_;
+  std::vector<HydroEntry> hydroRows_;
+  std::vector<std::uint32_t> hydroPairs_;           // pair index per stored block
+  std::vector<lubrication::PairResistance> blocks_;  // stored mode only
+  std::vector<double> preconditioner_;               // 36 (block) or 6 (diagonal) per particle
+
+  std::vector<double> vectors_[6];
+  std::vector<Vec6> velocityPredictor_;
+  std::vector<Vec3> displacementPredictor_;
+  std::vector<Vec6> lastVelocity_;
+  double lastGammaDot_ = 0;
+
+  RunSummary counters_;
+};
+
+}  // namespace densus::cpu

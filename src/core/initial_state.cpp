@@ -1,0 +1,111 @@
+#include "initial_state.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <sstream>
+
+#include "backends/cpu/cell_list.hpp"
+#include "io/configuration_io.hpp"
+#include "units.hpp"
+
+namespace densus {
+
+SpeciesNumbers bidisperseNumbers(int count, double largeRadius) {
+  const double x = count / (1.0 + 1.0 / (largeRadius * largeRadius * largeRadius));
+  const double f = std::floor(x);
+  const int small = static_cast<int>(x - f <= 0.5 ? f : f + 1);
+  return {small, count - small};
+}
+
+double boxSide(const std::vector<double>& radius, double phi) {
+  double volume = 0;
+  for (double a : radius) volume += 4.0 / 3.0 * units::pi * a * a * a;
+  return std::cbrt(volume / phi);
+}
+
+SimulationState randomSpheres(int count, double phi, double largeRadius, std::uint64_t seed) {
+  SimulationState s;
+  const SpeciesNumbers numbers = bidisperseNumbers(count, largeRadius);
+  s.radius.assign(numbers.small, 1.0);
+  s.radius.insert(s.radius.end(), numbers.large, largeRadius);
+  s.partner.assign(count, -1);
+  s.box.L = boxSide(s.radius, phi);
+  s.box.shift = 0;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> uniform(0.0, s.box.L);
+  s.position.resize(count);
+  for (Vec3& r : s.position) r = s.box.wrap({uniform(rng), uniform(rng), uniform(rng)});
+  s.velocity.assign(count, Vec6{});
+  return s;
+}
+
+RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int maxIterations) {
+  const std::size_t n = state.size();
+  const double skin = 0.5, maxMove = 0.05;
+  RelaxationReport report;
+  std::vector<Vec3> force(n), sinceBuild(n);
+  cpu::PairList pairs;
+  bool rebuild = true;
+  for (report.iterations = 0; report.iterations <= maxIterations; ++report.iterations) {
+    if (rebuild) {
+      pairs = cpu::buildPairList(state.position, state.radius, state.partner, state.box, 0.0, skin);
+      std::fill(sinceBuild.begin(), sinceBuild.end(), Vec3{});
+      rebuild = false;
+    }
+    std::fill(force.begin(), force.end(), Vec3{});
+    double minGap = 1e300;
+    for (std::size_t k = 0; k < pairs.size(); ++k) {
+      const auto i = pairs.i[k], j = pairs.j[k];
+      const Vec3 d = state.box.minimumImage(state.position[j] - state.position[i]);
+      const double r = norm(d), contact = state.radius[i] + state.radius[j];
+      minGap = std::min(minGap, 2 * (r - contact) / contact);
+      // Push slightly beyond contact so that the iteration ends rather than creeping.
+      const double overlap = contact * (1 + 0.5 * maxOverlap) - r;
+      if (overlap <= 0) continue;
+      const Vec3 n = r > 0 ? (1.0 / r) * d : Vec3{1, 0, 0};
+      force[i] -= (0.5 * overlap) * n;
+      force[j] += (0.5 * overlap) * n;
+    }
+    report.minGap = minGap;
+    if (minGap > -maxOverlap) return report;
+    double worst = 0;
+    for (std::size_t p = 0; p < n; ++p) {
+      Vec3 f = force[p];
+      const double m = norm(f);
+      if (m > maxMove) f = (maxMove / m) * f;
+      state.position[p] = state.box.wrap(state.position[p] + f);
+      sinceBuild[p] += f;
+      worst = std::max(worst, norm(sinceBuild[p]));
+    }
+    rebuild = 2 * worst > skin;
+  }
+  std::ostringstream msg;
+  msg << "relaxation.max_iterations = " << maxIterations
+      << ": overlaps remain after relaxation (min gap " << report.minGap
+      << "); lower particles.phi or raise relaxation.max_iterations";
+  throw InputError(msg.str());
+}
+
+SimulationState initialState(const Scene& scene, RelaxationReport* report) {
+  SimulationState s;
+  if (!scene.particles.configuration.empty()) {
+    const TextConfiguration c = readConfiguration(scene.particles.configuration);
+    s.position = c.position;
+    s.radius = c.radius;
+    s.partner = c.partner;
+    s.box.L = c.Lx;
+    s.box.shift = c.shift;
+    s.velocity.assign(s.size(), Vec6{});
+    if (report) *report = RelaxationReport{0, 0};
+    return s;
+  }
+  s = randomSpheres(scene.particles.count, scene.particles.phi, scene.particles.large_radius,
+                    scene.particles.seed);
+  const RelaxationReport r =
+      relaxOverlaps(s, scene.relaxation.max_overlap, scene.relaxation.max_iterations);
+  if (report) *report = r;
+  return s;
+}
+
+}  // namespace densus

@@ -1,0 +1,45 @@
+#pragma once
+// One HDF5 file per run, laid out after H5MD 1.1 (docs/output.md). Written incrementally and
+// flushed after every record, so a killed run leaves a readable file.
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "../box.hpp"
+#include "../observables.hpp"
+#include "../vec3.hpp"
+
+namespace densus {
+
+struct H5mdStatic {
+  std::string creator_version;
+  std::string resolved_scene_toml;      // stored under /parameters (attribute "scene_toml")
+  std::vector<double> radius;
+  std::vector<int> species;             // 0 small, 1 large
+  std::vector<std::pair<int, int>> bonds;  // dimer bonds (i, j); empty for spheres
+};
+
+class H5mdWriter {
+ public:
+  // Creates `path`; if it exists and overwrite is false, throws InputError (nothing is touched).
+  H5mdWriter(const std::string& path, const H5mdStatic& info, bool overwrite);
+  ~H5mdWriter();
+  H5mdWriter(const H5mdWriter&) = delete;
+  H5mdWriter& operator=(const H5mdWriter&) = delete;
+
+  void appendObservables(const ObservableRecord& record);
+  // Positions (wrapped), total velocities u and angular velocities omega, and the box edges as a
+  // 3x3 matrix whose (y, x) entry carries the Lees–Edwards shift.
+  void appendFrame(std::int64_t step, double time, double strain, const LeesEdwardsBox& box,
+                   const std::vector<Vec3>& position, const std::vector<Vec3>& velocity,
+                   const std::vector<Vec3>& angular_velocity);
+  void flush();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace densus

@@ -1,0 +1,102 @@
+#pragma once
+// A scene: everything a run needs, validated and with defaults filled (PHYSICS.md §11.1).
+// Values are stored as the user wrote them (units of §1); `units.hpp` converts to code units.
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace densus {
+
+// Bad input: names the field, the value and what is allowed. The CLI exits with code 2.
+class InputError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct Scene {
+  struct Particles {
+    int count = 1000;
+    double phi = 0.5;
+    std::uint64_t seed = 1;
+    std::string shape = "sphere";
+    std::string configuration;   // text configuration to start from (empty: generate)
+    double large_radius = 1.4;   // radius of the large species, in units of a
+  } particles;
+
+  struct Lubrication {
+    bool enabled = true;
+    double roughness = 1e-2;     // delta
+    double range = 0.2;          // h_lub (reduced gap)
+  } lubrication;
+
+  struct Contact {
+    bool enabled = true;
+    double friction = 0.5;       // mu_p
+    double kn = 5000;            // normal stiffness in units of the stress scale (see units.hpp)
+    double kt = 2500;            // tangential stiffness, same units
+    double normal_relaxation_time = -1;  // < 0: dashpot = lubrication at h = 0 (§5.4)
+  } contact;
+
+  struct Repulsion {
+    bool enabled = true;
+    double length = 0.02;        // lambda_R
+    double cutoff = -1;          // reduced gap; < 0 means 7 lambda_R
+  } repulsion;
+
+  struct Control {
+    std::string mode = "stress"; // "stress" or "rate"
+    double value = 1.0;          // tau/sigma_r (stress) or shear rate in 1/t0 (rate)
+  } control;
+
+  struct Integrator {
+    double epsilon = 5e-4;       // displacement per step, units of a (§10.2)
+    double end_strain = 10;
+    double max_dt = 0;           // 0: no cap
+  } integrator;
+
+  struct Solver {
+    double tolerance = 1e-6;     // relative residual of each CG solve
+    int max_iterations = 5000;
+    std::string preconditioner = "block_jacobi";  // "block_jacobi" (6x6) or "jacobi" (diagonal)
+    std::string resistance = "stored";            // "stored" pair blocks or "recompute"
+    bool warm_start = true;
+  } solver;
+
+  struct Output {
+    double interval = 0.05;      // strain between observable records
+    double particles_interval = 1.0;  // strain between particle frames (0: first and last only)
+    double log_interval = 0.5;   // strain between plain progress lines when not on a terminal
+  } output;
+
+  struct Backend {
+    std::string name = "cpu";
+    int threads = 0;             // 0: OpenMP default
+  } backend;
+
+  struct Neighbours {
+    double skin = 0.4;           // Verlet skin, units of a
+  } neighbours;
+
+  struct Relaxation {
+    double max_overlap = 1e-3;   // stop when min h > -max_overlap
+    int max_iterations = 200000;
+  } relaxation;
+
+  struct Compat {
+    bool stresslet_rotation_uses_YM = false;
+    bool dashpot_torque_from_force = false;
+    bool lees_edwards_predictor_rate = false;
+  } compat;
+};
+
+// Parses a TOML scene, applies `key=value` overrides (dotted keys, TOML values; a bare word is
+// a string), validates every field and fills defaults. Throws InputError.
+Scene loadScene(const std::string& path, const std::vector<std::string>& overrides = {});
+Scene parseScene(const std::string& tomlText, const std::vector<std::string>& overrides = {},
+                 const std::string& sourceName = "<string>");
+
+// The resolved scene as TOML text (every field, defaults included); parseScene of it is identity.
+std::string sceneToToml(const Scene& scene);
+
+}  // namespace densus

@@ -1,0 +1,38 @@
+#pragma once
+// A whole run: initial state, the time loop, output, summary. Used by the CLI and the tests.
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "backend.hpp"
+#include "scene.hpp"
+#include "stepper.hpp"
+
+namespace densus {
+
+struct RunOptions {
+  std::string outDir;          // created; must not hold a run unless overwrite
+  bool overwrite = false;
+  bool progressOnTerminal = true;
+  std::string scenePath;       // for the summary only
+};
+
+struct RunOutcome {
+  std::int64_t steps = 0;
+  double strain = 0, wallSeconds = 0;
+  std::string trajectoryPath, summaryPath;
+};
+
+// The physics of a scene in code units (units resolved here, once).
+PhysicsParameters physicsFromScene(const Scene& scene);
+ControlSettings controlFromScene(const Scene& scene);
+// "cpu" always; "cuda" when compiled in. Throws InputError naming backend.name otherwise.
+std::unique_ptr<Backend> makeBackend(const std::string& name);
+
+// Checks that the output directory can be used (before anything is computed or written).
+void checkOutputDirectory(const std::string& dir, bool overwrite);
+
+RunOutcome runSimulation(const Scene& scene, const RunOptions& options);
+
+}  // namespace densus

@@ -1,0 +1,329 @@
+// The CPU reference backend on small systems with known answers (PHYSICS.md §4-10, JSON keys
+// 3-6, 13), the operator's algebra, the neighbour search, and thread independence.
+#include <gtest/gtest.h>
+#include <omp.h>
+
+#include <Eigen/Dense>
+#include <set>
+
+#include "backends/cpu/cpu_backend.hpp"
+#include "core/conjugate_gradient.hpp"
+#include "core/initial_state.hpp"
+#include "core/stepper.hpp"
+#include "core/units.hpp"
+#include "test_support.hpp"
+
+using namespace densus;
+using densus::testing::reference;
+using densus::testing::unit;
+using densus::testing::vec3;
+
+namespace {
+
+const double s2 = 1 / std::sqrt(2.0);
+
+PhysicsParameters hydrodynamicsOnly() {
+  PhysicsParameters p;
+  p.contact = false;
+  p.repulsion = false;
+  return p;
+}
+
+ControlSettings rateControl(double gammaDot, double tolerance = 1e-13) {
+  ControlSettings c;
+  c.stressControl = false;
+  c.target = gammaDot;
+  c.cg.tolerance = tolerance;
+  c.cg.maxIterations = 10000;
+  return c;
+}
+
+struct Rig {
+  cpu::CpuBackend backend;
+  SimulationState state;
+  Rig(const SimulationState& s, const PhysicsParameters& p) : state(s) {
+    backend.configure(p);
+    backend.upload(state);
+    backend.updatePairs(true);
+  }
+  Vec6 solution(int column, std::size_t p) {
+    const auto& X = backend.vector(SolverVector::X);
+    const double* d = X.data() + p * 12 + column * 6;
+    return {{d[0], d[1], d[2]}, {d[3], d[4], d[5]}};
+  }
+  double volume() const { return state.box.L * state.box.L * state.box.L; }
+};
+
+}  // namespace
+
+TEST(SingleSphere, MovesWithTheFluidAndAddsNoStress) {
+  const auto& ref = reference()["5_single_sphere_in_shear"];
+  SimulationState s;
+  s.box.L = 20;
+  s.position = {{3, 7, 11}};
+  s.radius = {1.4};
+  s.partner = {-1};
+  Rig rig(s, PhysicsParameters{});
+  Stepper stepper(rig.backend, rateControl(1.0));
+  const Evaluation e = stepper.evaluate();
+  const Vec6 v = rig.solution(0, 0);
+  EXPECT_EQ(norm(v.lin), ref["u_minus_uinf"].get<double>());
+  EXPECT_EQ(norm(v.ang), 0.0);  // omega = Omega^inf = (0, 0, -1/2)
+  const Rheology r = rheologyFromStress(e.stress, e.gammaDot);
+  EXPECT_NEAR(r.eta_r, ref["eta_r"].get<double>(), 1e-14);
+  EXPECT_NEAR(e.stress.xx, 0.0, 1e-16);
+}
+
+TEST(TwoSpheres, SqueezedTogether) {
+  const auto& ref = reference()["3_squeeze_two_spheres"];
+  const std::tuple<const char*, double, double> cases[] = {
+      {"lambda=1,h=0.01", 1.0, 0.01}, {"lambda=1.4,h=0.01", 1.4, 0.01}, {"lambda=1,h=0.1", 1.0, 0.1}};
+  for (const auto& [key, lambda, h] : cases) {
+    Rig rig(densus::testing::twoSpheres(1.0, lambda, h, {1, 0, 0}), hydrodynamicsOnly());
+    rig.backend.prepareOperator();
+    auto& B = rig.backend.vector(SolverVector::B);
+    std::fill(B.begin(), B.end(), 0.0);
+    B[0] = 1;        // +F n on i (column 0)
+    B[12] = -1;      // -F n on j
+    CgOptions options;
+    options.tolerance = 1e-14;
+    ASSERT_TRUE(conjugateGradient(rig.backend, options).converged);
+    const double ui = rig.solution(0, 0).lin.x, uj = rig.solution(0, 1).lin.x;
+    EXPECT_NEAR(ui, ref[key]["u_i_x"].get<double>(), 1e-12) << key;
+    EXPECT_NEAR(uj, ref[key]["u_j_x"].get<double>(), 1e-12) << key;
+    EXPECT_NEAR(ui - uj, ref[key]["approach_speed"].get<double>(), 1e-12) << key;
+  }
+  EXPECT_NEAR(ref["analytic_lambda1_h0.01"].get<double>(), 1.0 / 13.0, 1e-15);
+}
+
+TEST(TwoSpheres, FreePairInShear) {
+  const auto& ref = reference()["4_free_pair_in_shear"];
+  struct Case { const char* key; double lambda; Vec3 n; bool ym; };
+  const Case cases[] = {
+      {"lambda=1,h=0.01,n=compressional(1,-1,0)/sqrt2", 1.0, {s2, -s2, 0}, false},
+      {"lambda=1,h=0.01,n=extensional(1,1,0)/sqrt2", 1.0, {s2, s2, 0}, false},
+      {"lambda=1.4,h=0.01,n=compressional", 1.4, {s2, -s2, 0}, false},
+      {"lambda=1.4,h=0.01,n=(0.6,-0.48,0.64)", 1.4, {0.6, -0.48, 0.64}, false},
+      {"lambda=1.4,h=0.01,n=(0.6,-0.48,0.64),reference_YM_variant", 1.4, {0.6, -0.48, 0.64}, true}};
+  for (const Case& c : cases) {
+    PhysicsParameters p = hydrodynamicsOnly();
+    p.stressletRotationUsesYM = c.ym;
+    Rig rig(densus::testing::twoSpheres(1.0, c.lambda, 0.01, c.n), p);
+    Stepper stepper(rig.backend, rateControl(1.0));
+    const Evaluation e = stepper.evaluate();
+    const auto& want = ref[c.key];
+    const Vec6 vi = rig.solution(0, 0), vj = rig.solution(0, 1);
+    EXPECT_NEAR(norm(vj.lin - vi.lin - vec3(want["nonaffine_relative_velocity_j_minus_i"])), 0, 1e-10) << c.key;
+    const Vec3 spin{0, 0, -0.5};
+    EXPECT_NEAR(norm(vi.ang + spin - vec3(want["omega_i"])), 0, 1e-10) << c.key;
+    EXPECT_NEAR(norm(vj.ang + spin - vec3(want["omega_j"])), 0, 1e-10) << c.key;
+    const Sym3 S = rig.volume() * e.byEffect.hydrodynamic;
+    EXPECT_NEAR(S.xy, want["S_total_xy"].get<double>(), 1e-9) << c.key;
+    EXPECT_NEAR(S.xx, want["S_total_xx"].get<double>(), 1e-9) << c.key;
+    EXPECT_NEAR(S.yy, want["S_total_yy"].get<double>(), 1e-9) << c.key;
+    EXPECT_NEAR(S.zz, want["S_total_zz"].get<double>(), 1e-9) << c.key;
+  }
+}
+
+TEST(TwoSpheres, ContactPairInShear) {
+  const auto& ref = reference()["6_contact_pair_in_shear"];
+  for (double lambda : {1.0, 1.4}) {
+    const char* key = lambda == 1.0 ? "lambda=1,h=-0.005,n=compressional,kn=5000"
+                                    : "lambda=1.4,h=-0.005,n=compressional,kn=5000";
+    PhysicsParameters p;
+    p.repulsion = false;
+    p.contactLaw.kn = 5000;
+    p.contactLaw.kt = 0;
+    p.contactLaw.mu = 0;
+    Rig rig(densus::testing::twoSpheres(1.0, lambda, -0.005, {s2, -s2, 0}), p);
+    ASSERT_EQ(rig.backend.pairStatistics().contacts, 1);
+    ASSERT_EQ(rig.backend.pairStatistics().lubricated, 0);
+    Stepper stepper(rig.backend, rateControl(1.0));
+    const Evaluation e = stepper.evaluate();
+    const Sym3 S = rig.volume() * e.byEffect.contact;
+    const auto& want = ref[key];
+    EXPECT_NEAR(S.xy, want["contact_stress_total_xy"].get<double>(), 1e-9) << key;
+    EXPECT_NEAR(S.xx, want["contact_stress_total_xx"].get<double>(), 1e-9) << key;
+    EXPECT_NEAR(S.yy, want["contact_stress_total_yy"].get<double>(), 1e-9) << key;
+    EXPECT_NEAR(S.zz, want["contact_stress_total_zz"].get<double>(), 1e-9) << key;
+    // Relative normal velocity (total) from the solution.
+    const Vec6 vi = rig.solution(0, 0), vj = rig.solution(0, 1);
+    const Vec6 wi = rig.solution(1, 0), wj = rig.solution(1, 1);
+    const double r = (1 + lambda) * (1 - 0.0025);
+    const Vec3 n{s2, -s2, 0};
+    const Vec3 du = (vj.lin - vi.lin) + (wj.lin - wi.lin) + Vec3{r * n.y, 0, 0};
+    EXPECT_NEAR(dot(n, du), want["relative_normal_velocity"].get<double>(), 1e-9) << key;
+  }
+}
+
+TEST(TwoSpheres, ContactDashpotBackgroundTorque) {
+  const auto& ref = reference()["6b_contact_dashpot_background_torque"];
+  const Vec3 n{0.6, -0.48, 0.64};
+  for (double lambda : {1.0, 1.4})
+    for (bool compat : {false, true}) {
+      PhysicsParameters p;
+      p.repulsion = false;
+      p.lubrication = false;
+      p.contactLaw.kn = 0;  // springs off: column 0 holds -R^C U^inf alone
+      p.contactLaw.mu = 0;
+      p.dashpotTorqueFromForce = compat;
+      // h slightly negative: in contact; the dashpot does not depend on h.
+      Rig rig(densus::testing::twoSpheres(1.0, lambda, -1e-12, n), p);
+      rig.backend.computeRhs();
+      const auto& B = rig.backend.vector(SolverVector::B);
+      const Vec3 Ti{B[3], B[4], B[5]}, Tj{B[12 + 3], B[12 + 4], B[12 + 5]};
+      const auto& want = ref[lambda == 1.0 ? "lambda=1" : "lambda=1.4"];
+      EXPECT_NEAR(norm(Ti - vec3(want[compat ? "a_i_n_x_F_i" : "matrix_T_i"])), 0, 1e-9);
+      EXPECT_NEAR(norm(Tj - vec3(want[compat ? "a_j_n_x_F_i" : "matrix_T_j"])), 0, 1e-9);
+    }
+}
+
+TEST(StressControl, ToySystemRateAndExactShearStress) {
+  const auto& ref = reference()["13_stress_control_toy"];
+  PhysicsParameters p;
+  p.contact = false;
+  p.skin = 0.05;
+  // Repulsion amplitude chosen so that the force at h = 0.01 is exactly 0.2 (the toy's f0).
+  p.repulsionLaw.length = 0.02;
+  p.repulsionLaw.cutoff = 0.2;
+  p.repulsionLaw.amplitude = 0.2 / (0.5 * std::exp(-0.01 / 0.02));
+  const double L = std::cbrt(100.0);
+  for (const char* key : {"tau=0.1", "tau=0"}) {
+    const double tau = key[4] == '0' && key[5] == '.' ? 0.1 : 0.0;
+    Rig rig(densus::testing::twoSpheres(1.0, 1.0, 0.01, {s2, -s2, 0}, L), p);
+    ControlSettings c = rateControl(0);
+    c.stressControl = true;
+    c.target = tau;
+    Stepper stepper(rig.backend, c);
+    const Evaluation e = stepper.evaluate();
+    EXPECT_NEAR(e.split.prop.total().xy, ref[key]["S_prop_xy_per_volume_incl_solvent"].get<double>(), 1e-12);
+    EXPECT_NEAR(e.split.indep.total().xy, ref[key]["S_indep_xy_per_volume"].get<double>(), 1e-12);
+    EXPECT_NEAR(e.gammaDot, ref[key]["gdot"].get<double>(), 1e-9) << key;
+    EXPECT_NEAR(e.stress.xy, tau, 1e-15) << key;  // Sigma_xy = tau to round-off
+  }
+  EXPECT_LT(ref["tau=0"]["gdot"].get<double>(), 0);  // the negative rate is accepted
+}
+
+TEST(ResistanceOperator, SymmetricPositiveDefiniteAndCgEqualsDirectSolve) {
+  for (unsigned seed : {1u, 2u}) {
+    SimulationState s = densus::testing::randomDense(40, 7.5, seed, 2.3);
+    PhysicsParameters p;  // lubrication, contacts (dashpots) and repulsion
+    Rig rig(s, p);
+    const auto stats = rig.backend.pairStatistics();
+    ASSERT_GT(stats.lubricated, 5);
+    ASSERT_GT(stats.contacts, 5);
+    rig.backend.computeRhs();
+    rig.backend.prepareOperator();
+    const int dim = 6 * 40;
+    Eigen::MatrixXd R(dim, dim), Bm(dim, 2);
+    auto& X = rig.backend.vector(SolverVector::X);
+    auto& Q = rig.backend.vector(SolverVector::Q);
+    const std::vector<double> rhs = rig.backend.vector(SolverVector::B);
+    for (int col = 0; col < dim; ++col) {
+      std::fill(X.begin(), X.end(), 0.0);
+      X[(col / 6) * 12 + col % 6] = 1;
+      rig.backend.applyResistance(SolverVector::X, SolverVector::Q);
+      for (int row = 0; row < dim; ++row) R(row, col) = Q[(row / 6) * 12 + row % 6];
+    }
+    for (int row = 0; row < dim; ++row)
+      for (int c = 0; c < 2; ++c) Bm(row, c) = rhs[(row / 6) * 12 + c * 6 + row % 6];
+    EXPECT_LT((R - R.transpose()).cwiseAbs().maxCoeff(), 1e-12 * R.cwiseAbs().maxCoeff());
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(R);
+    EXPECT_GT(eig.eigenvalues().minCoeff(), 0.0);
+    const Eigen::MatrixXd direct = R.ldlt().solve(Bm);
+    std::fill(X.begin(), X.end(), 0.0);
+    CgOptions options;
+    options.tolerance = 1e-12;
+    ASSERT_TRUE(conjugateGradient(rig.backend, options).converged);
+    for (int c = 0; c < 2; ++c) {
+      Eigen::VectorXd cg(dim);
+      for (int row = 0; row < dim; ++row) cg[row] = X[(row / 6) * 12 + c * 6 + row % 6];
+      EXPECT_LT((cg - direct.col(c)).norm(), 1e-8 * direct.col(c).norm()) << "column " << c;
+    }
+  }
+}
+
+TEST(ResistanceOperator, StoredRecomputedAndPreconditionersAgree) {
+  SimulationState s = densus::testing::randomDense(60, 8.5, 5, 1.1);
+  std::vector<double> reference;
+  for (bool stored : {true, false})
+    for (bool block : {true, false}) {
+      PhysicsParameters p;
+      p.storedResistance = stored;
+      p.blockJacobi = block;
+      Rig rig(s, p);
+      Stepper stepper(rig.backend, rateControl(1.0, 1e-12));
+      stepper.evaluate();
+      const auto& X = rig.backend.vector(SolverVector::X);
+      if (reference.empty()) { reference = X; continue; }
+      double diff = 0, size = 0;
+      for (std::size_t k = 0; k < X.size(); ++k) {
+        diff += (X[k] - reference[k]) * (X[k] - reference[k]);
+        size += reference[k] * reference[k];
+      }
+      EXPECT_LT(std::sqrt(diff / size), 1e-10) << "stored " << stored << " block " << block;
+    }
+}
+
+TEST(NeighbourSearch, ExactlyTheBruteForcePairsUnderAnyShift) {
+  for (unsigned seed : {3u, 4u, 5u}) {
+    const double L = 16;
+    std::mt19937_64 rng(seed);
+    std::uniform_real_distribution<double> shift(0, L);
+    for (int trial = 0; trial < 4; ++trial) {
+      const double dx = trial == 0 ? 0.0 : (trial == 3 ? L - 1e-9 : shift(rng));
+      SimulationState s = densus::testing::randomDense(500, L, seed * 10 + trial, dx);
+      // Put some particles right at the y boundaries.
+      for (int p = 0; p < 40; ++p) s.position[p].y = p % 2 ? 1e-9 : L - 1e-9;
+      const auto fast = cpu::buildPairList(s.position, s.radius, s.partner, s.box, 0.2, 0.4);
+      const auto slow = cpu::bruteForcePairList(s.position, s.radius, s.partner, s.box, 0.2, 0.4);
+      ASSERT_EQ(fast.size(), slow.size()) << "shift " << dx;
+      std::set<std::pair<unsigned, unsigned>> unique;
+      for (std::size_t k = 0; k < fast.size(); ++k) {
+        EXPECT_EQ(fast.i[k], slow.i[k]);
+        EXPECT_EQ(fast.j[k], slow.j[k]);
+        unique.insert({fast.i[k], fast.j[k]});
+      }
+      EXPECT_EQ(unique.size(), fast.size());  // no duplicates
+    }
+  }
+}
+
+namespace {
+
+std::vector<Vec3> trajectory(int threads, int steps) {
+  omp_set_num_threads(threads);
+  SimulationState s = randomSpheres(150, 0.5, 1.4, 11);
+  relaxOverlaps(s, 1e-3, 100000);
+  PhysicsParameters p;
+  const double tau = units::stressToCode(1.0);
+  p.contactLaw.kn = 5000 * tau;
+  p.contactLaw.kt = 2500 * tau;
+  Rig rig(s, p);
+  ControlSettings c;
+  c.stressControl = true;
+  c.target = tau;
+  c.epsilon = 1e-3;
+  c.cg.tolerance = 1e-8;
+  Stepper stepper(rig.backend, c);
+  for (int k = 0; k < steps; ++k) stepper.step(100.0, "test");
+  SimulationState out;
+  rig.backend.download(out);
+  std::vector<Vec3> r = out.position;
+  r.push_back({out.box.shift, 0, 0});
+  return r;
+}
+
+}  // namespace
+
+TEST(Determinism, OneAndTwoThreadsGiveTheSameTrajectory) {
+  const int steps = 300;
+  const auto one = trajectory(1, steps), two = trajectory(2, steps);
+  omp_set_num_threads(2);
+  ASSERT_EQ(one.size(), two.size());
+  for (std::size_t p = 0; p < one.size(); ++p) {
+    EXPECT_EQ(one[p].x, two[p].x) << p;  // bitwise: every reduction has a fixed order
+    EXPECT_EQ(one[p].y, two[p].y) << p;
+    EXPECT_EQ(one[p].z, two[p].z) << p;
+  }
+}
