@@ -1,9 +1,9 @@
 // Tests of the I/O layer: text configurations, the H5MD writer and summary.json.
+#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <hdf5.h>
 #include <sys/file.h>
 #include <sys/stat.h>
-#include <fcntl.h>
 #include <unistd.h>
 
 #include <cmath>
@@ -12,7 +12,6 @@
 #include <fstream>
 #include <functional>
 #include <limits>
-#include <memory>
 #include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
@@ -257,7 +256,7 @@ const MalformedCase kMalformedCases[] = {
 
 INSTANTIATE_TEST_SUITE_P(ConfigurationIo, MalformedConfiguration,
                          ::testing::ValuesIn(kMalformedCases),
-                         [](const auto& info) { return std::string(info.param.name); });
+                         [](const auto& test) { return std::string(test.param.name); });
 
 // =============================================================================================
 // H5MD writer
@@ -348,13 +347,16 @@ class H5Reader {
     for (hsize_t n : shape(path)) count *= n;
     std::vector<T> values(count);
     const hid_t dataset = H5Dopen2(file_, path.c_str(), H5P_DEFAULT);
-    if (dataset < 0 || H5Dread(dataset, memoryType, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data()) < 0) {
+    if (dataset < 0 ||
+        H5Dread(dataset, memoryType, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data()) < 0) {
       ADD_FAILURE() << "cannot read " << path;
     }
     if (dataset >= 0) H5Dclose(dataset);
     return values;
   }
-  std::vector<double> reals(const std::string& path) const { return read<double>(path, H5T_NATIVE_DOUBLE); }
+  std::vector<double> reals(const std::string& path) const {
+    return read<double>(path, H5T_NATIVE_DOUBLE);
+  }
   std::vector<int> ints(const std::string& path) const { return read<int>(path, H5T_NATIVE_INT); }
   std::vector<long long> steps(const std::string& path) const {
     return read<long long>(path, H5T_NATIVE_LLONG);
@@ -372,7 +374,8 @@ class H5Reader {
   // Variable-length string attributes (scalar or 1-D), as the writer stores them.
   std::vector<std::string> strings(const std::string& object, const std::string& name) const {
     std::vector<std::string> result;
-    const hid_t attribute = H5Aopen_by_name(file_, object.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT);
+    const hid_t attribute =
+        H5Aopen_by_name(file_, object.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT);
     if (attribute < 0) {
       ADD_FAILURE() << "no attribute " << object << " @" << name;
       return result;
@@ -400,7 +403,8 @@ class H5Reader {
   }
 
   std::vector<int> intAttribute(const std::string& object, const std::string& name) const {
-    const hid_t attribute = H5Aopen_by_name(file_, object.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT);
+    const hid_t attribute =
+        H5Aopen_by_name(file_, object.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT);
     if (attribute < 0) return {};
     const hid_t space = H5Aget_space(attribute);
     std::vector<int> values(static_cast<std::size_t>(H5Sget_simple_extent_npoints(space)));
@@ -419,7 +423,8 @@ const char* const kScalarObservables[] = {
     "N2",       "N1_eta", "N2_eta",    "N1_tau",   "N2_tau",     "pressure",
     "mu_M",     "J",     "contacts",   "frictional_contacts",    "sliding_contacts",
     "lubricated_pairs",  "min_gap",    "cg_iterations",          "cg_residual"};
-const char* const kStressNames[] = {"total", "solvent", "hydrodynamic", "contact", "repulsion", "bond"};
+const char* const kStressNames[] = {"total",   "solvent",   "hydrodynamic",
+                                    "contact", "repulsion", "bond"};
 
 }  // namespace
 

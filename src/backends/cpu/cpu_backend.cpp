@@ -92,7 +92,7 @@ void CpuBackend::upload(const SimulationState& state) {
       pairs_.i.push_back(c.i);
       pairs_.j.push_back(c.j);
       flags_.push_back(InContact | (c.sticking ? Sticking : 0));
-      stretch_.push_back(c.xi);
+      if (frictional()) stretch_.push_back(c.xi);
     }
   }
   listValid_ = false;
@@ -106,7 +106,7 @@ void CpuBackend::download(SimulationState& state) {
   if (!params_.contact) return;
   for (std::size_t k = 0; k < pairs_.size(); ++k)
     if (flags_[k] & InContact)
-      state.contacts.push_back({pairs_.i[k], pairs_.j[k], stretch_[k], (flags_[k] & Sticking) != 0});
+      state.contacts.push_back({pairs_.i[k], pairs_.j[k], stretchOf(k), (flags_[k] & Sticking) != 0});
 }
 
 void CpuBackend::tally(const char* phase, double seconds) {
@@ -129,7 +129,7 @@ void CpuBackend::rebuildPairList() {
   PairList fresh = buildPairList(position_, radius_, partner_, box_, params_.interactionRange(),
                                  params_.skin);
   std::vector<std::uint8_t> flags(fresh.size(), 0);
-  std::vector<Vec3> stretch(params_.contact ? fresh.size() : 0);
+  std::vector<Vec3> stretch(frictional() ? fresh.size() : 0);
   // Contact history survives the rebuild: merge on the sorted key (i, j).
   if (params_.contact) {
     std::size_t o = 0;
@@ -141,7 +141,7 @@ void CpuBackend::rebuildPairList() {
       while (o < pairs_.size() && key(pairs_.i[o], pairs_.j[o]) < want) ++o;
       if (o < pairs_.size() && key(pairs_.i[o], pairs_.j[o]) == want) {
         flags[k] = flags_[o] & (InContact | Sticking);
-        stretch[k] = stretch_[o];
+        if (frictional()) stretch[k] = stretch_[o];
       }
     }
   }
@@ -150,7 +150,7 @@ void CpuBackend::rebuildPairList() {
   stretch_ = std::move(stretch);
   separation_.assign(pairs_.size(), Vec3{});
   gap_.assign(pairs_.size(), 0.0);
-  if (params_.contact) {
+  if (frictional()) {
     ratePredictor_.assign(pairs_.size(), Vec3{});
     rateCorrector_.assign(pairs_.size(), Vec3{});
   }
@@ -185,8 +185,9 @@ void CpuBackend::computeGeometry() {
 }
 
 void CpuBackend::updateContacts() {
+  Timer timer;
   const auto count = static_cast<std::ptrdiff_t>(pairs_.size());
-  const bool frictional = params_.contactLaw.mu > 0;
+  const bool friction = frictional();
 #pragma omp parallel for schedule(static)
   for (std::ptrdiff_t k = 0; k < count; ++k) {
     const double h = gap_[k];
@@ -194,21 +195,17 @@ void CpuBackend::updateContacts() {
     if (params_.contact) {
       if ((f & InContact) && h > 0) {  // §5.1: destroyed as soon as h > 0
         f = 0;
-        stretch_[k] = Vec3{};
+        if (friction) stretch_[k] = Vec3{};
       } else if (!(f & InContact) && h <= 0) {  // created with zero stretch
         f = InContact | Sticking;
-        stretch_[k] = Vec3{};
+        if (friction) stretch_[k] = Vec3{};
       }
-      if (f & InContact) {
-        if (frictional) {
-          const std::uint32_t i = pairs_.i[k], j = pairs_.j[k];
-          const Vec3 n = (1.0 / norm(separation_[k])) * separation_[k];
-          const bool sticks = contact::projectAndCoulomb(params_.contactLaw, radius_[i], radius_[j],
-                                                         h, n, stretch_[k]);
-          f = InContact | (sticks ? Sticking : 0);
-        } else {
-          stretch_[k] = Vec3{};
-        }
+      if ((f & InContact) && friction) {
+        const std::uint32_t i = pairs_.i[k], j = pairs_.j[k];
+        const Vec3 n = (1.0 / norm(separation_[k])) * separation_[k];
+        const bool sticks = contact::projectAndCoulomb(params_.contactLaw, radius_[i], radius_[j],
+                                                       h, n, stretch_[k]);
+        f = InContact | (sticks ? Sticking : 0);
       }
     }
     if (params_.lubrication && !(f & InContact) && h > 0 && h <= params_.lubricationRange)
@@ -216,6 +213,7 @@ void CpuBackend::updateContacts() {
     if (params_.repulsion && h <= params_.repulsionLaw.cutoff) f |= Repulsive;
     flags_[k] = f;
   }
+  if (friction) tallyEffect("friction", timer.seconds());
 }
 
 void CpuBackend::buildHydroRows() {
@@ -339,7 +337,7 @@ void CpuBackend::computeRhs() {
         const Vec3 Fi = -1.0 * lubrication::applyRow(res, true, Ui, Uj).lin;
         dash.ang = (first ? ai : aj) * cross(n, Fi);
       }
-      const auto spring = contact::springForce(params_.contactLaw, ai, aj, gap_[k], n, stretch_[k]);
+      const auto spring = contact::springForce(params_.contactLaw, ai, aj, gap_[k], n, stretchOf(k));
       const Vec6 s = first ? Vec6{spring.Fi, spring.Ti} : Vec6{-spring.Fi, spring.Tj};
       return std::pair<Vec6, Vec6>{dash, s};
     });
@@ -410,8 +408,11 @@ void CpuBackend::prepareOperator() {
   };
   if (params_.lubrication) peak("lubrication", lubricated * blockBytes);
   if (params_.contact)
-    peak("contact", contacts * blockBytes +
-                        static_cast<std::int64_t>(stretch_.capacity() * sizeof(Vec3) * 5));
+    peak("contact", contacts * blockBytes + static_cast<std::int64_t>(savedFlags_.capacity()));
+  if (frictional())
+    peak("friction", static_cast<std::int64_t>((stretch_.capacity() + savedStretch_.capacity() +
+                                                ratePredictor_.capacity() + rateCorrector_.capacity()) *
+                                               sizeof(Vec3)));
   tally("prepare_operator", timer.seconds());
 }
 
@@ -589,7 +590,7 @@ StressSplit CpuBackend::stresslets() {
         const Vec6 Uj{vj0.lin + affineRelative(k, 1.0), vj0.ang + kUnitVorticity};
         const Vec3 fProp = -1.0 * lubrication::applyRow(res, true, Ui, Uj).lin;
         const Vec3 fIndep = -1.0 * lubrication::applyRow(res, true, vi1, vj1).lin;
-        const auto spring = contact::springForce(params_.contactLaw, ai, aj, gap_[k], n, stretch_[k]);
+        const auto spring = contact::springForce(params_.contactLaw, ai, aj, gap_[k], n, stretchOf(k));
         t.propContact += sym(d, fProp);
         t.indepContact += sym(d, fIndep + spring.Fi);
       }
@@ -634,23 +635,22 @@ double CpuBackend::maxVelocity(double gammaDot) {
   double vmax = 0;
   for (const Vec6& v : V) vmax = std::max(vmax, norm(v.lin));
   const double range = params_.interactionRange();
-  const bool frictional = params_.contact && params_.contactLaw.mu > 0;
+  const bool friction = frictional();
   for (std::size_t k = 0; k < pairs_.size(); ++k) {
     const bool touching = flags_[k] & InContact;
     if (gap_[k] > range && !touching) continue;
     const std::uint32_t i = pairs_.i[k], j = pairs_.j[k];
     const Vec3 n = (1.0 / norm(separation_[k])) * separation_[k];
     vmax = std::max(vmax, std::fabs(densus::dot(n, V[j].lin - V[i].lin + affineRelative(k, gammaDot))));
-    if (touching && frictional)
+    if (touching && friction)
       vmax = std::max(vmax, norm(slidingVelocity(static_cast<std::uint32_t>(k), V, gammaDot)));
   }
   return vmax;
 }
 
 void CpuBackend::advanceSprings(const std::vector<Vec6>& V, double gammaDot, std::vector<Vec3>& rate) {
-  const bool frictional = params_.contactLaw.mu > 0;
   for (std::size_t k = 0; k < pairs_.size(); ++k)
-    rate[k] = (frictional && (flags_[k] & InContact))
+    rate[k] = (flags_[k] & InContact)
                   ? slidingVelocity(static_cast<std::uint32_t>(k), V, gammaDot)
                   : Vec3{};
 }
@@ -658,10 +658,8 @@ void CpuBackend::advanceSprings(const std::vector<Vec6>& V, double gammaDot, std
 void CpuBackend::beginStep() {
   savedPosition_ = position_;
   savedBox_ = box_;
-  if (params_.contact) {
-    savedStretch_ = stretch_;
-    savedFlags_ = flags_;
-  }
+  if (params_.contact) savedFlags_ = flags_;
+  if (frictional()) savedStretch_ = stretch_;
 }
 
 void CpuBackend::predictorMove(double gammaDot, double dt, double shiftDisplacement) {
@@ -671,7 +669,7 @@ void CpuBackend::predictorMove(double gammaDot, double dt, double shiftDisplacem
   for (std::size_t p = 0; p < n_; ++p)
     displacementPredictor_[p] =
         dt * (velocityPredictor_[p].lin + Vec3{gammaDot * savedPosition_[p].y, 0, 0});
-  if (params_.contact) {
+  if (frictional()) {
     advanceSprings(velocityPredictor_, gammaDot, ratePredictor_);
     for (std::size_t k = 0; k < pairs_.size(); ++k)
       if (flags_[k] & InContact) stretch_[k] = savedStretch_[k] + dt * ratePredictor_[k];
@@ -685,12 +683,12 @@ void CpuBackend::predictorMove(double gammaDot, double dt, double shiftDisplacem
 void CpuBackend::correctorMove(double gammaDot, double dt, double shiftDisplacement) {
   Timer timer;
   const std::vector<Vec6> V = currentVelocity(gammaDot);
+  if (frictional()) advanceSprings(V, gammaDot, rateCorrector_);
   if (params_.contact) {
-    advanceSprings(V, gammaDot, rateCorrector_);
     for (std::size_t k = 0; k < pairs_.size(); ++k) {
       const bool atPredictor = flags_[k] & InContact;
       flags_[k] = savedFlags_[k];
-      if (!(savedFlags_[k] & InContact)) continue;  // new contacts start next step (§10.3)
+      if (!frictional() || !(savedFlags_[k] & InContact)) continue;  // new contacts: next step
       const Vec3 second = atPredictor ? rateCorrector_[k] : ratePredictor_[k];
       stretch_[k] = savedStretch_[k] + (0.5 * dt) * (ratePredictor_[k] + second);
     }

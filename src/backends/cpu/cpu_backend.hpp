@@ -54,6 +54,9 @@ class CpuBackend final : public Backend {
     bool first;
   };
 
+  // Tangential springs exist only with friction: frictionless contacts store no stretch.
+  bool frictional() const { return params_.contact && params_.contactLaw.mu > 0; }
+  Vec3 stretchOf(std::size_t k) const { return frictional() ? stretch_[k] : Vec3{}; }
   void rebuildPairList();
   void computeGeometry();
   void updateContacts();
@@ -86,7 +89,7 @@ class CpuBackend final : public Backend {
   double strainSinceBuild_ = 0;
   bool listValid_ = false;
 
-  // Contact history (allocated only with contacts on).
+  // Contact history: flags with contacts on, stretches and their rates only with friction.
   std::vector<Vec3> stretch_, savedStretch_, ratePredictor_, rateCorrector_;
   std::vector<std::uint8_t> savedFlags_;
 

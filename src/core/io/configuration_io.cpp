@@ -83,7 +83,8 @@ struct Location {
   double real(const std::string& field, const std::string& token) const {
     const std::optional<double> value = parseReal(token);
     if (!value) fail(field + " = '" + token + "' is not a number; expected a finite real number");
-    if (!std::isfinite(*value)) fail(field + " = " + token + " is not finite; expected a finite real number");
+    if (!std::isfinite(*value))
+      fail(field + " = " + token + " is not finite; expected a finite real number");
     return *value;
   }
 
@@ -117,12 +118,12 @@ Header parseHeader(const Location& at, const std::vector<std::string>& fields) {
   header.shift = at.real("shift", fields[4]);
   if (header.Lx <= 0) at.fail("Lx = " + fields[1] + " must be > 0");
   if (header.Ly != header.Lx || header.Lz != header.Lx) {
-    at.fail("the box must be cubic (Lx = Ly = Lz); found Lx = " + fields[1] + ", Ly = " +
-            fields[2] + ", Lz = " + fields[3]);
+    at.fail("the box must be cubic (Lx = Ly = Lz); found Lx = " + fields[1] +
+            ", Ly = " + fields[2] + ", Lz = " + fields[3]);
   }
   if (header.shift < 0 || header.shift >= header.Lx) {
-    at.fail("shift = " + fields[4] + " is outside the allowed range 0 <= shift < L = " +
-            formatNumber(header.Lx));
+    at.fail("shift = " + fields[4] +
+            " is outside the allowed range 0 <= shift < L = " + formatNumber(header.Lx));
   }
   return header;
 }
@@ -185,7 +186,8 @@ std::string errnoText() { return std::strerror(errno); }
 }
 
 InputError alreadyExists(const std::string& path) {
-  return InputError(path + ": file already exists; refusing to overwrite it (use --force to replace it)");
+  return InputError(path +
+                    ": file already exists; refusing to overwrite it (use --force to replace it)");
 }
 
 // A temporary file next to the target, removed again unless it was published.
@@ -250,7 +252,8 @@ void publishWithoutReplacing(TemporaryFile& tmp, const std::string& target) {
   if (std::filesystem::exists(std::filesystem::symlink_status(target, ec))) {
     throw alreadyExists(target);
   }
-  if (std::rename(tmp.name().c_str(), target.c_str()) != 0) failSystem(target, "cannot create file");
+  if (std::rename(tmp.name().c_str(), target.c_str()) != 0)
+    failSystem(target, "cannot create file");
   tmp.released();
 }
 
@@ -287,9 +290,10 @@ TextConfiguration readConfiguration(const std::string& path) {
                   config);
     lineOf.push_back(lineNumber);
   }
-  if (in.bad()) throw InputError(path + ": read error: " + errnoText());
+  if (in.bad()) throw InputError(path + ": cannot read configuration file: " + errnoText());
   if (!header) {
-    throw InputError(path + ": no header line 'N Lx Ly Lz shift' (the file is empty or has only "
+    throw InputError(path +
+                     ": no header line 'N Lx Ly Lz shift' (the file is empty or has only "
                      "comments)");
   }
   const std::size_t found = config.position.size();

@@ -138,10 +138,10 @@ void writeAttribute(hid_t object, const std::string& name, hid_t fileType, hid_t
                     const std::vector<hsize_t>& dims, const void* data) {
   const std::string what = "writing attribute '" + name + "' of " + nameOf(object);
   const Id space = createSpace(dims);
-  const Id attribute(check(H5Acreate2(object, name.c_str(), fileType, space.get(), H5P_DEFAULT,
-                                      H5P_DEFAULT),
-                           what),
-                     H5Aclose);
+  const Id attribute(
+      check(H5Acreate2(object, name.c_str(), fileType, space.get(), H5P_DEFAULT, H5P_DEFAULT),
+            what),
+      H5Aclose);
   check(H5Awrite(attribute.get(), memoryType, data), what);
 }
 
@@ -394,15 +394,18 @@ void H5mdWriter::Impl::createParticles(const H5mdStatic& info) {
 void H5mdWriter::Impl::createObservables() {
   const Id observables = createGroup(file.get(), "observables");
   for (const RealObservable& o : kRealObservables) {
-    reals.push_back(createElement(observables.get(), o.name, realType(), {}, kRecordsPerChunk, o.unit));
+    reals.push_back(
+        createElement(observables.get(), o.name, realType(), {}, kRecordsPerChunk, o.unit));
   }
   for (const CountObservable& o : kCountObservables) {
-    counts.push_back(createElement(observables.get(), o.name, intType(), {}, kRecordsPerChunk, "1"));
+    counts.push_back(
+        createElement(observables.get(), o.name, intType(), {}, kRecordsPerChunk, "1"));
   }
   const Id stress = createGroup(observables.get(), "stress");
   setStringAttribute(stress.get(), "convention", "tensile positive, divided by the box volume");
   for (const StressObservable& o : kStressObservables) {
-    stresses.push_back(createElement(stress.get(), o.name, realType(), {6}, kRecordsPerChunk, "F0/a^2"));
+    stresses.push_back(
+        createElement(stress.get(), o.name, realType(), {6}, kRecordsPerChunk, "F0/a^2"));
     setStringAttribute(stresses.back().value.get(), "components", kStressComponents);
   }
 }
@@ -447,8 +450,8 @@ void H5mdWriter::Impl::appendFrame(std::int64_t step, double time, const LeesEdw
                                    const std::vector<Vec3>& angularVelocities) {
   if (positions.size() != particleCount || velocities.size() != particleCount ||
       angularVelocities.size() != particleCount) {
-    throw std::invalid_argument(path + ": appendFrame: expected " +
-                                std::to_string(particleCount) + " particles per array");
+    throw std::invalid_argument(path + ": appendFrame: expected " + std::to_string(particleCount) +
+                                " particles per array");
   }
   // Row k is edge vector k; the y edge vector carries the Lees–Edwards shift.
   const double L = box.L;
@@ -466,7 +469,8 @@ H5mdWriter::H5mdWriter(const std::string& path, const H5mdStatic& info, bool ove
     : impl_(std::make_unique<Impl>()) {
   const std::size_t n = info.radius.size();
   if (n == 0 || info.species.size() != n) {
-    throw std::invalid_argument(path + ": H5MD writer: radius and species must have the same, "
+    throw std::invalid_argument(path +
+                                ": H5MD writer: radius and species must have the same, "
                                 "non-zero length");
   }
   for (const auto& [i, j] : info.bonds) {

@@ -1,0 +1,152 @@
+// The densus command line end to end: exit codes, bad input that writes nothing, refusal to
+// overwrite, and effects that are off costing nothing (summary.json counters).
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Result {
+  int code;
+  std::string output;
+};
+
+Result run(const std::string& args) {
+  const std::string log = (fs::temp_directory_path() / ("densus_cli_" + std::to_string(::getpid()) + ".log")).string();
+  const std::string cmd = std::string(DENSUS_BINARY) + " " + args + " > " + log + " 2>&1";
+  const int status = std::system(cmd.c_str());
+  std::ifstream in(log);
+  std::stringstream text;
+  text << in.rdbuf();
+  fs::remove(log);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, text.str()};
+}
+
+class CliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("densus_cli_" + std::to_string(::getpid()) + "_" +
+                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  std::string scene(const std::string& name, const std::string& body) {
+    const fs::path p = dir_ / name;
+    std::ofstream(p) << body;
+    return p.string();
+  }
+  // A small, quick scene: 100 spheres, a few dozen steps.
+  std::string smallScene(const std::string& extra = "") {
+    return scene("small.toml",
+                 "[particles]\ncount = 100\nphi = 0.45\nseed = 3\n"
+                 "[control]\nmode = \"stress\"\nvalue = 1.0\n"
+                 "[integrator]\nepsilon = 2e-3\nend_strain = 0.02\n"
+                 "[output]\ninterval = 0.01\n" + extra);
+  }
+  nlohmann::json summary(const fs::path& out) {
+    std::ifstream in(out / "summary.json");
+    return nlohmann::json::parse(in);
+  }
+  fs::path dir_;
+};
+
+std::int64_t calls(const nlohmann::json& s, const char* effect) {
+  return s["effects"].contains(effect) ? s["effects"][effect]["calls"].get<std::int64_t>() : 0;
+}
+std::int64_t storage(const nlohmann::json& s, const char* effect) {
+  return s["storage_bytes"].contains(effect) ? s["storage_bytes"][effect].get<std::int64_t>() : 0;
+}
+
+}  // namespace
+
+TEST_F(CliTest, RunsASceneAndWritesTrajectorySummaryAndFinalConfiguration) {
+  const fs::path out = dir_ / "out";
+  const Result r = run("run " + smallScene() + " --out " + out.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(fs::exists(out / "trajectory.h5"));
+  EXPECT_TRUE(fs::exists(out / "final.conf"));
+  const auto s = summary(out);
+  EXPECT_GT(s["values"]["steps"].get<double>(), 0);
+  EXPECT_NEAR(s["values"]["strain"].get<double>(), 0.02, 1e-9);
+  // Every effect of the default physics ran (so the zero-call checks below can fail).
+  for (const char* effect : {"lubrication", "contact", "repulsion"}) EXPECT_GT(calls(s, effect), 0) << effect;
+}
+
+TEST_F(CliTest, RefusesToOverwriteWithoutForce) {
+  const fs::path out = dir_ / "out";
+  ASSERT_EQ(run("run " + smallScene() + " --out " + out.string()).code, 0);
+  const auto size = fs::file_size(out / "trajectory.h5");
+  const auto time = fs::last_write_time(out / "trajectory.h5");
+  const Result again = run("run " + smallScene() + " --out " + out.string());
+  EXPECT_EQ(again.code, 2) << again.output;
+  EXPECT_NE(again.output.find("--force"), std::string::npos) << again.output;
+  EXPECT_EQ(fs::file_size(out / "trajectory.h5"), size);
+  EXPECT_EQ(fs::last_write_time(out / "trajectory.h5"), time);
+  EXPECT_EQ(run("run " + smallScene() + " --out " + out.string() + " --force").code, 0);
+}
+
+TEST_F(CliTest, BadInputExitsWithTwoNamesTheFieldAndWritesNothing) {
+  const std::string base = "[particles]\ncount = 100\nphi = 0.45\n";
+  struct Case { const char* name; std::string body; std::string extraArgs; const char* mustMention; };
+  const Case cases[] = {
+      {"unknown_key", base + "[contact]\nfrictoin = 0.3\n", "", "contact.frictoin"},
+      {"wrong_type", "[particles]\ncount = \"many\"\n", "", "particles.count"},
+      {"phi_range", "[particles]\nphi = 0.9\n", "", "particles.phi"},
+      {"negative_tolerance", base + "[solver]\ntolerance = -1e-6\n", "", "solver.tolerance"},
+      {"bad_mode", base + "[control]\nmode = \"strain\"\n", "", "control.mode"},
+      {"syntax", "[particles\ncount = 3\n", "", "line"},
+      {"unknown_override", base, " --set contact.frictoin=0.3", "contact.frictoin"},
+      {"bad_backend", base, " --backend gpu", "backend.name"},
+      {"missing_configuration", base + "configuration = \"nowhere.conf\"\n", "", "nowhere.conf"},
+  };
+  for (const Case& c : cases) {
+    const fs::path out = dir_ / (std::string("out_") + c.name);
+    const Result r = run("run " + scene(std::string(c.name) + ".toml", c.body) + c.extraArgs + " --out " + out.string());
+    EXPECT_EQ(r.code, 2) << c.name << ": " << r.output;
+    EXPECT_NE(r.output.find(c.mustMention), std::string::npos) << c.name << ": " << r.output;
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << c.name << ": one line: " << r.output;
+    EXPECT_FALSE(fs::exists(out)) << c.name;
+  }
+  EXPECT_EQ(run("run " + (dir_ / "absent.toml").string()).code, 2);
+}
+
+TEST_F(CliTest, ConfigurationOutsideTheBoxIsRejected) {
+  const fs::path conf = dir_ / "bad.conf";
+  std::ofstream(conf) << "# two spheres\n2 10 10 10 0\n1 1 1 1 -1\n11 2 2 1 -1\n";
+  const fs::path out = dir_ / "out";
+  const Result r = run("run " + smallScene("") + " --set particles.configuration=\"" + conf.string() + "\" --out " + out.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("bad.conf:4"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(out / "trajectory.h5"));
+}
+
+TEST_F(CliTest, EffectsThatAreOffCostNothing) {
+  struct Case { const char* name; const char* overrides; std::vector<const char*> off, on; };
+  const Case cases[] = {
+      {"no_repulsion", "--set repulsion.enabled=false", {"repulsion"}, {"lubrication", "contact", "friction"}},
+      {"no_friction", "--set contact.friction=0", {"friction"}, {"lubrication", "contact", "repulsion"}},
+      {"no_contacts", "--set contact.enabled=false", {"contact", "friction"}, {"lubrication", "repulsion"}},
+      {"no_lubrication", "--set lubrication.enabled=false", {"lubrication"}, {"contact", "repulsion"}},
+  };
+  for (const Case& c : cases) {
+    const fs::path out = dir_ / c.name;
+    const Result r = run("run " + smallScene() + " " + c.overrides + " --out " + out.string());
+    ASSERT_EQ(r.code, 0) << c.name << ": " << r.output;
+    const auto s = summary(out);
+    for (const char* effect : c.off) {
+      EXPECT_EQ(calls(s, effect), 0) << c.name << " " << effect;
+      EXPECT_EQ(storage(s, effect), 0) << c.name << " " << effect;
+    }
+    for (const char* effect : c.on) EXPECT_GT(calls(s, effect), 0) << c.name << " " << effect;
+  }
+}
