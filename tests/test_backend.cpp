@@ -289,6 +289,26 @@ TEST(NeighbourSearch, ExactlyTheBruteForcePairsUnderAnyShift) {
   }
 }
 
+TEST(StressControl, ShearStressEqualsTargetAtEveryEvaluation) {
+  SimulationState s = randomSpheres(120, 0.52, 1.4, 21);
+  relaxOverlaps(s, 1e-3, 100000);
+  PhysicsParameters p;
+  const double tau = units::stressToCode(10.0);
+  p.contactLaw.kn = 5000 * tau;
+  p.contactLaw.kt = 2500 * tau;
+  Rig rig(s, p);
+  ControlSettings c;
+  c.target = tau;
+  c.epsilon = 2e-3;
+  c.cg.tolerance = 1e-8;
+  Stepper stepper(rig.backend, c);
+  for (int k = 0; k < 100; ++k) {
+    const StepResult r = stepper.step(100.0, "test");
+    ASSERT_NEAR(r.corrector.stress.xy, tau, 1e-13 * tau) << "step " << k;
+    ASSERT_NEAR(r.corrector.byEffect.total().xy, tau, 1e-13 * tau) << "step " << k;
+  }
+}
+
 namespace {
 
 std::vector<Vec3> trajectory(int threads, int steps) {

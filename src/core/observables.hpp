@@ -31,8 +31,8 @@ struct ObservableRecord {
   Rheology rheology;
   int contacts = 0, frictional_contacts = 0, sliding_contacts = 0, lubricated_pairs = 0;
   double min_gap = 0;                 // minimum reduced gap h over interacting pairs
-  int cg_iterations = 0;              // summed over the solves of the step
-  double cg_residual = 0;             // largest final relative residual of the step
+  int cg_iterations = 0;              // summed over every solve since the previous record
+  double cg_residual = 0;             // largest final relative residual since the previous record
 };
 
 }  // namespace densus

@@ -183,6 +183,9 @@ RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
   Progress progress(end, scene.output.log_interval,
                     options.progressOnTerminal && isatty(fileno(stderr)));
   std::int64_t cgIterations = 0, cgSolves = 0;
+  // CG statistics of every solve since the last record, and over the run.
+  std::int64_t recordIterations = 0;
+  double recordResidual = 0, worstResidual = 0, maxStepIterations = 0;
   StepResult last;
   ObservableRecord record;
   double outputSeconds = 0;
@@ -195,10 +198,18 @@ RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
     state.time += last.dt;
     cgIterations += last.cgIterations;
     cgSolves += 2;
+    recordIterations += last.cgIterations;
+    recordResidual = std::max(recordResidual, last.cgResidual);
+    worstResidual = std::max(worstResidual, last.cgResidual);
+    maxStepIterations = std::max(maxStepIterations, double(last.cgIterations));
     const bool finished = state.strain >= end * (1 - 1e-12);
     if (state.strain >= nextRecord * (1 - 1e-12) || finished) {
       const double t0 = wallClock();
       record = makeRecord(state, last, backend->pairStatistics());
+      record.cg_iterations = static_cast<int>(recordIterations);
+      record.cg_residual = recordResidual;
+      recordIterations = 0;
+      recordResidual = 0;
       writer.appendObservables(record);
       while (nextRecord <= state.strain * (1 + 1e-12)) nextRecord += scene.output.interval;
       if (scene.output.particles_interval > 0 && state.strain >= nextFrame * (1 - 1e-12) && !finished) {
@@ -236,6 +247,8 @@ RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
   summary.values["cg_iterations"] = static_cast<double>(cgIterations);
   summary.values["cg_solves"] = static_cast<double>(cgSolves);
   summary.values["cg_iterations_per_solve"] = cgSolves ? double(cgIterations) / cgSolves : 0.0;
+  summary.values["cg_worst_relative_residual"] = worstResidual;
+  summary.values["cg_max_iterations_per_step"] = maxStepIterations;
   summary.values["steps_per_strain"] = state.strain > 0 ? state.step / state.strain : 0.0;
   summary.values["seconds_per_strain"] = state.strain > 0 ? outcome.wallSeconds / state.strain : 0.0;
   summary.values["relaxation_iterations"] = relaxation.iterations;

@@ -1,0 +1,172 @@
+// Throughput of the CPU backend on one state point: time per step, CG iterations per solve,
+// steps and seconds per strain unit, for several thread counts in one run (medians of repeats);
+// and, with --tolerances, the velocity error of each CG tolerance against a 1e-12 solve.
+// Performance is measured here, never asserted in tests (bench/RESULTS.md).
+#include <CLI/CLI.hpp>
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+
+#include "backends/cpu/cpu_backend.hpp"
+#include "core/initial_state.hpp"
+#include "core/simulation.hpp"
+#include "core/stepper.hpp"
+
+using namespace densus;
+
+namespace {
+
+double now() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+struct Measurement {
+  double secondsPerStep = 0, iterationsPerSolve = 0, stepsPerStrain = 0, secondsPerStrain = 0;
+};
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+}
+
+struct Run {
+  cpu::CpuBackend backend;
+  Stepper stepper;
+  Run(const Scene& scene, const SimulationState& start)
+      : stepper(backend, controlFromScene(scene)) {
+    backend.configure(physicsFromScene(scene));
+    backend.upload(start);
+    backend.updatePairs(true);
+  }
+  // Steps, returning (iterations, solves, strain).
+  void advance(int steps, double& iterations, double& strain) {
+    for (int k = 0; k < steps; ++k) {
+      const StepResult r = stepper.step(1e9, "bench step " + std::to_string(k));
+      iterations += r.cgIterations;
+      strain += r.strainIncrement;
+    }
+  }
+  std::vector<double> velocity(double gammaDot) {
+    const auto& X = backend.vector(SolverVector::X);
+    std::vector<double> v(X.size() / 2);
+    for (std::size_t p = 0; p < v.size() / 6; ++p)
+      for (int c = 0; c < 6; ++c) v[p * 6 + c] = gammaDot * X[p * 12 + c] + X[p * 12 + 6 + c];
+    return v;
+  }
+};
+
+Measurement measure(const Scene& scene, const SimulationState& start, int threads, int warmup, int steps) {
+  omp_set_num_threads(threads);
+  Run run(scene, start);
+  double iterations = 0, strain = 0;
+  run.advance(warmup, iterations, strain);
+  iterations = 0;
+  strain = 0;
+  const double t0 = now();
+  run.advance(steps, iterations, strain);
+  const double seconds = now() - t0;
+  Measurement m;
+  m.secondsPerStep = seconds / steps;
+  m.iterationsPerSolve = iterations / (2.0 * steps);
+  m.stepsPerStrain = steps / std::fabs(strain);
+  m.secondsPerStrain = seconds / std::fabs(strain);
+  return m;
+}
+
+// Relative velocity error of the production solve (warm-started, tolerance tol) against a cold
+// 1e-12 solve at the same configuration, sampled after every `every` steps.
+void toleranceStudy(Scene scene, const SimulationState& start, const std::vector<double>& tolerances,
+                    int warmup, int samples, int every) {
+  std::printf("\n| CG tolerance | CG iterations per solve | max relative velocity error | median |\n");
+  std::printf("|---|---|---|---|\n");
+  for (double tol : tolerances) {
+    scene.solver.tolerance = tol;
+    Run run(scene, start);
+    double iterations = 0, strain = 0;
+    run.advance(warmup, iterations, strain);
+    ControlSettings tight = controlFromScene(scene);
+    tight.cg.tolerance = 1e-12;
+    tight.cg.warmStart = false;
+    Stepper reference(run.backend, tight);
+    std::vector<double> errors;
+    double solveIterations = 0;
+    for (int s = 0; s < samples; ++s) {
+      run.advance(every, iterations, strain);
+      const Evaluation e = run.stepper.evaluate();
+      solveIterations += e.cgIterations;
+      const std::vector<double> v = run.velocity(e.gammaDot);
+      const std::vector<double> saved = run.backend.vector(SolverVector::X);
+      const Evaluation t = reference.evaluate();
+      const std::vector<double> w = run.velocity(t.gammaDot);
+      run.backend.vector(SolverVector::X) = saved;  // keep the production warm start
+      double diff = 0, size = 0;
+      for (std::size_t k = 0; k < v.size(); ++k) {
+        diff += (v[k] - w[k]) * (v[k] - w[k]);
+        size += w[k] * w[k];
+      }
+      errors.push_back(std::sqrt(diff / size));
+    }
+    std::printf("| %.0e | %.1f | %.2e | %.2e |\n", tol, solveIterations / samples,
+                *std::max_element(errors.begin(), errors.end()), median(errors));
+    std::fflush(stdout);
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"densus throughput benchmark (CPU backend)"};
+  std::string scenePath, configuration;
+  std::vector<std::string> overrides;
+  std::vector<int> threads{1, 2};
+  std::vector<double> tolerances;
+  int warmup = 100, steps = 400, repeat = 3, samples = 10, every = 20;
+  app.add_option("scene", scenePath, "scene file")->required();
+  app.add_option("--configuration", configuration, "start from this text configuration");
+  app.add_option("--set", overrides, "scene overrides key=value");
+  app.add_option("--threads", threads, "thread counts to measure")->delimiter(',');
+  app.add_option("--warmup", warmup, "steps before timing");
+  app.add_option("--steps", steps, "timed steps");
+  app.add_option("--repeat", repeat, "repeats (the median is reported)");
+  app.add_option("--tolerances", tolerances, "CG tolerances for the velocity-error study")->delimiter(',');
+  app.add_option("--samples", samples, "velocity-error samples per tolerance");
+  CLI11_PARSE(app, argc, argv);
+
+  try {
+    if (!configuration.empty()) overrides.push_back("particles.configuration=\"" + configuration + "\"");
+    const Scene scene = loadScene(scenePath, overrides);
+    const SimulationState start = initialState(scene);
+    std::printf("# N = %zu, phi = %g, %s = %g, epsilon = %g, CG tolerance = %g, %s, %s operator\n",
+                start.size(), scene.particles.phi, scene.control.mode.c_str(), scene.control.value,
+                scene.integrator.epsilon, scene.solver.tolerance, scene.solver.preconditioner.c_str(),
+                scene.solver.resistance.c_str());
+    std::printf("# %d warm-up steps, %d timed steps, median of %d repeats\n\n", warmup, steps, repeat);
+    std::printf("| threads | time per step (ms) | CG iterations per solve | steps per strain | time per strain (s) |\n");
+    std::printf("|---|---|---|---|---|\n");
+    for (int t : threads) {
+      std::vector<double> perStep, iterations, stepsPerStrain, perStrain;
+      for (int r = 0; r < repeat; ++r) {
+        const Measurement m = measure(scene, start, t, warmup, steps);
+        perStep.push_back(m.secondsPerStep);
+        iterations.push_back(m.iterationsPerSolve);
+        stepsPerStrain.push_back(m.stepsPerStrain);
+        perStrain.push_back(m.secondsPerStrain);
+      }
+      std::printf("| %d | %.2f | %.1f | %.0f | %.1f |\n", t, 1e3 * median(perStep), median(iterations),
+                  median(stepsPerStrain), median(perStrain));
+      std::fflush(stdout);
+    }
+    if (!tolerances.empty()) {
+      omp_set_num_threads(threads.back());
+      toleranceStudy(scene, start, tolerances, warmup, samples, every);
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_throughput: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
