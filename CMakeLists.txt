@@ -32,13 +32,26 @@ target_compile_definitions(densus_core PUBLIC DENSUS_VERSION="${PROJECT_VERSION}
                            TOML_EXCEPTIONS=1)
 
 if(DENSUS_CUDA)
+  # Hopper (sm_90) machine code plus PTX that later GPUs can compile.
+  set(CMAKE_CUDA_ARCHITECTURES "90-real;90-virtual")
   enable_language(CUDA)
   set(CMAKE_CUDA_STANDARD 17)
-  set(CMAKE_CUDA_ARCHITECTURES "90-real;90-virtual")
+  set(CMAKE_CUDA_STANDARD_REQUIRED ON)
+  find_package(CUDAToolkit REQUIRED)
+  option(DENSUS_CUDA_FMAD "CUDA backend: let nvcc contract a*b+c into FMA (faster, round-off differs from the CPU)" OFF)
   file(GLOB_RECURSE DENSUS_CUDA_SOURCES CONFIGURE_DEPENDS src/backends/cuda/*.cu src/backends/cuda/*.cpp)
   if(DENSUS_CUDA_SOURCES)
     add_library(densus_cuda STATIC ${DENSUS_CUDA_SOURCES})
-    target_link_libraries(densus_cuda PUBLIC densus_core)
+    # Only the headers of src: densus_core links densus_cuda, not the other way round.
+    target_include_directories(densus_cuda PUBLIC ${PROJECT_SOURCE_DIR}/src)
+    target_link_libraries(densus_cuda PUBLIC CUDA::cudart)
+    set_target_properties(densus_cuda PROPERTIES CUDA_ARCHITECTURES "90-real;90-virtual")
+    # Without FMA contraction the kernels round like the CPU build (x86-64, no FMA), so pair
+    # lists, flags and gathers agree bitwise except where device log/exp differ by an ulp.
+    target_compile_options(densus_cuda PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:-O3>)
+    if(NOT DENSUS_CUDA_FMAD)
+      target_compile_options(densus_cuda PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--fmad=false>)
+    endif()
     target_compile_definitions(densus_core PUBLIC DENSUS_HAVE_CUDA=1)
     target_link_libraries(densus_core PUBLIC densus_cuda)
   else()

@@ -9,6 +9,7 @@
 #include "io/summary.hpp"
 #include "observables.hpp"
 #include "physics/contact.hpp"
+#include "physics/dimer_bond.hpp"
 #include "physics/repulsion.hpp"
 #include "state.hpp"
 
@@ -21,6 +22,8 @@ struct PhysicsParameters {
   double lubricationRange = 0.2;  // h_lub
   contact::ContactLaw contactLaw;
   repulsion::RepulsionLaw repulsionLaw;
+  dimer::BondLaw bondLaw;         // dimer springs and dashpots (used when bonds are uploaded)
+  bool dimerStressDoubleCount = false;  // compat (§8)
   double skin = 0.4;              // Verlet skin
   bool stressletRotationUsesYM = false;
   bool dashpotTorqueFromForce = false;
@@ -45,6 +48,8 @@ using Pair2 = std::array<double, 2>;
 struct PairStatistics {
   int pairs = 0, lubricated = 0, contacts = 0, frictional = 0, sliding = 0, repulsive = 0;
   double minGap = 0;  // smallest reduced gap over listed pairs (large if none)
+  int bonds = 0;
+  double maxBondStretch = 0;  // max | |r_ij| / s - 1 | over dimer bonds
 };
 
 // Stress of the two parts of the split, per effect, divided by V; prop is per unit gamma_dot.

@@ -7,6 +7,8 @@
 
 #include "backends/cpu/cell_list.hpp"
 #include "io/configuration_io.hpp"
+#include "order_parameter.hpp"
+#include "physics/dimer_bond.hpp"
 #include "units.hpp"
 
 namespace densus {
@@ -40,6 +42,60 @@ SimulationState randomSpheres(int count, double phi, double largeRadius, std::ui
   return s;
 }
 
+SimulationState randomDimers(int dimers, double phi, double alpha, double largeRadius,
+                             std::uint64_t seed) {
+  SimulationState s;
+  const DimerNumbers numbers = bidisperseDimerNumbers(dimers, largeRadius);
+  s.box.L = dimerBoxSide(numbers.small, numbers.large, alpha, largeRadius, phi);
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> uniform(0.0, s.box.L), cosine(-1.0, 1.0),
+      azimuth(0.0, 2 * units::pi);
+  for (int d = 0; d < dimers; ++d) {
+    const double a = d < numbers.small ? 1.0 : largeRadius;
+    const double rest = dimer::restSeparation(a, alpha);
+    const Vec3 centre{uniform(rng), uniform(rng), uniform(rng)};
+    const double c = cosine(rng), t = azimuth(rng), sn = std::sqrt(1 - c * c);
+    const Vec3 e{sn * std::cos(t), sn * std::sin(t), c};
+    const auto i = static_cast<std::uint32_t>(2 * d);
+    s.position.push_back(s.box.wrap(centre));
+    s.position.push_back(s.box.wrap(centre + rest * e));
+    s.radius.insert(s.radius.end(), 2, a);
+    s.partner.push_back(static_cast<int>(i + 1));
+    s.partner.push_back(static_cast<int>(i));
+    s.bonds.push_back({i, i + 1, rest, {}, {}});
+  }
+  s.velocity.assign(s.size(), Vec6{});
+  return s;
+}
+
+namespace {
+
+// xi_t = r_ij - s n, the length mismatch; xi_a = 0 (§7.1).
+void resetBondStretches(SimulationState& state) {
+  for (DimerBond& bond : state.bonds) {
+    const Vec3 r = state.box.minimumImage(state.position[bond.j] - state.position[bond.i]);
+    const double length = norm(r);
+    bond.xiT = length > 0 ? (1.0 - bond.rest / length) * r : Vec3{};
+    bond.xiA = Vec3{};
+  }
+}
+
+}  // namespace
+
+void bondPartners(SimulationState& state, double alpha) {
+  state.bonds.clear();
+  for (std::size_t p = 0; p < state.size(); ++p) {
+    const int q = state.partner[p];
+    if (q <= static_cast<int>(p)) continue;
+    DimerBond bond;
+    bond.i = static_cast<std::uint32_t>(p);
+    bond.j = static_cast<std::uint32_t>(q);
+    bond.rest = dimer::restSeparation(state.radius[p], alpha);
+    state.bonds.push_back(bond);
+  }
+  resetBondStretches(state);
+}
+
 RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int maxIterations) {
   const std::size_t n = state.size();
   const double skin = 0.5, maxMove = 0.05;
@@ -67,8 +123,22 @@ RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int ma
       force[i] -= (0.5 * overlap) * n;
       force[j] += (0.5 * overlap) * n;
     }
+    // Dimer partners: a harmonic bond towards the rest separation.
+    double worstBond = 0;
+    for (const DimerBond& b : state.bonds) {
+      const Vec3 d = state.box.minimumImage(state.position[b.j] - state.position[b.i]);
+      const double r = norm(d);
+      const double stretch = r - b.rest;
+      worstBond = std::max(worstBond, std::fabs(stretch));
+      const Vec3 n = r > 0 ? (1.0 / r) * d : Vec3{1, 0, 0};
+      force[b.i] += (0.5 * stretch) * n;
+      force[b.j] -= (0.5 * stretch) * n;
+    }
     report.minGap = minGap;
-    if (minGap > -maxOverlap) return report;
+    if (minGap > -maxOverlap && worstBond < maxOverlap) {
+      resetBondStretches(state);
+      return report;
+    }
     double worst = 0;
     for (std::size_t p = 0; p < n; ++p) {
       Vec3 f = force[p];
@@ -97,11 +167,16 @@ SimulationState initialState(const Scene& scene, RelaxationReport* report) {
     s.box.L = c.Lx;
     s.box.shift = c.shift;
     s.velocity.assign(s.size(), Vec6{});
+    bondPartners(s, scene.particles.aspect_ratio);
     if (report) *report = RelaxationReport{0, 0};
     return s;
   }
-  s = randomSpheres(scene.particles.count, scene.particles.phi, scene.particles.large_radius,
-                    scene.particles.seed);
+  if (scene.particles.shape == "dimer")
+    s = randomDimers(scene.particles.count, scene.particles.phi, scene.particles.aspect_ratio,
+                     scene.particles.large_radius, scene.particles.seed);
+  else
+    s = randomSpheres(scene.particles.count, scene.particles.phi, scene.particles.large_radius,
+                      scene.particles.seed);
   const RelaxationReport r =
       relaxOverlaps(s, scene.relaxation.max_overlap, scene.relaxation.max_iterations);
   if (report) *report = r;

@@ -21,13 +21,23 @@ double boxSide(const std::vector<double>& radius, double phi);
 // Random centres (uniform, seeded), species as above, small spheres first.
 SimulationState randomSpheres(int count, double phi, double largeRadius, std::uint64_t seed);
 
+// §11.2: N_D dimer centres at random, each twin at r + s e (e uniform on the sphere), small
+// dimers first, spheres 2d and 2d + 1 bonded with rest separation s = 2 a (alpha - 1).
+SimulationState randomDimers(int dimers, double phi, double alpha, double largeRadius,
+                             std::uint64_t seed);
+
+// Bonds for the partners of a configuration read from text: rest s = 2 a (alpha - 1), the
+// translational stretch initialised to the length mismatch r_ij - s n (§7.1).
+void bondPartners(SimulationState& state, double alpha);
+
 struct RelaxationReport {
   int iterations = 0;
   double minGap = 0;   // reduced gap after relaxation
 };
 
 // Removes overlaps by steepest descent on the harmonic overlap energy (no hydrodynamics,
-// no shear) until min h > -maxOverlap. Throws InputError if it cannot (phi too high).
+// no shear) until min h > -maxOverlap; dimer partners are held at their rest separation by a
+// harmonic bond term. Throws InputError if it cannot (phi too high).
 RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int maxIterations);
 
 // The initial state a scene asks for: the configuration file, or random spheres relaxed.

@@ -169,9 +169,10 @@ std::vector<Field> fieldsOf(Scene& s) {
       integer("particles", "count", p.count, closedRange(2, 100000000)),
       real("particles", "phi", p.phi, openRange(0, 0.74)),
       unsignedInt("particles", "seed", p.seed),
-      text("particles", "shape", p.shape, {"sphere"}),
+      text("particles", "shape", p.shape, {"sphere", "dimer"}),
       text("particles", "configuration", p.configuration),
       real("particles", "large_radius", p.large_radius, closedRange(1, 10)),
+      real("particles", "aspect_ratio", p.aspect_ratio, openClosed(1, 2)),
 
       flag("lubrication", "enabled", l.enabled),
       real("lubrication", "roughness", l.roughness, openRange(0, 1)),
@@ -187,6 +188,10 @@ std::vector<Field> fieldsOf(Scene& s) {
       flag("repulsion", "enabled", r.enabled),
       real("repulsion", "length", r.length, openClosed(0, 1)),
       real("repulsion", "cutoff", r.cutoff, closedRange(0, 2), "7 * repulsion.length"),
+
+      text("dimer", "bond", s.dimer.bond, {"spring"}),
+      real("dimer", "stiffness", s.dimer.stiffness, greaterThan(0)),
+      real("dimer", "relaxation_time", s.dimer.relaxation_time, atLeast(0)),
 
       text("control", "mode", s.control.mode, {"stress", "rate"}),
       real("control", "value", s.control.value, Range{}),  // sign depends on mode: checkControl
@@ -216,6 +221,7 @@ std::vector<Field> fieldsOf(Scene& s) {
       flag("compat", "stresslet_rotation_uses_YM", s.compat.stresslet_rotation_uses_YM),
       flag("compat", "dashpot_torque_from_force", s.compat.dashpot_torque_from_force),
       flag("compat", "lees_edwards_predictor_rate", s.compat.lees_edwards_predictor_rate),
+      flag("compat", "dimer_stress_double_count", s.compat.dimer_stress_double_count),
   };
 }
 
@@ -415,6 +421,41 @@ void checkControl(const Scene& s, const std::vector<Field>& fields, const std::s
               "must be > 0 in stress mode (it is tau/sigma_r); only rate mode allows any sign");
 }
 
+// [[stages]]: an array of tables {value, end_strain}, end strains increasing.
+std::vector<Scene::Stage> takeStages(toml::table& doc, const std::string& origin) {
+  std::vector<Scene::Stage> stages;
+  const toml::node* node = doc.get("stages");
+  if (!node) return stages;
+  const auto* array = node->as_array();
+  if (!array || !array->is_array_of_tables())
+    fail(origin, "stages = " + describeNode(*node) +
+                     ": expected an array of tables [[stages]] with value and end_strain");
+  double previous = 0;
+  for (std::size_t k = 0; k < array->size(); ++k) {
+    const auto& table = *array->get(k)->as_table();
+    const std::string where = "stages[" + std::to_string(k) + "]";
+    Scene::Stage stage;
+    for (const auto& [key, value] : table) {
+      const std::string name(key.str());
+      double* target = name == "value" ? &stage.value : name == "end_strain" ? &stage.end_strain : nullptr;
+      if (!target) fail(origin, "unknown key '" + where + "." + name + "' (allowed: value, end_strain)");
+      const auto number = value.value<double>();
+      if (!number || !std::isfinite(*number))
+        fail(origin, where + "." + name + " = " + describeNode(value) + ": expected a finite number");
+      *target = *number;
+    }
+    if (!table.contains("value") || !table.contains("end_strain"))
+      fail(origin, where + ": needs both value and end_strain");
+    if (!(stage.end_strain > previous))
+      fail(origin, where + ".end_strain = " + formatNumber(stage.end_strain) +
+                       ": must be > " + formatNumber(previous) + " (stages end at increasing strains)");
+    previous = stage.end_strain;
+    stages.push_back(stage);
+  }
+  doc.erase("stages");
+  return stages;
+}
+
 struct Parsed {
   Scene scene;
   bool configurationFromOverride = false;
@@ -425,6 +466,7 @@ Parsed parse(const std::string& text, const std::vector<std::string>& overrides,
   Parsed out;
   const auto fields = fieldsOf(out.scene);
   toml::table doc = parseToml(text, sourceName);
+  out.scene.stages = takeStages(doc, sourceName);
   checkStructure(doc, fields, sourceName);
 
   std::map<std::string, std::string> origins;  // "table.key" -> override that set it
@@ -438,6 +480,10 @@ Parsed parse(const std::string& text, const std::vector<std::string>& overrides,
     if (const toml::node* node = doc[f.table][f.key].node())
       std::visit(FieldReader(f, *node, originOf(f.name())), f.target);
   checkControl(out.scene, fields, originOf("control.value"));
+  for (std::size_t k = 0; k < out.scene.stages.size(); ++k)
+    if (out.scene.control.mode == "stress" && !(out.scene.stages[k].value > 0))
+      fail(sourceName, "stages[" + std::to_string(k) + "].value = " +
+                           formatNumber(out.scene.stages[k].value) + ": must be > 0 in stress mode");
   out.configurationFromOverride = origins.count("particles.configuration") > 0;
   return out;
 }
@@ -493,6 +539,9 @@ std::string sceneToToml(const Scene& scene) {
         f.target);
     out += "\n";
   }
+  for (const Scene::Stage& stage : scene.stages)
+    out += "\n[[stages]]\nvalue = " + formatTomlFloat(stage.value) +
+           "\nend_strain = " + formatTomlFloat(stage.end_strain) + "\n";
   return out;
 }
 

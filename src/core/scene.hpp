@@ -22,6 +22,7 @@ struct Scene {
     std::string shape = "sphere";
     std::string configuration;   // text configuration to start from (empty: generate)
     double large_radius = 1.4;   // radius of the large species, in units of a
+    double aspect_ratio = 1.5;   // dimers: alpha = 1 + s/(a_i + a_j), in (1, 2] (§2.2)
   } particles;
 
   struct Lubrication {
@@ -44,6 +45,12 @@ struct Scene {
     double cutoff = -1;          // reduced gap; < 0 means 7 lambda_R
   } repulsion;
 
+  struct Dimer {
+    std::string bond = "spring"; // "spring" (the paper's bond springs, §7)
+    double stiffness = 1e4;      // k_D,t = k_D,a in units of the stress scale (§7.2)
+    double relaxation_time = 0;  // t_D: dashpots gamma = k_D t_D (§7.3), in t0
+  } dimer;
+
   struct Control {
     std::string mode = "stress"; // "stress" or "rate"
     double value = 1.0;          // tau/sigma_r (stress) or shear rate in 1/t0 (rate)
@@ -56,7 +63,7 @@ struct Scene {
   } integrator;
 
   struct Solver {
-    double tolerance = 1e-6;     // relative residual of each CG solve
+    double tolerance = 1e-7;     // relative residual of each CG solve (bench/RESULTS.md)
     int max_iterations = 5000;
     std::string preconditioner = "block_jacobi";  // "block_jacobi" (6x6) or "jacobi" (diagonal)
     std::string resistance = "stored";            // "stored" pair blocks or "recompute"
@@ -87,7 +94,16 @@ struct Scene {
     bool stresslet_rotation_uses_YM = false;
     bool dashpot_torque_from_force = false;
     bool lees_edwards_predictor_rate = false;
+    bool dimer_stress_double_count = false;
   } compat;
+
+  // A protocol of stages, each with its control value up to its end strain (e.g. the paper's
+  // stress switch). Empty: one stage, control.value up to integrator.end_strain.
+  struct Stage {
+    double value = 0;
+    double end_strain = 0;
+  };
+  std::vector<Stage> stages;
 };
 
 // Parses a TOML scene, applies `key=value` overrides (dotted keys, TOML values; a bare word is

@@ -10,11 +10,15 @@
 #include <sstream>
 
 #include "initial_state.hpp"
+#include "order_parameter.hpp"
 #include "io/configuration_io.hpp"
 #include "io/h5md_writer.hpp"
 #include "io/summary.hpp"
 #include "units.hpp"
 #include "backends/cpu/cpu_backend.hpp"
+#ifdef DENSUS_HAVE_CUDA
+#include "backends/cuda/cuda_backend.hpp"
+#endif
 
 namespace densus {
 namespace fs = std::filesystem;
@@ -60,6 +64,37 @@ void totalVelocities(const SimulationState& s, double gammaDot, std::vector<Vec3
   }
 }
 
+// §12 observables of dimers at a record: Q tensor, director, aspect ratios, P(cos beta).
+void writeDimerObservables(H5mdWriter& writer, const SimulationState& s) {
+  if (s.bonds.empty()) return;
+  std::vector<Vec3> bond;
+  std::vector<double> aspect;
+  for (const DimerBond& b : s.bonds) {
+    const Vec3 r = s.box.minimumImage(s.position[b.j] - s.position[b.i]);
+    bond.push_back(r);
+    aspect.push_back(dimer::measuredAspectRatio(r, s.radius[b.i], s.radius[b.j]));
+  }
+  const NematicOrder order = nematicOrder(bond);
+  const auto step = s.step;
+  const double t = s.time;
+  writer.appendSeries("dimers/lambda1", step, t, {order.lambda1}, "1");
+  writer.appendSeries("dimers/director", step, t, {order.director.x, order.director.y, order.director.z}, "1");
+  writer.appendSeries("dimers/theta", step, t, {order.thetaDefined ? order.theta : std::nan("")}, "rad");
+  writer.appendSeries("dimers/phi", step, t, {order.phi}, "rad");
+  double mean = 0, worst = 0;
+  for (std::size_t b = 0; b < aspect.size(); ++b) {
+    const double nominal = 1 + s.bonds[b].rest / (s.radius[s.bonds[b].i] + s.radius[s.bonds[b].j]);
+    mean += aspect[b] / aspect.size();
+    worst = std::max(worst, std::fabs(aspect[b] / nominal - 1));
+  }
+  writer.appendSeries("dimers/aspect_ratio_mean", step, t, {mean}, "1");
+  writer.appendSeries("dimers/aspect_ratio_max_relative_deviation", step, t, {worst}, "1");
+  writer.appendSeries("dimers/aspect_ratio_histogram", step, t, histogram(aspect, 1.0, 2.1, 110), "count");
+  const cpu::PairList close = cpu::buildPairList(s.position, s.radius, s.partner, s.box, 0.1, 0.0);
+  const auto cosines = interlockingCosines(s.box, s.position, s.radius, s.partner, close.i, close.j, 0.1);
+  writer.appendSeries("dimers/cos_beta_histogram", step, t, histogram(cosines, -1.0, 1.0, 40), "count");
+}
+
 class Progress {
  public:
   Progress(double endStrain, double logInterval, bool terminal)
@@ -91,14 +126,20 @@ class Progress {
 
 }  // namespace
 
-PhysicsParameters physicsFromScene(const Scene& scene) {
+std::vector<Scene::Stage> stagesOf(const Scene& scene) {
+  if (!scene.stages.empty()) return scene.stages;
+  return {{scene.control.value, scene.integrator.end_strain}};
+}
+
+PhysicsParameters physicsFromScene(const Scene& scene, double controlValue) {
+  if (std::isnan(controlValue)) controlValue = scene.control.value;
   PhysicsParameters p;
   p.lubrication = scene.lubrication.enabled;
   p.contact = scene.contact.enabled;
   p.repulsion = scene.repulsion.enabled;
   p.delta = scene.lubrication.roughness;
   p.lubricationRange = scene.lubrication.range;
-  const double stressScale = units::stiffnessStressScale(scene.control.mode, scene.control.value);
+  const double stressScale = units::stiffnessStressScale(scene.control.mode, controlValue);
   p.contactLaw.kn = scene.contact.kn * stressScale;
   p.contactLaw.kt = scene.contact.kt * stressScale;
   p.contactLaw.mu = scene.contact.friction;
@@ -108,6 +149,9 @@ PhysicsParameters physicsFromScene(const Scene& scene) {
   p.repulsionLaw.length = scene.repulsion.length;
   p.repulsionLaw.cutoff = scene.repulsion.cutoff < 0 ? 7 * scene.repulsion.length : scene.repulsion.cutoff;
   p.skin = scene.neighbours.skin;
+  p.bondLaw.kt = p.bondLaw.ka = scene.dimer.stiffness * stressScale;
+  p.bondLaw.gammaT = p.bondLaw.gammaA = p.bondLaw.kt * scene.dimer.relaxation_time;
+  p.dimerStressDoubleCount = scene.compat.dimer_stress_double_count;
   p.stressletRotationUsesYM = scene.compat.stresslet_rotation_uses_YM;
   p.dashpotTorqueFromForce = scene.compat.dashpot_torque_from_force;
   p.storedResistance = scene.solver.resistance == "stored";
@@ -130,6 +174,11 @@ ControlSettings controlFromScene(const Scene& scene) {
 
 std::unique_ptr<Backend> makeBackend(const std::string& name) {
   if (name == "cpu") return std::make_unique<cpu::CpuBackend>();
+#ifdef DENSUS_HAVE_CUDA
+  if (name == "cuda" && !cuda::deviceAvailable())
+    throw InputError("backend.name = \"cuda\": no CUDA device is available");
+  if (name == "cuda") return std::make_unique<cuda::CudaBackend>();
+#endif
   if (name == "cuda")
     throw InputError("backend.name = \"cuda\": this build has no CUDA backend "
                      "(configure with -DDENSUS_CUDA=ON on a machine with nvcc); allowed here: cpu");
@@ -155,10 +204,16 @@ RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
 
   RelaxationReport relaxation;
   SimulationState state = initialState(scene, &relaxation);
-  backend->configure(physicsFromScene(scene));
+  const std::vector<Scene::Stage> stages = stagesOf(scene);
+  std::size_t stage = 0;
+  auto target = [&](double value) {
+    return scene.control.mode == "stress" ? units::stressToCode(value) : value;
+  };
+  backend->configure(physicsFromScene(scene, stages[0].value));
   backend->upload(state);
   backend->updatePairs(true);
   Stepper stepper(*backend, controlFromScene(scene));
+  stepper.setTarget(target(stages[0].value));
 
   fs::create_directories(options.outDir);
   RunOutcome outcome;
@@ -169,6 +224,7 @@ RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
   info.resolved_scene_toml = sceneToToml(scene);
   info.radius = state.radius;
   for (double a : state.radius) info.species.push_back(a > 1.0 ? 1 : 0);
+  for (const DimerBond& b : state.bonds) info.bonds.push_back({static_cast<int>(b.i), static_cast<int>(b.j)});
   H5mdWriter writer(outcome.trajectoryPath, info, options.overwrite);
   std::vector<Vec3> u, omega;
   auto writeFrame = [&](double gammaDot) {
@@ -178,7 +234,7 @@ RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
   };
   writeFrame(0.0);
 
-  const double end = scene.integrator.end_strain;
+  const double end = stages.back().end_strain;
   double nextRecord = scene.output.interval, nextFrame = scene.output.particles_interval;
   Progress progress(end, scene.output.log_interval,
                     options.progressOnTerminal && isatty(fileno(stderr)));
@@ -190,9 +246,14 @@ RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
   ObservableRecord record;
   double outputSeconds = 0;
   while (state.strain < end * (1 - 1e-12)) {
+    if (state.strain >= stages[stage].end_strain * (1 - 1e-12) && stage + 1 < stages.size()) {
+      ++stage;  // the springs follow the applied stress of the stage
+      backend->configure(physicsFromScene(scene, stages[stage].value));
+      stepper.setTarget(target(stages[stage].value));
+    }
     std::ostringstream where;
     where << "step " << state.step << " at strain " << state.strain;
-    last = stepper.step(end - state.strain, where.str());
+    last = stepper.step(stages[stage].end_strain - state.strain, where.str());
     state.step += 1;
     state.strain += last.strainIncrement;
     state.time += last.dt;
@@ -211,6 +272,13 @@ RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
       recordIterations = 0;
       recordResidual = 0;
       writer.appendObservables(record);
+      if (!state.bonds.empty()) {
+        backend->download(state);
+        writeDimerObservables(writer, state);
+        writer.appendSeries("dimers/max_bond_stretch", state.step, state.time,
+                            {backend->pairStatistics().maxBondStretch}, "1");
+      }
+      writer.appendSeries("stage", state.step, state.time, {double(stage)}, "1");
       while (nextRecord <= state.strain * (1 + 1e-12)) nextRecord += scene.output.interval;
       if (scene.output.particles_interval > 0 && state.strain >= nextFrame * (1 - 1e-12) && !finished) {
         writeFrame(last.corrector.gammaDot);

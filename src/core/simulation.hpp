@@ -1,5 +1,6 @@
 #pragma once
 // A whole run: initial state, the time loop, output, summary. Used by the CLI and the tests.
+#include <cmath>
 #include <functional>
 #include <memory>
 #include <string>
@@ -24,8 +25,11 @@ struct RunOutcome {
   std::string trajectoryPath, summaryPath;
 };
 
-// The physics of a scene in code units (units resolved here, once).
-PhysicsParameters physicsFromScene(const Scene& scene);
+// The physics of a scene in code units (units resolved here, once). Stiffnesses follow the
+// control value of the current stage (controlValue; NaN: control.value).
+PhysicsParameters physicsFromScene(const Scene& scene, double controlValue = std::nan(""));
+// The stages of a run: scene.stages, or one stage (control.value up to integrator.end_strain).
+std::vector<Scene::Stage> stagesOf(const Scene& scene);
 ControlSettings controlFromScene(const Scene& scene);
 // "cpu" always; "cuda" when compiled in. Throws InputError naming backend.name otherwise.
 std::unique_ptr<Backend> makeBackend(const std::string& name);

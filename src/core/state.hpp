@@ -15,12 +15,20 @@ struct ContactRecord {
   bool sticking = true;
 };
 
+// A dimer bond (PHYSICS.md §7.1): rest separation and the two integrated stretches.
+struct DimerBond {
+  std::uint32_t i = 0, j = 0;  // i < j, partners
+  double rest = 0;             // s
+  Vec3 xiT, xiA;               // translational and angular stretches (lab frame)
+};
+
 struct SimulationState {
   std::vector<Vec3> position;   // wrapped into the box
   std::vector<double> radius;
   std::vector<int> partner;     // dimer partner or -1
   std::vector<Vec6> velocity;   // non-affine (v, w) of the last evaluation
   std::vector<ContactRecord> contacts;  // sorted by (i, j)
+  std::vector<DimerBond> bonds;         // sorted by i
   LeesEdwardsBox box;
   double strain = 0;            // accumulated, signed, not wrapped
   double time = 0;

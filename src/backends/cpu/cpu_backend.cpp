@@ -95,10 +95,20 @@ void CpuBackend::upload(const SimulationState& state) {
       if (frictional()) stretch_.push_back(c.xi);
     }
   }
+  bonds_ = state.bonds;
+  bondOf_.clear();
+  if (!bonds_.empty()) {
+    bondOf_.assign(n_, -1);
+    for (std::size_t b = 0; b < bonds_.size(); ++b)
+      bondOf_[bonds_[b].i] = bondOf_[bonds_[b].j] = static_cast<int>(b);
+    counters_.storage_bytes["bond"] = static_cast<std::int64_t>(
+        bonds_.size() * (2 * sizeof(DimerBond) + 5 * sizeof(Vec3)) + n_ * sizeof(int));
+  }
   listValid_ = false;
 }
 
 void CpuBackend::download(SimulationState& state) {
+  state.bonds = bonds_;
   state.position = position_;
   state.box = box_;
   state.velocity = lastVelocity_;
@@ -251,6 +261,7 @@ void CpuBackend::updatePairs(bool allowRebuild) {
   if (rebuild) rebuildPairList();
   Timer timer;
   computeGeometry();
+  if (dimers()) bondGeometry();
   updateContacts();
   buildHydroRows();
   tally("pair_geometry", timer.seconds());
@@ -273,6 +284,10 @@ PairStatistics CpuBackend::pairStatistics() {
       }
     }
   }
+  s.bonds = static_cast<int>(bonds_.size());
+  for (std::size_t b = 0; b < bonds_.size(); ++b)
+    if (bonds_[b].rest > 0)
+      s.maxBondStretch = std::max(s.maxBondStretch, std::fabs(norm(bondVector_[b]) / bonds_[b].rest - 1));
   return s;
 }
 
@@ -349,6 +364,11 @@ void CpuBackend::computeRhs() {
                                          unitNormal(k));
       return std::pair<Vec6, Vec6>{Vec6{}, Vec6{first ? f : -f, {}}};
     });
+  if (dimers()) {
+    Timer t;
+    bondRhs(B);
+    tallyEffect("bond", t.seconds());
+  }
   tally("rhs", timer.seconds());
 }
 
@@ -389,6 +409,7 @@ void CpuBackend::prepareOperator() {
       const HydroEntry& h = hydroRows_[e];
       lubrication::addSelfBlock(stored ? blocks_[h.block] : resistanceOf(h.pair), h.first, block);
     }
+    if (bondDashpots()) addBondSelfBlock(p, block);
     double* out = preconditioner_.data() + p * per;
     if (params_.blockJacobi) {
       Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>> M(block);
@@ -434,6 +455,10 @@ void CpuBackend::applyResistance(SolverVector in, SolverVector out) {
       const lubrication::PairResistance res = stored ? blocks_[h.block] : resistanceOf(h.pair);
       y0 += lubrication::applyRow(res, h.first, particleVelocity(x, i, 0), particleVelocity(x, j, 0));
       y1 += lubrication::applyRow(res, h.first, particleVelocity(x, i, 1), particleVelocity(x, j, 1));
+    }
+    if (bondDashpots()) {
+      y0 += bondRow(p, x, 0);
+      y1 += bondRow(p, x, 1);
     }
     store(y, p, 0, y0);
     store(y, p, 1, y1);
@@ -607,6 +632,7 @@ StressSplit CpuBackend::stresslets() {
   split.indep.hydrodynamic = inverseVolume * s.indepHydro;
   split.indep.contact = inverseVolume * s.indepContact;
   split.indep.repulsion = inverseVolume * s.indepRepulsion;
+  if (dimers()) bondStress(split);
   tally("stresslets", timer.seconds());
   return split;
 }
@@ -645,6 +671,7 @@ double CpuBackend::maxVelocity(double gammaDot) {
     if (touching && friction)
       vmax = std::max(vmax, norm(slidingVelocity(static_cast<std::uint32_t>(k), V, gammaDot)));
   }
+  if (dimers()) vmax = std::max(vmax, bondMaxVelocity(V, gammaDot));
   return vmax;
 }
 
@@ -660,6 +687,7 @@ void CpuBackend::beginStep() {
   savedBox_ = box_;
   if (params_.contact) savedFlags_ = flags_;
   if (frictional()) savedStretch_ = stretch_;
+  if (dimers()) savedBonds_ = bonds_;
 }
 
 void CpuBackend::predictorMove(double gammaDot, double dt, double shiftDisplacement) {
@@ -673,6 +701,13 @@ void CpuBackend::predictorMove(double gammaDot, double dt, double shiftDisplacem
     advanceSprings(velocityPredictor_, gammaDot, ratePredictor_);
     for (std::size_t k = 0; k < pairs_.size(); ++k)
       if (flags_[k] & InContact) stretch_[k] = savedStretch_[k] + dt * ratePredictor_[k];
+  }
+  if (dimers()) {
+    bondRates(velocityPredictor_, gammaDot, bondRateT_[0], bondRateA_[0]);
+    for (std::size_t b = 0; b < bonds_.size(); ++b) {
+      bonds_[b].xiT = savedBonds_[b].xiT + dt * bondRateT_[0][b];
+      bonds_[b].xiA = savedBonds_[b].xiA + dt * bondRateA_[0][b];
+    }
   }
   box_ = savedBox_;
   box_.advanceShift(shiftDisplacement);
@@ -691,6 +726,13 @@ void CpuBackend::correctorMove(double gammaDot, double dt, double shiftDisplacem
       if (!frictional() || !(savedFlags_[k] & InContact)) continue;  // new contacts: next step
       const Vec3 second = atPredictor ? rateCorrector_[k] : ratePredictor_[k];
       stretch_[k] = savedStretch_[k] + (0.5 * dt) * (ratePredictor_[k] + second);
+    }
+  }
+  if (dimers()) {  // Heun: the average of the predictor and corrector rates (§10.1)
+    bondRates(V, gammaDot, bondRateT_[1], bondRateA_[1]);
+    for (std::size_t b = 0; b < bonds_.size(); ++b) {
+      bonds_[b].xiT = savedBonds_[b].xiT + (0.5 * dt) * (bondRateT_[0][b] + bondRateT_[1][b]);
+      bonds_[b].xiA = savedBonds_[b].xiA + (0.5 * dt) * (bondRateA_[0][b] + bondRateA_[1][b]);
     }
   }
   box_ = savedBox_;

@@ -68,6 +68,19 @@ class CpuBackend final : public Backend {
   void advanceSprings(const std::vector<Vec6>& V, double gammaDot, std::vector<Vec3>& rate);
   std::vector<Vec6> currentVelocity(double gammaDot) const;
   void applyPreconditioner(const std::vector<double>& r, std::vector<double>& z) const;
+  // Dimer bonds (dimer_bonds.cpp): present only when the state has bonds.
+  bool dimers() const { return !bonds_.empty(); }
+  bool bondDashpots() const {
+    return dimers() && (params_.bondLaw.gammaT > 0 || params_.bondLaw.gammaA > 0);
+  }
+  void bondGeometry();
+  void bondRhs(std::vector<double>& B);
+  Vec6 bondRow(std::size_t p, const std::vector<double>& x, int column) const;
+  void addBondSelfBlock(std::size_t p, double* block) const;
+  void bondStress(StressSplit& split) const;
+  double bondMaxVelocity(const std::vector<Vec6>& V, double gammaDot) const;
+  void bondRates(const std::vector<Vec6>& V, double gammaDot, std::vector<Vec3>& rateT,
+                 std::vector<Vec3>& rateA) const;
   void tally(const char* phase, double seconds);
   void tallyEffect(const char* effect, double seconds);
 
@@ -99,6 +112,12 @@ class CpuBackend final : public Backend {
   std::vector<std::uint32_t> hydroPairs_;           // pair index per stored block
   std::vector<lubrication::PairResistance> blocks_;  // stored mode only
   std::vector<double> preconditioner_;               // 36 (block) or 6 (diagonal) per particle
+
+  // Dimer bonds, their geometry, saved states and rates (predictor, corrector).
+  std::vector<DimerBond> bonds_, savedBonds_;
+  std::vector<int> bondOf_;      // per particle: its bond or -1
+  std::vector<Vec3> bondVector_;  // r_ij of each bond (minimum image)
+  std::vector<Vec3> bondRateT_[2], bondRateA_[2];
 
   std::vector<double> vectors_[6];
   std::vector<Vec6> velocityPredictor_;

@@ -3,6 +3,7 @@
 #include <hdf5.h>
 
 #include <filesystem>
+#include <map>
 #include <stdexcept>
 #include <system_error>
 #include <type_traits>
@@ -326,6 +327,7 @@ struct H5mdWriter::Impl {
   Id file;  // declared first: closed last
   Element edges, position, velocity, angularVelocity;
   std::vector<Element> reals, counts, stresses;  // same order as the tables above
+  std::map<std::string, Element> series;          // appendSeries, by name
 
   void create(const H5mdStatic& info, bool overwrite);
   void writeMetadata(const H5mdStatic& info);
@@ -505,6 +507,38 @@ H5mdWriter::H5mdWriter(const std::string& path, const H5mdStatic& info, bool ove
 }
 
 H5mdWriter::~H5mdWriter() = default;  // Impl's ids close themselves, the file last
+
+void H5mdWriter::appendSeries(const std::string& name, std::int64_t step, double time,
+                              const std::vector<double>& value, const std::string& unit) {
+  try {
+    auto it = impl_->series.find(name);
+    const std::vector<hsize_t> shape =
+        value.size() == 1 ? std::vector<hsize_t>{} : std::vector<hsize_t>{value.size()};
+    if (it == impl_->series.end()) {
+      // Nested names ("order/lambda1") get their intermediate groups.
+      hid_t parent = check(H5Gopen2(impl_->file.get(), "/observables", H5P_DEFAULT), "opening /observables");
+      Id owner(parent, H5Gclose);
+      std::string leaf = name;
+      std::vector<Id> groups;
+      for (std::size_t cut; (cut = leaf.find('/')) != std::string::npos; leaf = leaf.substr(cut + 1)) {
+        const std::string part = leaf.substr(0, cut);
+        const hid_t current = groups.empty() ? owner.get() : groups.back().get();
+        if (H5Lexists(current, part.c_str(), H5P_DEFAULT) > 0)
+          groups.emplace_back(check(H5Gopen2(current, part.c_str(), H5P_DEFAULT), "opening " + part), H5Gclose);
+        else
+          groups.push_back(createGroup(current, part));
+      }
+      const hid_t where = groups.empty() ? owner.get() : groups.back().get();
+      it = impl_->series.emplace(name, createElement(where, leaf, realType(), shape,
+                                                     shape.empty() ? kRecordsPerChunk : 16, unit)).first;
+    } else if (it->second.recordShape != shape) {
+      throw std::runtime_error("series " + name + " changed its length");
+    }
+    appendElement(it->second, step, time, value.data());
+  } catch (...) {
+    rethrowWithPath(impl_->path, "cannot append the series " + name);
+  }
+}
 
 void H5mdWriter::appendObservables(const ObservableRecord& record) {
   try {

@@ -35,6 +35,10 @@ class H5mdWriter {
   void appendFrame(std::int64_t step, double time, double strain, const LeesEdwardsBox& box,
                    const std::vector<Vec3>& position, const std::vector<Vec3>& velocity,
                    const std::vector<Vec3>& angular_velocity);
+  // A named series under /observables (e.g. "order/lambda1" or a histogram): created on first
+  // use with the length of `value` (one value: a scalar series); later records must keep it.
+  void appendSeries(const std::string& name, std::int64_t step, double time,
+                    const std::vector<double>& value, const std::string& unit);
   void flush();
 
  private:

@@ -1,0 +1,510 @@
+// Host driver of the CUDA backend: owns the device arrays, sequences the kernels of
+// neighbour_search.cu, pair_kernels.cu and operator_kernels.cu exactly as cpu_backend.cpp
+// sequences its loops, and keeps the same counters. Timings are host clocks read after a stream
+// synchronisation, so each phase's time includes its kernels.
+#include "cuda_backend.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+
+#include "kernels.cuh"
+
+namespace densus::cuda {
+
+bool deviceAvailable() {
+  int count = 0;
+  const cudaError_t error = cudaGetDeviceCount(&count);
+  if (error != cudaSuccess) {
+    cudaGetLastError();  // clear the (non-sticky) error: no driver or no device
+    return false;
+  }
+  return count > 0;
+}
+
+namespace {
+
+class Timer {
+ public:
+  Timer() : start_(std::chrono::steady_clock::now()) {}
+  double seconds() const {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  }
+
+ private:
+  std::chrono::steady_clock::time_point start_;
+};
+
+constexpr double kPi = 3.14159265358979323846;
+
+}  // namespace
+
+struct CudaBackend::Impl {
+  cudaStream_t stream = nullptr;
+  Workspace ws;
+  PhysicsParameters params;
+  std::size_t n = 0;
+  double maxRadius = 1.0;  // radii never change after upload: kept on the host
+  LeesEdwardsBox box, savedBox;
+
+  DeviceBuffer<Vec3> position, savedPosition;
+  DeviceBuffer<double> radius;
+  DeviceBuffer<int> partner;
+
+  // Neighbour list (sorted by (i, j)), its per-pair geometry and state, its Verlet rows.
+  DeviceBuffer<std::uint32_t> pairI, pairJ, pairStart;
+  DeviceBuffer<std::uint32_t> rowStart, rowPairs;
+  DeviceBuffer<Vec3> separation;
+  DeviceBuffer<double> gap;
+  DeviceBuffer<std::uint8_t> flags;
+  DeviceBuffer<Vec3> displacementSinceBuild;
+  double strainSinceBuild = 0;
+  bool listValid = false;
+
+  // Contact history: saved flags with contacts on, stretches and their rates only with friction.
+  DeviceBuffer<Vec3> stretch, savedStretch, ratePredictor, rateCorrector;
+  DeviceBuffer<std::uint8_t> savedFlags;
+
+  // Compact operator rows over lubricated pairs and contacts.
+  DeviceBuffer<std::uint32_t> hydroStart, hydroPairs;
+  DeviceBuffer<HydroEntry> hydroRows;
+  DeviceBuffer<lubrication::PairResistance> blocks;  // stored mode only
+  DeviceBuffer<double> preconditioner;               // 36 (block) or 6 (diagonal) per particle
+  HydroCounts hydroCounts;
+
+  DeviceBuffer<double> vectors[6];
+  DeviceBuffer<Vec6> velocityPredictor, lastVelocity, velocityWork;
+  DeviceBuffer<Vec3> displacementPredictor;
+  double lastGammaDot = 0;
+
+  NeighbourScratch neighbourScratch;
+  HydroScratch hydroScratch;
+  RunSummary counters;
+
+  Impl() {
+    int count = 0;
+    if (cudaGetDeviceCount(&count) != cudaSuccess || count == 0) {
+      cudaGetLastError();
+      throw std::runtime_error("CUDA backend: no CUDA device is available");
+    }
+    DENSUS_CUDA_CHECK(cudaStreamCreate(&stream));
+    ws.stream = stream;
+  }
+  ~Impl() {
+    if (stream != nullptr) {
+      cudaStreamSynchronize(stream);
+      cudaStreamDestroy(stream);
+    }
+  }
+
+  bool frictional() const { return params.contact && params.contactLaw.mu > 0; }
+  DeviceBuffer<double>& vec(SolverVector v) { return vectors[static_cast<int>(v)]; }
+
+  void sync() { DENSUS_CUDA_CHECK(cudaStreamSynchronize(stream)); }
+  double stop(const Timer& t) {
+    sync();
+    return t.seconds();
+  }
+  void tally(const char* phase, double seconds) {
+    PhaseCounter& c = counters.phases[phase];
+    ++c.calls;
+    c.seconds += seconds;
+  }
+  void tallyEffect(const char* effect, double seconds) {
+    PhaseCounter& c = counters.effects[effect];
+    ++c.calls;
+    c.seconds += seconds;
+  }
+
+  ParticleView particles() const { return {n, position.data(), radius.data()}; }
+  PairView pairView() const {
+    PairView v;
+    v.count = pairI.size();
+    v.i = pairI.data();
+    v.j = pairJ.data();
+    v.separation = separation.data();
+    v.gap = gap.data();
+    v.flags = flags.data();
+    v.stretch = frictional() ? stretch.data() : nullptr;
+    v.rowStart = rowStart.data();
+    v.rowPairs = rowPairs.data();
+    return v;
+  }
+  HydroView hydroView() const {
+    return {hydroStart.data(), hydroRows.data(), params.storedResistance ? blocks.data() : nullptr};
+  }
+
+  void rebuildPairList();
+  void updatePairs(bool allowRebuild);
+};
+
+// ---------------------------------------------------------------------------------------------
+// Setup and transfer
+
+CudaBackend::CudaBackend() : impl_(std::make_unique<Impl>()) {}
+CudaBackend::~CudaBackend() = default;
+
+const LeesEdwardsBox& CudaBackend::box() const { return impl_->box; }
+RunSummary& CudaBackend::counters() { return impl_->counters; }
+
+void CudaBackend::configure(const PhysicsParameters& parameters) { impl_->params = parameters; }
+
+void CudaBackend::setStiffnessScale(double kn, double kt) {
+  impl_->params.contactLaw.kn = kn;
+  impl_->params.contactLaw.kt = kt;
+}
+
+void CudaBackend::upload(const SimulationState& state) {
+  Impl& d = *impl_;
+  cudaStream_t s = d.stream;
+  if (!state.bonds.empty())
+    throw std::runtime_error("CUDA backend: dimer bonds are not supported yet (spheres only); "
+                             "use backend.name = \"cpu\" for dimers");
+  d.n = state.size();
+  if (state.radius.size() != d.n)
+    throw std::invalid_argument("CudaBackend::upload: " + std::to_string(state.radius.size()) +
+                                " radii for " + std::to_string(d.n) + " positions");
+  d.position.upload(state.position, s);
+  d.radius.upload(state.radius, s);
+  d.partner.upload(state.partner.empty() ? std::vector<int>(d.n, -1) : state.partner, s);
+  d.maxRadius = d.n ? *std::max_element(state.radius.begin(), state.radius.end()) : 1.0;
+  d.box = state.box;
+  for (auto& v : d.vectors) v.assignZero(d.n * kStride, s);
+  if (state.velocity.size() == d.n) d.lastVelocity.upload(state.velocity, s);
+  else d.lastVelocity.assignZero(d.n, s);
+  // The uploaded contacts become the "old" list that the first rebuild merges from.
+  std::vector<std::uint32_t> ci, cj;
+  std::vector<std::uint8_t> cf;
+  std::vector<Vec3> cx;
+  if (d.params.contact) {
+    for (const ContactRecord& c : state.contacts) {
+      ci.push_back(c.i);
+      cj.push_back(c.j);
+      cf.push_back(InContact | (c.sticking ? Sticking : 0));
+      if (d.frictional()) cx.push_back(c.xi);
+    }
+  }
+  d.pairI.upload(ci, s);
+  d.pairJ.upload(cj, s);
+  d.flags.upload(cf, s);
+  d.stretch.upload(cx, s);
+  d.listValid = false;
+  d.sync();  // the host vectors above are temporaries
+}
+
+void CudaBackend::download(SimulationState& state) {
+  Impl& d = *impl_;
+  cudaStream_t s = d.stream;
+  state.bonds.clear();  // spheres only (upload refuses bonds)
+  state.position = d.position.download(s);
+  state.box = d.box;
+  state.velocity = d.lastVelocity.download(s);
+  state.contacts.clear();
+  if (!d.params.contact) return;
+  const auto i = d.pairI.download(s), j = d.pairJ.download(s);
+  const auto f = d.flags.download(s);
+  const auto xi = d.frictional() ? d.stretch.download(s) : std::vector<Vec3>{};
+  for (std::size_t k = 0; k < i.size(); ++k)
+    if (f[k] & InContact)
+      state.contacts.push_back({i[k], j[k], d.frictional() ? xi[k] : Vec3{}, (f[k] & Sticking) != 0});
+}
+
+std::vector<double> CudaBackend::downloadVector(SolverVector v) const {
+  return impl_->vectors[static_cast<int>(v)].download(impl_->stream);
+}
+
+void CudaBackend::uploadVector(SolverVector v, const std::vector<double>& values) {
+  Impl& d = *impl_;
+  if (values.size() != d.n * kStride)
+    throw std::invalid_argument("CudaBackend::uploadVector: " + std::to_string(values.size()) +
+                                " values, expected " + std::to_string(d.n * kStride));
+  d.vec(v).upload(values, d.stream);
+  d.sync();
+}
+
+PairIndices CudaBackend::downloadPairList() const {
+  PairIndices list;
+  list.i = impl_->pairI.download(impl_->stream);
+  list.j = impl_->pairJ.download(impl_->stream);
+  return list;
+}
+
+std::vector<double> CudaBackend::downloadPairGaps() const {
+  return impl_->gap.download(impl_->stream);
+}
+
+std::vector<std::uint8_t> CudaBackend::downloadPairFlags() const {
+  return impl_->flags.download(impl_->stream);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Pairs
+
+void CudaBackend::Impl::rebuildPairList() {
+  Timer timer;
+  DeviceBuffer<std::uint32_t> freshI, freshJ, freshStart;
+  buildPairList(position.data(), radius.data(), partner.data(), n, box, params.interactionRange(),
+                params.skin, maxRadius, neighbourScratch, freshI, freshJ, freshStart, ws);
+  const std::size_t count = freshI.size();
+  DeviceBuffer<std::uint8_t> freshFlags;
+  DeviceBuffer<Vec3> freshStretch;
+  freshFlags.assignZero(count, stream);
+  if (frictional()) freshStretch.assignZero(count, stream);
+  // Contact history survives the rebuild: each new key (i, j) is looked up in the old list.
+  if (params.contact)
+    mergeContactHistory(freshI.data(), freshJ.data(), count, pairI.data(), pairJ.data(),
+                        flags.data(), frictional() ? stretch.data() : nullptr, pairI.size(),
+                        freshFlags.data(), frictional() ? freshStretch.data() : nullptr, stream);
+  pairI.swap(freshI);
+  pairJ.swap(freshJ);
+  pairStart.swap(freshStart);
+  flags.swap(freshFlags);
+  stretch.swap(freshStretch);
+  separation.resize(count);  // filled by computeGeometry, which always follows
+  gap.resize(count);
+  if (frictional()) {
+    ratePredictor.assignZero(count, stream);
+    rateCorrector.assignZero(count, stream);
+  }
+  buildVerletRows(pairI.data(), pairJ.data(), pairStart.data(), count, n, neighbourScratch,
+                  rowStart, rowPairs, ws);
+  displacementSinceBuild.assignZero(n, stream);
+  strainSinceBuild = 0;
+  listValid = true;
+  tally("neighbour_search", stop(timer));
+}
+
+void CudaBackend::Impl::updatePairs(bool allowRebuild) {
+  bool rebuild = !listValid;
+  if (!rebuild && allowRebuild) {
+    const double maxDisplacement = maxNorm(displacementSinceBuild.data(), n, ws);
+    const double amax = n ? maxRadius : 1.0;
+    const double reach = 2 * amax * (1 + 0.5 * params.interactionRange()) + params.skin;
+    // Margin for the moves of the next step, which are of order epsilon.
+    rebuild = 2 * maxDisplacement + strainSinceBuild * reach > 0.9 * params.skin;
+  }
+  if (rebuild) rebuildPairList();
+  Timer timer;
+  computeGeometry(particles(), box, pairI.data(), pairJ.data(), pairI.size(), separation.data(),
+                  gap.data(), stream);
+  {
+    Timer contactTimer;
+    updateContacts(particles(), pairView(), params, frictional(), flags.data(),
+                   frictional() ? stretch.data() : nullptr, stream);
+    if (frictional()) tallyEffect("friction", stop(contactTimer));
+  }
+  hydroCounts = buildHydroRows(pairView(), n, hydroScratch, hydroPairs, hydroStart, hydroRows, ws);
+  tally("pair_geometry", stop(timer));
+}
+
+void CudaBackend::updatePairs(bool allowRebuild) { impl_->updatePairs(allowRebuild); }
+
+PairStatistics CudaBackend::pairStatistics() {
+  return cuda::pairStatistics(impl_->pairView(), impl_->params.contactLaw.mu, impl_->ws);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Right-hand sides (§9.1): column 0 = R_FE:E^ - R^C U^inf (gamma_dot = 1), column 1 = springs
+// and repulsion; one pass per effect.
+
+void CudaBackend::computeRhs() {
+  Impl& d = *impl_;
+  Timer timer;
+  d.vec(SolverVector::B).assignZero(d.n * kStride, d.stream);
+  double* B = d.vec(SolverVector::B).data();
+  const ParticleView pt = d.particles();
+  const PairView pv = d.pairView();
+  if (d.params.lubrication) {
+    Timer t;
+    rhsLubrication(pt, pv, d.params, B, d.stream);
+    d.tallyEffect("lubrication", d.stop(t));
+  }
+  if (d.params.contact) {
+    Timer t;
+    rhsContact(pt, pv, d.params, B, d.stream);
+    d.tallyEffect("contact", d.stop(t));
+  }
+  if (d.params.repulsion) {
+    Timer t;
+    rhsRepulsion(pt, pv, d.params, B, d.stream);
+    d.tallyEffect("repulsion", d.stop(t));
+  }
+  d.tally("rhs", d.stop(timer));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Resistance operator (§4.1)
+
+void CudaBackend::prepareOperator() {
+  Impl& d = *impl_;
+  Timer timer;
+  const bool stored = d.params.storedResistance;
+  if (stored) {
+    d.blocks.resize(d.hydroCounts.blocks);
+    computeBlocks(d.particles(), d.pairView(), d.box, d.params, d.hydroPairs.data(),
+                  d.hydroCounts.blocks, d.blocks.data(), d.stream);
+  }
+  const int per = d.params.blockJacobi ? 36 : 6;
+  d.preconditioner.resize(d.n * per);
+  computePreconditioner(d.particles(), d.pairView(), d.hydroView(), d.box, d.params,
+                        d.preconditioner.data(), d.stream);
+  // Storage per effect (peak), for the summary: the CPU's accounting.
+  const auto lubricated = static_cast<std::int64_t>(d.hydroCounts.lubricated);
+  const auto contacts = static_cast<std::int64_t>(d.hydroCounts.contacts);
+  const std::int64_t blockBytes = stored ? sizeof(lubrication::PairResistance) : 0;
+  auto peak = [&](const char* effect, std::int64_t bytes) {
+    std::int64_t& b = d.counters.storage_bytes[effect];
+    b = std::max(b, bytes);
+  };
+  if (d.params.lubrication) peak("lubrication", lubricated * blockBytes);
+  if (d.params.contact)
+    peak("contact", contacts * blockBytes + static_cast<std::int64_t>(d.savedFlags.capacity()));
+  if (d.frictional())
+    peak("friction", static_cast<std::int64_t>((d.stretch.capacity() + d.savedStretch.capacity() +
+                                                d.ratePredictor.capacity() +
+                                                d.rateCorrector.capacity()) *
+                                               sizeof(Vec3)));
+  d.tally("prepare_operator", d.stop(timer));
+}
+
+void CudaBackend::applyResistance(SolverVector in, SolverVector out) {
+  Impl& d = *impl_;
+  Timer timer;
+  cuda::applyResistance(d.particles(), d.pairView(), d.hydroView(), d.box, d.params,
+                        d.vec(in).data(), d.vec(out).data(), d.stream);
+  d.tally("resistance_apply", d.stop(timer));
+}
+
+Pair2 CudaBackend::dot(SolverVector a, SolverVector b) {
+  Impl& d = *impl_;
+  return dotColumns(d.n, d.vec(a).data(), d.vec(b).data(), d.ws);
+}
+
+void CudaBackend::zero(SolverVector v) {
+  Impl& d = *impl_;
+  d.vec(v).assignZero(d.n * kStride, d.stream);
+}
+
+void CudaBackend::scale(SolverVector v, const Pair2& factor) {
+  Impl& d = *impl_;
+  scaleColumns(d.n, d.vec(v).data(), factor, d.stream);
+}
+
+Pair2 CudaBackend::startResidual() {
+  Impl& d = *impl_;
+  Timer timer;
+  double* R = d.vec(SolverVector::R).data();
+  double* Z = d.vec(SolverVector::Z).data();
+  subtract(d.n, d.vec(SolverVector::B).data(), d.vec(SolverVector::Q).data(), R, d.stream);
+  applyPreconditioner(d.n, d.params.blockJacobi, d.preconditioner.data(), R, Z, d.stream);
+  d.vec(SolverVector::P).copyFrom(d.vec(SolverVector::Z), d.stream);
+  const Pair2 rz = dotColumns(d.n, R, Z, d.ws);
+  d.tally("cg_vector", d.stop(timer));
+  return rz;
+}
+
+std::array<Pair2, 2> CudaBackend::updateIterate(const Pair2& alpha) {
+  Impl& d = *impl_;
+  Timer timer;
+  double* R = d.vec(SolverVector::R).data();
+  double* Z = d.vec(SolverVector::Z).data();
+  advanceIterate(d.n, alpha, d.vec(SolverVector::P).data(), d.vec(SolverVector::Q).data(),
+                 d.vec(SolverVector::X).data(), R, d.stream);
+  applyPreconditioner(d.n, d.params.blockJacobi, d.preconditioner.data(), R, Z, d.stream);
+  const std::array<Pair2, 2> sums = residualNorms(d.n, R, Z, d.ws);
+  d.tally("cg_vector", d.stop(timer));
+  return sums;
+}
+
+void CudaBackend::updateDirection(const Pair2& beta) {
+  Impl& d = *impl_;
+  Timer timer;
+  cuda::updateDirection(d.n, beta, d.vec(SolverVector::Z).data(), d.vec(SolverVector::P).data(),
+                        d.stream);
+  d.tally("cg_vector", d.stop(timer));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Stresslets (§4.6, §8, §9.2)
+
+StressSplit CudaBackend::stresslets() {
+  Impl& d = *impl_;
+  Timer timer;
+  const StressSums s = stressletSums(d.particles(), d.pairView(), d.params,
+                                     d.vec(SolverVector::X).data(), d.ws);
+  const double inverseVolume = 1.0 / (d.box.L * d.box.L * d.box.L);
+  StressSplit split;
+  split.prop.solvent = Sym3{0, 0, 0, 2 * (1.0 / (6 * kPi)) * 0.5, 0, 0};  // 2 eta_f E^
+  split.prop.hydrodynamic = inverseVolume * s.propHydro;
+  split.prop.contact = inverseVolume * s.propContact;
+  split.indep.hydrodynamic = inverseVolume * s.indepHydro;
+  split.indep.contact = inverseVolume * s.indepContact;
+  split.indep.repulsion = inverseVolume * s.indepRepulsion;
+  d.tally("stresslets", d.stop(timer));
+  return split;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Time stepping (§10)
+
+double CudaBackend::maxVelocity(double gammaDot) {
+  Impl& d = *impl_;
+  d.velocityWork.resize(d.n);
+  currentVelocity(d.n, d.vec(SolverVector::X).data(), gammaDot, d.velocityWork.data(), d.stream);
+  return cuda::maxVelocity(d.particles(), d.pairView(), d.velocityWork.data(), gammaDot,
+                           d.params.interactionRange(), d.frictional(), d.ws);
+}
+
+void CudaBackend::beginStep() {
+  Impl& d = *impl_;
+  d.savedPosition.copyFrom(d.position, d.stream);
+  d.savedBox = d.box;
+  if (d.params.contact) d.savedFlags.copyFrom(d.flags, d.stream);
+  if (d.frictional()) d.savedStretch.copyFrom(d.stretch, d.stream);
+}
+
+void CudaBackend::predictorMove(double gammaDot, double dt, double shiftDisplacement) {
+  Impl& d = *impl_;
+  Timer timer;
+  d.velocityPredictor.resize(d.n);
+  currentVelocity(d.n, d.vec(SolverVector::X).data(), gammaDot, d.velocityPredictor.data(), d.stream);
+  d.displacementPredictor.resize(d.n);
+  if (d.frictional()) {
+    // Rates at the saved geometry (separation is that of the step's start).
+    slidingRates(d.particles(), d.pairView(), d.velocityPredictor.data(), gammaDot,
+                 d.ratePredictor.data(), d.stream);
+    predictorStretch(d.pairI.size(), d.flags.data(), d.savedStretch.data(), d.ratePredictor.data(),
+                     dt, d.stretch.data(), d.stream);
+  }
+  d.box = d.savedBox;
+  d.box.advanceShift(shiftDisplacement);
+  predictorParticles(d.n, d.velocityPredictor.data(), d.savedPosition.data(), gammaDot, dt, d.box,
+                     d.displacementPredictor.data(), d.position.data(), d.stream);
+  d.tally("move", d.stop(timer));
+}
+
+void CudaBackend::correctorMove(double gammaDot, double dt, double shiftDisplacement) {
+  Impl& d = *impl_;
+  Timer timer;
+  d.velocityWork.resize(d.n);
+  const Vec6* V = d.velocityWork.data();
+  currentVelocity(d.n, d.vec(SolverVector::X).data(), gammaDot, d.velocityWork.data(), d.stream);
+  if (d.frictional())  // rates at the predictor geometry
+    slidingRates(d.particles(), d.pairView(), V, gammaDot, d.rateCorrector.data(), d.stream);
+  if (d.params.contact)
+    correctorContacts(d.pairI.size(), d.flags.data(), d.savedFlags.data(), d.frictional(),
+                      d.savedStretch.data(), d.ratePredictor.data(), d.rateCorrector.data(), dt,
+                      d.stretch.data(), d.stream);
+  d.box = d.savedBox;
+  d.box.advanceShift(shiftDisplacement);
+  correctorParticles(d.n, V, d.velocityPredictor.data(), d.savedPosition.data(),
+                     d.displacementPredictor.data(), gammaDot, dt, d.box, d.position.data(),
+                     d.displacementSinceBuild.data(), d.stream);
+  d.strainSinceBuild += std::fabs(shiftDisplacement) / d.box.L;
+  d.lastVelocity.swap(d.velocityWork);  // lastVelocity = V
+  d.lastGammaDot = gammaDot;
+  d.tally("move", d.stop(timer));
+}
+
+}  // namespace densus::cuda

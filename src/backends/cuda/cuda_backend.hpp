@@ -1,0 +1,76 @@
+#pragma once
+// The CUDA backend (issue 4): the CPU reference backend's algorithms on the GPU, with the same
+// pair formulas (src/core/physics, compiled for the device), the same pair list and flags, the
+// same row-by-row gathers and the same right-hand sides, operator, preconditioner, stresslets and
+// moves. The state stays on the device between steps; download() is the only way back.
+// A plain C++ header: no CUDA types here, so g++ translation units (simulation.cpp, tests) use it.
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/backend.hpp"
+
+namespace densus::cuda {
+
+// True when the CUDA runtime sees at least one device (false, never an exception, otherwise).
+bool deviceAvailable();
+
+// The pair list as the CPU's cpu::PairList: i < j, sorted by (i, j).
+struct PairIndices {
+  std::vector<std::uint32_t> i, j;
+  std::size_t size() const { return i.size(); }
+};
+
+class CudaBackend final : public Backend {
+ public:
+  CudaBackend();  // throws std::runtime_error when no device can be used
+  ~CudaBackend() override;
+  CudaBackend(const CudaBackend&) = delete;
+  CudaBackend& operator=(const CudaBackend&) = delete;
+
+  std::string name() const override { return "cuda"; }
+  void configure(const PhysicsParameters& parameters) override;
+  void upload(const SimulationState& state) override;
+  void download(SimulationState& state) override;
+
+  void updatePairs(bool allowRebuild) override;
+  PairStatistics pairStatistics() override;
+  void computeRhs() override;
+  void prepareOperator() override;
+  void setStiffnessScale(double kn, double kt) override;
+
+  void applyResistance(SolverVector in, SolverVector out) override;
+  Pair2 dot(SolverVector a, SolverVector b) override;
+  void zero(SolverVector v) override;
+  void scale(SolverVector v, const Pair2& factor) override;
+  Pair2 startResidual() override;
+  std::array<Pair2, 2> updateIterate(const Pair2& alpha) override;
+  void updateDirection(const Pair2& beta) override;
+
+  StressSplit stresslets() override;
+  double maxVelocity(double gammaDot) override;
+
+  void beginStep() override;
+  void predictorMove(double gammaDot, double dt, double shiftDisplacement) override;
+  void correctorMove(double gammaDot, double dt, double shiftDisplacement) override;
+
+  const LeesEdwardsBox& box() const override;
+  RunSummary& counters() override;
+
+  // For tests and debugging. Vectors have the CPU's layout (CpuBackend::vector): particle by
+  // particle, 2 columns of 6 values each, 12 doubles per particle.
+  std::vector<double> downloadVector(SolverVector v) const;
+  void uploadVector(SolverVector v, const std::vector<double>& values);
+  PairIndices downloadPairList() const;
+  // Per listed pair: reduced gap h and the flag bits (Lubricated = 1, InContact = 2,
+  // Repulsive = 4, Sticking = 8, as in the CPU backend).
+  std::vector<double> downloadPairGaps() const;
+  std::vector<std::uint8_t> downloadPairFlags() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace densus::cuda

@@ -1,0 +1,114 @@
+#pragma once
+// What the kernels share: the pair flags and operator rows of the CPU backend (same meaning, same
+// layout), read-only views of the device arrays, and the per-pair glue of cpu_backend.cpp written
+// once for the device. The pair formulas themselves come from src/core/physics (DENSUS_HD).
+#include <cstddef>
+#include <cstdint>
+
+#include "core/backend.hpp"
+#include "core/box.hpp"
+#include "core/physics/contact.hpp"
+#include "core/physics/lubrication.hpp"
+#include "core/physics/repulsion.hpp"
+#include "core/vec3.hpp"
+
+namespace densus::cuda {
+
+// The CPU backend's PairFlag bits.
+enum PairFlag : std::uint8_t { Lubricated = 1, InContact = 2, Repulsive = 4, Sticking = 8 };
+
+// One row entry of the compact operator: pair `pair` seen from one side (CPU's HydroEntry).
+struct HydroEntry {
+  std::uint32_t pair;
+  std::uint32_t block;  // index into the stored blocks (stored mode)
+  bool first;           // the row's particle is i
+};
+
+constexpr std::size_t kStride = 12;  // two columns of six values per particle
+
+// Pointers to the pair arrays (all of length `count`, stretch null without friction) and to
+// the Verlet rows: particle p's entries rowPairs[rowStart[p] .. rowStart[p+1]) hold
+// pair << 1 | (p is j), in increasing pair order, as the CPU's rowPairs_.
+struct PairView {
+  std::size_t count = 0;
+  const std::uint32_t* i = nullptr;
+  const std::uint32_t* j = nullptr;
+  const Vec3* separation = nullptr;  // r_j - r_i, minimum image
+  const double* gap = nullptr;       // reduced gap h
+  const std::uint8_t* flags = nullptr;
+  const Vec3* stretch = nullptr;
+  const std::uint32_t* rowStart = nullptr;
+  const std::uint32_t* rowPairs = nullptr;
+};
+
+struct ParticleView {
+  std::size_t n = 0;
+  const Vec3* position = nullptr;
+  const double* radius = nullptr;
+};
+
+// Operator rows over lubricated pairs and contacts (CPU's hydroStart_/hydroRows_/blocks_).
+struct HydroView {
+  const std::uint32_t* start = nullptr;
+  const HydroEntry* rows = nullptr;
+  const lubrication::PairResistance* blocks = nullptr;  // null in recompute mode
+};
+
+namespace device {
+
+// Drag of an isolated sphere in code units (cpu_backend.cpp: 6 pi eta_f a and 8 pi eta_f a^3).
+__host__ __device__ inline double dragTranslation(double a) { return a; }
+__host__ __device__ inline double dragRotation(double a) { return 4.0 / 3.0 * a * a * a; }
+
+__host__ __device__ inline Sym3 unitStrain() { return Sym3{0, 0, 0, 0.5, 0, 0}; }    // E^inf, gdot = 1
+__host__ __device__ inline Vec3 unitVorticity() { return Vec3{0, 0, -0.5}; }        // Omega^inf
+
+__device__ inline Vec6 loadVec6(const double* v, std::size_t p, int column) {
+  const double* d = v + p * kStride + column * 6;
+  return {{d[0], d[1], d[2]}, {d[3], d[4], d[5]}};
+}
+__device__ inline void storeVec6(double* v, std::size_t p, int column, const Vec6& x) {
+  double* d = v + p * kStride + column * 6;
+  d[0] = x.lin.x; d[1] = x.lin.y; d[2] = x.lin.z; d[3] = x.ang.x; d[4] = x.ang.y; d[5] = x.ang.z;
+}
+
+__device__ inline Vec3 unitNormal(const PairView& pv, std::size_t k) {
+  return (1.0 / norm(pv.separation[k])) * pv.separation[k];
+}
+__device__ inline Vec3 stretchOf(const PairView& pv, std::size_t k) {
+  return pv.stretch != nullptr ? pv.stretch[k] : Vec3{};
+}
+// Affine velocity of j relative to i (i's taken as zero).
+__device__ inline Vec3 affineRelative(const PairView& pv, std::size_t k, double gammaDot) {
+  return {gammaDot * pv.separation[k].y, 0, 0};
+}
+
+// CPU's resistanceOf: the pair block from the positions (dashpot for contacts).
+__device__ inline lubrication::PairResistance resistanceOf(const ParticleView& pt, const PairView& pv,
+                                                          const LeesEdwardsBox& box,
+                                                          const PhysicsParameters& prm,
+                                                          std::uint32_t k) {
+  const std::uint32_t i = pv.i[k], j = pv.j[k];
+  const double ai = pt.radius[i], aj = pt.radius[j];
+  const Vec3 d = box.minimumImage(pt.position[j] - pt.position[i]);
+  const double r = norm(d);
+  const Vec3 n = (1.0 / r) * d;
+  if (pv.flags[k] & InContact) return contact::dashpotResistance(prm.contactLaw, ai, aj, n);
+  const double h = 2 * (r - ai - aj) / (ai + aj);
+  return lubrication::pairResistance(lubrication::prefactors(ai, aj), n,
+                                     lubrication::gapFactors(h, prm.delta));
+}
+
+// CPU's slidingVelocity(k, V, gammaDot): tangential velocity of the contact point.
+__device__ inline Vec3 slidingVelocity(const ParticleView& pt, const PairView& pv, const Vec6* V,
+                                       std::uint32_t k, double gammaDot) {
+  const std::uint32_t i = pv.i[k], j = pv.j[k];
+  const Vec3 n = unitNormal(pv, k);
+  const Vec3 du = V[j].lin - V[i].lin + affineRelative(pv, k, gammaDot);
+  const Vec3 spin = gammaDot * unitVorticity();
+  return contact::slidingVelocity(n, du, V[i].ang + spin, V[j].ang + spin, pt.radius[i],
+                                  pt.radius[j]);
+}
+
+}  // namespace device
+}  // namespace densus::cuda

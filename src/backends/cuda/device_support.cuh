@@ -1,0 +1,230 @@
+#pragma once
+// Small host-side helpers of the CUDA backend: error checking, an owning device buffer with
+// std::vector-like capacity rules (so the storage counters read like the CPU's), kernel launch,
+// and wrappers of the CUB scan, sort and reduction calls with one reusable scratch buffer.
+#include <cuda_runtime.h>
+
+#include <cstddef>
+#include <cstdint>
+#include <cstdlib>
+#include <cub/device/device_radix_sort.cuh>
+#include <cub/device/device_reduce.cuh>
+#include <cub/device/device_scan.cuh>
+#include <stdexcept>
+#include <string>
+#include <thrust/iterator/counting_iterator.h>
+#include <thrust/iterator/transform_iterator.h>
+#include <utility>
+#include <vector>
+
+namespace densus::cuda::detail {
+
+[[noreturn]] inline void throwCudaError(const char* call, cudaError_t error, const char* file,
+                                        int line) {
+  throw std::runtime_error(std::string("CUDA error: ") + call + " failed with " +
+                           cudaGetErrorName(error) + " (" + cudaGetErrorString(error) + ") at " +
+                           file + ":" + std::to_string(line));
+}
+
+}  // namespace densus::cuda::detail
+
+// Every CUDA runtime call goes through this: an error becomes a std::runtime_error naming it.
+#define DENSUS_CUDA_CHECK(call)                                                     \
+  do {                                                                              \
+    const cudaError_t densusError_ = (call);                                        \
+    if (densusError_ != cudaSuccess)                                                \
+      ::densus::cuda::detail::throwCudaError(#call, densusError_, __FILE__, __LINE__); \
+  } while (0)
+
+namespace densus::cuda::detail {
+
+// DENSUS_CUDA_SYNC=1 synchronises after every kernel, so that an execution error is reported
+// with the name of the kernel that caused it (debugging; off by default).
+inline bool syncEveryKernel() {
+  static const bool on = [] {
+    const char* v = std::getenv("DENSUS_CUDA_SYNC");
+    return v != nullptr && v[0] != '\0' && v[0] != '0';
+  }();
+  return on;
+}
+
+inline void checkLaunch(const char* kernel, cudaStream_t stream) {
+  cudaError_t error = cudaGetLastError();
+  if (error == cudaSuccess && syncEveryKernel()) error = cudaStreamSynchronize(stream);
+  if (error != cudaSuccess)
+    throw std::runtime_error(std::string("CUDA error: kernel ") + kernel + " failed with " +
+                             cudaGetErrorName(error) + " (" + cudaGetErrorString(error) + ")");
+}
+
+constexpr unsigned kThreads = 256;
+
+// One thread per item; every kernel takes the item count first and returns past it.
+template <class... Params, class... Args>
+void launch(const char* name, std::size_t count, cudaStream_t stream,
+            void (*kernel)(std::size_t, Params...), Args&&... args) {
+  if (count == 0) return;  // a grid of zero blocks is an error
+  const std::size_t blocks = (count + kThreads - 1) / kThreads;
+  kernel<<<static_cast<unsigned>(blocks), kThreads, 0, stream>>>(count, std::forward<Args>(args)...);
+  checkLaunch(name, stream);
+}
+
+#define DENSUS_LAUNCH(kernel, count, stream, ...) \
+  ::densus::cuda::detail::launch(#kernel, (count), (stream), kernel, __VA_ARGS__)
+
+__device__ inline std::size_t threadIndex() {
+  return static_cast<std::size_t>(blockIdx.x) * blockDim.x + threadIdx.x;
+}
+
+// Owning cudaMalloc'ed array. Capacity follows std::vector's rules as used by the CPU backend:
+// growing reallocates to exactly the new size, shrinking keeps the allocation, swap exchanges.
+template <class T>
+class DeviceBuffer {
+ public:
+  DeviceBuffer() = default;
+  explicit DeviceBuffer(std::size_t n) { resize(n); }
+  ~DeviceBuffer() { release(); }
+  DeviceBuffer(const DeviceBuffer&) = delete;
+  DeviceBuffer& operator=(const DeviceBuffer&) = delete;
+  DeviceBuffer(DeviceBuffer&& o) noexcept { swap(o); }
+  DeviceBuffer& operator=(DeviceBuffer&& o) noexcept {
+    if (this != &o) { release(); swap(o); }
+    return *this;
+  }
+  void swap(DeviceBuffer& o) noexcept {
+    std::swap(data_, o.data_);
+    std::swap(size_, o.size_);
+    std::swap(capacity_, o.capacity_);
+  }
+
+  T* data() { return data_; }
+  const T* data() const { return data_; }
+  std::size_t size() const { return size_; }
+  std::size_t capacity() const { return capacity_; }
+  bool empty() const { return size_ == 0; }
+
+  // New elements are not initialised (use assignZero for that).
+  void resize(std::size_t n) {
+    if (n > capacity_) {
+      release();
+      DENSUS_CUDA_CHECK(cudaMalloc(reinterpret_cast<void**>(&data_), n * sizeof(T)));
+      capacity_ = n;
+    }
+    size_ = n;
+  }
+  void clear() { size_ = 0; }
+  void release() {
+    if (data_ != nullptr) cudaFree(data_);  // no throw from destructors
+    data_ = nullptr;
+    size_ = capacity_ = 0;
+  }
+  // All-zero bytes: 0.0 for doubles, {0, 0, 0} for Vec3, 0 for integers.
+  void assignZero(std::size_t n, cudaStream_t stream) {
+    resize(n);
+    if (n) DENSUS_CUDA_CHECK(cudaMemsetAsync(data_, 0, n * sizeof(T), stream));
+  }
+  void upload(const std::vector<T>& host, cudaStream_t stream) {
+    resize(host.size());
+    if (!host.empty())
+      DENSUS_CUDA_CHECK(cudaMemcpyAsync(data_, host.data(), host.size() * sizeof(T),
+                                        cudaMemcpyHostToDevice, stream));
+  }
+  void copyFrom(const DeviceBuffer& other, cudaStream_t stream) {
+    resize(other.size());
+    if (size_)
+      DENSUS_CUDA_CHECK(cudaMemcpyAsync(data_, other.data_, size_ * sizeof(T),
+                                        cudaMemcpyDeviceToDevice, stream));
+  }
+  std::vector<T> download(cudaStream_t stream) const {
+    std::vector<T> host(size_);
+    if (size_) {
+      DENSUS_CUDA_CHECK(cudaMemcpyAsync(host.data(), data_, size_ * sizeof(T),
+                                        cudaMemcpyDeviceToHost, stream));
+      DENSUS_CUDA_CHECK(cudaStreamSynchronize(stream));
+    }
+    return host;
+  }
+  T downloadAt(std::size_t index, cudaStream_t stream) const {
+    T value{};
+    DENSUS_CUDA_CHECK(cudaMemcpyAsync(&value, data_ + index, sizeof(T), cudaMemcpyDeviceToHost,
+                                      stream));
+    DENSUS_CUDA_CHECK(cudaStreamSynchronize(stream));
+    return value;
+  }
+
+ private:
+  T* data_ = nullptr;
+  std::size_t size_ = 0, capacity_ = 0;
+};
+
+// Temporary storage of the CUB calls and their one-value results, reused across calls.
+struct Workspace {
+  cudaStream_t stream = nullptr;
+  DeviceBuffer<unsigned char> temp;
+  DeviceBuffer<unsigned char> result;
+
+  void* tempFor(std::size_t bytes) {
+    temp.resize(bytes > 0 ? bytes : 1);
+    return temp.data();
+  }
+  template <class T>
+  T* resultSlot() {
+    result.resize(sizeof(T) > 256 ? sizeof(T) : 256);
+    return reinterpret_cast<T*>(result.data());
+  }
+};
+
+// out[k] = sum of in[0..k) for k < count (CUB exclusive scan; integers, so exact).
+template <class T>
+void exclusiveScan(const T* in, T* out, std::size_t count, Workspace& ws) {
+  if (count == 0) return;
+  std::size_t bytes = 0;
+  DENSUS_CUDA_CHECK(cub::DeviceScan::ExclusiveSum(nullptr, bytes, in, out, count, ws.stream));
+  void* temp = ws.tempFor(bytes);
+  DENSUS_CUDA_CHECK(cub::DeviceScan::ExclusiveSum(temp, bytes, in, out, count, ws.stream));
+}
+
+// Stable radix sort of (key, value) pairs on the low `bits` bits of the keys.
+template <class K, class V>
+void sortPairs(const K* keysIn, K* keysOut, const V* valuesIn, V* valuesOut, std::size_t count,
+               int bits, Workspace& ws) {
+  if (count == 0) return;
+  std::size_t bytes = 0;
+  DENSUS_CUDA_CHECK(cub::DeviceRadixSort::SortPairs(nullptr, bytes, keysIn, keysOut, valuesIn,
+                                                    valuesOut, count, 0, bits, ws.stream));
+  void* temp = ws.tempFor(bytes);
+  DENSUS_CUDA_CHECK(cub::DeviceRadixSort::SortPairs(temp, bytes, keysIn, keysOut, valuesIn,
+                                                    valuesOut, count, 0, bits, ws.stream));
+}
+
+// Reduction of item(0) ... item(count - 1) with op (CUB, run-to-run deterministic), to the host.
+template <class T, class Item, class Op>
+T transformReduce(std::size_t count, Item item, Op op, T init, Workspace& ws) {
+  if (count == 0) return init;
+  auto in = thrust::make_transform_iterator(thrust::make_counting_iterator<std::size_t>(0), item);
+  T* out = ws.resultSlot<T>();
+  std::size_t bytes = 0;
+  DENSUS_CUDA_CHECK(cub::DeviceReduce::Reduce(nullptr, bytes, in, out, count, op, init, ws.stream));
+  void* temp = ws.tempFor(bytes);
+  DENSUS_CUDA_CHECK(cub::DeviceReduce::Reduce(temp, bytes, in, out, count, op, init, ws.stream));
+  T host;
+  DENSUS_CUDA_CHECK(cudaMemcpyAsync(&host, out, sizeof(T), cudaMemcpyDeviceToHost, ws.stream));
+  DENSUS_CUDA_CHECK(cudaStreamSynchronize(ws.stream));
+  return host;
+}
+
+struct MaxOp {
+  __host__ __device__ double operator()(double a, double b) const { return a < b ? b : a; }
+};
+struct SumOp {
+  template <class T>
+  __host__ __device__ T operator()(const T& a, const T& b) const { return a + b; }
+};
+
+// Number of bits needed for keys in [0, limit].
+inline int keyBits(std::uint64_t limit) {
+  int bits = 1;
+  while (bits < 63 && (std::uint64_t{1} << bits) <= limit) ++bits;
+  return bits;
+}
+
+}  // namespace densus::cuda::detail

@@ -1,0 +1,159 @@
+#pragma once
+// Host-side launchers of the CUDA backend's kernels, grouped by the file that defines them.
+// Each launcher mirrors one loop of src/backends/cpu (named in its comment) and is asynchronous on
+// ws.stream / `stream` unless it returns a value computed on the device.
+#include <array>
+#include <cstddef>
+#include <cstdint>
+
+#include "device_model.cuh"
+#include "device_support.cuh"
+
+namespace densus::cuda {
+
+using detail::DeviceBuffer;
+using detail::Workspace;
+
+// ---------------------------------------------------------------------------------------------
+// neighbour_search.cu
+
+struct NeighbourScratch {
+  DeviceBuffer<int> cell, cellSorted, cellStart;
+  DeviceBuffer<std::uint32_t> order, members, count, jSorted, kIndex, kSorted, jStart;
+};
+
+// cell_list.cpp buildPairList (cell list, or brute force under 3 cells a side): all pairs i < j,
+// not partners, with |r_ij| < (a_i + a_j)(1 + hRange/2) + skin, sorted by (i, j). start has n + 1
+// entries: particle i's pairs (as the first index) are [start[i], start[i+1]). Throws like the CPU
+// when the box is too small for the range.
+void buildPairList(const Vec3* position, const double* radius, const int* partner, std::size_t n,
+                   const LeesEdwardsBox& box, double hRange, double skin, double maxRadius,
+                   NeighbourScratch& scratch, DeviceBuffer<std::uint32_t>& pairI,
+                   DeviceBuffer<std::uint32_t>& pairJ, DeviceBuffer<std::uint32_t>& start,
+                   Workspace& ws);
+
+// cpu_backend.cpp rebuildPairList, history merge: each new pair looks its key (i, j) up in the
+// old sorted list and keeps InContact | Sticking and the stretch (stretch pointers null without
+// friction). flags must be zeroed by the caller.
+void mergeContactHistory(const std::uint32_t* freshI, const std::uint32_t* freshJ, std::size_t count,
+                         const std::uint32_t* oldI, const std::uint32_t* oldJ,
+                         const std::uint8_t* oldFlags, const Vec3* oldStretch, std::size_t oldCount,
+                         std::uint8_t* flags, Vec3* stretch, cudaStream_t stream);
+
+// cpu_backend.cpp rebuildPairList, rowStart_/rowPairs_ (n + 1 and 2 * count entries).
+void buildVerletRows(const std::uint32_t* pairI, const std::uint32_t* pairJ,
+                     const std::uint32_t* start, std::size_t count, std::size_t n,
+                     NeighbourScratch& scratch, DeviceBuffer<std::uint32_t>& rowStart,
+                     DeviceBuffer<std::uint32_t>& rowPairs, Workspace& ws);
+
+// ---------------------------------------------------------------------------------------------
+// pair_kernels.cu
+
+// computeGeometry: separation (minimum image) and reduced gap of every pair.
+void computeGeometry(const ParticleView& pt, const LeesEdwardsBox& box, const std::uint32_t* pairI,
+                     const std::uint32_t* pairJ, std::size_t count, Vec3* separation, double* gap,
+                     cudaStream_t stream);
+
+// updateContacts: contact creation/destruction, projection and Coulomb, then the effect flags.
+void updateContacts(const ParticleView& pt, const PairView& pv, const PhysicsParameters& prm,
+                    bool friction, std::uint8_t* flags, Vec3* stretch, cudaStream_t stream);
+
+struct HydroScratch {
+  DeviceBuffer<std::uint32_t> mark, blockOf, rowCount;
+};
+struct HydroCounts {
+  std::size_t blocks = 0, lubricated = 0, contacts = 0;
+};
+// buildHydroRows: the pairs with Lubricated | InContact in pair order (one block each) and the
+// per-particle rows over them (CPU's hydroPairs_, hydroStart_, hydroRows_).
+HydroCounts buildHydroRows(const PairView& pv, std::size_t n, HydroScratch& scratch,
+                           DeviceBuffer<std::uint32_t>& hydroPairs,
+                           DeviceBuffer<std::uint32_t>& hydroStart,
+                           DeviceBuffer<HydroEntry>& hydroRows, Workspace& ws);
+
+PairStatistics pairStatistics(const PairView& pv, double mu, Workspace& ws);
+
+// computeRhs passes: each adds one effect's rows to B (column 0 and column 1), particle by
+// particle in Verlet-row order.
+void rhsLubrication(const ParticleView& pt, const PairView& pv, const PhysicsParameters& prm,
+                    double* B, cudaStream_t stream);
+void rhsContact(const ParticleView& pt, const PairView& pv, const PhysicsParameters& prm, double* B,
+                cudaStream_t stream);
+void rhsRepulsion(const ParticleView& pt, const PairView& pv, const PhysicsParameters& prm,
+                  double* B, cudaStream_t stream);
+
+// Pair stresslet sums of stresslets(), not yet divided by the volume.
+struct StressSums {
+  Sym3 propHydro, propContact, indepHydro, indepContact, indepRepulsion;
+};
+__host__ __device__ inline StressSums operator+(const StressSums& a, const StressSums& b) {
+  return {a.propHydro + b.propHydro, a.propContact + b.propContact, a.indepHydro + b.indepHydro,
+          a.indepContact + b.indepContact, a.indepRepulsion + b.indepRepulsion};
+}
+StressSums stressletSums(const ParticleView& pt, const PairView& pv, const PhysicsParameters& prm,
+                         const double* X, Workspace& ws);
+
+// currentVelocity: V = gammaDot X0 + X1 per particle.
+void currentVelocity(std::size_t n, const double* X, double gammaDot, Vec6* V, cudaStream_t stream);
+
+// maxVelocity over particles and pairs, with V from currentVelocity.
+double maxVelocity(const ParticleView& pt, const PairView& pv, const Vec6* V, double gammaDot,
+                   double range, bool friction, Workspace& ws);
+
+// advanceSprings: the sliding velocity of every contact (zero for other pairs).
+void slidingRates(const ParticleView& pt, const PairView& pv, const Vec6* V, double gammaDot,
+                  Vec3* rate, cudaStream_t stream);
+
+// predictorMove: displacement U^- dt (affine part from the saved y) and the wrapped position.
+void predictorParticles(std::size_t n, const Vec6* V, const Vec3* savedPosition, double gammaDot,
+                        double dt, const LeesEdwardsBox& box, Vec3* displacement, Vec3* position,
+                        cudaStream_t stream);
+// predictorMove: xi = xi_saved + dt rate for contacts.
+void predictorStretch(std::size_t count, const std::uint8_t* flags, const Vec3* savedStretch,
+                      const Vec3* rate, double dt, Vec3* stretch, cudaStream_t stream);
+// correctorMove: flags restored from the step's start, Heun update of the saved stretches.
+void correctorContacts(std::size_t count, std::uint8_t* flags, const std::uint8_t* savedFlags,
+                       bool friction, const Vec3* savedStretch, const Vec3* ratePredictor,
+                       const Vec3* rateCorrector, double dt, Vec3* stretch, cudaStream_t stream);
+// correctorMove: positions from the saved ones by the mean displacement; displacement since the
+// last list build.
+void correctorParticles(std::size_t n, const Vec6* V, const Vec6* velocityPredictor,
+                        const Vec3* savedPosition, const Vec3* displacementPredictor,
+                        double gammaDot, double dt, const LeesEdwardsBox& box, Vec3* position,
+                        Vec3* displacementSinceBuild, cudaStream_t stream);
+
+// updatePairs: max over particles of |displacement since the build|.
+double maxNorm(const Vec3* v, std::size_t n, Workspace& ws);
+
+// ---------------------------------------------------------------------------------------------
+// operator_kernels.cu
+
+// prepareOperator, stored mode: one PairResistance per hydro pair.
+void computeBlocks(const ParticleView& pt, const PairView& pv, const LeesEdwardsBox& box,
+                   const PhysicsParameters& prm, const std::uint32_t* hydroPairs, std::size_t count,
+                   lubrication::PairResistance* blocks, cudaStream_t stream);
+// prepareOperator: the inverse 6x6 diagonal block (36 values) or the inverse diagonal (6).
+void computePreconditioner(const ParticleView& pt, const PairView& pv, const HydroView& hv,
+                           const LeesEdwardsBox& box, const PhysicsParameters& prm, double* out,
+                           cudaStream_t stream);
+// applyResistance: y = R_FU x, both columns.
+void applyResistance(const ParticleView& pt, const PairView& pv, const HydroView& hv,
+                     const LeesEdwardsBox& box, const PhysicsParameters& prm, const double* x,
+                     double* y, cudaStream_t stream);
+// applyPreconditioner: z = M^-1 r.
+void applyPreconditioner(std::size_t n, bool blockJacobi, const double* M, const double* r, double* z,
+                         cudaStream_t stream);
+
+Pair2 dotColumns(std::size_t n, const double* a, const double* b, Workspace& ws);
+void scaleColumns(std::size_t n, double* v, const Pair2& factor, cudaStream_t stream);
+void subtract(std::size_t n, const double* b, const double* q, double* r, cudaStream_t stream);
+// X += alpha P, R -= alpha Q (per column).
+void advanceIterate(std::size_t n, const Pair2& alpha, const double* P, const double* Q, double* X,
+                    double* R, cudaStream_t stream);
+// (R.Z, R.R) per column.
+std::array<Pair2, 2> residualNorms(std::size_t n, const double* R, const double* Z, Workspace& ws);
+// P = Z + beta P.
+void updateDirection(std::size_t n, const Pair2& beta, const double* Z, double* P,
+                     cudaStream_t stream);
+
+}  // namespace densus::cuda

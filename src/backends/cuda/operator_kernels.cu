@@ -1,0 +1,243 @@
+// The resistance operator R_FU on the device (drag plus the pair blocks of lubricated pairs and
+// contacts), its block-Jacobi or Jacobi preconditioner, and the vector operations of the CG.
+// Each particle gathers its own row in pair order, as cpu_backend.cpp does.
+#include "kernels.cuh"
+
+namespace densus::cuda {
+namespace {
+
+using detail::threadIndex;
+using namespace device;
+
+__global__ void blockKernel(std::size_t count, ParticleView pt, PairView pv, LeesEdwardsBox box,
+                            PhysicsParameters prm, const std::uint32_t* hydroPairs,
+                            lubrication::PairResistance* blocks) {
+  const std::size_t b = threadIndex();
+  if (b < count) blocks[b] = resistanceOf(pt, pv, box, prm, hydroPairs[b]);
+}
+
+// Inverse of a symmetric positive definite 6x6 matrix (row-major, lower triangle read) by
+// Cholesky, L L^T X = I column by column: what the CPU's Eigen llt().solve(I) computes.
+__device__ void invertSpd6(const double* A, double* inverse) {
+  double L[6][6] = {};
+  for (int j = 0; j < 6; ++j) {
+    double s = A[j * 6 + j];
+    for (int k = 0; k < j; ++k) s -= L[j][k] * L[j][k];
+    const double d = sqrt(s);
+    L[j][j] = d;
+    for (int i = j + 1; i < 6; ++i) {
+      double t = A[i * 6 + j];
+      for (int k = 0; k < j; ++k) t -= L[i][k] * L[j][k];
+      L[i][j] = t / d;
+    }
+  }
+  for (int c = 0; c < 6; ++c) {
+    double y[6], x[6];
+    for (int i = 0; i < 6; ++i) {
+      double t = i == c ? 1.0 : 0.0;
+      for (int k = 0; k < i; ++k) t -= L[i][k] * y[k];
+      y[i] = t / L[i][i];
+    }
+    for (int i = 5; i >= 0; --i) {
+      double t = y[i];
+      for (int k = i + 1; k < 6; ++k) t -= L[k][i] * x[k];
+      x[i] = t / L[i][i];
+    }
+    for (int r = 0; r < 6; ++r) inverse[r * 6 + c] = x[r];
+  }
+}
+
+// Per particle: its 6x6 diagonal block (drag plus the self blocks of its pairs, in row order),
+// then its inverse (block Jacobi) or the inverse of its diagonal.
+__global__ void preconditionerKernel(std::size_t n, ParticleView pt, PairView pv, HydroView hv,
+                                     LeesEdwardsBox box, PhysicsParameters prm, double* out) {
+  const std::size_t p = threadIndex();
+  if (p >= n) return;
+  double block[36] = {0};
+  for (int c = 0; c < 3; ++c) {
+    block[c * 7] = dragTranslation(pt.radius[p]);
+    block[(c + 3) * 7] = dragRotation(pt.radius[p]);
+  }
+  for (std::uint32_t e = hv.start[p]; e < hv.start[p + 1]; ++e) {
+    const HydroEntry h = hv.rows[e];
+    lubrication::addSelfBlock(hv.blocks != nullptr ? hv.blocks[h.block]
+                                                   : resistanceOf(pt, pv, box, prm, h.pair),
+                              h.first, block);
+  }
+  if (prm.blockJacobi) {
+    invertSpd6(block, out + p * 36);
+  } else {
+    for (int c = 0; c < 6; ++c) out[p * 6 + c] = 1.0 / block[c * 7];
+  }
+}
+
+// y = R_FU x for particle p's row, both columns.
+__global__ void applyResistanceKernel(std::size_t n, ParticleView pt, PairView pv, HydroView hv,
+                                      LeesEdwardsBox box, PhysicsParameters prm, const double* x,
+                                      double* y) {
+  const std::size_t p = threadIndex();
+  if (p >= n) return;
+  const double at = dragTranslation(pt.radius[p]), ar = dragRotation(pt.radius[p]);
+  Vec6 y0 = loadVec6(x, p, 0), y1 = loadVec6(x, p, 1);
+  y0 = Vec6{at * y0.lin, ar * y0.ang};
+  y1 = Vec6{at * y1.lin, ar * y1.ang};
+  for (std::uint32_t e = hv.start[p]; e < hv.start[p + 1]; ++e) {
+    const HydroEntry h = hv.rows[e];
+    const std::uint32_t i = pv.i[h.pair], j = pv.j[h.pair];
+    const lubrication::PairResistance res =
+        hv.blocks != nullptr ? hv.blocks[h.block] : resistanceOf(pt, pv, box, prm, h.pair);
+    y0 += lubrication::applyRow(res, h.first, loadVec6(x, i, 0), loadVec6(x, j, 0));
+    y1 += lubrication::applyRow(res, h.first, loadVec6(x, i, 1), loadVec6(x, j, 1));
+  }
+  storeVec6(y, p, 0, y0);
+  storeVec6(y, p, 1, y1);
+}
+
+__global__ void preconditionKernel(std::size_t n, bool blockJacobi, const double* M, const double* r,
+                                   double* z) {
+  const std::size_t p = threadIndex();
+  if (p >= n) return;
+  for (int c = 0; c < 2; ++c) {
+    const double* rp = r + p * kStride + c * 6;
+    double* zp = z + p * kStride + c * 6;
+    if (blockJacobi) {
+      const double* m = M + p * 36;
+      for (int a = 0; a < 6; ++a) {
+        double s = 0;
+        for (int b = 0; b < 6; ++b) s += m[a * 6 + b] * rp[b];
+        zp[a] = s;
+      }
+    } else {
+      const double* d = M + p * 6;
+      for (int a = 0; a < 6; ++a) zp[a] = d[a] * rp[a];
+    }
+  }
+}
+
+// Element-wise kernels over the 12 n values; column of value idx = (idx % 12) / 6.
+__device__ inline int columnOf(std::size_t idx) { return static_cast<int>((idx % kStride) / 6); }
+
+__global__ void scaleKernel(std::size_t size, double f0, double f1, double* v) {
+  const std::size_t idx = threadIndex();
+  if (idx < size) v[idx] *= columnOf(idx) == 0 ? f0 : f1;
+}
+
+__global__ void subtractKernel(std::size_t size, const double* b, const double* q, double* r) {
+  const std::size_t idx = threadIndex();
+  if (idx < size) r[idx] = b[idx] - q[idx];
+}
+
+__global__ void advanceIterateKernel(std::size_t size, double a0, double a1, const double* P,
+                                     const double* Q, double* X, double* R) {
+  const std::size_t idx = threadIndex();
+  if (idx >= size) return;
+  const double alpha = columnOf(idx) == 0 ? a0 : a1;
+  X[idx] += alpha * P[idx];
+  R[idx] -= alpha * Q[idx];
+}
+
+__global__ void directionKernel(std::size_t size, double b0, double b1, const double* Z, double* P) {
+  const std::size_t idx = threadIndex();
+  if (idx >= size) return;
+  P[idx] = Z[idx] + (columnOf(idx) == 0 ? b0 : b1) * P[idx];
+}
+
+// ---- reduction items ----
+
+struct Sum2 {
+  double c[2];
+};
+__host__ __device__ inline Sum2 operator+(const Sum2& a, const Sum2& b) {
+  return {{a.c[0] + b.c[0], a.c[1] + b.c[1]}};
+}
+struct Sum4 {
+  double c[4];  // (R.Z)_0, (R.Z)_1, (R.R)_0, (R.R)_1
+};
+__host__ __device__ inline Sum4 operator+(const Sum4& a, const Sum4& b) {
+  return {{a.c[0] + b.c[0], a.c[1] + b.c[1], a.c[2] + b.c[2], a.c[3] + b.c[3]}};
+}
+
+struct DotItem {
+  const double* a;
+  const double* b;
+  __device__ Sum2 operator()(std::size_t p) const {
+    Sum2 s{{0, 0}};
+    for (int c = 0; c < 2; ++c)
+      for (int k = 0; k < 6; ++k) {
+        const std::size_t idx = p * kStride + c * 6 + k;
+        s.c[c] += a[idx] * b[idx];
+      }
+    return s;
+  }
+};
+
+struct ResidualItem {
+  const double* R;
+  const double* Z;
+  __device__ Sum4 operator()(std::size_t p) const {
+    Sum4 s{{0, 0, 0, 0}};
+    for (int c = 0; c < 2; ++c)
+      for (int k = 0; k < 6; ++k) {
+        const std::size_t idx = p * kStride + c * 6 + k;
+        s.c[c] += R[idx] * Z[idx];
+        s.c[2 + c] += R[idx] * R[idx];
+      }
+    return s;
+  }
+};
+
+}  // namespace
+
+void computeBlocks(const ParticleView& pt, const PairView& pv, const LeesEdwardsBox& box,
+                   const PhysicsParameters& prm, const std::uint32_t* hydroPairs, std::size_t count,
+                   lubrication::PairResistance* blocks, cudaStream_t stream) {
+  DENSUS_LAUNCH(blockKernel, count, stream, pt, pv, box, prm, hydroPairs, blocks);
+}
+
+void computePreconditioner(const ParticleView& pt, const PairView& pv, const HydroView& hv,
+                           const LeesEdwardsBox& box, const PhysicsParameters& prm, double* out,
+                           cudaStream_t stream) {
+  DENSUS_LAUNCH(preconditionerKernel, pt.n, stream, pt, pv, hv, box, prm, out);
+}
+
+void applyResistance(const ParticleView& pt, const PairView& pv, const HydroView& hv,
+                     const LeesEdwardsBox& box, const PhysicsParameters& prm, const double* x,
+                     double* y, cudaStream_t stream) {
+  DENSUS_LAUNCH(applyResistanceKernel, pt.n, stream, pt, pv, hv, box, prm, x, y);
+}
+
+void applyPreconditioner(std::size_t n, bool blockJacobi, const double* M, const double* r, double* z,
+                         cudaStream_t stream) {
+  DENSUS_LAUNCH(preconditionKernel, n, stream, blockJacobi, M, r, z);
+}
+
+Pair2 dotColumns(std::size_t n, const double* a, const double* b, Workspace& ws) {
+  const Sum2 s = detail::transformReduce(n, DotItem{a, b}, detail::SumOp{}, Sum2{{0, 0}}, ws);
+  return {s.c[0], s.c[1]};
+}
+
+void scaleColumns(std::size_t n, double* v, const Pair2& factor, cudaStream_t stream) {
+  DENSUS_LAUNCH(scaleKernel, n * kStride, stream, factor[0], factor[1], v);
+}
+
+void subtract(std::size_t n, const double* b, const double* q, double* r, cudaStream_t stream) {
+  DENSUS_LAUNCH(subtractKernel, n * kStride, stream, b, q, r);
+}
+
+void advanceIterate(std::size_t n, const Pair2& alpha, const double* P, const double* Q, double* X,
+                    double* R, cudaStream_t stream) {
+  DENSUS_LAUNCH(advanceIterateKernel, n * kStride, stream, alpha[0], alpha[1], P, Q, X, R);
+}
+
+std::array<Pair2, 2> residualNorms(std::size_t n, const double* R, const double* Z, Workspace& ws) {
+  const Sum4 s =
+      detail::transformReduce(n, ResidualItem{R, Z}, detail::SumOp{}, Sum4{{0, 0, 0, 0}}, ws);
+  return {Pair2{s.c[0], s.c[1]}, Pair2{s.c[2], s.c[3]}};
+}
+
+void updateDirection(std::size_t n, const Pair2& beta, const double* Z, double* P,
+                     cudaStream_t stream) {
+  DENSUS_LAUNCH(directionKernel, n * kStride, stream, beta[0], beta[1], Z, P);
+}
+
+}  // namespace densus::cuda

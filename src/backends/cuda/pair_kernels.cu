@@ -1,0 +1,467 @@
+// Per-pair work of the CUDA backend: geometry, contact state and flags, the compact operator
+// rows, the right-hand-side gathers, stresslets, the velocity bound and the moves. Each kernel is
+// one loop of cpu_backend.cpp, with the same expressions in the same order.
+#include <limits>
+
+#include "kernels.cuh"
+
+namespace densus::cuda {
+namespace {
+
+using detail::threadIndex;
+using namespace device;
+
+// Minimum image and reduced gap (computeGeometry).
+__global__ void geometryKernel(std::size_t count, ParticleView pt, LeesEdwardsBox box,
+                               const std::uint32_t* pairI, const std::uint32_t* pairJ,
+                               Vec3* separation, double* gap) {
+  const std::size_t k = threadIndex();
+  if (k >= count) return;
+  const std::uint32_t i = pairI[k], j = pairJ[k];
+  const Vec3 d = box.minimumImage(pt.position[j] - pt.position[i]);
+  separation[k] = d;
+  gap[k] = 2 * (norm(d) - pt.radius[i] - pt.radius[j]) / (pt.radius[i] + pt.radius[j]);
+}
+
+// updateContacts: §5.1 creation at h <= 0 and destruction at h > 0, projection and Coulomb for
+// frictional contacts, then the lubrication and repulsion flags from h.
+__global__ void contactStateKernel(std::size_t count, ParticleView pt, PairView pv,
+                                   PhysicsParameters prm, bool friction, std::uint8_t* flags,
+                                   Vec3* stretch) {
+  const std::size_t k = threadIndex();
+  if (k >= count) return;
+  const double h = pv.gap[k];
+  std::uint8_t f = flags[k] & (InContact | Sticking);
+  if (prm.contact) {
+    if ((f & InContact) && h > 0) {
+      f = 0;
+      if (friction) stretch[k] = Vec3{};
+    } else if (!(f & InContact) && h <= 0) {
+      f = InContact | Sticking;
+      if (friction) stretch[k] = Vec3{};
+    }
+    if ((f & InContact) && friction) {
+      const std::uint32_t i = pv.i[k], j = pv.j[k];
+      const Vec3 n = unitNormal(pv, k);
+      Vec3 xi = stretch[k];
+      const bool sticks =
+          contact::projectAndCoulomb(prm.contactLaw, pt.radius[i], pt.radius[j], h, n, xi);
+      stretch[k] = xi;
+      f = InContact | (sticks ? Sticking : 0);
+    }
+  }
+  if (prm.lubrication && !(f & InContact) && h > 0 && h <= prm.lubricationRange) f |= Lubricated;
+  if (prm.repulsion && h <= prm.repulsionLaw.cutoff) f |= Repulsive;
+  flags[k] = f;
+}
+
+// 1 for pairs in the operator (lubricated or in contact), 0 past the end (for the scan's total).
+__global__ void hydroMarkKernel(std::size_t count, std::size_t pairs, const std::uint8_t* flags,
+                                std::uint32_t* mark) {
+  const std::size_t k = threadIndex();
+  if (k >= count) return;
+  mark[k] = k < pairs && (flags[k] & (Lubricated | InContact)) ? 1u : 0u;
+}
+
+// hydroPairs[block] = pair, blocks in pair order.
+__global__ void hydroScatterKernel(std::size_t count, const std::uint32_t* mark,
+                                   const std::uint32_t* blockOf, std::uint32_t* hydroPairs) {
+  const std::size_t k = threadIndex();
+  if (k < count && mark[k]) hydroPairs[blockOf[k]] = static_cast<std::uint32_t>(k);
+}
+
+// Number of operator entries of each particle (0 for the extra last entry).
+__global__ void hydroRowCountKernel(std::size_t count, std::size_t n, PairView pv,
+                                    std::uint32_t* rowCount) {
+  const std::size_t p = threadIndex();
+  if (p >= count) return;
+  std::uint32_t c = 0;
+  if (p < n)
+    for (std::uint32_t e = pv.rowStart[p]; e < pv.rowStart[p + 1]; ++e)
+      if (pv.flags[pv.rowPairs[e] >> 1] & (Lubricated | InContact)) ++c;
+  rowCount[p] = c;
+}
+
+// Operator row of p: its Verlet row filtered, so in increasing pair order as on the CPU.
+__global__ void hydroRowFillKernel(std::size_t n, PairView pv, const std::uint32_t* blockOf,
+                                   const std::uint32_t* hydroStart, HydroEntry* rows) {
+  const std::size_t p = threadIndex();
+  if (p >= n) return;
+  std::size_t out = hydroStart[p];
+  for (std::uint32_t e = pv.rowStart[p]; e < pv.rowStart[p + 1]; ++e) {
+    const std::uint32_t k = pv.rowPairs[e] >> 1;
+    if (pv.flags[k] & (Lubricated | InContact)) rows[out++] = {k, blockOf[k], (pv.rowPairs[e] & 1) == 0};
+  }
+}
+
+// Adds one effect's terms to particle p's two columns of B, in row order (computeRhs gather).
+template <class Term>
+__device__ void gatherRow(const PairView& pv, std::size_t p, std::uint8_t flag, double* B,
+                          Term&& term) {
+  Vec6 c0 = loadVec6(B, p, 0), c1 = loadVec6(B, p, 1);
+  for (std::uint32_t e = pv.rowStart[p]; e < pv.rowStart[p + 1]; ++e) {
+    const std::uint32_t k = pv.rowPairs[e] >> 1;
+    if (!(pv.flags[k] & flag)) continue;
+    Vec6 t0, t1;
+    term(k, (pv.rowPairs[e] & 1) == 0, t0, t1);
+    c0 += t0;
+    c1 += t1;
+  }
+  storeVec6(B, p, 0, c0);
+  storeVec6(B, p, 1, c1);
+}
+
+// Column 0: R_FE : E^ of lubricated pairs.
+__global__ void rhsLubricationKernel(std::size_t n, ParticleView pt, PairView pv,
+                                     PhysicsParameters prm, double* B) {
+  const std::size_t p = threadIndex();
+  if (p >= n) return;
+  gatherRow(pv, p, Lubricated, B, [&](std::uint32_t k, bool first, Vec6& t0, Vec6& t1) {
+    const double ai = pt.radius[pv.i[k]], aj = pt.radius[pv.j[k]];
+    const auto c = lubrication::prefactors(ai, aj);
+    const auto f = lubrication::strainForce(c, unitNormal(pv, k),
+                                            lubrication::gapFactors(pv.gap[k], prm.delta),
+                                            unitStrain());
+    t0 = first ? Vec6{f.Fi, f.Ti} : Vec6{f.Fj, f.Tj};
+    t1 = Vec6{};
+  });
+}
+
+// Column 0: -R^C U^inf of the dashpots; column 1: the springs.
+__global__ void rhsContactKernel(std::size_t n, ParticleView pt, PairView pv, PhysicsParameters prm,
+                                 double* B) {
+  const std::size_t p = threadIndex();
+  if (p >= n) return;
+  gatherRow(pv, p, InContact, B, [&](std::uint32_t k, bool first, Vec6& t0, Vec6& t1) {
+    const double ai = pt.radius[pv.i[k]], aj = pt.radius[pv.j[k]];
+    const Vec3 n = unitNormal(pv, k);
+    // Dashpot on the affine motion, in the frame where i's affine velocity is 0.
+    const auto res = contact::dashpotResistance(prm.contactLaw, ai, aj, n);
+    const Vec6 Ui{{}, unitVorticity()}, Uj{affineRelative(pv, k, 1.0), unitVorticity()};
+    Vec6 dash = -1.0 * lubrication::applyRow(res, first, Ui, Uj);
+    if (prm.dashpotTorqueFromForce) {  // compat: the reference's a n x F torque (§5.4)
+      const Vec3 Fi = -1.0 * lubrication::applyRow(res, true, Ui, Uj).lin;
+      dash.ang = (first ? ai : aj) * cross(n, Fi);
+    }
+    const auto spring = contact::springForce(prm.contactLaw, ai, aj, pv.gap[k], n, stretchOf(pv, k));
+    t0 = dash;
+    t1 = first ? Vec6{spring.Fi, spring.Ti} : Vec6{-spring.Fi, spring.Tj};
+  });
+}
+
+// Column 1: repulsive forces.
+__global__ void rhsRepulsionKernel(std::size_t n, ParticleView pt, PairView pv,
+                                   PhysicsParameters prm, double* B) {
+  const std::size_t p = threadIndex();
+  if (p >= n) return;
+  gatherRow(pv, p, Repulsive, B, [&](std::uint32_t k, bool first, Vec6& t0, Vec6& t1) {
+    const double ai = pt.radius[pv.i[k]], aj = pt.radius[pv.j[k]];
+    const Vec3 f = repulsion::forceOnI(prm.repulsionLaw, ai, aj, norm(pv.separation[k]),
+                                       unitNormal(pv, k));
+    t0 = Vec6{};
+    t1 = Vec6{first ? f : -f, {}};
+  });
+}
+
+// V = gamma_dot X0 + X1.
+__global__ void currentVelocityKernel(std::size_t n, const double* X, double gammaDot, Vec6* V) {
+  const std::size_t p = threadIndex();
+  if (p < n) V[p] = gammaDot * loadVec6(X, p, 0) + loadVec6(X, p, 1);
+}
+
+__global__ void slidingRateKernel(std::size_t count, ParticleView pt, PairView pv, const Vec6* V,
+                                  double gammaDot, Vec3* rate) {
+  const std::size_t k = threadIndex();
+  if (k >= count) return;
+  rate[k] = (pv.flags[k] & InContact)
+                ? slidingVelocity(pt, pv, V, static_cast<std::uint32_t>(k), gammaDot)
+                : Vec3{};
+}
+
+__global__ void predictorParticleKernel(std::size_t n, const Vec6* V, const Vec3* savedPosition,
+                                        double gammaDot, double dt, LeesEdwardsBox box,
+                                        Vec3* displacement, Vec3* position) {
+  const std::size_t p = threadIndex();
+  if (p >= n) return;
+  const Vec3 d = dt * (V[p].lin + Vec3{gammaDot * savedPosition[p].y, 0, 0});
+  displacement[p] = d;
+  position[p] = box.wrap(savedPosition[p] + d);
+}
+
+__global__ void predictorStretchKernel(std::size_t count, const std::uint8_t* flags,
+                                       const Vec3* savedStretch, const Vec3* rate, double dt,
+                                       Vec3* stretch) {
+  const std::size_t k = threadIndex();
+  if (k < count && (flags[k] & InContact)) stretch[k] = savedStretch[k] + dt * rate[k];
+}
+
+// Contacts that exist at the step's start are advanced with the mean rate (Heun); the rate at the
+// predictor geometry is the predictor's own when the contact was lost there. New contacts wait.
+__global__ void correctorContactKernel(std::size_t count, std::uint8_t* flags,
+                                       const std::uint8_t* savedFlags, bool friction,
+                                       const Vec3* savedStretch, const Vec3* ratePredictor,
+                                       const Vec3* rateCorrector, double dt, Vec3* stretch) {
+  const std::size_t k = threadIndex();
+  if (k >= count) return;
+  const bool atPredictor = flags[k] & InContact;
+  flags[k] = savedFlags[k];
+  if (!friction || !(savedFlags[k] & InContact)) return;
+  const Vec3 second = atPredictor ? rateCorrector[k] : ratePredictor[k];
+  stretch[k] = savedStretch[k] + (0.5 * dt) * (ratePredictor[k] + second);
+}
+
+// The affine part of the corrector displacement uses the unwrapped predictor position.
+__global__ void correctorParticleKernel(std::size_t n, const Vec6* V, const Vec6* velocityPredictor,
+                                        const Vec3* savedPosition,
+                                        const Vec3* displacementPredictor, double gammaDot,
+                                        double dt, LeesEdwardsBox box, Vec3* position,
+                                        Vec3* displacementSinceBuild) {
+  const std::size_t p = threadIndex();
+  if (p >= n) return;
+  const Vec3 affine{gammaDot * (savedPosition[p].y + displacementPredictor[p].y), 0, 0};
+  const Vec3 second = dt * (V[p].lin + affine);
+  position[p] = box.wrap(savedPosition[p] + 0.5 * (displacementPredictor[p] + second));
+  displacementSinceBuild[p] += (0.5 * dt) * (velocityPredictor[p].lin + V[p].lin);
+}
+
+// ---- reduction items (evaluated inside CUB's reduction) ----
+
+struct PairCounts {
+  int pairs, lubricated, contacts, frictional, sliding, repulsive;
+  double minGap;
+};
+struct PairCountsOp {
+  __host__ __device__ PairCounts operator()(const PairCounts& a, const PairCounts& b) const {
+    return {a.pairs + b.pairs,         a.lubricated + b.lubricated, a.contacts + b.contacts,
+            a.frictional + b.frictional, a.sliding + b.sliding,     a.repulsive + b.repulsive,
+            a.minGap < b.minGap ? a.minGap : b.minGap};
+  }
+};
+struct PairCountsItem {
+  const std::uint8_t* flags;
+  const double* gap;
+  bool frictional;  // mu > 0
+  __device__ PairCounts operator()(std::size_t k) const {
+    const std::uint8_t f = flags[k];
+    PairCounts c{1, 0, 0, 0, 0, 0, gap[k]};
+    if (f & Lubricated) c.lubricated = 1;
+    if (f & Repulsive) c.repulsive = 1;
+    if (f & InContact) {
+      c.contacts = 1;
+      if (frictional) {
+        c.frictional = 1;
+        if (!(f & Sticking)) c.sliding = 1;
+      }
+    }
+    return c;
+  }
+};
+
+struct ContactItem {
+  const std::uint8_t* flags;
+  __device__ std::size_t operator()(std::size_t k) const { return (flags[k] & InContact) ? 1 : 0; }
+};
+
+// One pair's contributions to the stresslet sums (stresslets()).
+struct StressItem {
+  ParticleView pt;
+  PairView pv;
+  PhysicsParameters prm;
+  const double* X;
+  __device__ StressSums operator()(std::size_t k) const {
+    StressSums t{};
+    const std::uint8_t f = pv.flags[k];
+    if (!(f & (Lubricated | InContact | Repulsive))) return t;
+    const std::uint32_t i = pv.i[k], j = pv.j[k];
+    const double ai = pt.radius[i], aj = pt.radius[j];
+    const Vec3 d = pv.separation[k];
+    const double r = norm(d);
+    const Vec3 n = (1.0 / r) * d;
+    const Vec6 vi0 = loadVec6(X, i, 0), vj0 = loadVec6(X, j, 0);
+    const Vec6 vi1 = loadVec6(X, i, 1), vj1 = loadVec6(X, j, 1);
+    if (f & Lubricated) {
+      const auto c = lubrication::prefactors(ai, aj);
+      const auto L = lubrication::gapFactors(pv.gap[k], prm.delta);
+      const auto sp = lubrication::stresslet(c, n, L, vi0, vj0, unitStrain(),
+                                             prm.stressletRotationUsesYM);
+      const auto si = lubrication::stresslet(c, n, L, vi1, vj1, Sym3{}, prm.stressletRotationUsesYM);
+      t.propHydro += sp.Si + sp.Sj;
+      t.indepHydro += si.Si + si.Sj;
+    }
+    if (f & InContact) {
+      const auto res = contact::dashpotResistance(prm.contactLaw, ai, aj, n);
+      // Dashpot on U^inf + V_prop (i's affine velocity 0: rigid translation is a null mode).
+      const Vec6 Ui{vi0.lin, vi0.ang + unitVorticity()};
+      const Vec6 Uj{vj0.lin + affineRelative(pv, k, 1.0), vj0.ang + unitVorticity()};
+      const Vec3 fProp = -1.0 * lubrication::applyRow(res, true, Ui, Uj).lin;
+      const Vec3 fIndep = -1.0 * lubrication::applyRow(res, true, vi1, vj1).lin;
+      const auto spring = contact::springForce(prm.contactLaw, ai, aj, pv.gap[k], n, stretchOf(pv, k));
+      t.propContact += sym(d, fProp);
+      t.indepContact += sym(d, fIndep + spring.Fi);
+    }
+    if (f & Repulsive) t.indepRepulsion += sym(d, repulsion::forceOnI(prm.repulsionLaw, ai, aj, r, n));
+    return t;
+  }
+};
+
+struct SpeedItem {
+  const Vec6* V;
+  __device__ double operator()(std::size_t p) const { return norm(V[p].lin); }
+};
+
+struct NormItem {
+  const Vec3* v;
+  __device__ double operator()(std::size_t p) const { return norm(v[p]); }
+};
+
+// Normal relative speed of interacting pairs, sliding speed of frictional contacts (§10.2).
+struct PairSpeedItem {
+  ParticleView pt;
+  PairView pv;
+  const Vec6* V;
+  double gammaDot, range;
+  bool friction;
+  __device__ double operator()(std::size_t k) const {
+    const bool touching = pv.flags[k] & InContact;
+    if (pv.gap[k] > range && !touching) return 0.0;
+    const std::uint32_t i = pv.i[k], j = pv.j[k];
+    const Vec3 n = unitNormal(pv, k);
+    double v = fabs(dot(n, V[j].lin - V[i].lin + affineRelative(pv, k, gammaDot)));
+    if (touching && friction) {
+      const double s = norm(slidingVelocity(pt, pv, V, static_cast<std::uint32_t>(k), gammaDot));
+      v = v < s ? s : v;
+    }
+    return v;
+  }
+};
+
+}  // namespace
+
+void computeGeometry(const ParticleView& pt, const LeesEdwardsBox& box, const std::uint32_t* pairI,
+                     const std::uint32_t* pairJ, std::size_t count, Vec3* separation, double* gap,
+                     cudaStream_t stream) {
+  DENSUS_LAUNCH(geometryKernel, count, stream, pt, box, pairI, pairJ, separation, gap);
+}
+
+void updateContacts(const ParticleView& pt, const PairView& pv, const PhysicsParameters& prm,
+                    bool friction, std::uint8_t* flags, Vec3* stretch, cudaStream_t stream) {
+  DENSUS_LAUNCH(contactStateKernel, pv.count, stream, pt, pv, prm, friction, flags, stretch);
+}
+
+HydroCounts buildHydroRows(const PairView& pv, std::size_t n, HydroScratch& scratch,
+                           DeviceBuffer<std::uint32_t>& hydroPairs,
+                           DeviceBuffer<std::uint32_t>& hydroStart,
+                           DeviceBuffer<HydroEntry>& hydroRows, Workspace& ws) {
+  cudaStream_t stream = ws.stream;
+  const std::size_t pairs = pv.count;
+  scratch.mark.resize(pairs + 1);
+  scratch.blockOf.resize(pairs + 1);
+  DENSUS_LAUNCH(hydroMarkKernel, pairs + 1, stream, pairs, pv.flags, scratch.mark.data());
+  detail::exclusiveScan(scratch.mark.data(), scratch.blockOf.data(), pairs + 1, ws);
+  HydroCounts counts;
+  counts.blocks = scratch.blockOf.downloadAt(pairs, stream);
+  hydroPairs.resize(counts.blocks);
+  DENSUS_LAUNCH(hydroScatterKernel, pairs, stream,
+                static_cast<const std::uint32_t*>(scratch.mark.data()),
+                static_cast<const std::uint32_t*>(scratch.blockOf.data()), hydroPairs.data());
+
+  scratch.rowCount.resize(n + 1);
+  hydroStart.resize(n + 1);
+  DENSUS_LAUNCH(hydroRowCountKernel, n + 1, stream, n, pv, scratch.rowCount.data());
+  detail::exclusiveScan(scratch.rowCount.data(), hydroStart.data(), n + 1, ws);
+  hydroRows.resize(2 * counts.blocks);
+  DENSUS_LAUNCH(hydroRowFillKernel, n, stream, pv,
+                static_cast<const std::uint32_t*>(scratch.blockOf.data()),
+                static_cast<const std::uint32_t*>(hydroStart.data()), hydroRows.data());
+
+  counts.contacts =
+      detail::transformReduce(pairs, ContactItem{pv.flags}, detail::SumOp{}, std::size_t{0}, ws);
+  counts.lubricated = counts.blocks - counts.contacts;
+  return counts;
+}
+
+PairStatistics pairStatistics(const PairView& pv, double mu, Workspace& ws) {
+  const PairCounts init{0, 0, 0, 0, 0, 0, std::numeric_limits<double>::infinity()};
+  const PairCounts c = detail::transformReduce(pv.count, PairCountsItem{pv.flags, pv.gap, mu > 0},
+                                               PairCountsOp{}, init, ws);
+  PairStatistics s;
+  s.pairs = c.pairs;
+  s.lubricated = c.lubricated;
+  s.contacts = c.contacts;
+  s.frictional = c.frictional;
+  s.sliding = c.sliding;
+  s.repulsive = c.repulsive;
+  s.minGap = c.minGap;
+  return s;
+}
+
+void rhsLubrication(const ParticleView& pt, const PairView& pv, const PhysicsParameters& prm,
+                    double* B, cudaStream_t stream) {
+  DENSUS_LAUNCH(rhsLubricationKernel, pt.n, stream, pt, pv, prm, B);
+}
+
+void rhsContact(const ParticleView& pt, const PairView& pv, const PhysicsParameters& prm, double* B,
+                cudaStream_t stream) {
+  DENSUS_LAUNCH(rhsContactKernel, pt.n, stream, pt, pv, prm, B);
+}
+
+void rhsRepulsion(const ParticleView& pt, const PairView& pv, const PhysicsParameters& prm,
+                  double* B, cudaStream_t stream) {
+  DENSUS_LAUNCH(rhsRepulsionKernel, pt.n, stream, pt, pv, prm, B);
+}
+
+StressSums stressletSums(const ParticleView& pt, const PairView& pv, const PhysicsParameters& prm,
+                         const double* X, Workspace& ws) {
+  return detail::transformReduce(pv.count, StressItem{pt, pv, prm, X}, detail::SumOp{},
+                                 StressSums{}, ws);
+}
+
+void currentVelocity(std::size_t n, const double* X, double gammaDot, Vec6* V, cudaStream_t stream) {
+  DENSUS_LAUNCH(currentVelocityKernel, n, stream, X, gammaDot, V);
+}
+
+double maxVelocity(const ParticleView& pt, const PairView& pv, const Vec6* V, double gammaDot,
+                   double range, bool friction, Workspace& ws) {
+  const double particles = detail::transformReduce(pt.n, SpeedItem{V}, detail::MaxOp{}, 0.0, ws);
+  const double pairs = detail::transformReduce(
+      pv.count, PairSpeedItem{pt, pv, V, gammaDot, range, friction}, detail::MaxOp{}, 0.0, ws);
+  return particles < pairs ? pairs : particles;
+}
+
+void slidingRates(const ParticleView& pt, const PairView& pv, const Vec6* V, double gammaDot,
+                  Vec3* rate, cudaStream_t stream) {
+  DENSUS_LAUNCH(slidingRateKernel, pv.count, stream, pt, pv, V, gammaDot, rate);
+}
+
+void predictorParticles(std::size_t n, const Vec6* V, const Vec3* savedPosition, double gammaDot,
+                        double dt, const LeesEdwardsBox& box, Vec3* displacement, Vec3* position,
+                        cudaStream_t stream) {
+  DENSUS_LAUNCH(predictorParticleKernel, n, stream, V, savedPosition, gammaDot, dt, box,
+                displacement, position);
+}
+
+void predictorStretch(std::size_t count, const std::uint8_t* flags, const Vec3* savedStretch,
+                      const Vec3* rate, double dt, Vec3* stretch, cudaStream_t stream) {
+  DENSUS_LAUNCH(predictorStretchKernel, count, stream, flags, savedStretch, rate, dt, stretch);
+}
+
+void correctorContacts(std::size_t count, std::uint8_t* flags, const std::uint8_t* savedFlags,
+                       bool friction, const Vec3* savedStretch, const Vec3* ratePredictor,
+                       const Vec3* rateCorrector, double dt, Vec3* stretch, cudaStream_t stream) {
+  DENSUS_LAUNCH(correctorContactKernel, count, stream, flags, savedFlags, friction, savedStretch,
+                ratePredictor, rateCorrector, dt, stretch);
+}
+
+void correctorParticles(std::size_t n, const Vec6* V, const Vec6* velocityPredictor,
+                        const Vec3* savedPosition, const Vec3* displacementPredictor,
+                        double gammaDot, double dt, const LeesEdwardsBox& box, Vec3* position,
+                        Vec3* displacementSinceBuild, cudaStream_t stream) {
+  DENSUS_LAUNCH(correctorParticleKernel, n, stream, V, velocityPredictor, savedPosition,
+                displacementPredictor, gammaDot, dt, box, position, displacementSinceBuild);
+}
+
+double maxNorm(const Vec3* v, std::size_t n, Workspace& ws) {
+  return detail::transformReduce(n, NormItem{v}, detail::MaxOp{}, 0.0, ws);
+}
+
+}  // namespace densus::cuda

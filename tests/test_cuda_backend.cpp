@@ -1,0 +1,638 @@
+// The CUDA backend against the CPU reference backend (issue 4): kernel by kernel on random dense
+// bidisperse configurations (overlaps allowed, random Lees–Edwards shifts), then a whole
+// stress-controlled trajectory. Compiled only in builds with DENSUS_CUDA=ON; every test that needs
+// a GPU skips when none is present (CI has nvcc but no device).
+//
+// Tolerances. The kernels evaluate the same shared formulas in the same order as the CPU loops
+// (per-particle gathers in pair order), so pair lists, flags and contact states must be identical
+// and gathered vectors agree to round-off: the only differences left are the device's log/exp
+// (1 ulp), FMA contraction when built with DENSUS_CUDA_FMAD=ON, the 6x6 Cholesky inverse (Eigen's
+// operation order differs) and the order of global sums (CUB's tree vs the CPU's 256-blocks).
+// Vectors are compared column by column to kTight relative to the column's largest |value| (a
+// component that cancels to ~0 is compared at the magnitude of the terms that cancelled).
+#ifdef DENSUS_HAVE_CUDA
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "backends/cpu/cpu_backend.hpp"
+#include "backends/cuda/cuda_backend.hpp"
+#include "core/initial_state.hpp"
+#include "core/scene.hpp"
+#include "core/simulation.hpp"
+#include "core/stepper.hpp"
+#include "core/units.hpp"
+#include "test_support.hpp"
+
+using namespace densus;
+
+namespace {
+
+constexpr double kTight = 1e-12;
+const char* const kComponent[6] = {"lin.x", "lin.y", "lin.z", "ang.x", "ang.y", "ang.z"};
+
+const double kTau = units::stressToCode(1.0);  // 1/(6 pi)
+
+// Every effect on, with friction, stiffnesses of the trajectory test.
+PhysicsParameters allEffects() {
+  PhysicsParameters p;
+  p.contactLaw.kn = 5000 * kTau;
+  p.contactLaw.kt = 2500 * kTau;
+  p.contactLaw.mu = 0.5;
+  return p;
+}
+
+// Both backends on the same state and parameters, pairs up to date.
+struct Twin {
+  cpu::CpuBackend cpu;
+  cuda::CudaBackend gpu;
+  SimulationState state;
+  Twin(const SimulationState& s, const PhysicsParameters& p) : state(s) {
+    for (Backend* b : {static_cast<Backend*>(&cpu), static_cast<Backend*>(&gpu)}) {
+      b->configure(p);
+      b->upload(state);
+      b->updatePairs(true);
+    }
+  }
+  // The same vector on both sides.
+  void set(SolverVector v, const std::vector<double>& values) {
+    cpu.vector(v) = values;
+    gpu.uploadVector(v, values);
+  }
+};
+
+std::vector<double> randomVector(std::size_t n, unsigned seed, double amplitude = 1.0) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(-amplitude, amplitude);
+  std::vector<double> v(12 * n);
+  for (double& x : v) x = u(rng);
+  return v;
+}
+
+// Column-wise relative comparison of two solver vectors; names the first mismatches.
+::testing::AssertionResult vectorsAgree(const std::vector<double>& cpu,
+                                        const std::vector<double>& gpu, double tolerance) {
+  if (cpu.size() != gpu.size())
+    return ::testing::AssertionFailure()
+           << "sizes differ: cpu " << cpu.size() << ", gpu " << gpu.size();
+  const std::size_t n = cpu.size() / 12;
+  double scale[2] = {0, 0};
+  for (std::size_t k = 0; k < cpu.size(); ++k)
+    scale[(k % 12) / 6] = std::max(scale[(k % 12) / 6], std::fabs(cpu[k]));
+  std::ostringstream msg;
+  int bad = 0;
+  double worst = 0;
+  for (std::size_t p = 0; p < n; ++p)
+    for (int c = 0; c < 2; ++c)
+      for (int k = 0; k < 6; ++k) {
+        const std::size_t idx = p * 12 + c * 6 + k;
+        const double diff = std::fabs(cpu[idx] - gpu[idx]);
+        const double allowed = tolerance * scale[c];
+        if (scale[c] > 0) worst = std::max(worst, diff / scale[c]);
+        if (!(diff <= allowed)) {  // also catches NaN
+          if (bad < 8)
+            msg << "\n  particle " << p << " column " << c << " " << kComponent[k]
+                << ": cpu " << cpu[idx] << ", gpu " << gpu[idx] << ", |diff| " << diff
+                << " > " << allowed << " (column scale " << scale[c] << ")";
+          ++bad;
+        }
+      }
+  if (bad == 0) return ::testing::AssertionSuccess() << "worst relative difference " << worst;
+  return ::testing::AssertionFailure() << bad << " values differ beyond " << tolerance
+                                       << " relative (worst " << worst << "):" << msg.str();
+}
+
+::testing::AssertionResult pairsAgree(double cpu, double gpu, double tolerance, const char* what) {
+  const double diff = std::fabs(cpu - gpu);
+  if (diff <= tolerance * std::max(std::fabs(cpu), 1e-300)) return ::testing::AssertionSuccess();
+  return ::testing::AssertionFailure() << what << ": cpu " << cpu << ", gpu " << gpu
+                                       << ", relative difference " << diff / std::fabs(cpu);
+}
+
+::testing::AssertionResult tensorsAgree(const Sym3& cpu, const Sym3& gpu, double tolerance,
+                                        const std::string& what) {
+  const double a[6] = {cpu.xx, cpu.yy, cpu.zz, cpu.xy, cpu.xz, cpu.yz};
+  const double b[6] = {gpu.xx, gpu.yy, gpu.zz, gpu.xy, gpu.xz, gpu.yz};
+  const char* names[6] = {"xx", "yy", "zz", "xy", "xz", "yz"};
+  double scale = 0;
+  for (double x : a) scale = std::max(scale, std::fabs(x));
+  std::ostringstream msg;
+  bool ok = true;
+  for (int c = 0; c < 6; ++c)
+    if (!(std::fabs(a[c] - b[c]) <= tolerance * scale)) {
+      ok = false;
+      msg << "\n  " << what << "." << names[c] << ": cpu " << a[c] << ", gpu " << b[c]
+          << ", |diff| " << std::fabs(a[c] - b[c]) << " (tensor scale " << scale << ")";
+    }
+  if (ok) return ::testing::AssertionSuccess();
+  return ::testing::AssertionFailure() << "stress components differ beyond " << tolerance
+                                       << " relative:" << msg.str();
+}
+
+::testing::AssertionResult listsAgree(const cpu::PairList& cpu, const cuda::PairIndices& gpu) {
+  const std::size_t common = std::min(cpu.size(), gpu.size());
+  for (std::size_t k = 0; k < common; ++k)
+    if (cpu.i[k] != gpu.i[k] || cpu.j[k] != gpu.j[k])
+      return ::testing::AssertionFailure()
+             << "pair " << k << " differs: cpu (" << cpu.i[k] << ", " << cpu.j[k] << "), gpu ("
+             << gpu.i[k] << ", " << gpu.j[k] << ") of " << cpu.size() << " / " << gpu.size();
+  if (cpu.size() != gpu.size())
+    return ::testing::AssertionFailure() << "sizes differ: cpu " << cpu.size() << ", gpu "
+                                         << gpu.size() << " (first " << common << " agree)";
+  return ::testing::AssertionSuccess();
+}
+
+::testing::AssertionResult statisticsAgree(const PairStatistics& a, const PairStatistics& b) {
+  std::ostringstream msg;
+  auto field = [&](const char* name, int x, int y) {
+    if (x != y) msg << "\n  " << name << ": cpu " << x << ", gpu " << y;
+  };
+  field("pairs", a.pairs, b.pairs);
+  field("lubricated", a.lubricated, b.lubricated);
+  field("contacts", a.contacts, b.contacts);
+  field("frictional", a.frictional, b.frictional);
+  field("sliding", a.sliding, b.sliding);
+  field("repulsive", a.repulsive, b.repulsive);
+  if (!(std::fabs(a.minGap - b.minGap) <= 1e-14 * std::max(1.0, std::fabs(a.minGap))) &&
+      !(std::isinf(a.minGap) && a.minGap == b.minGap))
+    msg << "\n  minGap: cpu " << a.minGap << ", gpu " << b.minGap;
+  if (msg.str().empty()) return ::testing::AssertionSuccess();
+  return ::testing::AssertionFailure() << "pair statistics differ:" << msg.str();
+}
+
+// Contact records (i, j, sticking exactly; stretch to tolerance relative to its size or 1e-300).
+::testing::AssertionResult contactsAgree(const std::vector<ContactRecord>& cpu,
+                                         const std::vector<ContactRecord>& gpu, double tolerance) {
+  if (cpu.size() != gpu.size())
+    return ::testing::AssertionFailure() << "contact counts differ: cpu " << cpu.size()
+                                         << ", gpu " << gpu.size();
+  double scale = 0;
+  for (const ContactRecord& c : cpu) scale = std::max(scale, norm(c.xi));
+  for (std::size_t k = 0; k < cpu.size(); ++k) {
+    const ContactRecord &a = cpu[k], &b = gpu[k];
+    if (a.i != b.i || a.j != b.j || a.sticking != b.sticking)
+      return ::testing::AssertionFailure()
+             << "contact " << k << ": cpu (" << a.i << ", " << a.j << ", sticking " << a.sticking
+             << "), gpu (" << b.i << ", " << b.j << ", sticking " << b.sticking << ")";
+    if (!(norm(a.xi - b.xi) <= tolerance * scale))
+      return ::testing::AssertionFailure()
+             << "contact " << k << " (" << a.i << ", " << a.j << ") stretch: cpu (" << a.xi.x
+             << ", " << a.xi.y << ", " << a.xi.z << "), gpu (" << b.xi.x << ", " << b.xi.y << ", "
+             << b.xi.z << ")";
+  }
+  return ::testing::AssertionSuccess();
+}
+
+::testing::AssertionResult positionsAgree(const SimulationState& cpu, const SimulationState& gpu,
+                                          double tolerance) {
+  if (cpu.box.shift != gpu.box.shift)
+    return ::testing::AssertionFailure() << "shift: cpu " << cpu.box.shift << ", gpu "
+                                         << gpu.box.shift;
+  for (std::size_t p = 0; p < cpu.size(); ++p) {
+    const double d = norm(cpu.position[p] - gpu.position[p]);
+    if (!(d <= tolerance * cpu.box.L))
+      return ::testing::AssertionFailure()
+             << "particle " << p << ": cpu (" << cpu.position[p].x << ", " << cpu.position[p].y
+             << ", " << cpu.position[p].z << "), gpu (" << gpu.position[p].x << ", "
+             << gpu.position[p].y << ", " << gpu.position[p].z << ")";
+  }
+  return ::testing::AssertionSuccess();
+}
+
+// Dense bidisperse spheres at the number density of 500 in L = 16 (heavy overlaps), some placed
+// on the y boundaries, the Lees–Edwards shift given.
+SimulationState denseState(int count, unsigned seed, double shift) {
+  const double L = 16 * std::cbrt(count / 500.0);
+  SimulationState s = densus::testing::randomDense(count, L, seed, shift * L);
+  for (int p = 0; p < count / 20; ++p) s.position[p].y = p % 2 ? 1e-9 : L - 1e-9;
+  return s;
+}
+
+// Contact history for the state: overlapping pairs and some barely separated ones (destroyed at
+// the first update), random stretches of up to twice the Coulomb limit (some slide), random flags.
+void addContactHistory(SimulationState& s, const PhysicsParameters& p, unsigned seed) {
+  const cpu::PairList near = cpu::buildPairList(s.position, s.radius, s.partner, s.box, 0.05, 0.0);
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(-1, 1);
+  s.contacts.clear();
+  for (std::size_t k = 0; k < near.size(); ++k) {
+    const std::uint32_t i = near.i[k], j = near.j[k];
+    const double ai = s.radius[i], aj = s.radius[j];
+    const double h = 2 * (norm(s.box.minimumImage(s.position[j] - s.position[i])) - ai - aj) / (ai + aj);
+    if (h > 0 && u(rng) < 0.5) continue;
+    const double abar = 0.5 * (ai + aj);
+    const double limit = p.contactLaw.mu * p.contactLaw.kn * abar * std::fabs(h) / p.contactLaw.kt;
+    const Vec3 xi{limit * u(rng), limit * u(rng), limit * u(rng)};
+    s.contacts.push_back({i, j, xi, u(rng) > 0});
+  }
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Neighbour list
+
+TEST(CudaBackend, PairListIsTheCpuListUnderAnyShift) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  for (int count : {500, 3000})
+    for (double shift : {0.0, 0.37, 0.81, 1 - 1e-10}) {
+      SimulationState s = denseState(count, 7 + count, shift);
+      // Dimer partners are never listed.
+      for (int p = 100; p < 160; p += 2) s.partner[p] = p + 1, s.partner[p + 1] = p;
+      Twin t(s, PhysicsParameters{});
+      const PhysicsParameters p;
+      const cpu::PairList want = cpu::buildPairList(s.position, s.radius, s.partner, s.box,
+                                                    p.interactionRange(), p.skin);
+      ASSERT_GT(want.size(), 5u * count);
+      EXPECT_TRUE(listsAgree(want, t.gpu.downloadPairList())) << count << " spheres, shift " << shift;
+      EXPECT_TRUE(listsAgree(t.cpu.pairList(), t.gpu.downloadPairList()));
+    }
+}
+
+TEST(CudaBackend, SmallBoxesUseTheBruteForceSearchAndTooSmallOnesThrow) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  // L = 7.5 holds 2 cells of width 3.48: the O(N^2) kernel.
+  SimulationState s = densus::testing::randomDense(40, 7.5, 1, 2.3);
+  Twin t(s, PhysicsParameters{});
+  EXPECT_TRUE(listsAgree(t.cpu.pairList(), t.gpu.downloadPairList()));
+  EXPECT_GT(t.cpu.pairList().size(), 40u);
+  SimulationState tiny = densus::testing::randomDense(10, 6.0, 2);
+  cuda::CudaBackend gpu;
+  gpu.configure(PhysicsParameters{});
+  gpu.upload(tiny);
+  EXPECT_THROW(gpu.updatePairs(true), std::runtime_error);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Pair state: flags, gaps, contact creation/destruction/projection/Coulomb, history merge
+
+TEST(CudaBackend, FlagsGapsAndContactStatesMatch) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  for (int count : {500, 3000}) {
+    const PhysicsParameters p = allEffects();
+    SimulationState s = denseState(count, 3 * count, 0.41);
+    addContactHistory(s, p, 5);
+    Twin t(s, p);
+    const PairStatistics a = t.cpu.pairStatistics(), b = t.gpu.pairStatistics();
+    EXPECT_TRUE(statisticsAgree(a, b)) << count << " spheres";
+    EXPECT_GT(a.contacts, count);
+    EXPECT_GT(a.sliding, 10);
+    EXPECT_LT(a.sliding, a.contacts);
+    EXPECT_GT(a.lubricated, count / 2);
+    // Gaps against the host formula (bitwise without FMA contraction), flags against the
+    // thresholds of updateContacts applied to the device's own gaps.
+    const cuda::PairIndices list = t.gpu.downloadPairList();
+    const std::vector<double> gap = t.gpu.downloadPairGaps();
+    const std::vector<std::uint8_t> flags = t.gpu.downloadPairFlags();
+    ASSERT_EQ(gap.size(), list.size());
+    ASSERT_EQ(flags.size(), list.size());
+    for (std::size_t k = 0; k < list.size(); ++k) {
+      const std::uint32_t i = list.i[k], j = list.j[k];
+      const double ai = s.radius[i], aj = s.radius[j];
+      const double h = 2 * (norm(s.box.minimumImage(s.position[j] - s.position[i])) - ai - aj) / (ai + aj);
+      ASSERT_NEAR(gap[k], h, 1e-13) << "pair " << k << " (" << i << ", " << j << ")";
+      const bool contact = flags[k] & 2, lubricated = flags[k] & 1, repulsive = flags[k] & 4;
+      ASSERT_EQ(contact, gap[k] <= 0) << "pair " << k << " (" << i << ", " << j << ") h " << gap[k];
+      ASSERT_EQ(lubricated, gap[k] > 0 && gap[k] <= p.lubricationRange)
+          << "pair " << k << " (" << i << ", " << j << ") h " << gap[k];
+      ASSERT_EQ(repulsive, gap[k] <= p.repulsionLaw.cutoff)
+          << "pair " << k << " (" << i << ", " << j << ") h " << gap[k];
+    }
+    SimulationState outCpu, outGpu;
+    t.cpu.download(outCpu);
+    t.gpu.download(outGpu);
+    EXPECT_TRUE(contactsAgree(outCpu.contacts, outGpu.contacts, kTight)) << count << " spheres";
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Right-hand sides, operator, preconditioner, CG vector operations
+
+TEST(CudaBackend, RightHandSidesMatch) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  struct Case {
+    const char* name;
+    PhysicsParameters p;
+  };
+  std::vector<Case> cases;
+  cases.push_back({"all effects", allEffects()});
+  cases.push_back({"dashpot torque from force", allEffects()});
+  cases.back().p.dashpotTorqueFromForce = true;
+  cases.push_back({"normal relaxation time", allEffects()});
+  cases.back().p.contactLaw.normalRelaxationTime = 0.01;
+  cases.push_back({"frictionless", allEffects()});
+  cases.back().p.contactLaw.mu = 0;
+  cases.push_back({"no contacts", allEffects()});
+  cases.back().p.contact = false;
+  cases.push_back({"no lubrication", allEffects()});
+  cases.back().p.lubrication = false;
+  for (int count : {500, 3000})
+    for (const Case& c : cases) {
+      SimulationState s = denseState(count, 11 * count, 0.13);
+      addContactHistory(s, c.p, 9);
+      Twin t(s, c.p);
+      t.cpu.computeRhs();
+      t.gpu.computeRhs();
+      EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::B), t.gpu.downloadVector(SolverVector::B), kTight))
+          << c.name << ", " << count << " spheres";
+    }
+}
+
+TEST(CudaBackend, ResistanceOperatorMatchesInBothModes) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  for (int count : {500, 3000})
+    for (bool stored : {true, false})
+      for (bool block : {true, false}) {
+        PhysicsParameters p = allEffects();
+        p.storedResistance = stored;
+        p.blockJacobi = block;
+        SimulationState s = denseState(count, 13 * count, 0.77);
+        addContactHistory(s, p, 3);
+        Twin t(s, p);
+        t.cpu.prepareOperator();
+        t.gpu.prepareOperator();
+        for (unsigned seed : {1u, 2u}) {
+          t.set(SolverVector::P, randomVector(count, seed));
+          t.cpu.applyResistance(SolverVector::P, SolverVector::Q);
+          t.gpu.applyResistance(SolverVector::P, SolverVector::Q);
+          EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::Q), t.gpu.downloadVector(SolverVector::Q), kTight))
+              << count << " spheres, stored " << stored << ", block " << block << ", seed " << seed;
+        }
+        EXPECT_EQ(t.cpu.counters().storage_bytes, t.gpu.counters().storage_bytes);
+      }
+}
+
+TEST(CudaBackend, PreconditionerAndCgVectorOperationsMatch) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  for (int count : {500, 3000})
+    for (bool stored : {true, false})
+      for (bool block : {true, false}) {
+        PhysicsParameters p = allEffects();
+        p.storedResistance = stored;
+        p.blockJacobi = block;
+        SimulationState s = denseState(count, 17 * count, 0.5);
+        addContactHistory(s, p, 4);
+        Twin t(s, p);
+        t.cpu.prepareOperator();
+        t.gpu.prepareOperator();
+        const std::string where = std::to_string(count) + " spheres, stored " +
+                                  std::to_string(stored) + ", block " + std::to_string(block);
+        auto same = [&](SolverVector v, const char* name) {
+          EXPECT_TRUE(vectorsAgree(t.cpu.vector(v), t.gpu.downloadVector(v), kTight)) << name << ", " << where;
+        };
+        // startResidual: R = B - Q, Z = M^-1 R, P = Z, returns R.Z.
+        t.set(SolverVector::B, randomVector(count, 1));
+        t.set(SolverVector::Q, randomVector(count, 2, 0.5));
+        const Pair2 rzCpu = t.cpu.startResidual(), rzGpu = t.gpu.startResidual();
+        same(SolverVector::R, "R");
+        same(SolverVector::Z, "Z = M^-1 R");
+        same(SolverVector::P, "P");
+        for (int c = 0; c < 2; ++c) EXPECT_TRUE(pairsAgree(rzCpu[c], rzGpu[c], kTight, "R.Z")) << where;
+        // updateIterate: X += alpha P, R -= alpha Q, Z = M^-1 R, returns (R.Z, R.R).
+        t.set(SolverVector::X, randomVector(count, 3));
+        t.set(SolverVector::Q, randomVector(count, 4));
+        const Pair2 alpha{0.3, -0.7};
+        const auto sumsCpu = t.cpu.updateIterate(alpha), sumsGpu = t.gpu.updateIterate(alpha);
+        same(SolverVector::X, "X");
+        same(SolverVector::R, "R");
+        same(SolverVector::Z, "Z");
+        for (int c = 0; c < 2; ++c) {
+          EXPECT_TRUE(pairsAgree(sumsCpu[0][c], sumsGpu[0][c], kTight, "R.Z")) << where;
+          EXPECT_TRUE(pairsAgree(sumsCpu[1][c], sumsGpu[1][c], kTight, "R.R")) << where;
+        }
+        // updateDirection, dot, scale, zero.
+        t.cpu.updateDirection({0.2, 1.5});
+        t.gpu.updateDirection({0.2, 1.5});
+        same(SolverVector::P, "P = Z + beta P");
+        const Pair2 dCpu = t.cpu.dot(SolverVector::X, SolverVector::P);
+        const Pair2 dGpu = t.gpu.dot(SolverVector::X, SolverVector::P);
+        for (int c = 0; c < 2; ++c) EXPECT_TRUE(pairsAgree(dCpu[c], dGpu[c], 1e-11, "X.P")) << where;
+        t.cpu.scale(SolverVector::X, {2.0, 0.0});
+        t.gpu.scale(SolverVector::X, {2.0, 0.0});
+        same(SolverVector::X, "scaled X");
+        t.cpu.zero(SolverVector::Q);
+        t.gpu.zero(SolverVector::Q);
+        same(SolverVector::Q, "zeroed Q");
+      }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Stresslets and the velocity bound
+
+TEST(CudaBackend, StressletsMatch) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  for (int count : {500, 3000})
+    for (bool ym : {false, true}) {
+      PhysicsParameters p = allEffects();
+      p.stressletRotationUsesYM = ym;
+      SimulationState s = denseState(count, 19 * count, 0.29);
+      addContactHistory(s, p, 6);
+      Twin t(s, p);
+      t.set(SolverVector::X, randomVector(count, 8, 0.3));
+      const StressSplit a = t.cpu.stresslets(), b = t.gpu.stresslets();
+      const std::string where = std::to_string(count) + " spheres, YM " + std::to_string(ym);
+      EXPECT_TRUE(tensorsAgree(a.prop.solvent, b.prop.solvent, kTight, "prop.solvent")) << where;
+      EXPECT_TRUE(tensorsAgree(a.prop.hydrodynamic, b.prop.hydrodynamic, kTight, "prop.hydrodynamic")) << where;
+      EXPECT_TRUE(tensorsAgree(a.prop.contact, b.prop.contact, kTight, "prop.contact")) << where;
+      EXPECT_TRUE(tensorsAgree(a.indep.hydrodynamic, b.indep.hydrodynamic, kTight, "indep.hydrodynamic")) << where;
+      EXPECT_TRUE(tensorsAgree(a.indep.contact, b.indep.contact, kTight, "indep.contact")) << where;
+      EXPECT_TRUE(tensorsAgree(a.indep.repulsion, b.indep.repulsion, kTight, "indep.repulsion")) << where;
+      EXPECT_TRUE(tensorsAgree(a.prop.total(), b.prop.total(), kTight, "prop.total")) << where;
+      EXPECT_TRUE(tensorsAgree(a.indep.total(), b.indep.total(), kTight, "indep.total")) << where;
+    }
+}
+
+TEST(CudaBackend, MaxVelocityMatches) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  for (int count : {500, 3000})
+    for (double mu : {0.0, 0.5}) {
+      PhysicsParameters p = allEffects();
+      p.contactLaw.mu = mu;
+      SimulationState s = denseState(count, 23 * count, 0.61);
+      addContactHistory(s, p, 7);
+      Twin t(s, p);
+      t.set(SolverVector::X, randomVector(count, 9, 0.2));
+      for (double gammaDot : {1.3, -0.4, 0.0}) {
+        const double a = t.cpu.maxVelocity(gammaDot), b = t.gpu.maxVelocity(gammaDot);
+        EXPECT_TRUE(pairsAgree(a, b, kTight, "max velocity"))
+            << count << " spheres, mu " << mu << ", gamma_dot " << gammaDot;
+      }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Moves: predictor, corrector (Heun stretches), Lees–Edwards wrapping, rebuild and history merge
+
+TEST(CudaBackend, PredictorCorrectorMovesMatch) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  for (int count : {500, 3000}) {
+    const PhysicsParameters p = allEffects();
+    SimulationState s = denseState(count, 29 * count, 0.93);
+    addContactHistory(s, p, 8);
+    Twin t(s, p);
+    const double L = s.box.L;
+    for (int round = 0; round < 4; ++round) {
+      const std::string where = std::to_string(count) + " spheres, round " + std::to_string(round);
+      // Large enough moves that particles cross the boundaries and the list is rebuilt.
+      const double g1 = 0.8 - 0.3 * round, g2 = g1 + 0.05, dt = round == 2 ? 0.5 : 0.02;
+      t.cpu.beginStep();
+      t.gpu.beginStep();
+      t.set(SolverVector::X, randomVector(count, 31 + round, 0.5));
+      t.cpu.predictorMove(g1, dt, g1 * L * dt);
+      t.gpu.predictorMove(g1, dt, g1 * L * dt);
+      t.cpu.updatePairs(false);
+      t.gpu.updatePairs(false);
+      SimulationState a, b;
+      t.cpu.download(a);
+      t.gpu.download(b);
+      ASSERT_TRUE(positionsAgree(a, b, kTight)) << "predictor, " << where;
+      ASSERT_TRUE(statisticsAgree(t.cpu.pairStatistics(), t.gpu.pairStatistics())) << "predictor, " << where;
+      ASSERT_TRUE(contactsAgree(a.contacts, b.contacts, kTight)) << "predictor, " << where;
+      t.set(SolverVector::X, randomVector(count, 41 + round, 0.5));
+      const double shift = 0.5 * (g1 + g2) * dt * L;
+      t.cpu.correctorMove(g2, dt, shift);
+      t.gpu.correctorMove(g2, dt, shift);
+      t.cpu.updatePairs(true);
+      t.gpu.updatePairs(true);
+      t.cpu.download(a);
+      t.gpu.download(b);
+      ASSERT_TRUE(positionsAgree(a, b, kTight)) << "corrector, " << where;
+      ASSERT_TRUE(listsAgree(t.cpu.pairList(), t.gpu.downloadPairList())) << "corrector, " << where;
+      ASSERT_TRUE(statisticsAgree(t.cpu.pairStatistics(), t.gpu.pairStatistics())) << "corrector, " << where;
+      ASSERT_TRUE(contactsAgree(a.contacts, b.contacts, kTight)) << "corrector, " << where;
+      ASSERT_EQ(a.velocity.size(), b.velocity.size());
+      for (std::size_t q = 0; q < a.velocity.size(); ++q)
+        ASSERT_LE(norm(a.velocity[q].lin - b.velocity[q].lin) + norm(a.velocity[q].ang - b.velocity[q].ang), 1e-14)
+            << "velocity of particle " << q << ", " << where;
+    }
+    EXPECT_EQ(t.cpu.counters().phases.at("neighbour_search").calls,
+              t.gpu.counters().phases.at("neighbour_search").calls);
+    EXPECT_GE(t.gpu.counters().phases.at("neighbour_search").calls, 2);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// A whole stress-controlled run on both backends
+
+TEST(CudaBackend, StressControlledTrajectoryFollowsTheCpu) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  SimulationState s = randomSpheres(300, 0.5, 1.4, 17);
+  relaxOverlaps(s, 1e-3, 100000);
+  const PhysicsParameters p = allEffects();  // kn = 5000 tau, kt = 2500 tau, mu = 0.5
+  Twin t(s, p);
+  ControlSettings c;
+  c.stressControl = true;
+  c.target = kTau;
+  c.epsilon = 1e-3;
+  c.cg.tolerance = 1e-10;
+  Stepper onCpu(t.cpu, c), onGpu(t.gpu, c);
+  // The dynamics is chaotic and every solve stops at a residual of 1e-10, so round-off
+  // differences (1e-16) grow from step to step. Early steps must agree tightly (1e-9 relative
+  // over the first 50 steps: an operator, right-hand side or move that differs by more than
+  // round-off shows there at once); later steps only to 1e-6 (growth of round-off, plus a CG
+  // that may stop one iteration earlier on one side). Contact counts must agree exactly early on.
+  const int steps = 200, early = 50;
+  double worstEarly = 0, worstLate = 0;
+  int contactMismatches = 0;
+  for (int k = 0; k < steps; ++k) {
+    const StepResult a = onCpu.step(100.0, "cpu"), b = onGpu.step(100.0, "gpu");
+    const double tolerance = k < early ? 1e-9 : 1e-6;
+    auto rel = [](double x, double y) { return std::fabs(x - y) / std::max(std::fabs(x), 1e-300); };
+    const double diffs[] = {rel(a.corrector.gammaDot, b.corrector.gammaDot), rel(a.dt, b.dt),
+                            rel(a.corrector.stress.xx, b.corrector.stress.xx),
+                            rel(a.corrector.stress.yy, b.corrector.stress.yy),
+                            rel(a.corrector.stress.xy, b.corrector.stress.xy)};
+    const double worst = *std::max_element(std::begin(diffs), std::end(diffs));
+    double& window = k < early ? worstEarly : worstLate;
+    window = std::max(window, worst);
+    ASSERT_LE(worst, tolerance)
+        << "step " << k << ": gamma_dot cpu " << a.corrector.gammaDot << " gpu "
+        << b.corrector.gammaDot << ", dt cpu " << a.dt << " gpu " << b.dt << ", Sigma_xx cpu "
+        << a.corrector.stress.xx << " gpu " << b.corrector.stress.xx << ", Sigma_yy cpu "
+        << a.corrector.stress.yy << " gpu " << b.corrector.stress.yy << ", CG iterations cpu "
+        << a.cgIterations << " gpu " << b.cgIterations;
+    const PairStatistics sa = t.cpu.pairStatistics(), sb = t.gpu.pairStatistics();
+    if (k < early) ASSERT_TRUE(statisticsAgree(sa, sb)) << "step " << k;
+    else if (sa.contacts != sb.contacts) ++contactMismatches;
+  }
+  std::printf("[ cuda     ] 300 spheres, %d steps: worst relative difference %.3g (steps < %d), "
+              "%.3g (later); later steps with different contact counts: %d\n",
+              steps, worstEarly, early, worstLate, contactMismatches);
+  RecordProperty("worst_relative_difference_early", std::to_string(worstEarly));
+  RecordProperty("worst_relative_difference_late", std::to_string(worstLate));
+  // The same phases, effects and storage accounting as the CPU.
+  auto keys = [](const std::map<std::string, PhaseCounter>& m) {
+    std::vector<std::string> k;
+    for (const auto& [name, counter] : m) k.push_back(name);
+    return k;
+  };
+  EXPECT_EQ(keys(t.cpu.counters().phases), keys(t.gpu.counters().phases));
+  EXPECT_EQ(keys(t.cpu.counters().effects), keys(t.gpu.counters().effects));
+  EXPECT_EQ(t.cpu.counters().storage_bytes, t.gpu.counters().storage_bytes);
+  for (const char* phase : {"neighbour_search", "pair_geometry", "rhs", "prepare_operator",
+                            "stresslets", "move"})
+    EXPECT_EQ(t.cpu.counters().phases.at(phase).calls, t.gpu.counters().phases.at(phase).calls)
+        << phase;
+}
+
+TEST(CudaBackend, EffectsThatAreOffAllocateNothing) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  SimulationState s = randomSpheres(120, 0.5, 1.4, 3);
+  relaxOverlaps(s, 1e-3, 100000);
+  for (int variant = 0; variant < 3; ++variant) {
+    PhysicsParameters p = allEffects();
+    if (variant == 0) p.contactLaw.mu = 0;  // frictionless: no stretches
+    if (variant == 1) p.contact = false;    // no contacts: no flags saved, no dashpots
+    if (variant == 2) p.lubrication = false, p.storedResistance = false;
+    Twin t(s, p);
+    ControlSettings c;
+    c.target = kTau;
+    c.epsilon = 1e-3;
+    c.cg.tolerance = 1e-8;
+    Stepper onCpu(t.cpu, c), onGpu(t.gpu, c);
+    for (int k = 0; k < 5; ++k) {
+      onCpu.step(100.0, "cpu");
+      onGpu.step(100.0, "gpu");
+    }
+    EXPECT_EQ(t.cpu.counters().storage_bytes, t.gpu.counters().storage_bytes) << "variant " << variant;
+    const auto& gpuStorage = t.gpu.counters().storage_bytes;
+    const auto& gpuEffects = t.gpu.counters().effects;
+    if (variant == 0) {
+      EXPECT_EQ(gpuStorage.count("friction"), 0u);
+      EXPECT_EQ(gpuEffects.count("friction"), 0u);
+    }
+    if (variant == 1) {
+      EXPECT_EQ(gpuStorage.count("contact"), 0u);
+      EXPECT_EQ(gpuEffects.count("contact"), 0u);
+      EXPECT_EQ(gpuStorage.count("friction"), 0u);
+    }
+    if (variant == 2) {
+      EXPECT_EQ(gpuStorage.count("lubrication"), 0u);
+      EXPECT_EQ(gpuEffects.count("lubrication"), 0u);
+    }
+  }
+}
+
+// The one test that runs without a device: the factory names the problem.
+TEST(CudaBackend, FactoryGivesTheCudaBackendOrSaysWhyNot) {
+  if (densus::cuda::deviceAvailable()) {
+    EXPECT_EQ(makeBackend("cuda")->name(), "cuda");
+  } else {
+    try {
+      makeBackend("cuda");
+      ADD_FAILURE() << "makeBackend(\"cuda\") did not throw without a device";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("no CUDA device is available"), std::string::npos) << e.what();
+    }
+  }
+}
+
+#endif  // DENSUS_HAVE_CUDA

@@ -1,0 +1,183 @@
+// Dimer suspensions on the CPU backend (PHYSICS.md §2.2, §7, §8, §11.2): initial states, the
+// Jeffery orbit of an isolated bonded dimer, the bond stress, and the operator with dashpots.
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <cmath>
+
+#include "backends/cpu/cpu_backend.hpp"
+#include "core/conjugate_gradient.hpp"
+#include "core/initial_state.hpp"
+#include "core/order_parameter.hpp"
+#include "core/physics/dimer_bond.hpp"
+#include "core/stepper.hpp"
+#include "core/units.hpp"
+#include "test_support.hpp"
+
+using namespace densus;
+
+namespace {
+
+SimulationState isolatedDimer(double a, double alpha, Vec3 n, double L = 30) {
+  SimulationState s;
+  s.box.L = L;
+  const double rest = dimer::restSeparation(a, alpha);
+  const Vec3 c{0.5 * L, 0.5 * L, 0.5 * L};
+  s.position = {c - (0.5 * rest) * n, c + (0.5 * rest) * n};
+  s.radius = {a, a};
+  s.partner = {1, 0};
+  s.velocity.assign(2, Vec6{});
+  s.bonds = {{0, 1, rest, {}, {}}};
+  return s;
+}
+
+// Angle of the bond in the x-y (shear) plane.
+double bondAngle(cpu::CpuBackend& backend) {
+  SimulationState scratch;
+  backend.download(scratch);
+  const Vec3 r = scratch.box.minimumImage(scratch.position[1] - scratch.position[0]);
+  return std::atan2(r.y, r.x);
+}
+
+}  // namespace
+
+TEST(DimerInitialState, NoOverlapsBondsAtRestAndTheUnionVolumeFraction) {
+  for (double alpha : {1.05, 1.5, 2.0}) {
+    SimulationState s = randomDimers(150, 0.5, alpha, 1.4, 9);
+    ASSERT_EQ(s.size(), 300u);
+    relaxOverlaps(s, 1e-3, 200000);
+    const auto pairs = cpu::bruteForcePairList(s.position, s.radius, s.partner, s.box, 0.0, 0.0);
+    for (std::size_t k = 0; k < pairs.size(); ++k) {
+      const Vec3 d = s.box.minimumImage(s.position[pairs.j[k]] - s.position[pairs.i[k]]);
+      const double sum = s.radius[pairs.i[k]] + s.radius[pairs.j[k]];
+      EXPECT_GT(2 * (norm(d) - sum) / sum, -1e-3) << "alpha " << alpha;
+    }
+    double volume = 0;
+    for (const DimerBond& b : s.bonds) {
+      const Vec3 r = s.box.minimumImage(s.position[b.j] - s.position[b.i]);
+      EXPECT_NEAR(norm(r), b.rest, 1e-3) << "alpha " << alpha;
+      // The stretch starts as the length mismatch along the bond (§7.1).
+      EXPECT_NEAR(norm(b.xiT), std::fabs(norm(r) - b.rest), 1e-12);
+      volume += dimer::unionVolume(s.radius[b.i], b.rest);
+    }
+    EXPECT_NEAR(volume / std::pow(s.box.L, 3), 0.5, 1e-12) << "alpha " << alpha;
+  }
+}
+
+// An isolated dimer with Stokes drag only tumbles on a Jeffery orbit. For two point-drag spheres
+// at +-q n (q = s/2) moving rigidly, the torque balance gives
+//   dn/dt = Omega x n + B (E n - (n.E.n) n),  B = zeta_t q^2 / (zeta_t q^2 + zeta_r),
+// with zeta_t = 6 pi eta a and zeta_r = 8 pi eta a^3 (code units a and 4/3 a^3). In the shear
+// plane d theta/dt = -1/2 + (B/2) cos 2 theta: the period is T = 4 pi / sqrt(1 - B^2) (= 2 pi
+// (r_e + 1/r_e) with r_e = sqrt((1+B)/(1-B))), and turning from theta = 0 to -pi/2 takes T/4.
+TEST(DimerJeffery, IsolatedBondedDimerTumblesWithTheAnalyticPeriod) {
+  for (double alpha : {1.5, 2.0}) {
+    const double a = 1.0, q = dimer::restSeparation(a, alpha) / 2;
+    const double B = a * q * q / (a * q * q + 4.0 / 3.0 * a * a * a);
+    const double quarter = units::pi / std::sqrt(1 - B * B);
+
+    PhysicsParameters p;
+    p.lubrication = p.contact = p.repulsion = false;
+    p.bondLaw.kt = p.bondLaw.ka = 1e4;
+    // Bond dashpots (t_D = 1e-3) damp the stiff spring modes; rigid motions are their null space,
+    // so they leave the orbit alone while letting the time step follow epsilon.
+    p.bondLaw.gammaT = p.bondLaw.gammaA = 10;
+    cpu::CpuBackend backend;
+    backend.configure(p);
+    backend.upload(isolatedDimer(a, alpha, {1, 0, 0}));
+    backend.updatePairs(true);
+    ControlSettings c;
+    c.stressControl = false;
+    c.target = 1.0;
+    c.epsilon = 1e-3;
+    c.cg.tolerance = 1e-12;
+    Stepper stepper(backend, c);
+    double time = 0, previous = bondAngle(backend);
+    while (true) {  // until the bond reaches theta = -pi/2, interpolating the last step
+      const StepResult r = stepper.step(1e9, "jeffery");
+      const double angle = bondAngle(backend);
+      if (angle <= -units::pi / 2) {
+        time += r.dt * (previous + units::pi / 2) / (previous - angle);
+        break;
+      }
+      time += r.dt;
+      previous = angle;
+      ASSERT_LT(time, 2 * quarter);
+    }
+    EXPECT_NEAR(time, quarter, 2e-3 * quarter) << "alpha " << alpha << " B " << B;
+    // The lab-frame stretch (§7.1) is not rotated with the bond: the length drifts at a rate
+    // ~ |omega| |xi_t| (~1e-4 per unit time here), which stays far below a percent.
+    EXPECT_LT(backend.pairStatistics().maxBondStretch, 2e-3);
+  }
+}
+
+TEST(DimerStress, BondStressCountedOnceByDefaultTwiceWithTheSwitch) {
+  Sym3 once, twice;
+  for (bool doubleCount : {false, true}) {
+    PhysicsParameters p;
+    p.lubrication = p.contact = p.repulsion = false;
+    p.bondLaw.kt = p.bondLaw.ka = 100;
+    p.dimerStressDoubleCount = doubleCount;
+    SimulationState s = isolatedDimer(1.0, 1.5, densus::testing::unit({1, 1, 0}));
+    s.bonds[0].xiT = Vec3{0.01, 0.01, 0};  // stretched along the bond
+    cpu::CpuBackend backend;
+    backend.configure(p);
+    backend.upload(s);
+    backend.updatePairs(true);
+    ControlSettings c;
+    c.stressControl = false;
+    c.target = 0.0;
+    c.cg.tolerance = 1e-12;
+    Stepper stepper(backend, c);
+    const Evaluation e = stepper.evaluate();
+    (doubleCount ? twice : once) = e.split.indep.bond;
+  }
+  // sym(r_ij, f_i) / V with f_i = k xi (towards j: tensile, positive along the bond).
+  const double V = 30.0 * 30.0 * 30.0;
+  const Vec3 r = 1.0 * densus::testing::unit({1, 1, 0});
+  const Sym3 expected = (1.0 / V) * sym(r, Vec3{1, 1, 0});
+  EXPECT_NEAR(once.xy, expected.xy, 1e-15);
+  EXPECT_NEAR(once.xx, expected.xx, 1e-15);
+  EXPECT_GT(once.xy, 0);
+  EXPECT_NEAR(twice.xy, 2 * once.xy, 1e-16);
+}
+
+TEST(DimerOperator, WithDashpotsSymmetricPositiveDefiniteAndCgEqualsDirectSolve) {
+  SimulationState s = randomDimers(20, 0.45, 1.5, 1.4, 4);
+  PhysicsParameters p;
+  p.bondLaw.kt = p.bondLaw.ka = 50;
+  p.bondLaw.gammaT = p.bondLaw.gammaA = 0.7;
+  for (DimerBond& b : s.bonds) b.xiT = Vec3{1e-3, -2e-3, 5e-4};
+  cpu::CpuBackend backend;
+  backend.configure(p);
+  backend.upload(s);
+  backend.updatePairs(true);
+  backend.computeRhs();
+  backend.prepareOperator();
+  const int dim = 6 * static_cast<int>(s.size());
+  Eigen::MatrixXd R(dim, dim), Bm(dim, 2);
+  auto& X = backend.vector(SolverVector::X);
+  auto& Q = backend.vector(SolverVector::Q);
+  const std::vector<double> rhs = backend.vector(SolverVector::B);
+  for (int col = 0; col < dim; ++col) {
+    std::fill(X.begin(), X.end(), 0.0);
+    X[(col / 6) * 12 + col % 6] = 1;
+    backend.applyResistance(SolverVector::X, SolverVector::Q);
+    for (int row = 0; row < dim; ++row) R(row, col) = Q[(row / 6) * 12 + row % 6];
+  }
+  for (int row = 0; row < dim; ++row)
+    for (int c = 0; c < 2; ++c) Bm(row, c) = rhs[(row / 6) * 12 + c * 6 + row % 6];
+  EXPECT_LT((R - R.transpose()).cwiseAbs().maxCoeff(), 1e-12 * R.cwiseAbs().maxCoeff());
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(R);
+  EXPECT_GT(eig.eigenvalues().minCoeff(), 0.0);
+  const Eigen::MatrixXd direct = R.ldlt().solve(Bm);
+  std::fill(X.begin(), X.end(), 0.0);
+  CgOptions options;
+  options.tolerance = 1e-12;
+  ASSERT_TRUE(conjugateGradient(backend, options).converged);
+  for (int c = 0; c < 2; ++c) {
+    Eigen::VectorXd cg(dim);
+    for (int row = 0; row < dim; ++row) cg[row] = X[(row / 6) * 12 + c * 6 + row % 6];
+    EXPECT_LT((cg - direct.col(c)).norm(), 1e-8 * direct.col(c).norm()) << "column " << c;
+  }
+}
