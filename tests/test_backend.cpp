@@ -48,7 +48,7 @@ struct Rig {
   }
   Vec6 solution(int column, std::size_t p) {
     const auto& X = backend.vector(SolverVector::X);
-    const double* d = X.data() + p * 12 + column * 6;
+    const double* d = X.data() + backend.slot(p) * 12 + column * 6;
     return {{d[0], d[1], d[2]}, {d[3], d[4], d[5]}};
   }
   double volume() const { return state.box.L * state.box.L * state.box.L; }
@@ -83,8 +83,8 @@ TEST(TwoSpheres, SqueezedTogether) {
     rig.backend.prepareOperator();
     auto& B = rig.backend.vector(SolverVector::B);
     std::fill(B.begin(), B.end(), 0.0);
-    B[0] = 1;        // +F n on i (column 0)
-    B[12] = -1;      // -F n on j
+    B[rig.backend.slot(0) * 12] = 1;   // +F n on i (column 0)
+    B[rig.backend.slot(1) * 12] = -1;  // -F n on j
     CgOptions options;
     options.tolerance = 1e-14;
     ASSERT_TRUE(conjugateGradient(rig.backend, options).converged);
@@ -171,7 +171,8 @@ TEST(TwoSpheres, ContactDashpotBackgroundTorque) {
       Rig rig(densus::testing::twoSpheres(1.0, lambda, -1e-12, n), p);
       rig.backend.computeRhs();
       const auto& B = rig.backend.vector(SolverVector::B);
-      const Vec3 Ti{B[3], B[4], B[5]}, Tj{B[12 + 3], B[12 + 4], B[12 + 5]};
+      const std::size_t i = rig.backend.slot(0) * 12, j = rig.backend.slot(1) * 12;
+      const Vec3 Ti{B[i + 3], B[i + 4], B[i + 5]}, Tj{B[j + 3], B[j + 4], B[j + 5]};
       const auto& want = ref[lambda == 1.0 ? "lambda=1" : "lambda=1.4"];
       EXPECT_NEAR(norm(Ti - vec3(want[compat ? "a_i_n_x_F_i" : "matrix_T_i"])), 0, 1e-9);
       EXPECT_NEAR(norm(Tj - vec3(want[compat ? "a_j_n_x_F_i" : "matrix_T_j"])), 0, 1e-9);

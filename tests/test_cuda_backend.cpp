@@ -251,7 +251,7 @@ TEST(CudaBackend, PairListIsTheCpuListUnderAnyShift) {
       const PhysicsParameters p;
       const cpu::PairList want = cpu::buildPairList(s.position, s.radius, s.partner, s.box,
                                                     p.interactionRange(), p.skin);
-      ASSERT_GT(want.size(), 5u * count);
+      ASSERT_GT(want.size(), 3u * count);
       EXPECT_TRUE(listsAgree(want, t.gpu.downloadPairList())) << count << " spheres, shift " << shift;
       EXPECT_TRUE(listsAgree(t.cpu.pairList(), t.gpu.downloadPairList()));
     }

@@ -341,10 +341,30 @@ TEST(SceneErrors, ParticlesOutOfRange) {
       {"[particles]\ncount = 100000001\n", "particles.count", "100000001"},
       {"[particles]\nphi = 0\n", "particles.phi", "= 0:"},
       {"[particles]\nseed = -1\n", "particles.seed", "-1"},
-      {"[particles]\nshape = \"dimer\"\n", "particles.shape", "\"dimer\""},
+      {"[particles]\nshape = \"rod\"\n", "particles.shape", "\"rod\""},
+      {"[particles]\naspect_ratio = 1.0\n", "particles.aspect_ratio", "= 1:"},
+      {"[particles]\naspect_ratio = 2.5\n", "particles.aspect_ratio", "2.5"},
+      {"[dimer]\nbond = \"glue\"\n", "dimer.bond", "\"glue\""},
+      {"[dimer]\nstiffness = 0\n", "dimer.stiffness", "= 0:"},
+      {"[dimer]\nrelaxation_time = -1\n", "dimer.relaxation_time", "-1"},
       {"[particles]\nlarge_radius = 0.5\n", "particles.large_radius", "0.5"},
   });
-  EXPECT_TRUE(contains(errorOf("[particles]\nshape = \"cube\"\n"), "must be one of \"sphere\""));
+  EXPECT_TRUE(contains(errorOf("[particles]\nshape = \"cube\"\n"), "must be one of \"sphere\", \"dimer\""));
+}
+
+TEST(SceneStages, ParsedValidatedAndRoundTripped) {
+  const Scene s = parseScene("[[stages]]\nvalue = 0.2\nend_strain = 20\n[[stages]]\nvalue = 100\nend_strain = 40\n");
+  ASSERT_EQ(s.stages.size(), 2u);
+  EXPECT_EQ(s.stages[1].value, 100.0);
+  EXPECT_EQ(s.stages[1].end_strain, 40.0);
+  const Scene back = parseScene(sceneToToml(s));
+  ASSERT_EQ(back.stages.size(), 2u);
+  EXPECT_EQ(back.stages[0].value, 0.2);
+  EXPECT_TRUE(contains(errorOf("[[stages]]\nvalue = 1\nend_strain = 5\n[[stages]]\nvalue = 2\nend_strain = 4\n"),
+                       "stages[1].end_strain = 4"));
+  EXPECT_TRUE(contains(errorOf("[[stages]]\nvalue = 1\n"), "stages[0]: needs both value and end_strain"));
+  EXPECT_TRUE(contains(errorOf("[[stages]]\nvalue = 1\nend_strain = 5\nspeed = 2\n"), "stages[0].speed"));
+  EXPECT_TRUE(contains(errorOf("[[stages]]\nvalue = -1\nend_strain = 5\n"), "stages[0].value = -1"));
 }
 
 TEST(SceneErrors, LubricationOutOfRange) {

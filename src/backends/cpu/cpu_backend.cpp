@@ -11,6 +11,7 @@
 #include "core/physics/contact.hpp"
 #include "core/physics/lubrication.hpp"
 #include "core/physics/repulsion.hpp"
+#include "core/spatial_order.hpp"
 
 namespace densus::cpu {
 namespace {
@@ -74,28 +75,59 @@ void CpuBackend::setStiffnessScale(double kn, double kt) {
   params_.contactLaw.kt = kt;
 }
 
+void CpuBackend::computeSpatialOrder(const SimulationState& state) {
+  order_ = spatialOrder(state.position, state.box.L);
+  slot_.resize(n_);
+  for (std::size_t p = 0; p < n_; ++p) slot_[order_[p]] = static_cast<std::uint32_t>(p);
+}
+
 void CpuBackend::upload(const SimulationState& state) {
   n_ = state.size();
-  position_ = state.position;
-  radius_ = state.radius;
-  partner_ = state.partner.empty() ? std::vector<int>(n_, -1) : state.partner;
+  computeSpatialOrder(state);
+  position_.resize(n_);
+  radius_.resize(n_);
+  partner_.assign(n_, -1);
+  lastVelocity_.assign(n_, Vec6{});
+  for (std::size_t p = 0; p < n_; ++p) {
+    const std::uint32_t e = order_[p];
+    position_[p] = state.position[e];
+    radius_[p] = state.radius[e];
+    if (!state.partner.empty() && state.partner[e] >= 0) partner_[p] = static_cast<int>(slot_[state.partner[e]]);
+    if (state.velocity.size() == n_) lastVelocity_[p] = state.velocity[e];
+  }
   box_ = state.box;
   for (auto& v : vectors_) v.assign(n_ * kStride, 0.0);
-  lastVelocity_.assign(n_, Vec6{});
-  if (state.velocity.size() == n_) lastVelocity_ = state.velocity;
-  // The uploaded contacts become the "old" list that the first rebuild merges from.
+  // The uploaded contacts become the "old" list that the first rebuild merges from. A pair whose
+  // order flips gets the opposite stretch (n and u_t change sign with the order).
   pairs_ = PairList{};
   flags_.clear();
   stretch_.clear();
   if (params_.contact) {
-    for (const ContactRecord& c : state.contacts) {
+    std::vector<ContactRecord> contacts = state.contacts;
+    for (ContactRecord& c : contacts) {
+      c.i = slot_[c.i];
+      c.j = slot_[c.j];
+      if (c.i > c.j) {
+        std::swap(c.i, c.j);
+        c.xi = -c.xi;
+      }
+    }
+    std::sort(contacts.begin(), contacts.end(), [](const ContactRecord& a, const ContactRecord& b) {
+      return a.i != b.i ? a.i < b.i : a.j < b.j;
+    });
+    for (const ContactRecord& c : contacts) {
       pairs_.i.push_back(c.i);
       pairs_.j.push_back(c.j);
       flags_.push_back(InContact | (c.sticking ? Sticking : 0));
       if (frictional()) stretch_.push_back(c.xi);
     }
   }
+  // Bonds keep their orientation (i -> j), so their stretches need no change.
   bonds_ = state.bonds;
+  for (DimerBond& b : bonds_) {
+    b.i = slot_[b.i];
+    b.j = slot_[b.j];
+  }
   bondOf_.clear();
   if (!bonds_.empty()) {
     bondOf_.assign(n_, -1);
@@ -108,15 +140,32 @@ void CpuBackend::upload(const SimulationState& state) {
 }
 
 void CpuBackend::download(SimulationState& state) {
-  state.bonds = bonds_;
-  state.position = position_;
+  state.position.resize(n_);
+  state.velocity.resize(n_);
+  for (std::size_t p = 0; p < n_; ++p) {
+    state.position[order_[p]] = position_[p];
+    state.velocity[order_[p]] = lastVelocity_[p];
+  }
   state.box = box_;
-  state.velocity = lastVelocity_;
+  state.bonds = bonds_;
+  for (DimerBond& b : state.bonds) {
+    b.i = order_[b.i];
+    b.j = order_[b.j];
+  }
   state.contacts.clear();
   if (!params_.contact) return;
-  for (std::size_t k = 0; k < pairs_.size(); ++k)
-    if (flags_[k] & InContact)
-      state.contacts.push_back({pairs_.i[k], pairs_.j[k], stretchOf(k), (flags_[k] & Sticking) != 0});
+  for (std::size_t k = 0; k < pairs_.size(); ++k) {
+    if (!(flags_[k] & InContact)) continue;
+    ContactRecord c{order_[pairs_.i[k]], order_[pairs_.j[k]], stretchOf(k), (flags_[k] & Sticking) != 0};
+    if (c.i > c.j) {
+      std::swap(c.i, c.j);
+      c.xi = -c.xi;
+    }
+    state.contacts.push_back(c);
+  }
+  std::sort(state.contacts.begin(), state.contacts.end(), [](const ContactRecord& a, const ContactRecord& b) {
+    return a.i != b.i ? a.i < b.i : a.j < b.j;
+  });
 }
 
 void CpuBackend::tally(const char* phase, double seconds) {

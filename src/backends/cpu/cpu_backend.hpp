@@ -42,8 +42,10 @@ class CpuBackend final : public Backend {
   const LeesEdwardsBox& box() const override { return box_; }
   RunSummary& counters() override { return counters_; }
 
-  // For tests: the vectors are laid out particle by particle, 2 columns of 6 values each.
+  // For tests: the vectors are laid out particle by particle in the backend's own (spatial)
+  // order, 2 columns of 6 values each; slot(p) is where the state's particle p is stored.
   std::vector<double>& vector(SolverVector v) { return vectors_[static_cast<int>(v)]; }
+  std::size_t slot(std::size_t p) const { return slot_[p]; }
   const PairList& pairList() const { return pairs_; }
 
  private:
@@ -57,6 +59,7 @@ class CpuBackend final : public Backend {
   // Tangential springs exist only with friction: frictionless contacts store no stretch.
   bool frictional() const { return params_.contact && params_.contactLaw.mu > 0; }
   Vec3 stretchOf(std::size_t k) const { return frictional() ? stretch_[k] : Vec3{}; }
+  void computeSpatialOrder(const SimulationState& state);
   void rebuildPairList();
   void computeGeometry();
   void updateContacts();
@@ -87,6 +90,7 @@ class CpuBackend final : public Backend {
   PhysicsParameters params_;
   std::size_t n_ = 0;
   LeesEdwardsBox box_, savedBox_;
+  std::vector<std::uint32_t> order_, slot_;  // stored index -> state index, and back
   std::vector<Vec3> position_, savedPosition_;
   std::vector<double> radius_;
   std::vector<int> partner_;
