@@ -28,6 +28,7 @@
 #include "core/initial_state.hpp"
 #include "core/scene.hpp"
 #include "core/simulation.hpp"
+#include "core/spatial_order.hpp"
 #include "core/stepper.hpp"
 #include "core/units.hpp"
 #include "test_support.hpp"
@@ -216,6 +217,21 @@ SimulationState denseState(int count, unsigned seed, double shift) {
   return s;
 }
 
+// The state in the backends' storage order (core/spatial_order.hpp): pair indices refer to it.
+SimulationState storedOrder(const SimulationState& s) {
+  const std::vector<std::uint32_t> order = spatialOrder(s.position, s.box.L);
+  std::vector<int> slot(order.size());
+  for (std::size_t p = 0; p < order.size(); ++p) slot[order[p]] = static_cast<int>(p);
+  SimulationState t = s;
+  for (std::size_t p = 0; p < order.size(); ++p) {
+    t.position[p] = s.position[order[p]];
+    t.radius[p] = s.radius[order[p]];
+    t.partner[p] = s.partner[order[p]] >= 0 ? slot[s.partner[order[p]]] : -1;
+  }
+  t.contacts.clear();
+  return t;
+}
+
 // Contact history for the state: overlapping pairs and some barely separated ones (destroyed at
 // the first update), random stretches of up to twice the Coulomb limit (some slide), random flags.
 void addContactHistory(SimulationState& s, const PhysicsParameters& p, unsigned seed) {
@@ -248,9 +264,11 @@ TEST(CudaBackend, PairListIsTheCpuListUnderAnyShift) {
       // Dimer partners are never listed.
       for (int p = 100; p < 160; p += 2) s.partner[p] = p + 1, s.partner[p + 1] = p;
       Twin t(s, PhysicsParameters{});
+      for (int q = 0; q < count; ++q) ASSERT_EQ(t.cpu.slot(q), t.gpu.slot(q)) << "particle " << q;
       const PhysicsParameters p;
-      const cpu::PairList want = cpu::buildPairList(s.position, s.radius, s.partner, s.box,
-                                                    p.interactionRange(), p.skin);
+      const SimulationState stored = storedOrder(s);
+      const cpu::PairList want = cpu::buildPairList(stored.position, stored.radius, stored.partner,
+                                                    s.box, p.interactionRange(), p.skin);
       ASSERT_GT(want.size(), 3u * count);
       EXPECT_TRUE(listsAgree(want, t.gpu.downloadPairList())) << count << " spheres, shift " << shift;
       EXPECT_TRUE(listsAgree(t.cpu.pairList(), t.gpu.downloadPairList()));
@@ -281,6 +299,7 @@ TEST(CudaBackend, FlagsGapsAndContactStatesMatch) {
     SimulationState s = denseState(count, 3 * count, 0.41);
     addContactHistory(s, p, 5);
     Twin t(s, p);
+    const SimulationState stored = storedOrder(s);
     const PairStatistics a = t.cpu.pairStatistics(), b = t.gpu.pairStatistics();
     EXPECT_TRUE(statisticsAgree(a, b)) << count << " spheres";
     EXPECT_GT(a.contacts, count);
@@ -296,8 +315,9 @@ TEST(CudaBackend, FlagsGapsAndContactStatesMatch) {
     ASSERT_EQ(flags.size(), list.size());
     for (std::size_t k = 0; k < list.size(); ++k) {
       const std::uint32_t i = list.i[k], j = list.j[k];
-      const double ai = s.radius[i], aj = s.radius[j];
-      const double h = 2 * (norm(s.box.minimumImage(s.position[j] - s.position[i])) - ai - aj) / (ai + aj);
+      const double ai = stored.radius[i], aj = stored.radius[j];
+      const double h =
+          2 * (norm(s.box.minimumImage(stored.position[j] - stored.position[i])) - ai - aj) / (ai + aj);
       ASSERT_NEAR(gap[k], h, 1e-13) << "pair " << k << " (" << i << ", " << j << ")";
       const bool contact = flags[k] & 2, lubricated = flags[k] & 1, repulsive = flags[k] & 4;
       ASSERT_EQ(contact, gap[k] <= 0) << "pair " << k << " (" << i << ", " << j << ") h " << gap[k];

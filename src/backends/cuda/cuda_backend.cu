@@ -9,6 +9,7 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "core/spatial_order.hpp"
 #include "kernels.cuh"
 
 namespace densus::cuda {
@@ -46,6 +47,7 @@ struct CudaBackend::Impl {
   PhysicsParameters params;
   std::size_t n = 0;
   double maxRadius = 1.0;  // radii never change after upload: kept on the host
+  std::vector<std::uint32_t> order, slot;  // stored index -> state index, and back
   LeesEdwardsBox box, savedBox;
 
   DeviceBuffer<Vec3> position, savedPosition;
@@ -155,6 +157,8 @@ void CudaBackend::setStiffnessScale(double kn, double kt) {
   impl_->params.contactLaw.kt = kt;
 }
 
+// Particles are stored in the shared spatial order (core/spatial_order.hpp), as on the CPU, so
+// both backends have the same vector layout and the same pair indices.
 void CudaBackend::upload(const SimulationState& state) {
   Impl& d = *impl_;
   cudaStream_t s = d.stream;
@@ -165,20 +169,47 @@ void CudaBackend::upload(const SimulationState& state) {
   if (state.radius.size() != d.n)
     throw std::invalid_argument("CudaBackend::upload: " + std::to_string(state.radius.size()) +
                                 " radii for " + std::to_string(d.n) + " positions");
-  d.position.upload(state.position, s);
-  d.radius.upload(state.radius, s);
-  d.partner.upload(state.partner.empty() ? std::vector<int>(d.n, -1) : state.partner, s);
+  d.order = spatialOrder(state.position, state.box.L);
+  d.slot.resize(d.n);
+  for (std::size_t p = 0; p < d.n; ++p) d.slot[d.order[p]] = static_cast<std::uint32_t>(p);
+  std::vector<Vec3> position(d.n);
+  std::vector<double> radius(d.n);
+  std::vector<int> partner(d.n, -1);
+  std::vector<Vec6> velocity(d.n);
+  for (std::size_t p = 0; p < d.n; ++p) {
+    const std::uint32_t e = d.order[p];
+    position[p] = state.position[e];
+    radius[p] = state.radius[e];
+    if (!state.partner.empty() && state.partner[e] >= 0)
+      partner[p] = static_cast<int>(d.slot[state.partner[e]]);
+    if (state.velocity.size() == d.n) velocity[p] = state.velocity[e];
+  }
+  d.position.upload(position, s);
+  d.radius.upload(radius, s);
+  d.partner.upload(partner, s);
+  d.lastVelocity.upload(velocity, s);
   d.maxRadius = d.n ? *std::max_element(state.radius.begin(), state.radius.end()) : 1.0;
   d.box = state.box;
   for (auto& v : d.vectors) v.assignZero(d.n * kStride, s);
-  if (state.velocity.size() == d.n) d.lastVelocity.upload(state.velocity, s);
-  else d.lastVelocity.assignZero(d.n, s);
-  // The uploaded contacts become the "old" list that the first rebuild merges from.
+  // The uploaded contacts become the "old" list that the first rebuild merges from. A pair whose
+  // order flips gets the opposite stretch (n and u_t change sign with the order).
   std::vector<std::uint32_t> ci, cj;
   std::vector<std::uint8_t> cf;
   std::vector<Vec3> cx;
   if (d.params.contact) {
-    for (const ContactRecord& c : state.contacts) {
+    std::vector<ContactRecord> contacts = state.contacts;
+    for (ContactRecord& c : contacts) {
+      c.i = d.slot[c.i];
+      c.j = d.slot[c.j];
+      if (c.i > c.j) {
+        std::swap(c.i, c.j);
+        c.xi = -c.xi;
+      }
+    }
+    std::sort(contacts.begin(), contacts.end(), [](const ContactRecord& a, const ContactRecord& b) {
+      return a.i != b.i ? a.i < b.i : a.j < b.j;
+    });
+    for (const ContactRecord& c : contacts) {
       ci.push_back(c.i);
       cj.push_back(c.j);
       cf.push_back(InContact | (c.sticking ? Sticking : 0));
@@ -196,19 +227,36 @@ void CudaBackend::upload(const SimulationState& state) {
 void CudaBackend::download(SimulationState& state) {
   Impl& d = *impl_;
   cudaStream_t s = d.stream;
-  state.bonds.clear();  // spheres only (upload refuses bonds)
-  state.position = d.position.download(s);
+  const std::vector<Vec3> position = d.position.download(s);
+  const std::vector<Vec6> velocity = d.lastVelocity.download(s);
+  state.position.resize(d.n);
+  state.velocity.resize(d.n);
+  for (std::size_t p = 0; p < d.n; ++p) {
+    state.position[d.order[p]] = position[p];
+    state.velocity[d.order[p]] = velocity[p];
+  }
   state.box = d.box;
-  state.velocity = d.lastVelocity.download(s);
+  state.bonds.clear();  // spheres only (upload refuses bonds)
   state.contacts.clear();
   if (!d.params.contact) return;
   const auto i = d.pairI.download(s), j = d.pairJ.download(s);
   const auto f = d.flags.download(s);
   const auto xi = d.frictional() ? d.stretch.download(s) : std::vector<Vec3>{};
-  for (std::size_t k = 0; k < i.size(); ++k)
-    if (f[k] & InContact)
-      state.contacts.push_back({i[k], j[k], d.frictional() ? xi[k] : Vec3{}, (f[k] & Sticking) != 0});
+  for (std::size_t k = 0; k < i.size(); ++k) {
+    if (!(f[k] & InContact)) continue;
+    ContactRecord c{d.order[i[k]], d.order[j[k]], d.frictional() ? xi[k] : Vec3{}, (f[k] & Sticking) != 0};
+    if (c.i > c.j) {
+      std::swap(c.i, c.j);
+      c.xi = -c.xi;
+    }
+    state.contacts.push_back(c);
+  }
+  std::sort(state.contacts.begin(), state.contacts.end(), [](const ContactRecord& a, const ContactRecord& b) {
+    return a.i != b.i ? a.i < b.i : a.j < b.j;
+  });
 }
+
+std::size_t CudaBackend::slot(std::size_t p) const { return impl_->slot[p]; }
 
 std::vector<double> CudaBackend::downloadVector(SolverVector v) const {
   return impl_->vectors[static_cast<int>(v)].download(impl_->stream);

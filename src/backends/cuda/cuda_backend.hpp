@@ -59,7 +59,10 @@ class CudaBackend final : public Backend {
   RunSummary& counters() override;
 
   // For tests and debugging. Vectors have the CPU's layout (CpuBackend::vector): particle by
-  // particle, 2 columns of 6 values each, 12 doubles per particle.
+  // particle in the backend's own (spatial, core/spatial_order.hpp) order, 2 columns of 6 values
+  // each, 12 doubles per particle; slot(p) is where the state's particle p is stored. Pair
+  // indices are stored indices too.
+  std::size_t slot(std::size_t p) const;
   std::vector<double> downloadVector(SolverVector v) const;
   void uploadVector(SolverVector v, const std::vector<double>& values);
   PairIndices downloadPairList() const;
