@@ -24,6 +24,7 @@ struct PhysicsParameters {
   repulsion::RepulsionLaw repulsionLaw;
   dimer::BondLaw bondLaw;         // dimer springs and dashpots (used when bonds are uploaded)
   bool dimerStressDoubleCount = false;  // compat (§8)
+  bool rigidDimers = false;       // dimers move as rigid bodies (no bond springs)
   double skin = 0.4;              // Verlet skin
   bool stressletRotationUsesYM = false;
   bool dashpotTorqueFromForce = false;

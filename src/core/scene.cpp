@@ -189,7 +189,7 @@ std::vector<Field> fieldsOf(Scene& s) {
       real("repulsion", "length", r.length, openClosed(0, 1)),
       real("repulsion", "cutoff", r.cutoff, closedRange(0, 2), "7 * repulsion.length"),
 
-      text("dimer", "bond", s.dimer.bond, {"spring"}),
+      text("dimer", "bond", s.dimer.bond, {"spring", "rigid"}),
       real("dimer", "stiffness", s.dimer.stiffness, greaterThan(0)),
       real("dimer", "relaxation_time", s.dimer.relaxation_time, atLeast(0)),
 

@@ -46,7 +46,7 @@ struct Scene {
   } repulsion;
 
   struct Dimer {
-    std::string bond = "spring"; // "spring" (the paper's bond springs, §7)
+    std::string bond = "spring"; // "spring" (bond springs, §7) or "rigid" (rigid bodies)
     double stiffness = 1e4;      // k_D,t = k_D,a in units of the stress scale (§7.2)
     double relaxation_time = 0;  // t_D: dashpots gamma = k_D t_D (§7.3), in t0
   } dimer;

@@ -152,6 +152,7 @@ PhysicsParameters physicsFromScene(const Scene& scene, double controlValue) {
   p.bondLaw.kt = p.bondLaw.ka = scene.dimer.stiffness * stressScale;
   p.bondLaw.gammaT = p.bondLaw.gammaA = p.bondLaw.kt * scene.dimer.relaxation_time;
   p.dimerStressDoubleCount = scene.compat.dimer_stress_double_count;
+  p.rigidDimers = scene.dimer.bond == "rigid";
   p.stressletRotationUsesYM = scene.compat.stresslet_rotation_uses_YM;
   p.dashpotTorqueFromForce = scene.compat.dashpot_torque_from_force;
   p.storedResistance = scene.solver.resistance == "stored";

@@ -96,7 +96,6 @@ void CpuBackend::upload(const SimulationState& state) {
     if (state.velocity.size() == n_) lastVelocity_[p] = state.velocity[e];
   }
   box_ = state.box;
-  for (auto& v : vectors_) v.assign(n_ * kStride, 0.0);
   // The uploaded contacts become the "old" list that the first rebuild merges from. A pair whose
   // order flips gets the opposite stretch (n and u_t change sign with the order).
   pairs_ = PairList{};
@@ -136,6 +135,8 @@ void CpuBackend::upload(const SimulationState& state) {
     counters_.storage_bytes["bond"] = static_cast<std::int64_t>(
         bonds_.size() * (2 * sizeof(DimerBond) + 5 * sizeof(Vec3)) + n_ * sizeof(int));
   }
+  buildBodies();
+  for (auto& v : vectors_) v.assign(unknowns_ * kStride, 0.0);
   listValid_ = false;
 }
 
@@ -310,7 +311,9 @@ void CpuBackend::updatePairs(bool allowRebuild) {
   if (rebuild) rebuildPairList();
   Timer timer;
   computeGeometry();
+  blocksFresh_ = false;
   if (dimers()) bondGeometry();
+  if (rigid()) bodyGeometry();
   updateContacts();
   buildHydroRows();
   tally("pair_geometry", timer.seconds());
@@ -355,8 +358,9 @@ Vec3 CpuBackend::affineRelative(std::uint32_t k, double gammaDot) const {
 
 void CpuBackend::computeRhs() {
   Timer timer;
-  std::vector<double>& B = vectors_[static_cast<int>(SolverVector::B)];
-  std::fill(B.begin(), B.end(), 0.0);
+  // Rigid dimers: the spheres' right-hand sides first, then projected on the bodies.
+  std::vector<double>& B = rigid() ? sphereRhs_ : vectors_[static_cast<int>(SolverVector::B)];
+  B.assign(n_ * kStride, 0.0);
   const auto n = static_cast<std::ptrdiff_t>(n_);
 
   // Each pass adds one effect's rows: `term(k, first)` returns (column 0, column 1) on p.
@@ -413,10 +417,14 @@ void CpuBackend::computeRhs() {
                                          unitNormal(k));
       return std::pair<Vec6, Vec6>{Vec6{}, Vec6{first ? f : -f, {}}};
     });
-  if (dimers()) {
+  if (dimers() && !rigid()) {
     Timer t;
     bondRhs(B);
     tallyEffect("bond", t.seconds());
+  }
+  if (rigid()) {
+    buildBlocks();  // R e^ needs the operator of this configuration
+    bodyRhs();
   }
   tally("rhs", timer.seconds());
 }
@@ -435,21 +443,28 @@ lubrication::PairResistance CpuBackend::resistanceOf(std::uint32_t k) const {
                                      lubrication::gapFactors(h, params_.delta));
 }
 
+void CpuBackend::buildBlocks() {
+  if (blocksFresh_ || !params_.storedResistance) return;
+  blocks_.resize(hydroPairs_.size());
+  const auto count = static_cast<std::ptrdiff_t>(hydroPairs_.size());
+#pragma omp parallel for schedule(static)
+  for (std::ptrdiff_t b = 0; b < count; ++b) blocks_[b] = resistanceOf(hydroPairs_[b]);
+  blocksFresh_ = true;
+}
+
 void CpuBackend::prepareOperator() {
   Timer timer;
   const bool stored = params_.storedResistance;
-  if (stored) {
-    blocks_.resize(hydroPairs_.size());
-    const auto count = static_cast<std::ptrdiff_t>(hydroPairs_.size());
-#pragma omp parallel for schedule(static)
-    for (std::ptrdiff_t b = 0; b < count; ++b) blocks_[b] = resistanceOf(hydroPairs_[b]);
-  }
+  buildBlocks();
   const int per = params_.blockJacobi ? 36 : 6;
-  preconditioner_.resize(n_ * per);
+  preconditioner_.resize(unknowns_ * per);
+  if (rigid()) sphereBlocks_.resize(n_ * 36);
   const auto n = static_cast<std::ptrdiff_t>(n_);
 #pragma omp parallel for schedule(static)
   for (std::ptrdiff_t p = 0; p < n; ++p) {
-    double block[36] = {0};
+    double local[36] = {0};
+    double* block = rigid() ? sphereBlocks_.data() + p * 36 : local;
+    std::fill(block, block + 36, 0.0);
     for (int c = 0; c < 3; ++c) {
       block[c * 7] = dragTranslation(radius_[p]);
       block[(c + 3) * 7] = dragRotation(radius_[p]);
@@ -458,16 +473,10 @@ void CpuBackend::prepareOperator() {
       const HydroEntry& h = hydroRows_[e];
       lubrication::addSelfBlock(stored ? blocks_[h.block] : resistanceOf(h.pair), h.first, block);
     }
-    if (bondDashpots()) addBondSelfBlock(p, block);
-    double* out = preconditioner_.data() + p * per;
-    if (params_.blockJacobi) {
-      Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>> M(block);
-      Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>> inverse(out);
-      inverse = M.llt().solve(Eigen::Matrix<double, 6, 6>::Identity());
-    } else {
-      for (int c = 0; c < 6; ++c) out[c] = 1.0 / block[c * 7];
-    }
+    if (bondDashpots() && !rigid()) addBondSelfBlock(p, block);
+    if (!rigid()) invertPreconditionerBlock(block, preconditioner_.data() + p * per);
   }
+  if (rigid()) bodyPreconditioner();
   // Storage per effect (peak), for the summary.
   std::int64_t lubricated = 0, contacts = 0;
   for (std::uint32_t k : hydroPairs_) (flags_[k] & InContact ? contacts : lubricated)++;
@@ -486,10 +495,30 @@ void CpuBackend::prepareOperator() {
   tally("prepare_operator", timer.seconds());
 }
 
+void CpuBackend::invertPreconditionerBlock(double* block, double* out) const {
+  if (params_.blockJacobi) {
+    Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>> M(block);
+    Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>> inverse(out);
+    inverse = M.llt().solve(Eigen::Matrix<double, 6, 6>::Identity());
+  } else {
+    for (int c = 0; c < 6; ++c) out[c] = 1.0 / block[c * 7];
+  }
+}
+
 void CpuBackend::applyResistance(SolverVector in, SolverVector out) {
   Timer timer;
-  const std::vector<double>& x = vectors_[static_cast<int>(in)];
-  std::vector<double>& y = vectors_[static_cast<int>(out)];
+  if (rigid()) {  // R projected on rigid motions: expand, apply, sum forces and torques
+    expandBodies(vectors_[static_cast<int>(in)], sphereX_, false);
+    applySpheres(sphereX_, sphereQ_);
+    reduceBodies(sphereQ_, vectors_[static_cast<int>(out)]);
+  } else {
+    applySpheres(vectors_[static_cast<int>(in)], vectors_[static_cast<int>(out)]);
+  }
+  tally("resistance_apply", timer.seconds());
+}
+
+void CpuBackend::applySpheres(const std::vector<double>& x, std::vector<double>& y) const {
+  y.resize(n_ * kStride);
   const bool stored = params_.storedResistance;
   const auto n = static_cast<std::ptrdiff_t>(n_);
 #pragma omp parallel for schedule(static)
@@ -512,11 +541,10 @@ void CpuBackend::applyResistance(SolverVector in, SolverVector out) {
     store(y, p, 0, y0);
     store(y, p, 1, y1);
   }
-  tally("resistance_apply", timer.seconds());
 }
 
 void CpuBackend::applyPreconditioner(const std::vector<double>& r, std::vector<double>& z) const {
-  const auto n = static_cast<std::ptrdiff_t>(n_);
+  const auto n = static_cast<std::ptrdiff_t>(unknowns_);
   const bool block = params_.blockJacobi;
 #pragma omp parallel for schedule(static)
   for (std::ptrdiff_t p = 0; p < n; ++p) {
@@ -541,7 +569,7 @@ void CpuBackend::applyPreconditioner(const std::vector<double>& r, std::vector<d
 Pair2 CpuBackend::dot(SolverVector a, SolverVector b) {
   const std::vector<double>& x = vectors_[static_cast<int>(a)];
   const std::vector<double>& y = vectors_[static_cast<int>(b)];
-  const Sums2 s = deterministicSum<Sums2>(n_, [&](std::size_t begin, std::size_t end) {
+  const Sums2 s = deterministicSum<Sums2>(unknowns_, [&](std::size_t begin, std::size_t end) {
     Sums2 t;
     for (std::size_t p = begin; p < end; ++p)
       for (int c = 0; c < 2; ++c)
@@ -588,7 +616,7 @@ std::array<Pair2, 2> CpuBackend::updateIterate(const Pair2& alpha) {
   auto& Z = vector(SolverVector::Z);
   const auto& P = vector(SolverVector::P);
   const auto& Q = vector(SolverVector::Q);
-  const auto n = static_cast<std::ptrdiff_t>(n_);
+  const auto n = static_cast<std::ptrdiff_t>(unknowns_);
 #pragma omp parallel for schedule(static)
   for (std::ptrdiff_t p = 0; p < n; ++p)
     for (int c = 0; c < 2; ++c)
@@ -598,7 +626,7 @@ std::array<Pair2, 2> CpuBackend::updateIterate(const Pair2& alpha) {
         R[idx] -= alpha[c] * Q[idx];
       }
   applyPreconditioner(R, Z);
-  const Sums2 s = deterministicSum<Sums2>(n_, [&](std::size_t begin, std::size_t end) {
+  const Sums2 s = deterministicSum<Sums2>(unknowns_, [&](std::size_t begin, std::size_t end) {
     Sums2 t;
     for (std::size_t p = begin; p < end; ++p)
       for (int c = 0; c < 2; ++c)
@@ -617,7 +645,7 @@ void CpuBackend::updateDirection(const Pair2& beta) {
   Timer timer;
   auto& P = vector(SolverVector::P);
   const auto& Z = vector(SolverVector::Z);
-  const auto n = static_cast<std::ptrdiff_t>(n_);
+  const auto n = static_cast<std::ptrdiff_t>(unknowns_);
 #pragma omp parallel for schedule(static)
   for (std::ptrdiff_t p = 0; p < n; ++p)
     for (int c = 0; c < 2; ++c)
@@ -633,7 +661,8 @@ void CpuBackend::updateDirection(const Pair2& beta) {
 
 StressSplit CpuBackend::stresslets() {
   Timer timer;
-  const auto& X = vector(SolverVector::X);
+  if (rigid()) expandBodies(vector(SolverVector::X), sphereX_, true);
+  const auto& X = rigid() ? sphereX_ : vector(SolverVector::X);
   const StressSums s = deterministicSum<StressSums>(pairs_.size(), [&](std::size_t b, std::size_t e) {
     StressSums t;
     for (std::size_t k = b; k < e; ++k) {
@@ -681,7 +710,8 @@ StressSplit CpuBackend::stresslets() {
   split.indep.hydrodynamic = inverseVolume * s.indepHydro;
   split.indep.contact = inverseVolume * s.indepContact;
   split.indep.repulsion = inverseVolume * s.indepRepulsion;
-  if (dimers()) bondStress(split);
+  if (dimers() && !rigid()) bondStress(split);
+  if (rigid()) bodyBondStress(split);
   tally("stresslets", timer.seconds());
   return split;
 }
@@ -689,8 +719,9 @@ StressSplit CpuBackend::stresslets() {
 // ---------------------------------------------------------------------------------------------
 // Time stepping
 
-std::vector<Vec6> CpuBackend::currentVelocity(double gammaDot) const {
-  const auto& X = vectors_[static_cast<int>(SolverVector::X)];
+std::vector<Vec6> CpuBackend::currentVelocity(double gammaDot) {
+  if (rigid()) expandBodies(vectors_[static_cast<int>(SolverVector::X)], sphereX_, true);
+  const auto& X = rigid() ? sphereX_ : vectors_[static_cast<int>(SolverVector::X)];
   std::vector<Vec6> V(n_);
   for (std::size_t p = 0; p < n_; ++p)
     V[p] = gammaDot * particleVelocity(X, p, 0) + particleVelocity(X, p, 1);
@@ -720,7 +751,7 @@ double CpuBackend::maxVelocity(double gammaDot) {
     if (touching && friction)
       vmax = std::max(vmax, norm(slidingVelocity(static_cast<std::uint32_t>(k), V, gammaDot)));
   }
-  if (dimers()) vmax = std::max(vmax, bondMaxVelocity(V, gammaDot));
+  if (dimers() && !rigid()) vmax = std::max(vmax, bondMaxVelocity(V, gammaDot));
   return vmax;
 }
 
@@ -751,7 +782,7 @@ void CpuBackend::predictorMove(double gammaDot, double dt, double shiftDisplacem
     for (std::size_t k = 0; k < pairs_.size(); ++k)
       if (flags_[k] & InContact) stretch_[k] = savedStretch_[k] + dt * ratePredictor_[k];
   }
-  if (dimers()) {
+  if (dimers() && !rigid()) {
     bondRates(velocityPredictor_, gammaDot, bondRateT_[0], bondRateA_[0]);
     for (std::size_t b = 0; b < bonds_.size(); ++b) {
       bonds_[b].xiT = savedBonds_[b].xiT + dt * bondRateT_[0][b];
@@ -761,6 +792,7 @@ void CpuBackend::predictorMove(double gammaDot, double dt, double shiftDisplacem
   box_ = savedBox_;
   box_.advanceShift(shiftDisplacement);
   for (std::size_t p = 0; p < n_; ++p) position_[p] = box_.wrap(savedPosition_[p] + displacementPredictor_[p]);
+  if (rigid()) moveBodies(gammaDot, dt, true);
   tally("move", timer.seconds());
 }
 
@@ -777,7 +809,7 @@ void CpuBackend::correctorMove(double gammaDot, double dt, double shiftDisplacem
       stretch_[k] = savedStretch_[k] + (0.5 * dt) * (ratePredictor_[k] + second);
     }
   }
-  if (dimers()) {  // Heun: the average of the predictor and corrector rates (§10.1)
+  if (dimers() && !rigid()) {  // Heun: the average of the predictor and corrector rates (§10.1)
     bondRates(V, gammaDot, bondRateT_[1], bondRateA_[1]);
     for (std::size_t b = 0; b < bonds_.size(); ++b) {
       bonds_[b].xiT = savedBonds_[b].xiT + (0.5 * dt) * (bondRateT_[0][b] + bondRateT_[1][b]);
@@ -792,6 +824,7 @@ void CpuBackend::correctorMove(double gammaDot, double dt, double shiftDisplacem
     position_[p] = box_.wrap(savedPosition_[p] + 0.5 * (displacementPredictor_[p] + second));
     displacementSinceBuild_[p] += (0.5 * dt) * (velocityPredictor_[p].lin + V[p].lin);
   }
+  if (rigid()) moveBodies(gammaDot, dt, false);
   strainSinceBuild_ += std::fabs(shiftDisplacement) / box_.L;
   lastVelocity_ = V;
   lastGammaDot_ = gammaDot;

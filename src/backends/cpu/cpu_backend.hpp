@@ -69,7 +69,21 @@ class CpuBackend final : public Backend {
   Vec3 affineRelative(std::uint32_t k, double gammaDot) const;
   Vec3 slidingVelocity(std::uint32_t k, const std::vector<Vec6>& V, double gammaDot) const;
   void advanceSprings(const std::vector<Vec6>& V, double gammaDot, std::vector<Vec3>& rate);
-  std::vector<Vec6> currentVelocity(double gammaDot) const;
+  std::vector<Vec6> currentVelocity(double gammaDot);
+  void applySpheres(const std::vector<double>& x, std::vector<double>& y) const;
+  void buildBlocks();  // stored pair blocks of the current geometry, once per geometry
+  void invertPreconditionerBlock(double* block, double* out) const;
+
+  // Rigid dimers (rigid_bodies.cpp): the solver's unknowns are the bodies' (U, Omega).
+  bool rigid() const { return params_.rigidDimers && dimers(); }
+  void buildBodies();
+  void bodyGeometry();
+  void expandBodies(const std::vector<double>& body, std::vector<double>& sphere, bool strainOffset) const;
+  void reduceBodies(const std::vector<double>& sphere, std::vector<double>& body) const;
+  void bodyRhs();
+  void bodyPreconditioner();
+  void bodyBondStress(StressSplit& split);
+  void moveBodies(double gammaDot, double dt, bool predictor);
   void applyPreconditioner(const std::vector<double>& r, std::vector<double>& z) const;
   // Dimer bonds (dimer_bonds.cpp): present only when the state has bonds.
   bool dimers() const { return !bonds_.empty(); }
@@ -115,6 +129,7 @@ class CpuBackend final : public Backend {
   std::vector<HydroEntry> hydroRows_;
   std::vector<std::uint32_t> hydroPairs_;           // pair index per stored block
   std::vector<lubrication::PairResistance> blocks_;  // stored mode only
+  bool blocksFresh_ = false;
   std::vector<double> preconditioner_;               // 36 (block) or 6 (diagonal) per particle
 
   // Dimer bonds, their geometry, saved states and rates (predictor, corrector).
@@ -122,6 +137,12 @@ class CpuBackend final : public Backend {
   std::vector<int> bondOf_;      // per particle: its bond or -1
   std::vector<Vec3> bondVector_;  // r_ij of each bond (minimum image)
   std::vector<Vec3> bondRateT_[2], bondRateA_[2];
+
+  // Rigid bodies: members (second = -1 for a free sphere), arms r_p - r_c, sphere-space scratch.
+  std::size_t unknowns_ = 0;  // particles, or bodies with rigid dimers
+  std::vector<std::array<int, 2>> bodyMembers_;
+  std::vector<Vec3> arm_, bodyVelocityPredictor_, bodySpinPredictor_;
+  std::vector<double> sphereX_, sphereQ_, sphereRhs_, sphereBlocks_;
 
   std::vector<double> vectors_[6];
   std::vector<Vec6> velocityPredictor_;
