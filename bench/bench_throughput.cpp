@@ -59,15 +59,27 @@ struct Run {
   }
 };
 
+// Any backend by name (scene.backend.name), through the same Stepper as a run.
 Measurement measure(const Scene& scene, const SimulationState& start, int threads, int warmup, int steps) {
   omp_set_num_threads(threads);
-  Run run(scene, start);
+  std::unique_ptr<Backend> backend = makeBackend(scene.backend.name);
+  backend->configure(physicsFromScene(scene));
+  backend->upload(start);
+  backend->updatePairs(true);
+  Stepper stepper(*backend, controlFromScene(scene));
   double iterations = 0, strain = 0;
-  run.advance(warmup, iterations, strain);
+  auto advance = [&](int count) {
+    for (int k = 0; k < count; ++k) {
+      const StepResult r = stepper.step(1e9, "bench step " + std::to_string(k));
+      iterations += r.cgIterations;
+      strain += r.strainIncrement;
+    }
+  };
+  advance(warmup);
   iterations = 0;
   strain = 0;
   const double t0 = now();
-  run.advance(steps, iterations, strain);
+  advance(steps);
   const double seconds = now() - t0;
   Measurement m;
   m.secondsPerStep = seconds / steps;
@@ -140,8 +152,8 @@ int main(int argc, char** argv) {
     if (!configuration.empty()) overrides.push_back("particles.configuration=\"" + configuration + "\"");
     const Scene scene = loadScene(scenePath, overrides);
     const SimulationState start = initialState(scene);
-    std::printf("# N = %zu, phi = %g, %s = %g, epsilon = %g, CG tolerance = %g, %s, %s operator\n",
-                start.size(), scene.particles.phi, scene.control.mode.c_str(), scene.control.value,
+    std::printf("# backend %s, N = %zu, phi = %g, %s = %g, epsilon = %g, CG tolerance = %g, %s, %s operator\n",
+                scene.backend.name.c_str(), start.size(), scene.particles.phi, scene.control.mode.c_str(), scene.control.value,
                 scene.integrator.epsilon, scene.solver.tolerance, scene.solver.preconditioner.c_str(),
                 scene.solver.resistance.c_str());
     std::printf("# %d warm-up steps, %d timed steps, median of %d repeats\n\n", warmup, steps, repeat);
@@ -160,7 +172,7 @@ int main(int argc, char** argv) {
                   median(stepsPerStrain), median(perStrain));
       std::fflush(stdout);
     }
-    if (!tolerances.empty()) {
+    if (!tolerances.empty() && scene.backend.name == "cpu") {
       omp_set_num_threads(threads.back());
       toleranceStudy(scene, start, tolerances, warmup, samples, every);
     }

@@ -10,11 +10,14 @@
 // operation order differs) and the order of global sums (CUB's tree vs the CPU's 256-blocks).
 // Vectors are compared column by column to kTight relative to the column's largest |value| (a
 // component that cancels to ~0 is compared at the magnitude of the terms that cancelled).
+// Both backends store particles in the shared spatial order, so vectors and pair indices are
+// compared as stored; positions, velocities and contacts through download().
 #ifdef DENSUS_HAVE_CUDA
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -78,9 +81,28 @@ std::vector<double> randomVector(std::size_t n, unsigned seed, double amplitude 
   return v;
 }
 
+// The worst relative difference seen per quantity, printed after the suite (for the record).
+std::map<std::string, double>& observed() {
+  static std::map<std::string, double> table;
+  return table;
+}
+void observe(const std::string& what, double relative) {
+  double& worst = observed()[what];
+  worst = std::max(worst, relative);
+}
+class ReportObserved : public ::testing::Environment {
+ public:
+  void TearDown() override {
+    for (const auto& [what, worst] : observed())
+      std::printf("[ cuda     ] worst relative CPU/GPU difference of %-28s %.3g\n", what.c_str(), worst);
+  }
+};
+::testing::Environment* const kReport = ::testing::AddGlobalTestEnvironment(new ReportObserved);
+
 // Column-wise relative comparison of two solver vectors; names the first mismatches.
 ::testing::AssertionResult vectorsAgree(const std::vector<double>& cpu,
-                                        const std::vector<double>& gpu, double tolerance) {
+                                        const std::vector<double>& gpu, double tolerance,
+                                        const std::string& what) {
   if (cpu.size() != gpu.size())
     return ::testing::AssertionFailure()
            << "sizes differ: cpu " << cpu.size() << ", gpu " << gpu.size();
@@ -106,6 +128,7 @@ std::vector<double> randomVector(std::size_t n, unsigned seed, double amplitude 
           ++bad;
         }
       }
+  observe(what, worst);
   if (bad == 0) return ::testing::AssertionSuccess() << "worst relative difference " << worst;
   return ::testing::AssertionFailure() << bad << " values differ beyond " << tolerance
                                        << " relative (worst " << worst << "):" << msg.str();
@@ -113,6 +136,7 @@ std::vector<double> randomVector(std::size_t n, unsigned seed, double amplitude 
 
 ::testing::AssertionResult pairsAgree(double cpu, double gpu, double tolerance, const char* what) {
   const double diff = std::fabs(cpu - gpu);
+  if (cpu != 0) observe(what, diff / std::fabs(cpu));
   if (diff <= tolerance * std::max(std::fabs(cpu), 1e-300)) return ::testing::AssertionSuccess();
   return ::testing::AssertionFailure() << what << ": cpu " << cpu << ", gpu " << gpu
                                        << ", relative difference " << diff / std::fabs(cpu);
@@ -127,6 +151,8 @@ std::vector<double> randomVector(std::size_t n, unsigned seed, double amplitude 
   for (double x : a) scale = std::max(scale, std::fabs(x));
   std::ostringstream msg;
   bool ok = true;
+  for (int c = 0; c < 6; ++c)
+    if (scale > 0) observe("stresslets", std::fabs(a[c] - b[c]) / scale);
   for (int c = 0; c < 6; ++c)
     if (!(std::fabs(a[c] - b[c]) <= tolerance * scale)) {
       ok = false;
@@ -179,6 +205,7 @@ std::vector<double> randomVector(std::size_t n, unsigned seed, double amplitude 
   for (const ContactRecord& c : cpu) scale = std::max(scale, norm(c.xi));
   for (std::size_t k = 0; k < cpu.size(); ++k) {
     const ContactRecord &a = cpu[k], &b = gpu[k];
+    if (scale > 0) observe("contact stretches", norm(a.xi - b.xi) / scale);
     if (a.i != b.i || a.j != b.j || a.sticking != b.sticking)
       return ::testing::AssertionFailure()
              << "contact " << k << ": cpu (" << a.i << ", " << a.j << ", sticking " << a.sticking
@@ -199,6 +226,7 @@ std::vector<double> randomVector(std::size_t n, unsigned seed, double amplitude 
                                          << gpu.box.shift;
   for (std::size_t p = 0; p < cpu.size(); ++p) {
     const double d = norm(cpu.position[p] - gpu.position[p]);
+    observe("positions (relative to L)", d / cpu.box.L);
     if (!(d <= tolerance * cpu.box.L))
       return ::testing::AssertionFailure()
              << "particle " << p << ": cpu (" << cpu.position[p].x << ", " << cpu.position[p].y
@@ -361,7 +389,7 @@ TEST(CudaBackend, RightHandSidesMatch) {
       Twin t(s, c.p);
       t.cpu.computeRhs();
       t.gpu.computeRhs();
-      EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::B), t.gpu.downloadVector(SolverVector::B), kTight))
+      EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::B), t.gpu.downloadVector(SolverVector::B), kTight, "B (right-hand sides)"))
           << c.name << ", " << count << " spheres";
     }
 }
@@ -383,7 +411,7 @@ TEST(CudaBackend, ResistanceOperatorMatchesInBothModes) {
           t.set(SolverVector::P, randomVector(count, seed));
           t.cpu.applyResistance(SolverVector::P, SolverVector::Q);
           t.gpu.applyResistance(SolverVector::P, SolverVector::Q);
-          EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::Q), t.gpu.downloadVector(SolverVector::Q), kTight))
+          EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::Q), t.gpu.downloadVector(SolverVector::Q), kTight, "Q = R_FU P"))
               << count << " spheres, stored " << stored << ", block " << block << ", seed " << seed;
         }
         EXPECT_EQ(t.cpu.counters().storage_bytes, t.gpu.counters().storage_bytes);
@@ -406,7 +434,7 @@ TEST(CudaBackend, PreconditionerAndCgVectorOperationsMatch) {
         const std::string where = std::to_string(count) + " spheres, stored " +
                                   std::to_string(stored) + ", block " + std::to_string(block);
         auto same = [&](SolverVector v, const char* name) {
-          EXPECT_TRUE(vectorsAgree(t.cpu.vector(v), t.gpu.downloadVector(v), kTight)) << name << ", " << where;
+          EXPECT_TRUE(vectorsAgree(t.cpu.vector(v), t.gpu.downloadVector(v), kTight, name)) << name << ", " << where;
         };
         // startResidual: R = B - Q, Z = M^-1 R, P = Z, returns R.Z.
         t.set(SolverVector::B, randomVector(count, 1));
@@ -557,14 +585,22 @@ TEST(CudaBackend, StressControlledTrajectoryFollowsTheCpu) {
   // The dynamics is chaotic and every solve stops at a residual of 1e-10, so round-off
   // differences (1e-16) grow from step to step. Early steps must agree tightly (1e-9 relative
   // over the first 50 steps: an operator, right-hand side or move that differs by more than
-  // round-off shows there at once); later steps only to 1e-6 (growth of round-off, plus a CG
-  // that may stop one iteration earlier on one side). Contact counts must agree exactly early on.
+  // round-off shows there at once); later steps to 1e-7, room for the growth of round-off and
+  // for a CG that stops one iteration earlier on one side (a change of order 1e-10 at that step,
+  // amplified afterwards). Contact counts must agree exactly early on. Seen on an H200: 4e-13 over
+  // the first 50 steps, 1.2e-12 over all 200, identical contact counts throughout.
   const int steps = 200, early = 50;
-  double worstEarly = 0, worstLate = 0;
+  double worstEarly = 0, worstLate = 0, cpuSeconds = 0, gpuSeconds = 0;
   int contactMismatches = 0;
   for (int k = 0; k < steps; ++k) {
-    const StepResult a = onCpu.step(100.0, "cpu"), b = onGpu.step(100.0, "gpu");
-    const double tolerance = k < early ? 1e-9 : 1e-6;
+    const auto t0 = std::chrono::steady_clock::now();
+    const StepResult a = onCpu.step(100.0, "cpu");
+    const auto t1 = std::chrono::steady_clock::now();
+    const StepResult b = onGpu.step(100.0, "gpu");
+    const auto t2 = std::chrono::steady_clock::now();
+    cpuSeconds += std::chrono::duration<double>(t1 - t0).count();
+    gpuSeconds += std::chrono::duration<double>(t2 - t1).count();
+    const double tolerance = k < early ? 1e-9 : 1e-7;
     auto rel = [](double x, double y) { return std::fabs(x - y) / std::max(std::fabs(x), 1e-300); };
     const double diffs[] = {rel(a.corrector.gammaDot, b.corrector.gammaDot), rel(a.dt, b.dt),
                             rel(a.corrector.stress.xx, b.corrector.stress.xx),
@@ -586,6 +622,8 @@ TEST(CudaBackend, StressControlledTrajectoryFollowsTheCpu) {
   std::printf("[ cuda     ] 300 spheres, %d steps: worst relative difference %.3g (steps < %d), "
               "%.3g (later); later steps with different contact counts: %d\n",
               steps, worstEarly, early, worstLate, contactMismatches);
+  std::printf("[ cuda     ] time per step (information only): cpu %.3g ms, gpu %.3g ms\n",
+              1e3 * cpuSeconds / steps, 1e3 * gpuSeconds / steps);
   RecordProperty("worst_relative_difference_early", std::to_string(worstEarly));
   RecordProperty("worst_relative_difference_late", std::to_string(worstLate));
   // The same phases, effects and storage accounting as the CPU.
