@@ -11,6 +11,7 @@
 #include "core/initial_state.hpp"
 #include "core/stepper.hpp"
 #include "core/units.hpp"
+#include "dense_check.hpp"
 #include "test_support.hpp"
 
 using namespace densus;
@@ -215,32 +216,7 @@ TEST(ResistanceOperator, SymmetricPositiveDefiniteAndCgEqualsDirectSolve) {
     ASSERT_GT(stats.contacts, 5);
     rig.backend.computeRhs();
     rig.backend.prepareOperator();
-    const int dim = 6 * 40;
-    Eigen::MatrixXd R(dim, dim), Bm(dim, 2);
-    auto& X = rig.backend.vector(SolverVector::X);
-    auto& Q = rig.backend.vector(SolverVector::Q);
-    const std::vector<double> rhs = rig.backend.vector(SolverVector::B);
-    for (int col = 0; col < dim; ++col) {
-      std::fill(X.begin(), X.end(), 0.0);
-      X[(col / 6) * 12 + col % 6] = 1;
-      rig.backend.applyResistance(SolverVector::X, SolverVector::Q);
-      for (int row = 0; row < dim; ++row) R(row, col) = Q[(row / 6) * 12 + row % 6];
-    }
-    for (int row = 0; row < dim; ++row)
-      for (int c = 0; c < 2; ++c) Bm(row, c) = rhs[(row / 6) * 12 + c * 6 + row % 6];
-    EXPECT_LT((R - R.transpose()).cwiseAbs().maxCoeff(), 1e-12 * R.cwiseAbs().maxCoeff());
-    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(R);
-    EXPECT_GT(eig.eigenvalues().minCoeff(), 0.0);
-    const Eigen::MatrixXd direct = R.ldlt().solve(Bm);
-    std::fill(X.begin(), X.end(), 0.0);
-    CgOptions options;
-    options.tolerance = 1e-12;
-    ASSERT_TRUE(conjugateGradient(rig.backend, options).converged);
-    for (int c = 0; c < 2; ++c) {
-      Eigen::VectorXd cg(dim);
-      for (int row = 0; row < dim; ++row) cg[row] = X[(row / 6) * 12 + c * 6 + row % 6];
-      EXPECT_LT((cg - direct.col(c)).norm(), 1e-8 * direct.col(c).norm()) << "column " << c;
-    }
+    densus::testing::expectCgEqualsDenseSolve(rig.backend, 40);
   }
 }
 

@@ -12,6 +12,7 @@
 #include "core/physics/dimer_bond.hpp"
 #include "core/stepper.hpp"
 #include "core/units.hpp"
+#include "dense_check.hpp"
 #include "test_support.hpp"
 
 using namespace densus;
@@ -164,8 +165,11 @@ TEST(DimerRigid, ProjectedOperatorSolvedAndSpheresMoveRigidly) {
   c.cg.tolerance = 1e-12;
   Stepper stepper(backend, c);
   const Evaluation e = stepper.evaluate();
-  // Body-space vectors: 20 dimers, 12 values each.
+  // Body-space vectors: 20 dimers, 12 values each; Pi^T R Pi is SPD and CG solves it.
   EXPECT_EQ(backend.vector(SolverVector::X).size(), 20u * 12);
+  backend.computeRhs();
+  backend.prepareOperator();
+  densus::testing::expectCgEqualsDenseSolve(backend, 20);
   // Rigid motion keeps every bond length (the relaxed start is within 1e-3 of rest), also for
   // dimers that straddle the Lees-Edwards boundary while the shift advances.
   SimulationState before;
@@ -196,30 +200,5 @@ TEST(DimerOperator, WithDashpotsSymmetricPositiveDefiniteAndCgEqualsDirectSolve)
   backend.updatePairs(true);
   backend.computeRhs();
   backend.prepareOperator();
-  const int dim = 6 * static_cast<int>(s.size());
-  Eigen::MatrixXd R(dim, dim), Bm(dim, 2);
-  auto& X = backend.vector(SolverVector::X);
-  auto& Q = backend.vector(SolverVector::Q);
-  const std::vector<double> rhs = backend.vector(SolverVector::B);
-  for (int col = 0; col < dim; ++col) {
-    std::fill(X.begin(), X.end(), 0.0);
-    X[(col / 6) * 12 + col % 6] = 1;
-    backend.applyResistance(SolverVector::X, SolverVector::Q);
-    for (int row = 0; row < dim; ++row) R(row, col) = Q[(row / 6) * 12 + row % 6];
-  }
-  for (int row = 0; row < dim; ++row)
-    for (int c = 0; c < 2; ++c) Bm(row, c) = rhs[(row / 6) * 12 + c * 6 + row % 6];
-  EXPECT_LT((R - R.transpose()).cwiseAbs().maxCoeff(), 1e-12 * R.cwiseAbs().maxCoeff());
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(R);
-  EXPECT_GT(eig.eigenvalues().minCoeff(), 0.0);
-  const Eigen::MatrixXd direct = R.ldlt().solve(Bm);
-  std::fill(X.begin(), X.end(), 0.0);
-  CgOptions options;
-  options.tolerance = 1e-12;
-  ASSERT_TRUE(conjugateGradient(backend, options).converged);
-  for (int c = 0; c < 2; ++c) {
-    Eigen::VectorXd cg(dim);
-    for (int row = 0; row < dim; ++row) cg[row] = X[(row / 6) * 12 + c * 6 + row % 6];
-    EXPECT_LT((cg - direct.col(c)).norm(), 1e-8 * direct.col(c).norm()) << "column " << c;
-  }
+  densus::testing::expectCgEqualsDenseSolve(backend, s.size());
 }

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "state.hpp"
 #include "vec3.hpp"
 
 namespace densus {
@@ -26,6 +27,24 @@ inline std::vector<std::uint32_t> spatialOrder(const std::vector<Vec3>& position
     return ra.x < rb.x;
   });
   return order;
+}
+
+// Contact records renumbered by `map` (old index -> new index), kept as pairs i < j sorted by
+// (i, j). A pair whose order flips gets the opposite stretch: n and u_t change sign with it.
+inline std::vector<ContactRecord> renumberContacts(std::vector<ContactRecord> contacts,
+                                                   const std::vector<std::uint32_t>& map) {
+  for (ContactRecord& c : contacts) {
+    c.i = map[c.i];
+    c.j = map[c.j];
+    if (c.i > c.j) {
+      std::swap(c.i, c.j);
+      c.xi = -1.0 * c.xi;
+    }
+  }
+  std::sort(contacts.begin(), contacts.end(), [](const ContactRecord& a, const ContactRecord& b) {
+    return a.i != b.i ? a.i < b.i : a.j < b.j;
+  });
+  return contacts;
 }
 
 }  // namespace densus

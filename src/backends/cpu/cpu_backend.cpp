@@ -102,19 +102,7 @@ void CpuBackend::upload(const SimulationState& state) {
   flags_.clear();
   stretch_.clear();
   if (params_.contact) {
-    std::vector<ContactRecord> contacts = state.contacts;
-    for (ContactRecord& c : contacts) {
-      c.i = slot_[c.i];
-      c.j = slot_[c.j];
-      if (c.i > c.j) {
-        std::swap(c.i, c.j);
-        c.xi = -c.xi;
-      }
-    }
-    std::sort(contacts.begin(), contacts.end(), [](const ContactRecord& a, const ContactRecord& b) {
-      return a.i != b.i ? a.i < b.i : a.j < b.j;
-    });
-    for (const ContactRecord& c : contacts) {
+    for (const ContactRecord& c : renumberContacts(state.contacts, slot_)) {
       pairs_.i.push_back(c.i);
       pairs_.j.push_back(c.j);
       flags_.push_back(InContact | (c.sticking ? Sticking : 0));
@@ -155,18 +143,11 @@ void CpuBackend::download(SimulationState& state) {
   }
   state.contacts.clear();
   if (!params_.contact) return;
-  for (std::size_t k = 0; k < pairs_.size(); ++k) {
-    if (!(flags_[k] & InContact)) continue;
-    ContactRecord c{order_[pairs_.i[k]], order_[pairs_.j[k]], stretchOf(k), (flags_[k] & Sticking) != 0};
-    if (c.i > c.j) {
-      std::swap(c.i, c.j);
-      c.xi = -c.xi;
-    }
-    state.contacts.push_back(c);
-  }
-  std::sort(state.contacts.begin(), state.contacts.end(), [](const ContactRecord& a, const ContactRecord& b) {
-    return a.i != b.i ? a.i < b.i : a.j < b.j;
-  });
+  std::vector<ContactRecord> stored;
+  for (std::size_t k = 0; k < pairs_.size(); ++k)
+    if (flags_[k] & InContact)
+      stored.push_back({pairs_.i[k], pairs_.j[k], stretchOf(k), (flags_[k] & Sticking) != 0});
+  state.contacts = renumberContacts(std::move(stored), order_);
 }
 
 void CpuBackend::tally(const char* phase, double seconds) {

@@ -197,19 +197,7 @@ void CudaBackend::upload(const SimulationState& state) {
   std::vector<std::uint8_t> cf;
   std::vector<Vec3> cx;
   if (d.params.contact) {
-    std::vector<ContactRecord> contacts = state.contacts;
-    for (ContactRecord& c : contacts) {
-      c.i = d.slot[c.i];
-      c.j = d.slot[c.j];
-      if (c.i > c.j) {
-        std::swap(c.i, c.j);
-        c.xi = -c.xi;
-      }
-    }
-    std::sort(contacts.begin(), contacts.end(), [](const ContactRecord& a, const ContactRecord& b) {
-      return a.i != b.i ? a.i < b.i : a.j < b.j;
-    });
-    for (const ContactRecord& c : contacts) {
+    for (const ContactRecord& c : renumberContacts(state.contacts, d.slot)) {
       ci.push_back(c.i);
       cj.push_back(c.j);
       cf.push_back(InContact | (c.sticking ? Sticking : 0));
@@ -242,18 +230,11 @@ void CudaBackend::download(SimulationState& state) {
   const auto i = d.pairI.download(s), j = d.pairJ.download(s);
   const auto f = d.flags.download(s);
   const auto xi = d.frictional() ? d.stretch.download(s) : std::vector<Vec3>{};
-  for (std::size_t k = 0; k < i.size(); ++k) {
-    if (!(f[k] & InContact)) continue;
-    ContactRecord c{d.order[i[k]], d.order[j[k]], d.frictional() ? xi[k] : Vec3{}, (f[k] & Sticking) != 0};
-    if (c.i > c.j) {
-      std::swap(c.i, c.j);
-      c.xi = -c.xi;
-    }
-    state.contacts.push_back(c);
-  }
-  std::sort(state.contacts.begin(), state.contacts.end(), [](const ContactRecord& a, const ContactRecord& b) {
-    return a.i != b.i ? a.i < b.i : a.j < b.j;
-  });
+  std::vector<ContactRecord> stored;
+  for (std::size_t k = 0; k < i.size(); ++k)
+    if (f[k] & InContact)
+      stored.push_back({i[k], j[k], d.frictional() ? xi[k] : Vec3{}, (f[k] & Sticking) != 0});
+  state.contacts = renumberContacts(std::move(stored), d.order);
 }
 
 std::size_t CudaBackend::slot(std::size_t p) const { return impl_->slot[p]; }
