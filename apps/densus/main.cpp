@@ -9,6 +9,7 @@
 #include "core/scene.hpp"
 #include "core/simulation.hpp"
 #include "core/stepper.hpp"
+#include "core/sweep.hpp"
 
 namespace {
 
@@ -42,6 +43,15 @@ int main(int argc, char** argv) {
   check->add_option("scene", scenePath, "scene file (TOML)")->required();
   check->add_option("--set", overrides, "override a scene field: key=value (repeatable)");
 
+  densus::SweepOptions sweepOptions;
+  CLI::App* sweep = app.add_subcommand("sweep", "run a parameter sweep (docs/sweeps.md)");
+  sweep->add_option("sweep", sweepOptions.sweepPath, "sweep file (TOML)")->required();
+  sweep->add_option("--out", sweepOptions.outDir, "parent directory of the sweep (default runs)");
+  sweep->add_option("--jobs", sweepOptions.jobs, "concurrent runs (default 1)")->check(CLI::PositiveNumber);
+  sweep->add_flag("--slurm", sweepOptions.slurm, "write a Slurm job-array script instead of running");
+  sweep->add_flag("--dry-run", sweepOptions.dryRun, "print the state points, write nothing");
+  sweep->add_flag("--force", sweepOptions.force, "rerun every point, finished ones included");
+
   app.add_subcommand("version", "print the version");
 
   try {
@@ -55,6 +65,11 @@ int main(int argc, char** argv) {
     if (app.got_subcommand("version")) {
       std::cout << "densus " << DENSUS_VERSION << "\n";
       return 0;
+    }
+    if (app.got_subcommand("sweep")) {
+      // The points run this very program; resolve the link now, while it names us.
+      sweepOptions.executable = std::filesystem::read_symlink("/proc/self/exe").string();
+      return densus::runSweepCommand(sweepOptions, std::cout, std::cerr);
     }
     if (!backend.empty()) overrides.push_back("backend.name=\"" + backend + "\"");
     if (threads >= 0) overrides.push_back("backend.threads=" + std::to_string(threads));

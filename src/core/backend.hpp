@@ -63,6 +63,8 @@ class Backend {
   virtual ~Backend() = default;
   virtual std::string name() const = 0;
 
+  // May be called again between steps with the same switches and new law parameters (a
+  // protocol stage changes the stiffnesses with the applied stress).
   virtual void configure(const PhysicsParameters& parameters) = 0;
   virtual void upload(const SimulationState& state) = 0;
   // Positions, box, contact records and the last non-affine velocities.
@@ -77,7 +79,6 @@ class Backend {
   // Right-hand sides of §9.1 into B, then the stored pair blocks and the preconditioner.
   virtual void computeRhs() = 0;
   virtual void prepareOperator() = 0;
-  virtual void setStiffnessScale(double kn, double kt) = 0;  // springs follow the applied stress
 
   // Vector operations of the Jacobi-preconditioned CG (conjugate_gradient.cpp drives them).
   virtual void applyResistance(SolverVector in, SolverVector out) = 0;  // out = R_FU in

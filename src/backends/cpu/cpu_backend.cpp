@@ -70,11 +70,6 @@ class Timer {
 
 void CpuBackend::configure(const PhysicsParameters& parameters) { params_ = parameters; }
 
-void CpuBackend::setStiffnessScale(double kn, double kt) {
-  params_.contactLaw.kn = kn;
-  params_.contactLaw.kt = kt;
-}
-
 void CpuBackend::computeSpatialOrder(const SimulationState& state) {
   order_ = spatialOrder(state.position, state.box.L);
   slot_.resize(n_);

@@ -22,7 +22,6 @@ class CpuBackend final : public Backend {
   PairStatistics pairStatistics() override;
   void computeRhs() override;
   void prepareOperator() override;
-  void setStiffnessScale(double kn, double kt) override;
 
   void applyResistance(SolverVector in, SolverVector out) override;
   Pair2 dot(SolverVector a, SolverVector b) override;

@@ -152,11 +152,6 @@ RunSummary& CudaBackend::counters() { return impl_->counters; }
 
 void CudaBackend::configure(const PhysicsParameters& parameters) { impl_->params = parameters; }
 
-void CudaBackend::setStiffnessScale(double kn, double kt) {
-  impl_->params.contactLaw.kn = kn;
-  impl_->params.contactLaw.kt = kt;
-}
-
 // Particles are stored in the shared spatial order (core/spatial_order.hpp), as on the CPU, so
 // both backends have the same vector layout and the same pair indices.
 void CudaBackend::upload(const SimulationState& state) {

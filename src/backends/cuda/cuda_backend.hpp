@@ -38,7 +38,6 @@ class CudaBackend final : public Backend {
   PairStatistics pairStatistics() override;
   void computeRhs() override;
   void prepareOperator() override;
-  void setStiffnessScale(double kn, double kt) override;
 
   void applyResistance(SolverVector in, SolverVector out) override;
   Pair2 dot(SolverVector a, SolverVector b) override;

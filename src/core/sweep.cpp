@@ -1,0 +1,639 @@
+// Parameter sweeps: sweep file -> state points -> run directories -> local jobs or Slurm array.
+#include "sweep.hpp"
+
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cerrno>
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <optional>
+#include <nlohmann/json.hpp>
+#include <ostream>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+#include <toml++/toml.h>
+#include <utility>
+
+extern char** environ;
+
+namespace densus {
+namespace fs = std::filesystem;
+namespace {
+
+constexpr const char* kSceneFile = "scene.toml";
+constexpr const char* kSweepJson = "sweep.json";
+constexpr const char* kTasksFile = "tasks.txt";
+constexpr const char* kSlurmFile = "sweep.slurm";
+constexpr const char* kRunLog = "run.log";
+constexpr std::size_t kMaxDirectoryName = 200;  // well below NAME_MAX = 255
+
+[[noreturn]] void fail(const std::string& origin, const std::string& what) {
+  throw InputError(origin + ": " + what);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Values.
+
+// Shortest text that reads back as exactly `v` (std::to_chars is locale-independent).
+std::string shortestNumber(double v) {
+  char buf[64];
+  const auto res = std::to_chars(buf, buf + sizeof buf, v);
+  return std::string(buf, res.ptr);
+}
+
+std::string tomlString(const std::string& s) {
+  std::string out = "\"";
+  for (const unsigned char c : s) {
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += static_cast<char>(c);
+    } else if (c < 0x20 || c == 0x7f) {
+      char buf[8];
+      std::snprintf(buf, sizeof buf, "\\u%04x", c);
+      out += buf;
+    } else {
+      out += static_cast<char>(c);
+    }
+  }
+  return out + "\"";
+}
+
+// Keeps a name usable as one path component on any POSIX file system and in shell scripts.
+std::string filesystemSafe(const std::string& s) {
+  std::string out;
+  for (const char c : s) {
+    const bool ok = std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' ||
+                    c == '+' || c == '=' || c == '_';
+    out += ok ? c : '_';
+  }
+  return out;
+}
+
+// A scalar TOML node as a scene override literal and a directory label; nullopt if not scalar.
+std::optional<SweepValue> toSweepValue(const toml::node& node) {
+  if (const auto* i = node.as_integer()) {
+    const std::string s = std::to_string(i->get());
+    return SweepValue{s, s};
+  }
+  if (const auto* d = node.as_floating_point()) {
+    const double v = d->get();
+    std::string label = shortestNumber(v);
+    std::string literal = label;
+    // "10" would re-read as an integer; a float field accepts both but keep the type as written.
+    if (std::isfinite(v) && literal.find_first_of(".e") == std::string::npos) literal += ".0";
+    return SweepValue{literal, label};
+  }
+  if (const auto* b = node.as_boolean()) {
+    const std::string s = b->get() ? "true" : "false";
+    return SweepValue{s, s};
+  }
+  if (const auto* s = node.as_string()) return SweepValue{tomlString(s->get()), s->get()};
+  return std::nullopt;
+}
+
+std::string describe(const toml::node& node) {
+  switch (node.type()) {
+    case toml::node_type::table: return "a table";
+    case toml::node_type::array: return "an array";
+    case toml::node_type::date:
+    case toml::node_type::time:
+    case toml::node_type::date_time: return "a date/time";
+    default: return "a value";
+  }
+}
+
+// Leaves of a table as dotted keys in file order: `"particles.phi" = [...]` (one quoted key)
+// and `particles.phi = [...]` (a nested table) mean the same thing.
+struct Leaf {
+  std::string key;
+  const toml::node* node;
+};
+void collectLeaves(const toml::table& table, const std::string& prefix, std::vector<Leaf>& out) {
+  for (const auto& [k, v] : table) {
+    const std::string key = prefix + std::string(k.str());
+    if (const auto* sub = v.as_table()) collectLeaves(*sub, key + ".", out);
+    else out.push_back({key, &v});
+  }
+}
+std::vector<Leaf> leavesInFileOrder(const toml::table& table, const std::string& origin,
+                                    const std::string& where) {
+  std::vector<Leaf> leaves;
+  collectLeaves(table, "", leaves);
+  // toml++ tables iterate sorted by key; the sweep order is the order in the file.
+  std::stable_sort(leaves.begin(), leaves.end(), [](const Leaf& a, const Leaf& b) {
+    const auto& pa = a.node->source().begin;
+    const auto& pb = b.node->source().begin;
+    return std::make_pair(pa.line, pa.column) < std::make_pair(pb.line, pb.column);
+  });
+  std::set<std::string> seen;
+  for (const auto& leaf : leaves)
+    if (!seen.insert(leaf.key).second) fail(origin, where + " " + leaf.key + " is given twice");
+  return leaves;
+}
+
+// The scene loader's messages for an override start "--set key=value: "; in a sweep the
+// override is the sweep's own entry, which the caller names instead.
+std::string withoutSetPrefix(const std::string& message) {
+  if (message.rfind("--set ", 0) != 0) return message;
+  const auto colon = message.find(": ");
+  return colon == std::string::npos ? message : message.substr(colon + 2);
+}
+
+std::string labelsOf(const SweepSpec& spec, const std::vector<SweepValue>& values) {
+  std::string out;
+  for (std::size_t k = 0; k < values.size(); ++k)
+    out += (k ? ", " : "") + spec.keys[k] + "=" + values[k].label;
+  return out;
+}
+
+bool hasKey(const std::vector<std::string>& overrides, const std::string& key) {
+  for (const auto& o : overrides)
+    if (o.compare(0, key.size() + 1, key + "=") == 0) return true;
+  return false;
+}
+
+std::string readText(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+// Temporary file in the same directory + rename: readers see the old file or the new one.
+void writeFileAtomically(const fs::path& target, const std::string& text, mode_t mode = 0644) {
+  std::string tmp = (target.parent_path() / ("." + target.filename().string() + ".tmp.XXXXXX")).string();
+  const int fd = ::mkstemp(tmp.data());
+  if (fd < 0) throw std::runtime_error(target.string() + ": cannot create a temporary file: " + std::strerror(errno));
+  bool ok = ::fchmod(fd, mode) == 0;
+  for (std::size_t done = 0; ok && done < text.size();) {
+    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    ok = n > 0;
+    if (ok) done += static_cast<std::size_t>(n);
+  }
+  ok = ::fsync(fd) == 0 && ok;
+  ok = ::close(fd) == 0 && ok;
+  if (!ok || std::rename(tmp.c_str(), target.c_str()) != 0) {
+    const std::string why = std::strerror(errno);
+    ::unlink(tmp.c_str());
+    throw std::runtime_error(target.string() + ": cannot write: " + why);
+  }
+}
+
+nlohmann::ordered_json jsonValue(const SweepValue& value) {
+  const toml::table doc = toml::parse("v = " + value.toml);
+  const toml::node& v = *doc.get("v");
+  if (const auto* i = v.as_integer()) return i->get();
+  if (const auto* d = v.as_floating_point()) return d->get();
+  if (const auto* b = v.as_boolean()) return b->get();
+  return v.as_string()->get();
+}
+
+std::string shellQuote(const std::string& s) {
+  std::string out = "'";
+  for (const char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return out + "'";
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Sweep file.
+
+SweepSpec parseSweep(const std::string& tomlText, const std::string& path) {
+  toml::table doc;
+  try {
+    doc = toml::parse(tomlText, path);
+  } catch (const toml::parse_error& e) {
+    fail(path, "TOML syntax error at line " + std::to_string(e.source().begin.line) + ", column " +
+                   std::to_string(e.source().begin.column) + ": " + std::string(e.description()));
+  }
+  for (const auto& [k, v] : doc)
+    if (k.str() != "sweep") fail(path, "unknown key '" + std::string(k.str()) + "' (a sweep file has one table, [sweep])");
+  const toml::table* sweep = doc["sweep"].as_table();
+  if (!sweep) fail(path, "missing table [sweep] (with base = \"scene.toml\" and [sweep.vary])");
+  for (const auto& [k, v] : *sweep) {
+    const std::string key(k.str());
+    if (key != "base" && key != "name" && key != "vary" && key != "set")
+      fail(path, "unknown key 'sweep." + key + "' (allowed in [sweep]: base, name, vary, set)");
+  }
+
+  SweepSpec spec;
+  spec.path = path;
+  const auto base = (*sweep)["base"].value<std::string>();
+  if (!base || base->empty()) fail(path, "sweep.base: expected the base scene file, e.g. base = \"scene.toml\"");
+  const fs::path basePath(*base);
+  spec.basePath = (basePath.is_relative() ? fs::path(path).parent_path() / basePath : basePath).string();
+
+  spec.name = fs::path(path).stem().string();
+  if (const toml::node* name = sweep->get("name")) {
+    const auto* s = name->as_string();
+    if (!s) fail(path, "sweep.name: expected a string");
+    spec.name = s->get();
+  }
+  if (spec.name.empty() || spec.name == "." || spec.name == ".." || filesystemSafe(spec.name) != spec.name)
+    fail(path, "sweep.name = " + tomlString(spec.name) +
+                   ": must be a non-empty directory name of letters, digits and . _ - + =");
+
+  const toml::node* vary = sweep->get("vary");
+  if (!vary || !vary->is_table() || vary->as_table()->empty())
+    fail(path, "[sweep.vary] is missing or empty: give at least one key, e.g. \"particles.phi\" = [0.45, 0.5]");
+  for (const Leaf& leaf : leavesInFileOrder(*vary->as_table(), path, "[sweep.vary]")) {
+    const auto* array = leaf.node->as_array();
+    if (!array) fail(path, "[sweep.vary] " + leaf.key + ": expected an array of values, got " + describe(*leaf.node));
+    if (array->empty()) fail(path, "[sweep.vary] " + leaf.key + " = []: the array is empty (a sweep needs at least one value)");
+    std::vector<SweepValue> values;
+    for (const toml::node& element : *array) {
+      auto value = toSweepValue(element);
+      if (!value) fail(path, "[sweep.vary] " + leaf.key + ": expected numbers, booleans or strings, got " + describe(element));
+      values.push_back(*value);
+    }
+    spec.keys.push_back(leaf.key);
+    spec.values.push_back(std::move(values));
+  }
+
+  if (const toml::node* set = sweep->get("set")) {
+    if (!set->is_table()) fail(path, "sweep.set: expected a table [sweep.set] of fixed scene values");
+    for (const Leaf& leaf : leavesInFileOrder(*set->as_table(), path, "[sweep.set]")) {
+      const auto value = toSweepValue(*leaf.node);
+      if (!value) fail(path, "[sweep.set] " + leaf.key + ": expected a number, boolean or string, got " + describe(*leaf.node));
+      if (std::find(spec.keys.begin(), spec.keys.end(), leaf.key) != spec.keys.end())
+        fail(path, leaf.key + " is in both [sweep.vary] and [sweep.set]");
+      spec.fixed.push_back(leaf.key + "=" + value->toml);
+    }
+  }
+  return spec;
+}
+
+SweepSpec loadSweep(const std::string& path) {
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) throw InputError(path + ": sweep file not found (or not a file)");
+  return parseSweep(readText(path), path);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Expansion.
+
+std::string pointDirectoryName(std::size_t index, std::size_t count,
+                               const std::vector<std::string>& keys,
+                               const std::vector<SweepValue>& values) {
+  const std::size_t width = std::max<std::size_t>(3, std::to_string(count > 0 ? count - 1 : 0).size());
+  std::string name = std::to_string(index);
+  name.insert(0, width > name.size() ? width - name.size() : 0, '0');
+  auto lastPart = [](const std::string& key) { return key.substr(key.rfind('.') + 1); };
+  for (std::size_t k = 0; k < keys.size(); ++k) {
+    std::string label = lastPart(keys[k]);
+    for (std::size_t j = 0; j < keys.size(); ++j)
+      if (j != k && lastPart(keys[j]) == label) label = keys[k];  // ambiguous: the whole key
+    name += "_" + label + "=" + values[k].label;
+  }
+  name = filesystemSafe(name);
+  // The index prefix alone keeps names unique, so a long name may be cut.
+  return name.size() > kMaxDirectoryName ? name.substr(0, kMaxDirectoryName) : name;
+}
+
+std::vector<SweepPoint> expandSweep(const SweepSpec& spec) {
+  std::error_code ec;
+  if (!fs::is_regular_file(spec.basePath, ec))
+    fail(spec.path, "sweep.base: scene file " + spec.basePath + " not found");
+  // The base scene alone: its own errors name its own file.
+  loadScene(spec.basePath);
+  const fs::path sweepDir = fs::path(spec.path).parent_path();
+  auto load = [&](const std::vector<std::string>& overrides, const std::string& context) {
+    try {
+      Scene scene = loadScene(spec.basePath, overrides);
+      // A configuration given in the sweep file is relative to the sweep file; make it absolute
+      // so that scene.toml works from its own directory.
+      auto& conf = scene.particles.configuration;
+      if (!conf.empty()) {
+        fs::path p(conf);
+        if (p.is_relative() && hasKey(overrides, "particles.configuration")) p = sweepDir / p;
+        conf = fs::absolute(p).lexically_normal().string();
+        if (!fs::is_regular_file(conf, ec))
+          throw InputError("particles.configuration = " + tomlString(conf) + ": file not found");
+      }
+      return scene;
+    } catch (const InputError& e) {
+      fail(spec.path, context + ": " + withoutSetPrefix(e.what()));
+    }
+  };
+  std::size_t count = 1;
+  constexpr std::size_t kMaxPoints = 100000;  // a typo such as 1e5 values is not a sweep
+  for (const auto& values : spec.values) {
+    count *= values.size();
+    if (count > kMaxPoints) fail(spec.path, "the sweep has more than " + std::to_string(kMaxPoints) + " state points");
+  }
+  std::vector<SweepPoint> points;
+  std::map<std::string, std::size_t> seen;  // resolved scene text -> first point with it
+  std::vector<std::size_t> digit(spec.keys.size(), 0);  // odometer, last key fastest
+  for (std::size_t index = 0; index < count; ++index) {
+    SweepPoint point;
+    point.index = index;
+    std::vector<std::string> overrides = spec.fixed;
+    for (std::size_t k = 0; k < spec.keys.size(); ++k) {
+      point.values.push_back(spec.values[k][digit[k]]);
+      overrides.push_back(spec.keys[k] + "=" + point.values.back().toml);
+    }
+    const std::string labels = labelsOf(spec, point.values);
+    point.scene = load(overrides, "state point " + std::to_string(index) + " (" + labels + ")");
+    const auto [it, fresh] = seen.emplace(sceneToToml(point.scene), index);
+    if (!fresh)
+      fail(spec.path, "state points " + std::to_string(it->second) + " and " + std::to_string(index) +
+                          " are the same scene (" + labels + "): remove the repeated value");
+    point.directory = pointDirectoryName(index, count, spec.keys, point.values);
+    points.push_back(std::move(point));
+    for (std::size_t k = spec.keys.size(); k-- > 0;) {
+      if (++digit[k] < spec.values[k].size()) break;
+      digit[k] = 0;
+    }
+  }
+  return points;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Directories.
+
+PointStatus pointStatus(const fs::path& dir) {
+  std::error_code ec;
+  const fs::path summary = dir / "summary.json";
+  if (fs::exists(summary, ec)) {
+    try {
+      std::ifstream in(summary);
+      const auto json = nlohmann::json::parse(in);
+      if (json.at("info").at("status") == "completed") return PointStatus::Finished;
+    } catch (const std::exception&) {
+      // Unreadable or incomplete: not a completed run.
+    }
+    return PointStatus::Killed;
+  }
+  if (fs::exists(dir / "trajectory.h5", ec) || fs::exists(dir / "final.conf", ec))
+    return PointStatus::Killed;
+  return PointStatus::Fresh;
+}
+
+const char* toString(PointStatus status) {
+  switch (status) {
+    case PointStatus::Fresh: return "fresh";
+    case PointStatus::Killed: return "killed";
+    case PointStatus::Finished: return "finished";
+  }
+  return "?";
+}
+
+int pointThreads(const Scene& scene) { return scene.backend.threads > 0 ? scene.backend.threads : 1; }
+
+void checkExistingPoints(const fs::path& sweepDir, const std::vector<SweepPoint>& points, bool force) {
+  std::error_code ec;
+  if (fs::exists(sweepDir, ec) && !fs::is_directory(sweepDir, ec))
+    throw InputError(sweepDir.string() + ": exists and is not a directory");
+  for (const SweepPoint& point : points) {
+    const fs::path dir = sweepDir / point.directory;
+    if (fs::exists(dir, ec) && !fs::is_directory(dir, ec))
+      throw InputError(dir.string() + ": exists and is not a directory");
+    const fs::path scene = dir / kSceneFile;
+    if (!force && fs::exists(scene, ec) && readText(scene) != sceneToToml(point.scene))
+      throw InputError(scene.string() + ": differs from state point " + std::to_string(point.index) +
+                       " of this sweep (the sweep or its base scene changed); use another --out or "
+                       "name, or pass --force to rewrite the scenes and rerun every point");
+  }
+}
+
+void writeSweepFiles(const fs::path& sweepDir, const SweepSpec& spec, const std::vector<SweepPoint>& points) {
+  fs::create_directories(sweepDir);
+  nlohmann::ordered_json list = nlohmann::ordered_json::array();
+  for (const SweepPoint& point : points) {
+    const fs::path dir = sweepDir / point.directory;
+    fs::create_directories(dir);
+    const std::string text = sceneToToml(point.scene);
+    const fs::path scene = dir / kSceneFile;
+    if (!fs::exists(scene) || readText(scene) != text) writeFileAtomically(scene, text);
+    nlohmann::ordered_json values = nlohmann::ordered_json::object();
+    for (std::size_t k = 0; k < spec.keys.size(); ++k) values[spec.keys[k]] = jsonValue(point.values[k]);
+    list.push_back({{"index", point.index}, {"directory", point.directory}, {"values", values}});
+  }
+  nlohmann::ordered_json json;
+  json["name"] = spec.name;
+  json["sweep_file"] = fs::absolute(spec.path).lexically_normal().string();
+  json["base"] = fs::absolute(spec.basePath).lexically_normal().string();
+  json["keys"] = spec.keys;
+  json["set"] = spec.fixed;
+  json["points"] = list;
+  writeFileAtomically(sweepDir / kSweepJson, json.dump(2) + "\n");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Slurm.
+
+std::string slurmScript(const fs::path& sweepDir, const std::string& name,
+                        const std::vector<SweepPoint>& points, const std::string& executable,
+                        bool rerunAll) {
+  int cpus = 1;
+  for (const SweepPoint& p : points) cpus = std::max(cpus, pointThreads(p.scene));
+  const std::string dir = fs::absolute(sweepDir).lexically_normal().string();
+  std::ostringstream s;
+  s << "#!/bin/bash\n"
+    << "# densus sweep '" << name << "': " << points.size() << " state points as a Slurm job array.\n"
+    << "# Submit with: sbatch " << dir << "/" << kSlurmFile << "   (docs/sweeps.md)\n"
+    << "#SBATCH --job-name=densus-" << name << "\n"
+    << "#SBATCH --array=0-" << (points.empty() ? 0 : points.size() - 1) << "\n"
+    << "#SBATCH --ntasks=1\n"
+    << "#SBATCH --cpus-per-task=" << cpus << "\n"
+    << "#SBATCH --output=" << dir << "/slurm-%A_%a.out\n"
+    << "set -euo pipefail\n"
+    << "sweep_dir=" << shellQuote(dir) << "\n"
+    << "densus=" << shellQuote(executable) << "\n"
+    << "# Task k runs the point whose directory is on line k+1 of tasks.txt.\n"
+    << "line=$((SLURM_ARRAY_TASK_ID + 1))\n"
+    << "dir=$(sed -n \"${line}p\" \"$sweep_dir/" << kTasksFile << "\")\n"
+    << "if [ -z \"$dir\" ]; then echo \"densus sweep: no line $line in $sweep_dir/" << kTasksFile
+    << "\" >&2; exit 2; fi\n"
+    << "# summary.json is written, atomically, only when a run completes.\n"
+    << "rerun_all=" << (rerunAll ? 1 : 0) << "   # 1: generated with --force, rerun every point\n"
+    << "if [ \"$rerun_all\" = 0 ] && grep -qs '\"status\": *\"completed\"' \"$dir/summary.json\"; then\n"
+    << "  echo \"densus sweep: $dir is already completed; skipping\"\n"
+    << "  exit 0\n"
+    << "fi\n"
+    << "# Outputs without a completed summary are a killed run: no checkpoints yet, so restart it.\n"
+    << "force=\"\"\n"
+    << "if [ \"$rerun_all\" = 1 ] || [ -e \"$dir/trajectory.h5\" ] || [ -e \"$dir/summary.json\" ]; then\n"
+    << "  force=--force\n"
+    << "fi\n"
+    << "export OMP_NUM_THREADS=\"${SLURM_CPUS_PER_TASK:-" << cpus << "}\"\n"
+    << "\"$densus\" run \"$dir/" << kSceneFile << "\" --out \"$dir\" $force > \"$dir/" << kRunLog
+    << "\" 2>&1\n";
+  return s.str();
+}
+
+void writeSlurmFiles(const fs::path& sweepDir, const std::string& name,
+                     const std::vector<SweepPoint>& points, const std::string& executable,
+                     bool rerunAll) {
+  fs::create_directories(sweepDir);
+  std::string tasks;
+  for (const SweepPoint& p : points)
+    tasks += (fs::absolute(sweepDir).lexically_normal() / p.directory).string() + "\n";
+  writeFileAtomically(sweepDir / kTasksFile, tasks);
+  writeFileAtomically(sweepDir / kSlurmFile, slurmScript(sweepDir, name, points, executable, rerunAll), 0755);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Local execution.
+
+namespace {
+
+// Starts `argv` with OMP_NUM_THREADS set and stdout/stderr to `logPath`; returns the pid.
+pid_t spawnChild(const std::vector<std::string>& argv, int threads, const std::string& logPath) {
+  std::vector<std::string> env;
+  for (char** e = environ; *e; ++e)
+    if (std::strncmp(*e, "OMP_NUM_THREADS=", 16) != 0) env.emplace_back(*e);
+  env.push_back("OMP_NUM_THREADS=" + std::to_string(threads));
+  auto pointers = [](std::vector<std::string>& strings) {
+    std::vector<char*> out;
+    for (auto& s : strings) out.push_back(s.data());
+    out.push_back(nullptr);
+    return out;
+  };
+  std::vector<std::string> args = argv;
+  auto argp = pointers(args);
+  auto envp = pointers(env);
+
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
+  posix_spawn_file_actions_addopen(&actions, 1, logPath.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_adddup2(&actions, 1, 2);
+  pid_t pid = -1;
+  const int rc = posix_spawn(&pid, argp[0], &actions, nullptr, argp.data(), envp.data());
+  posix_spawn_file_actions_destroy(&actions);
+  if (rc != 0) throw std::runtime_error(argv[0] + ": cannot start: " + std::strerror(rc));
+  return pid;
+}
+
+std::string describeExit(int status) {
+  if (WIFEXITED(status)) return "exit code " + std::to_string(WEXITSTATUS(status));
+  if (WIFSIGNALED(status)) return "killed by signal " + std::to_string(WTERMSIG(status));
+  return "status " + std::to_string(status);
+}
+
+}  // namespace
+
+LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<SweepPoint>& points,
+                               const std::string& executable, int jobs, bool force, std::ostream& log) {
+  if (jobs < 1) throw InputError("--jobs " + std::to_string(jobs) + ": must be >= 1");
+  LocalRunCounts counts;
+  struct Pending {
+    const SweepPoint* point;
+    bool restart;
+  };
+  std::vector<Pending> queue;
+  for (const SweepPoint& p : points) {
+    const PointStatus status = pointStatus(sweepDir / p.directory);
+    if (status == PointStatus::Finished && !force) {
+      ++counts.skipped;
+      log << "densus sweep: " << p.directory << ": already completed, skipped\n";
+      continue;
+    }
+    // No checkpoints yet: a killed run restarts from scratch, which needs --force.
+    queue.push_back({&p, force || status != PointStatus::Fresh});
+  }
+
+  using Clock = std::chrono::steady_clock;
+  struct Running {
+    const SweepPoint* point;
+    Clock::time_point start;
+  };
+  std::map<pid_t, Running> running;
+  std::size_t next = 0;
+  while (next < queue.size() || !running.empty()) {
+    while (next < queue.size() && running.size() < static_cast<std::size_t>(jobs)) {
+      const Pending& job = queue[next++];
+      const fs::path dir = sweepDir / job.point->directory;
+      std::vector<std::string> argv = {executable, "run", (dir / kSceneFile).string(), "--out", dir.string()};
+      if (job.restart) argv.push_back("--force");
+      try {
+        const pid_t pid = spawnChild(argv, pointThreads(job.point->scene), (dir / kRunLog).string());
+        running[pid] = {job.point, Clock::now()};
+        log << "densus sweep: [" << next << "/" << queue.size() << "] "
+            << (job.restart ? "restarting " : "running ") << dir.string() << "\n";
+      } catch (const std::exception& e) {
+        ++counts.failed;
+        log << "densus sweep: FAILED " << dir.string() << ": " << e.what() << "\n";
+      }
+    }
+    if (running.empty()) continue;
+    int status = 0;
+    const pid_t pid = ::waitpid(-1, &status, 0);
+    if (pid < 0) {
+      if (errno == EINTR) continue;
+      throw std::runtime_error(std::string("waitpid: ") + std::strerror(errno));
+    }
+    const auto it = running.find(pid);
+    if (it == running.end()) continue;  // not one of ours
+    const fs::path dir = sweepDir / it->second.point->directory;
+    const double seconds = std::chrono::duration<double>(Clock::now() - it->second.start).count();
+    char took[32];
+    std::snprintf(took, sizeof took, "%.1f s", seconds);
+    if (WIFEXITED(status) && WEXITSTATUS(status) == 0) {
+      ++counts.done;
+      log << "densus sweep: done " << dir.string() << " (" << took << ")\n";
+    } else {
+      ++counts.failed;
+      log << "densus sweep: FAILED " << dir.string() << " (" << describeExit(status) << " after " << took
+          << "; see " << (dir / kRunLog).string() << ")\n";
+    }
+    log.flush();
+    running.erase(it);
+  }
+  return counts;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The command.
+
+int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream& log) {
+  if (options.jobs < 1) throw InputError("--jobs " + std::to_string(options.jobs) + ": must be >= 1");
+  if (options.outDir.empty()) throw InputError("--out: the output directory must not be empty");
+  const SweepSpec spec = loadSweep(options.sweepPath);
+  const std::vector<SweepPoint> points = expandSweep(spec);
+  const fs::path sweepDir = fs::path(options.outDir) / spec.name;
+
+  if (options.dryRun) {
+    out << "sweep " << spec.name << ": " << points.size() << " state points in " << sweepDir.string() << "\n";
+    std::size_t width = std::string("directory").size();
+    for (const SweepPoint& p : points) width = std::max(width, p.directory.size());
+    out << "index  status    " << std::string("directory").append(width - 9, ' ') << "  values\n";
+    for (const SweepPoint& p : points) {
+      char row[64];
+      std::snprintf(row, sizeof row, "%5zu  %-8s  ", p.index, toString(pointStatus(sweepDir / p.directory)));
+      out << row << std::string(p.directory).append(width - p.directory.size(), ' ') << "  "
+          << labelsOf(spec, p.values) << "\n";
+    }
+    return 0;
+  }
+
+  checkExistingPoints(sweepDir, points, options.force);
+  writeSweepFiles(sweepDir, spec, points);
+  if (options.slurm) {
+    writeSlurmFiles(sweepDir, spec.name, points, options.executable, options.force);
+    log << "densus sweep: " << points.size() << " state points in " << sweepDir.string()
+        << "; submit with: sbatch " << (sweepDir / kSlurmFile).string() << "\n";
+    return 0;
+  }
+  const LocalRunCounts c = runSweepLocally(sweepDir, points, options.executable, options.jobs, options.force, log);
+  log << "densus sweep " << spec.name << ": " << points.size() << " points: " << c.done << " done, "
+      << c.skipped << " skipped (already completed), " << c.failed << " failed\n";
+  return c.failed > 0 ? 1 : 0;
+}
+
+}  // namespace densus

@@ -1,0 +1,112 @@
+#pragma once
+// Parameter sweeps (docs/sweeps.md): a sweep file names a base scene and arrays of values for
+// scene fields; the Cartesian product of those arrays is a list of state points, each run in
+// its own directory holding a self-contained scene.toml. Points run locally as child processes
+// (`densus run`) with a job limit, or as a Slurm job array.
+//
+// Everything is validated (every point's scene included) before anything is written; problems
+// are InputError (exit 2 in the CLI).
+#include <cstddef>
+#include <filesystem>
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+#include "scene.hpp"
+
+namespace densus {
+
+// One value of a sweep key: the TOML literal given to the scene parser as `key=literal`, and a
+// short filesystem-safe label for the directory name.
+struct SweepValue {
+  std::string toml;   // e.g. `0.5`, `10.0`, `2`, `"rate"`
+  std::string label;  // e.g. `0.5`, `10`, `2`, `rate`
+};
+
+struct SweepSpec {
+  std::string path;                             // the sweep file (as given)
+  std::string name;                             // [sweep] name, default the file's stem
+  std::string basePath;                         // base scene, resolved against the sweep file
+  std::vector<std::string> keys;                // [sweep.vary] keys, in file order
+  std::vector<std::vector<SweepValue>> values;  // values[k]: the array of keys[k]
+  std::vector<std::string> fixed;               // [sweep.set] as `key=literal`, file order
+};
+
+struct SweepPoint {
+  std::size_t index = 0;
+  std::vector<SweepValue> values;  // one per SweepSpec::keys
+  std::string directory;           // name of its run directory inside the sweep directory
+  Scene scene;                     // the fully resolved scene of this point
+};
+
+// Reads a sweep file: structure and value types only (scene fields are checked by expandSweep).
+SweepSpec parseSweep(const std::string& tomlText, const std::string& path);
+SweepSpec loadSweep(const std::string& path);
+
+// The Cartesian product in file order, last key varying fastest; every point's scene is loaded
+// and validated, and two points resolving to the same scene are an error.
+std::vector<SweepPoint> expandSweep(const SweepSpec& spec);
+
+// `003_phi=0.5_value=10_seed=2`: zero-padded index, then label=value per key (the last part of
+// the dotted key, or the whole key where two keys end alike).
+std::string pointDirectoryName(std::size_t index, std::size_t count,
+                               const std::vector<std::string>& keys,
+                               const std::vector<SweepValue>& values);
+
+enum class PointStatus {
+  Fresh,     // no outputs yet
+  Killed,    // outputs but no completed summary.json: the run died, restart from scratch
+  Finished,  // summary.json says "status": "completed"
+};
+PointStatus pointStatus(const std::filesystem::path& dir);
+const char* toString(PointStatus status);
+
+// OMP threads of a point's child process: backend.threads, or 1 where it is 0 (the OpenMP
+// default would give every concurrent job all cores).
+int pointThreads(const Scene& scene);
+
+// Refuses (InputError) a point directory whose scene.toml differs from the expansion, unless
+// `force`: its outputs would not belong to this sweep. Reads only.
+void checkExistingPoints(const std::filesystem::path& sweepDir,
+                         const std::vector<SweepPoint>& points, bool force);
+
+// Creates the point directories with their scene.toml and writes sweep.json (atomically).
+void writeSweepFiles(const std::filesystem::path& sweepDir, const SweepSpec& spec,
+                     const std::vector<SweepPoint>& points);
+
+// The Slurm job-array script: task k runs the directory on line k+1 of tasks.txt, skipping it
+// when completed and restarting it (--force) when it holds a killed run. With `rerunAll` every
+// task reruns its point from scratch (densus sweep --slurm --force).
+std::string slurmScript(const std::filesystem::path& sweepDir, const std::string& name,
+                        const std::vector<SweepPoint>& points, const std::string& executable,
+                        bool rerunAll = false);
+// Writes tasks.txt (line k: absolute directory of point k) and sweep.slurm.
+void writeSlurmFiles(const std::filesystem::path& sweepDir, const std::string& name,
+                     const std::vector<SweepPoint>& points, const std::string& executable,
+                     bool rerunAll = false);
+
+struct LocalRunCounts {
+  std::size_t done = 0, skipped = 0, failed = 0;
+};
+// Runs the unfinished points, at most `jobs` child processes at a time; each is
+// `executable run DIR/scene.toml --out DIR [--force]` with OMP_NUM_THREADS = pointThreads and
+// its output in DIR/run.log. `force` reruns finished points too. Progress goes to `log`.
+LocalRunCounts runSweepLocally(const std::filesystem::path& sweepDir,
+                               const std::vector<SweepPoint>& points,
+                               const std::string& executable, int jobs, bool force,
+                               std::ostream& log);
+
+struct SweepOptions {
+  std::string sweepPath;
+  std::string outDir = "runs";  // the sweep goes into outDir/<name>
+  int jobs = 1;
+  bool slurm = false;
+  bool dryRun = false;
+  bool force = false;
+  std::string executable;  // the densus program the points run with
+};
+// The `densus sweep` command: returns the exit code (0, or 1 when a point failed); bad input
+// throws InputError before anything is written.
+int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream& log);
+
+}  // namespace densus
