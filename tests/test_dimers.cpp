@@ -32,6 +32,20 @@ SimulationState isolatedDimer(double a, double alpha, Vec3 n, double L = 30) {
   return s;
 }
 
+void start(cpu::CpuBackend& backend, const PhysicsParameters& p, const SimulationState& s) {
+  backend.configure(p);
+  backend.upload(s);
+  backend.updatePairs(true);
+}
+
+ControlSettings rateControl(double gammaDot) {
+  ControlSettings c;
+  c.stressControl = false;
+  c.target = gammaDot;
+  c.cg.tolerance = 1e-12;
+  return c;
+}
+
 // Angle of the bond in the x-y (shear) plane.
 double bondAngle(cpu::CpuBackend& backend) {
   SimulationState scratch;
@@ -86,14 +100,9 @@ TEST(DimerJeffery, IsolatedDimerTumblesWithTheAnalyticPeriodSpringAndRigid) {
     p.bondLaw.gammaT = p.bondLaw.gammaA = 10;
     p.rigidDimers = rigid;
     cpu::CpuBackend backend;
-    backend.configure(p);
-    backend.upload(isolatedDimer(a, alpha, {1, 0, 0}));
-    backend.updatePairs(true);
-    ControlSettings c;
-    c.stressControl = false;
-    c.target = 1.0;
+    start(backend, p, isolatedDimer(a, alpha, {1, 0, 0}));
+    ControlSettings c = rateControl(1.0);
     c.epsilon = 1e-3;
-    c.cg.tolerance = 1e-12;
     Stepper stepper(backend, c);
     double time = 0, previous = bondAngle(backend);
     while (true) {  // until the bond reaches theta = -pi/2, interpolating the last step
@@ -124,14 +133,8 @@ TEST(DimerStress, BondStressCountedOnceByDefaultTwiceWithTheSwitch) {
     SimulationState s = isolatedDimer(1.0, 1.5, densus::testing::unit({1, 1, 0}));
     s.bonds[0].xiT = Vec3{0.01, 0.01, 0};  // stretched along the bond
     cpu::CpuBackend backend;
-    backend.configure(p);
-    backend.upload(s);
-    backend.updatePairs(true);
-    ControlSettings c;
-    c.stressControl = false;
-    c.target = 0.0;
-    c.cg.tolerance = 1e-12;
-    Stepper stepper(backend, c);
+    start(backend, p, s);
+    Stepper stepper(backend, rateControl(0.0));
     const Evaluation e = stepper.evaluate();
     (doubleCount ? twice : once) = e.split.indep.bond;
   }
@@ -146,8 +149,7 @@ TEST(DimerStress, BondStressCountedOnceByDefaultTwiceWithTheSwitch) {
 }
 
 // Rigid dimers: the projected operator Pi^T R Pi is symmetric positive definite and CG solves
-// it; the spheres' velocities are rigid motions of each dimer; the bond force balances each
-// sphere, so a dense solve of the full sphere problem with the constraint gives the same forces.
+// it to a dense solve's answer, and stepping keeps every bond length.
 TEST(DimerRigid, ProjectedOperatorSolvedAndSpheresMoveRigidly) {
   SimulationState s = randomDimers(20, 0.45, 1.5, 1.4, 6);
   relaxOverlaps(s, 1e-3, 100000);
@@ -156,14 +158,8 @@ TEST(DimerRigid, ProjectedOperatorSolvedAndSpheresMoveRigidly) {
   p.contactLaw.kn = 100;
   p.contactLaw.kt = 50;
   cpu::CpuBackend backend;
-  backend.configure(p);
-  backend.upload(s);
-  backend.updatePairs(true);
-  ControlSettings c;
-  c.stressControl = false;
-  c.target = 1.0;
-  c.cg.tolerance = 1e-12;
-  Stepper stepper(backend, c);
+  start(backend, p, s);
+  Stepper stepper(backend, rateControl(1.0));
   const Evaluation e = stepper.evaluate();
   // Body-space vectors: 20 dimers, 12 values each; Pi^T R Pi is SPD and CG solves it.
   EXPECT_EQ(backend.vector(SolverVector::X).size(), 20u * 12);
@@ -195,9 +191,7 @@ TEST(DimerOperator, WithDashpotsSymmetricPositiveDefiniteAndCgEqualsDirectSolve)
   p.bondLaw.gammaT = p.bondLaw.gammaA = 0.7;
   for (DimerBond& b : s.bonds) b.xiT = Vec3{1e-3, -2e-3, 5e-4};
   cpu::CpuBackend backend;
-  backend.configure(p);
-  backend.upload(s);
-  backend.updatePairs(true);
+  start(backend, p, s);
   backend.computeRhs();
   backend.prepareOperator();
   densus::testing::expectCgEqualsDenseSolve(backend, s.size());
