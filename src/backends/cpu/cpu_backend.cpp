@@ -11,6 +11,7 @@
 #include "core/physics/contact.hpp"
 #include "core/physics/lubrication.hpp"
 #include "core/physics/repulsion.hpp"
+#include "core/pair_stress.hpp"
 #include "core/spatial_order.hpp"
 
 namespace densus::cpu {
@@ -41,14 +42,6 @@ struct Sums2 {
   }
 };
 
-struct StressSums {
-  Sym3 propHydro, propContact, indepHydro, indepContact, indepRepulsion;
-  StressSums& operator+=(const StressSums& o) {
-    propHydro += o.propHydro; propContact += o.propContact; indepHydro += o.indepHydro;
-    indepContact += o.indepContact; indepRepulsion += o.indepRepulsion;
-    return *this;
-  }
-};
 
 double dragTranslation(double a) { return a; }                 // 6 pi eta_f a in code units
 double dragRotation(double a) { return 4.0 / 3.0 * a * a * a; }  // 8 pi eta_f a^3
@@ -639,42 +632,15 @@ StressSplit CpuBackend::stresslets() {
   Timer timer;
   if (rigid()) expandBodies(vector(SolverVector::X), sphereX_, true);
   const auto& X = rigid() ? sphereX_ : vector(SolverVector::X);
-  const StressSums s = deterministicSum<StressSums>(pairs_.size(), [&](std::size_t b, std::size_t e) {
-    StressSums t;
+  const PairStress s = deterministicSum<PairStress>(pairs_.size(), [&](std::size_t b, std::size_t e) {
+    PairStress t;
     for (std::size_t k = b; k < e; ++k) {
       const std::uint8_t f = flags_[k];
       if (!(f & (Lubricated | InContact | Repulsive))) continue;
       const std::uint32_t i = pairs_.i[k], j = pairs_.j[k];
-      const double ai = radius_[i], aj = radius_[j];
-      const Vec3 d = separation_[k];
-      const double r = norm(d);
-      const Vec3 n = (1.0 / r) * d;
-      const Vec6 vi0 = particleVelocity(X, i, 0), vj0 = particleVelocity(X, j, 0);
-      const Vec6 vi1 = particleVelocity(X, i, 1), vj1 = particleVelocity(X, j, 1);
-      if (f & Lubricated) {
-        const auto c = lubrication::prefactors(ai, aj);
-        const auto L = lubrication::gapFactors(gap_[k], params_.delta);
-        const auto sp = lubrication::stresslet(c, n, L, vi0, vj0, kUnitStrain,
-                                               params_.stressletRotationUsesYM);
-        const auto si = lubrication::stresslet(c, n, L, vi1, vj1, Sym3{},
-                                               params_.stressletRotationUsesYM);
-        t.propHydro += sp.Si + sp.Sj;
-        t.indepHydro += si.Si + si.Sj;
-      }
-      if (f & InContact) {
-        const auto res = contact::dashpotResistance(params_.contactLaw, ai, aj, n);
-        // Prop part: dashpot on U^inf + V_prop (i's affine velocity taken as 0: rigid
-        // translation is a null mode of the dashpot).
-        const Vec6 Ui{vi0.lin, vi0.ang + kUnitVorticity};
-        const Vec6 Uj{vj0.lin + affineRelative(k, 1.0), vj0.ang + kUnitVorticity};
-        const Vec3 fProp = -1.0 * lubrication::applyRow(res, true, Ui, Uj).lin;
-        const Vec3 fIndep = -1.0 * lubrication::applyRow(res, true, vi1, vj1).lin;
-        const auto spring = contact::springForce(params_.contactLaw, ai, aj, gap_[k], n, stretchOf(k));
-        t.propContact += sym(d, fProp);
-        t.indepContact += sym(d, fIndep + spring.Fi);
-      }
-      if (f & Repulsive)
-        t.indepRepulsion += sym(d, repulsion::forceOnI(params_.repulsionLaw, ai, aj, r, n));
+      t += pairStress(params_, f & Lubricated, f & InContact, f & Repulsive, radius_[i], radius_[j],
+                      separation_[k], gap_[k], particleVelocity(X, i, 0), particleVelocity(X, j, 0),
+                      particleVelocity(X, i, 1), particleVelocity(X, j, 1), stretchOf(k));
     }
     return t;
   });

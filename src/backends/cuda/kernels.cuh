@@ -6,6 +6,7 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "core/pair_stress.hpp"
 #include "device_model.cuh"
 #include "device_support.cuh"
 
@@ -83,13 +84,8 @@ void rhsRepulsion(const ParticleView& pt, const PairView& pv, const PhysicsParam
                   double* B, cudaStream_t stream);
 
 // Pair stresslet sums of stresslets(), not yet divided by the volume.
-struct StressSums {
-  Sym3 propHydro, propContact, indepHydro, indepContact, indepRepulsion;
-};
-__host__ __device__ inline StressSums operator+(const StressSums& a, const StressSums& b) {
-  return {a.propHydro + b.propHydro, a.propContact + b.propContact, a.indepHydro + b.indepHydro,
-          a.indepContact + b.indepContact, a.indepRepulsion + b.indepRepulsion};
-}
+// One pair's stresslet contributions, the shared assembly of core/pair_stress.hpp.
+using StressSums = PairStress;
 StressSums stressletSums(const ParticleView& pt, const PairView& pv, const PhysicsParameters& prm,
                          const double* X, Workspace& ws);
 

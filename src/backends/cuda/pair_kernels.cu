@@ -269,38 +269,12 @@ struct StressItem {
   PhysicsParameters prm;
   const double* X;
   __device__ StressSums operator()(std::size_t k) const {
-    StressSums t{};
     const std::uint8_t f = pv.flags[k];
-    if (!(f & (Lubricated | InContact | Repulsive))) return t;
+    if (!(f & (Lubricated | InContact | Repulsive))) return StressSums{};
     const std::uint32_t i = pv.i[k], j = pv.j[k];
-    const double ai = pt.radius[i], aj = pt.radius[j];
-    const Vec3 d = pv.separation[k];
-    const double r = norm(d);
-    const Vec3 n = (1.0 / r) * d;
-    const Vec6 vi0 = loadVec6(X, i, 0), vj0 = loadVec6(X, j, 0);
-    const Vec6 vi1 = loadVec6(X, i, 1), vj1 = loadVec6(X, j, 1);
-    if (f & Lubricated) {
-      const auto c = lubrication::prefactors(ai, aj);
-      const auto L = lubrication::gapFactors(pv.gap[k], prm.delta);
-      const auto sp = lubrication::stresslet(c, n, L, vi0, vj0, unitStrain(),
-                                             prm.stressletRotationUsesYM);
-      const auto si = lubrication::stresslet(c, n, L, vi1, vj1, Sym3{}, prm.stressletRotationUsesYM);
-      t.propHydro += sp.Si + sp.Sj;
-      t.indepHydro += si.Si + si.Sj;
-    }
-    if (f & InContact) {
-      const auto res = contact::dashpotResistance(prm.contactLaw, ai, aj, n);
-      // Dashpot on U^inf + V_prop (i's affine velocity 0: rigid translation is a null mode).
-      const Vec6 Ui{vi0.lin, vi0.ang + unitVorticity()};
-      const Vec6 Uj{vj0.lin + affineRelative(pv, k, 1.0), vj0.ang + unitVorticity()};
-      const Vec3 fProp = -1.0 * lubrication::applyRow(res, true, Ui, Uj).lin;
-      const Vec3 fIndep = -1.0 * lubrication::applyRow(res, true, vi1, vj1).lin;
-      const auto spring = contact::springForce(prm.contactLaw, ai, aj, pv.gap[k], n, stretchOf(pv, k));
-      t.propContact += sym(d, fProp);
-      t.indepContact += sym(d, fIndep + spring.Fi);
-    }
-    if (f & Repulsive) t.indepRepulsion += sym(d, repulsion::forceOnI(prm.repulsionLaw, ai, aj, r, n));
-    return t;
+    return pairStress(prm, f & Lubricated, f & InContact, f & Repulsive, pt.radius[i], pt.radius[j],
+                      pv.separation[k], pv.gap[k], loadVec6(X, i, 0), loadVec6(X, j, 0),
+                      loadVec6(X, i, 1), loadVec6(X, j, 1), stretchOf(pv, k));
   }
 };
 
