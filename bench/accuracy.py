@@ -1,0 +1,947 @@
+#!/usr/bin/env python3
+"""What accuracy costs in time (issue 5): one knob at a time against a tight reference.
+
+For each state point (shape, phi, tau/sigma_r) the driver
+
+1. shears a random start at the baseline settings for `preshear` strain units (one run,
+   `<out>/<point>/start`) and takes its final configuration as the common start of all runs
+   of that point, so that every setting starts from the same sheared state;
+2. runs the tight reference setting, the baseline (the scene files' defaults) and, around the
+   baseline, one knob changed at a time (`densus run SCENE --set ... --out DIR --threads N`,
+   one directory per run, restartable: a completed run is not run again);
+3. reads summary.json (wall seconds, steps, CG iterations per solve) and trajectory.h5 (eta_r,
+   N1/(eta_f gamma_dot), N2/(eta_f gamma_dot), lambda1 for dimers), discards `transient`
+   strain units, and takes the mean with the correlation-corrected error bar of
+   python/densus_analysis (blocking);
+4. reports each setting's difference from the reference with the combined error bar
+   sqrt(err_setting^2 + err_reference^2); |difference| <= 2 x combined is called noise. The
+   paired error (blocking of the record-by-record difference, both runs start from the same
+   configuration) is given as well;
+5. runs bench_velocity_error (per-step velocity error of the solver settings against a cold
+   1e-12 solve at the same configuration);
+6. writes the CSV, the Pareto plots (error against wall time per strain unit, one panel per
+   observable) and a Markdown report.
+
+`--scaling` measures time per step against N with bench_throughput instead.
+
+Usage (from the repository root, system interpreter for h5py/matplotlib):
+
+    /usr/bin/python3 bench/accuracy.py --reduced                 # 2 CPU cores, < 20 min
+    /usr/bin/python3 bench/accuracy.py --full --backend cuda      # the H100 version
+    /usr/bin/python3 bench/accuracy.py --reduced --dry-run        # print the runs only
+    /usr/bin/python3 bench/accuracy.py --scaling --sizes 1000,10000,100000
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime
+import json
+import math
+import os
+import platform
+import re
+import shlex
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "python"))
+
+import numpy as np  # noqa: E402
+
+# --------------------------------------------------------------------------------------------
+# State points and settings
+
+
+@dataclass(frozen=True)
+class Point:
+    shape: str  # "sphere" or "dimer"
+    phi: float
+    tau: float
+
+    @property
+    def name(self) -> str:
+        return f"{self.shape}_phi{self.phi:.2f}_tau{self.tau:g}"
+
+    @property
+    def scene(self) -> str:
+        return "scenes/default.toml" if self.shape == "sphere" else "scenes/dimers_alpha15_phi050.toml"
+
+
+ALL_POINTS = [Point(s, p, t) for s in ("sphere", "dimer") for p in (0.45, 0.56) for t in (0.2, 1, 10, 100)]
+
+# Baseline: the defaults of the scene files (scenes/default.toml, scenes/dimers_alpha15_phi050.toml).
+BASELINE = {
+    "solver.tolerance": 1e-7,
+    "solver.warm_start": True,
+    "integrator.epsilon": 1e-3,
+    "lubrication.range": 0.2,
+    "lubrication.roughness": 0.01,
+    "contact.kn": 5000.0,
+    "contact.kt": 2500.0,
+    "dimer.stiffness": 1e4,
+    "solver.resistance": "stored",
+}
+
+
+@dataclass
+class Setting:
+    knob: str  # family: reference, baseline, tolerance, warm_start, epsilon, ...
+    label: str  # short unique label within a point
+    overrides: dict  # scene key -> value, on top of the baseline
+    cuda_only: bool = False
+    dimer_only: bool = False
+
+
+@dataclass
+class Plan:
+    mode: str
+    count_spheres: int  # particles.count for spheres
+    count_dimers: int  # particles.count for dimers (number of dimers)
+    preshear: float
+    strain: float  # strain of every measured run
+    transient: float  # discarded at the start of each measured run
+    interval: float  # output.interval
+    reference: dict
+    tolerances: list
+    epsilons: list
+    ranges: list
+    roughness: list
+    stiffness_factors: list
+    points: list
+    velocity_tolerances: list
+    velocity_samples: int
+
+
+def make_plan(mode: str) -> Plan:
+    if mode == "full":
+        return Plan(
+            mode="full",
+            count_spheres=1000,
+            count_dimers=500,
+            preshear=5.0,
+            strain=20.0,
+            transient=2.0,
+            interval=0.02,
+            reference={"solver.tolerance": 1e-10, "integrator.epsilon": 1e-4},
+            tolerances=[1e-4, 1e-5, 1e-6, 1e-8, 1e-10, 1e-12],
+            epsilons=[5e-3, 2e-3, 5e-4, 2.5e-4, 1e-4],
+            ranges=[0.05, 0.1, 0.3, 0.5],
+            roughness=[0.001, 0.005, 0.02],
+            stiffness_factors=[0.5, 2.0],
+            points=list(ALL_POINTS),
+            velocity_tolerances=[1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-10],
+            velocity_samples=10,
+        )
+    if mode == "reduced":
+        return Plan(
+            mode="reduced",
+            count_spheres=100,
+            count_dimers=50,
+            preshear=1.0,
+            strain=1.2,
+            transient=0.2,
+            interval=0.01,
+            reference={"solver.tolerance": 1e-10, "integrator.epsilon": 2.5e-4},
+            tolerances=[1e-4, 1e-5, 1e-6, 1e-8],
+            epsilons=[5e-3, 2e-3, 5e-4],
+            ranges=[0.05, 0.5],
+            roughness=[0.005, 0.02],
+            stiffness_factors=[0.5, 2.0],
+            points=[Point("sphere", 0.45, 1), Point("sphere", 0.56, 10), Point("dimer", 0.45, 1)],
+            velocity_tolerances=[1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-10],
+            velocity_samples=5,
+        )
+    raise ValueError(mode)
+
+
+def settings_of(plan: Plan) -> list:
+    s = [Setting("reference", "reference", dict(plan.reference)), Setting("baseline", "baseline", {})]
+    for t in plan.tolerances:
+        s.append(Setting("tolerance", f"tol={t:.0e}", {"solver.tolerance": t}))
+    s.append(Setting("warm_start", "warm_start=off", {"solver.warm_start": False}))
+    for e in plan.epsilons:
+        s.append(Setting("epsilon", f"eps={e:g}", {"integrator.epsilon": e}))
+    for h in plan.ranges:
+        s.append(Setting("h_lub", f"h_lub={h:g}", {"lubrication.range": h}))
+    for d in plan.roughness:
+        s.append(Setting("delta", f"delta={d:g}", {"lubrication.roughness": d}))
+    for f in plan.stiffness_factors:
+        s.append(Setting("contact_stiffness", f"k_contact x{f:g}",
+                         {"contact.kn": BASELINE["contact.kn"] * f, "contact.kt": BASELINE["contact.kt"] * f}))
+    for f in plan.stiffness_factors:
+        s.append(Setting("dimer_stiffness", f"k_dimer x{f:g}", {"dimer.stiffness": BASELINE["dimer.stiffness"] * f},
+                         dimer_only=True))
+    s.append(Setting("resistance", "resistance=recompute", {"solver.resistance": "recompute"}))
+    s.append(Setting("precision", "precision=mixed", {"solver.precision": "mixed"}, cuda_only=True))
+    return s
+
+
+# --------------------------------------------------------------------------------------------
+# Command lines
+
+
+def toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, int):
+        return str(v)
+    return repr(float(v))
+
+
+@dataclass
+class Job:
+    point: Point
+    setting: Setting | None  # None: the preshear run
+    out: Path
+    argv: list
+    after: list = field(default_factory=list)  # jobs that must finish first
+
+
+def common_sets(plan: Plan, point: Point, backend: str) -> dict:
+    count = plan.count_spheres if point.shape == "sphere" else plan.count_dimers
+    sets = {
+        "particles.count": count,
+        "particles.phi": point.phi,
+        "control.mode": "stress",
+        "control.value": float(point.tau),
+        "output.interval": plan.interval,
+        "output.particles_interval": 0.0,
+        "output.log_interval": 1e9 if plan.mode == "reduced" else 1.0,
+    }
+    if backend != "cpu":
+        sets["backend.name"] = backend
+    return sets
+
+
+def densus_argv(densus: str, point: Point, sets: dict, out: Path, threads: int) -> list:
+    argv = [densus, "run", point.scene]
+    for k, v in sets.items():
+        argv += ["--set", f"{k}={toml_value(v)}"]
+    argv += ["--out", str(out), "--threads", str(threads), "--force"]
+    return argv
+
+
+def plan_jobs(plan: Plan, args, backend_keys: set) -> tuple:
+    jobs, skipped = [], []
+    out = Path(args.out)
+    for point in plan.points:
+        pdir = out / point.name
+        start = pdir / "start"
+        base = {**common_sets(plan, point, args.backend), **BASELINE}
+        if point.shape == "sphere":
+            base.pop("dimer.stiffness")
+        pre_sets = {**base, "integrator.end_strain": plan.preshear}
+        pre = Job(point, None, start, densus_argv(args.densus, point, pre_sets, start, args.threads))
+        jobs.append(pre)
+        for s in settings_of(plan):
+            if s.cuda_only and args.backend != "cuda":
+                skipped.append((point, s, "CUDA backend only"))
+                continue
+            if s.dimer_only and point.shape != "dimer":
+                continue
+            missing = [k for k in s.overrides if k not in backend_keys]
+            if missing:
+                skipped.append((point, s, f"scene key {', '.join(missing)} not in this densus build"))
+                continue
+            sets = {**base, **s.overrides, "integrator.end_strain": plan.strain,
+                    "particles.configuration": str(start / "final.conf")}
+            d = pdir / slug(s.label)
+            jobs.append(Job(point, s, d, densus_argv(args.densus, point, sets, d, args.threads), [pre]))
+    return jobs, skipped
+
+
+def slug(label: str) -> str:
+    return re.sub(r"[^A-Za-z0-9.+-]+", "_", label).strip("_")
+
+
+def scene_keys(densus: str) -> set:
+    """Every `table.key` that this densus build accepts (from `densus check` of an empty scene)."""
+    import tempfile
+
+    with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as f:
+        path = f.name
+    try:
+        text = subprocess.run([densus, "check", path], capture_output=True, text=True, check=True).stdout
+    finally:
+        os.unlink(path)
+    keys, table = set(), None
+    for line in text.splitlines():
+        m = re.match(r"^\s*\[([A-Za-z_.]+)\]\s*$", line)
+        if m:
+            table = m.group(1)
+            continue
+        m = re.match(r"^\s*([A-Za-z_]+)\s*=", line)
+        if m and table:
+            keys.add(f"{table}.{m.group(1)}")
+    return keys
+
+
+# --------------------------------------------------------------------------------------------
+# Running
+
+
+def completed(out: Path) -> bool:
+    try:
+        return json.loads((out / "summary.json").read_text())["info"]["status"] == "completed"
+    except (OSError, ValueError, KeyError):
+        return False
+
+
+def run_jobs(jobs: list, parallel: int, log) -> None:
+    """Runs the jobs, at most `parallel` at a time, preshear runs first; completed ones are kept."""
+    done = {id(j): completed(j.out) for j in jobs}
+
+    def run(job: Job) -> None:
+        if done[id(job)]:
+            log(f"  kept {job.out}")
+            return
+        if any(not completed(a.out) for a in job.after):
+            log(f"  skip {job.out}: its start run did not complete")
+            return
+        job.out.parent.mkdir(parents=True, exist_ok=True)
+        t0 = time.time()
+        with open(str(job.out) + ".log", "w") as f:
+            proc = subprocess.Popen(job.argv, stdout=f, stderr=subprocess.STDOUT)
+            _, status, usage = os.wait4(proc.pid, 0)
+            proc.returncode = os.waitstatus_to_exitcode(status)
+        rc, wall = proc.returncode, time.time() - t0
+        if rc == 0:
+            # CPU time of the process (user + system): what the run costs on an idle core,
+            # whatever else the machine was doing.
+            (job.out / "cost.json").write_text(json.dumps(
+                {"cpu_seconds": usage.ru_utime + usage.ru_stime, "wall_seconds": wall,
+                 "max_rss_kib": usage.ru_maxrss}))
+        log(f"  {'done' if rc == 0 else f'FAILED (rc {rc})'} {job.out} in {wall:.0f} s")
+
+    first = [j for j in jobs if j.setting is None]
+    rest = [j for j in jobs if j.setting is not None]
+    # Longest first (the reference and the small-epsilon runs), so that the pool drains evenly.
+    rest.sort(key=lambda j: -cost_weight(j.setting))
+    with ThreadPoolExecutor(max_workers=parallel) as pool:
+        list(pool.map(run, first))
+    with ThreadPoolExecutor(max_workers=parallel) as pool:
+        list(pool.map(run, rest))
+
+
+def cost_weight(s: Setting) -> float:
+    eps = s.overrides.get("integrator.epsilon", BASELINE["integrator.epsilon"])
+    return BASELINE["integrator.epsilon"] / eps
+
+
+# --------------------------------------------------------------------------------------------
+# Analysis
+
+OBSERVABLES = [("eta_r", "η_r"), ("N1_eta", "N1/(η_f γ̇)"), ("N2_eta", "N2/(η_f γ̇)"), ("lambda1", "λ1")]
+SIGNIFICANCE = 2.0  # |difference| > 2 combined error bars: an effect; otherwise noise
+
+
+def series_of(run, name):
+    """(strain, values) of an observable; lambda1 comes from its own element."""
+    if name == "lambda1":
+        s = run.series.get("dimers/lambda1")
+        if s is None:
+            return None
+        strain = np.interp(s.step, run.step, run.strain)
+        return strain, np.asarray(s.value, dtype=float)
+    return run.strain, np.asarray(run.observables[name], dtype=float)
+
+
+def analyse_run(out: Path, transient: float) -> dict | None:
+    from densus_analysis.reader import load_run
+    from densus_analysis.statistics import describe
+
+    if not completed(out):
+        return None
+    run = load_run(out)
+    values = run.summary["values"]
+    row = {
+        "wall_seconds": values["wall_seconds"],
+        "strain": values["strain"],
+        "seconds_per_strain": values["seconds_per_strain"],
+        "steps_per_strain": values["steps_per_strain"],
+        "cg_iterations_per_solve": values["cg_iterations_per_solve"],
+        "threads": values.get("threads", float("nan")),
+        "_series": {},
+    }
+    try:
+        cost = json.loads((out / "cost.json").read_text())
+        row["cpu_seconds_per_strain"] = cost["cpu_seconds"] / abs(values["strain"])
+    except (OSError, ValueError, KeyError):
+        row["cpu_seconds_per_strain"] = float("nan")
+    for name, _ in OBSERVABLES:
+        s = series_of(run, name)
+        if s is None:
+            continue
+        strain, x = s
+        mask = np.abs(strain) >= transient
+        st = describe(x[mask])
+        row[f"{name}_mean"] = st.mean
+        row[f"{name}_err"] = st.err
+        row[f"{name}_converged"] = int(st.converged)
+        row["_series"][name] = (strain[mask], x[mask])
+    return row
+
+
+def paired_error(a, b) -> float:
+    """Error of mean(a) - mean(b) from the record-by-record difference (b interpolated on a)."""
+    from densus_analysis.statistics import describe
+
+    (sa, xa), (sb, xb) = a, b
+    lo, hi = max(sa.min(), sb.min()), min(sa.max(), sb.max())
+    m = (sa >= lo) & (sa <= hi)
+    if m.sum() < 8:
+        return float("nan")
+    d = xa[m] - np.interp(sa[m], sb, xb)
+    return describe(d).err
+
+
+def analyse(plan: Plan, jobs: list, velocity: dict, cost_key: str) -> list:
+    """One row per run. `cost` is the time per strain unit the comparison uses: `cost_key`
+    (cpu_seconds_per_strain on the CPU backend, seconds_per_strain (wall) on the GPU)."""
+    rows = []
+    by_point = {}
+    for j in jobs:
+        if j.setting is not None:
+            by_point.setdefault(j.point, []).append(j)
+    for point, pjobs in by_point.items():
+        results = {j.setting.label: analyse_run(j.out, plan.transient) for j in pjobs}
+        ref = results.get("reference")
+        for j in pjobs:
+            r = results[j.setting.label]
+            row = {
+                "mode": plan.mode,
+                "point": point.name,
+                "shape": point.shape,
+                "phi": point.phi,
+                "tau": point.tau,
+                "knob": j.setting.knob,
+                "setting": j.setting.label,
+                "overrides": " ".join(f"{k}={toml_value(v)}" for k, v in j.setting.overrides.items()),
+                "status": "completed" if r else "missing",
+            }
+            if r:
+                row.update({k: v for k, v in r.items() if not k.startswith("_")})
+                for name, _ in OBSERVABLES:
+                    if f"{name}_mean" not in r or not ref or f"{name}_mean" not in ref:
+                        continue
+                    diff = r[f"{name}_mean"] - ref[f"{name}_mean"]
+                    comb = math.hypot(r[f"{name}_err"], ref[f"{name}_err"])
+                    row[f"{name}_diff"] = diff
+                    row[f"{name}_comb_err"] = comb
+                    row[f"{name}_rel_diff"] = diff / abs(ref[f"{name}_mean"]) if ref[f"{name}_mean"] else float("nan")
+                    row[f"{name}_paired_err"] = (
+                        paired_error(r["_series"][name], ref["_series"][name]) if j.setting.label != "reference" else 0.0
+                    )
+                    pe = row[f"{name}_paired_err"]
+                    row[f"{name}_paired_verdict"] = (
+                        "reference" if j.setting.label == "reference"
+                        else ("effect" if pe == pe and abs(diff) > SIGNIFICANCE * pe else "noise")
+                    )
+                    row[f"{name}_verdict"] = (
+                        "reference" if j.setting.label == "reference"
+                        else ("effect" if abs(diff) > SIGNIFICANCE * comb else "noise")
+                    )
+            v = velocity.get((point.name, j.setting.label))
+            if v:
+                row["velocity_error_median"], row["velocity_error_max"] = v
+            if r:
+                c = row.get(cost_key, float("nan"))
+                row["cost"] = c if c == c else row["seconds_per_strain"]
+            rows.append(row)
+        mark_dominated([r for r in rows if r["point"] == point.name and r["status"] == "completed"])
+    return rows
+
+
+def error_score(row, name):
+    """|difference| if it is an effect, 0 within the noise, None if not measured."""
+    v = row.get(f"{name}_verdict")
+    if v is None:
+        return None
+    if v in ("reference", "noise"):
+        return 0.0
+    return abs(row[f"{name}_diff"])
+
+
+def mark_dominated(rows) -> None:
+    """A setting is dominated if another one is at least 10 % cheaper per strain unit and no
+    worse in any observable (errors within the noise count as zero) nor in the per-step
+    velocity error where both have one, or equally cheap (within 10 %) and strictly better in
+    one. The reference is never compared (it is the yardstick)."""
+    names = [n for n, _ in OBSERVABLES]
+
+    def scores(row):
+        out = [error_score(row, n) for n in names]
+        return out + [row.get("velocity_error_median")]
+
+    for r in rows:
+        r["dominated_by"] = ""
+        if r["setting"] == "reference":
+            continue
+        sr = scores(r)
+        for o in rows:
+            if o is r or o["setting"] == "reference":
+                continue
+            so = scores(o)
+            pairs = [(a, b) for a, b in zip(so, sr) if a is not None and b is not None]
+            if not pairs:
+                continue
+            no_worse = all(a <= b for a, b in pairs)
+            better = any(a < b for a, b in pairs)
+            cheaper = o["cost"] < 0.9 * r["cost"]
+            similar = o["cost"] < 1.1 * r["cost"]
+            if no_worse and (cheaper or (similar and better)):
+                r["dominated_by"] = o["setting"]
+                break
+
+
+CSV_COLUMNS = (
+    ["mode", "point", "shape", "phi", "tau", "knob", "setting", "overrides", "status", "threads", "strain",
+     "wall_seconds", "seconds_per_strain", "cpu_seconds_per_strain", "steps_per_strain", "cg_iterations_per_solve"]
+    + [f"{n}_{s}" for n, _ in OBSERVABLES
+       for s in ("mean", "err", "converged", "diff", "rel_diff", "comb_err", "verdict", "paired_err",
+                 "paired_verdict")]
+    + ["velocity_error_median", "velocity_error_max", "dominated_by"]
+)
+
+
+def fmt(v) -> str:
+    if isinstance(v, float):
+        if math.isnan(v):
+            return ""
+        return f"{v:.6g}"
+    return str(v)
+
+
+def write_csv(rows, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(CSV_COLUMNS)
+        for r in rows:
+            w.writerow([fmt(r.get(c, "")) for c in CSV_COLUMNS])
+
+
+# --------------------------------------------------------------------------------------------
+# Velocity error (bench_velocity_error)
+
+
+def velocity_jobs(plan: Plan, args, backend_keys: set) -> list:
+    """(point, label, argv) per solver setting and state point: production solves against a
+    cold 1e-12 solve at the same configuration, from the point's sheared start."""
+    out = []
+    for point in plan.points:
+        start = Path(args.out) / point.name / "start" / "final.conf"
+        base = {**common_sets(plan, point, args.backend), **BASELINE}
+        if point.shape == "sphere":
+            base.pop("dimer.stiffness")
+        base.pop("solver.tolerance")
+        base["particles.configuration"] = str(start)
+        variants = [("warm", {}), ("warm_start=off", {"solver.warm_start": False}),
+                    ("resistance=recompute", {"solver.resistance": "recompute"})]
+        if args.backend == "cuda" and "solver.precision" in backend_keys:
+            variants.append(("precision=mixed", {"solver.precision": "mixed"}))
+        for tag, extra in variants:
+            argv = [args.bench_velocity, point.scene]
+            for k, v in {**base, **extra}.items():
+                argv += ["--set", f"{k}={toml_value(v)}"]
+            if "solver.precision" in backend_keys:
+                argv += ["--reference-set", 'solver.precision="double"']
+            argv += ["--tolerances", ",".join(f"{t:.0e}" for t in plan.velocity_tolerances),
+                     "--samples", str(plan.velocity_samples), "--threads", str(args.threads), "--csv"]
+            out.append((point, tag, argv))
+    return out
+
+
+def run_velocity(plan: Plan, args, backend_keys: set, log) -> tuple:
+    """Returns ({(point, setting label): (median, max)}, [table rows])."""
+    table, lookup = [], {}
+    if not Path(args.bench_velocity).exists():
+        log(f"  {args.bench_velocity} not built: no velocity errors")
+        return lookup, table
+    jobs = velocity_jobs(plan, args, backend_keys)
+
+    def one(job):
+        point, tag, argv = job
+        if not Path(argv[argv.index("--set") + 1].split("=", 1)[0]).exists():
+            pass
+        cache = Path(args.out) / point.name / f"velocity_{slug(tag)}.csv"
+        if not cache.exists():
+            if not (Path(args.out) / point.name / "start" / "final.conf").exists():
+                return []
+            p = subprocess.run(argv, capture_output=True, text=True)
+            if p.returncode != 0:
+                log(f"  velocity error {point.name} {tag} FAILED: {p.stderr.strip()[-300:]}")
+                return []
+            cache.write_text(p.stdout)
+        rows = []
+        for line in cache.read_text().splitlines():
+            if line.startswith("#") or line.startswith("tolerance"):
+                continue
+            tol, it, vmed, vmax = line.split(",")[:4]
+            rows.append({"point": point.name, "variant": tag, "tolerance": float(tol),
+                         "cg_iterations_per_solve": float(it), "median": float(vmed), "max": float(vmax)})
+        return rows
+
+    with ThreadPoolExecutor(max_workers=args.parallel) as pool:
+        for rows in pool.map(one, jobs):
+            table += rows
+    for r in table:
+        if r["variant"] == "warm":
+            label = "baseline" if abs(r["tolerance"] - BASELINE["solver.tolerance"]) < 1e-20 else f"tol={r['tolerance']:.0e}"
+            lookup[(r["point"], label)] = (r["median"], r["max"])
+            if abs(r["tolerance"] - 1e-10) < 1e-24:
+                lookup[(r["point"], "reference")] = (r["median"], r["max"])
+        elif abs(r["tolerance"] - BASELINE["solver.tolerance"]) < 1e-20:
+            lookup[(r["point"], r["variant"])] = (r["median"], r["max"])
+    return lookup, table
+
+
+# --------------------------------------------------------------------------------------------
+# Plots and Markdown
+
+KNOB_STYLE = {
+    "reference": ("black", "*"), "baseline": ("black", "o"), "tolerance": ("tab:blue", "v"),
+    "warm_start": ("tab:cyan", "X"), "epsilon": ("tab:red", "s"), "h_lub": ("tab:green", "^"),
+    "delta": ("tab:olive", "D"), "contact_stiffness": ("tab:purple", "P"),
+    "dimer_stiffness": ("tab:pink", "h"), "resistance": ("tab:orange", "<"), "precision": ("tab:brown", ">"),
+}
+
+
+def plot_pareto(rows, figures: Path, mode: str, cost_label: str) -> list:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figures.mkdir(parents=True, exist_ok=True)
+    written = []
+    for point in sorted({r["point"] for r in rows}):
+        pr = [r for r in rows if r["point"] == point and r["status"] == "completed"]
+        names = [(n, t) for n, t in OBSERVABLES if any(f"{n}_diff" in r for r in pr)]
+        if not names:
+            continue
+        fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.8), squeeze=False)
+        for ax, (n, title) in zip(axes[0], names):
+            ref = next((r for r in pr if r["setting"] == "reference"), None)
+            for r in pr:
+                if f"{n}_diff" not in r or r["setting"] == "reference":
+                    continue
+                color, marker = KNOB_STYLE.get(r["knob"], ("gray", "o"))
+                rel = abs(r[f"{n}_diff"])
+                ax.errorbar(r["cost"], rel, yerr=r[f"{n}_comb_err"], fmt=marker, color=color,
+                            mfc=color if r[f"{n}_verdict"] == "effect" else "white", ms=6, capsize=2, lw=0.8)
+                ax.annotate(r["setting"], (r["cost"], rel), fontsize=5.5, xytext=(3, 2),
+                            textcoords="offset points")
+            # Pareto front over (time, |difference|), non-dominated settings.
+            pts = sorted((r["cost"], abs(r[f"{n}_diff"])) for r in pr
+                         if f"{n}_diff" in r and r["setting"] != "reference")
+            front, best = [], float("inf")
+            for t, e in pts:
+                if e < best:
+                    front.append((t, e))
+                    best = e
+            if front:
+                ax.step([t for t, _ in front], [e for _, e in front], where="post", color="gray", lw=0.8, alpha=0.6)
+            if ref:
+                ax.axhline(SIGNIFICANCE * math.hypot(ref[f"{n}_err"], ref[f"{n}_err"]), color="gray", ls=":", lw=0.8)
+                ax.axvline(ref["cost"], color="black", ls="--", lw=0.6)
+            ax.set_xscale("log")
+            ax.set_yscale("symlog", linthresh=max(1e-3, 0.1 * (ref[f"{n}_err"] if ref else 1e-3)))
+            ax.set_xlabel(cost_label)
+            ax.set_ylabel(f"|⟨{title}⟩ − reference|")
+            ax.set_title(title, fontsize=9)
+        handles = [plt.Line2D([], [], color=c, marker=m, ls="", label=k) for k, (c, m) in KNOB_STYLE.items()
+                   if any(r["knob"] == k for r in pr)]
+        fig.legend(handles=handles, loc="lower center", ncol=min(6, len(handles)), fontsize=7, frameon=False)
+        fig.suptitle(f"{point} ({mode}): filled = effect (> {SIGNIFICANCE:g} combined error bars), "
+                     f"open = noise; dotted: {SIGNIFICANCE:g}σ noise level of two reference-like runs; "
+                     "dashed: reference cost", fontsize=7.5)
+        fig.tight_layout(rect=(0, 0.08, 1, 0.95))
+        path = figures / f"accuracy_{mode}_{point}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def cell(r, n) -> str:
+    if f"{n}_mean" not in r:
+        return "–"
+    if r["setting"] == "reference":
+        return f"{r[f'{n}_mean']:.3g} ± {r[f'{n}_err']:.2g}"
+    d, c, p = r[f"{n}_diff"], r[f"{n}_comb_err"], r[f"{n}_paired_err"]
+    if r[f"{n}_verdict"] == "effect":
+        tag = "**effect**"
+    else:
+        tag = "noise" + ("†" if r.get(f"{n}_paired_verdict") == "effect" else "")
+    return f"{d:+.2g} ± {c:.2g} ({p:.2g}) {tag}"
+
+
+def markdown(rows, vel_table, plan: Plan, header: str) -> str:
+    out = [header, ""]
+    for point in sorted({r["point"] for r in rows}, key=lambda s: [p.name for p in plan.points].index(s)):
+        pr = [r for r in rows if r["point"] == point]
+        dimer = any("lambda1_mean" in r for r in pr)
+        names = [n for n, _ in OBSERVABLES if dimer or n != "lambda1"]
+        titles = dict(OBSERVABLES)
+        out += [f"#### {point}", ""]
+        out.append("| setting | wall s per strain | CPU s per strain | steps per strain | CG it. per solve | "
+                   "velocity error (median) | " + " | ".join(f"Δ⟨{titles[n]}⟩" for n in names) + " | dominated by |")
+        out.append("|---|---|---|---|---|---|" + "---|" * len(names) + "---|")
+        for r in pr:
+            if r["status"] != "completed":
+                out.append(f"| {r['setting']} | missing |" + " |" * (len(names) + 5))
+                continue
+            ve = r.get("velocity_error_median")
+            out.append(f"| {r['setting']} | {r['seconds_per_strain']:.3g} | {r['cpu_seconds_per_strain']:.3g} | "
+                       f"{r['steps_per_strain']:.0f} | "
+                       f"{r['cg_iterations_per_solve']:.1f} | {'–' if ve is None else f'{ve:.1e}'} | "
+                       + " | ".join(cell(r, n) for n in names) + f" | {r.get('dominated_by', '')} |")
+        out.append("")
+    if vel_table:
+        out += ["#### Per-step velocity error against a cold 1e-12 solve (bench_velocity_error)", "",
+                "‖V − V_1e-12‖/‖V_1e-12‖ of the production solve at the same configuration; "
+                "median (max) over the samples.", ""]
+        variants = sorted({r["variant"] for r in vel_table}, key=lambda v: (v != "warm", v))
+        tols = sorted({r["tolerance"] for r in vel_table}, reverse=True)
+        for point in [p.name for p in plan.points]:
+            pts = [r for r in vel_table if r["point"] == point]
+            if not pts:
+                continue
+            out.append(f"{point}:")
+            out.append("")
+            out.append("| CG tolerance | " + " | ".join(f"{v}: CG it. | {v}: error" for v in variants) + " |")
+            out.append("|---|" + "---|---|" * len(variants))
+            for t in tols:
+                cells = []
+                for v in variants:
+                    r = next((x for x in pts if x["variant"] == v and x["tolerance"] == t), None)
+                    cells += ["–", "–"] if r is None else [f"{r['cg_iterations_per_solve']:.1f}",
+                                                           f"{r['median']:.1e} ({r['max']:.1e})"]
+                out.append(f"| {t:.0e} | " + " | ".join(cells) + " |")
+            out.append("")
+    return "\n".join(out)
+
+
+def replace_section(path: Path, tag: str, text: str) -> None:
+    begin, end = f"<!-- BEGIN {tag} (bench/accuracy.py writes this part) -->", f"<!-- END {tag} -->"
+    old = path.read_text() if path.exists() else ""
+    block = f"{begin}\n{text}\n{end}"
+    if begin in old and end in old:
+        new = old[: old.index(begin)] + block + old[old.index(end) + len(end):]
+    else:
+        new = old.rstrip() + ("\n\n" if old else "") + block + "\n"
+    path.write_text(new)
+
+
+def machine() -> str:
+    model = platform.processor() or "unknown CPU"
+    try:
+        for line in subprocess.run(["lscpu"], capture_output=True, text=True).stdout.splitlines():
+            if line.startswith("Model name"):
+                model = line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return f"{model}, {os.cpu_count()} cores"
+
+
+# --------------------------------------------------------------------------------------------
+# Throughput scaling (bench_throughput)
+
+
+def scaling(args, log) -> None:
+    """Time per step against N with bench_scaling (one process, all sizes in turn)."""
+    argv = [args.bench_scaling, "scenes/default.toml", "--set", "control.value=1.0", "--sizes", args.sizes,
+            "--threads", str(args.threads), "--particle-steps", str(args.particle_steps), "--csv"]
+    if args.backend != "cpu":
+        argv += ["--set", f'backend.name="{args.backend}"']
+    log("  " + shlex.join(argv))
+    if args.dry_run:
+        return
+    p = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT)
+    if p.returncode != 0:
+        log(f"  FAILED: {p.stderr.strip()[-500:]}")
+    rows = list(csv.DictReader(p.stdout.splitlines()))
+    for r in rows:
+        for k in r:
+            r[k] = float(r[k])
+        log(f"  N = {r['N']:.0f}: wall {r['wall_ms_per_step']:.4g} ms/step, CPU {r['cpu_ms_per_step']:.4g} ms/step, "
+            f"{r['cg_iterations_per_solve']:.1f} CG it./solve")
+    if len(rows) < 2:
+        return
+    N = np.array([r["N"] for r in rows])
+    time_key = "cpu_ms_per_step" if args.backend == "cpu" else "wall_ms_per_step"
+    t = np.array([r[time_key] for r in rows])
+    s = t * np.array([r["steps_per_strain"] for r in rows]) / 1e3
+    it = np.array([r["cg_iterations_per_solve"] for r in rows])
+    fit_step = np.polyfit(np.log(N), np.log(t), 1)[0]
+    fit_strain = np.polyfit(np.log(N), np.log(s), 1)[0]
+    fit_iter = np.polyfit(np.log(N), np.log(t / it), 1)[0]
+    tag = args.tag or f"{args.backend}_threads{args.threads}"
+    data = ROOT / "bench" / "data" / f"accuracy_scaling_{tag}.csv"
+    data.write_text(p.stdout)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(4.8, 3.6))
+    label = "CPU" if args.backend == "cpu" else "wall"
+    ax.loglog(N, t, "o-", label=f"{label} ms per step ∝ N^{fit_step:.2f}")
+    ax.loglog(N, t / it, "s--", label=f"{label} ms per step per CG iteration ∝ N^{fit_iter:.2f}")
+    ax.loglog(N, t[0] * N / N[0], ":", color="gray", label="∝ N")
+    ax.set_xlabel("N (spheres)")
+    ax.set_ylabel("ms")
+    ax.legend(fontsize=7)
+    ax.set_title(f"{args.backend}, {args.threads} thread(s), φ = 0.5, τ/σ_r = 1, ε = 1e-3", fontsize=8)
+    fig.tight_layout()
+    figures = ROOT / "bench" / "figures"
+    figures.mkdir(exist_ok=True)
+    fig_path = figures / f"accuracy_scaling_{tag}.png"
+    fig.savefig(fig_path, dpi=110)
+    plt.close(fig)
+    cmd = "/usr/bin/python3 bench/accuracy.py " + " ".join(shlex.quote(a) for a in args.argv)
+    lines = [f"Machine: {machine()}; {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC. "
+             f"Command: `{cmd}`, which runs `{shlex.join(argv)}` (a freshly relaxed random start per N, "
+             f"stress control; steps per strain are those of the first steps after the start, not of the "
+             f"steady state).", "",
+             "| N | warm-up + timed steps | wall ms per step | CPU ms per step | CG it. per solve | "
+             "steps per strain | s per strain (" + label + ") |", "|---|---|---|---|---|---|---|"]
+    for r, sps in zip(rows, s):
+        lines.append(f"| {r['N']:.0f} | {r['warmup']:.0f} + {r['steps']:.0f} | {r['wall_ms_per_step']:.4g} | "
+                     f"{r['cpu_ms_per_step']:.4g} | {r['cg_iterations_per_solve']:.1f} | {r['steps_per_strain']:.0f} | "
+                     f"{sps:.4g} |")
+    lines += ["", f"Least-squares fit in log–log over all N ({label} time): time per step ∝ N^{fit_step:.2f}, per "
+              f"CG iteration ∝ N^{fit_iter:.2f}, per strain unit ∝ N^{fit_strain:.2f}. Data "
+              f"`{data.relative_to(ROOT)}`, figure `{fig_path.relative_to(ROOT)}`."]
+    replace_section(ROOT / "bench" / "ACCURACY.md", f"scaling {tag}", "\n".join(lines))
+    log("\n".join(lines))
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--reduced", action="store_const", const="reduced", dest="mode",
+                   help="small N, short strains, 3 state points (2 CPU cores, < 20 min)")
+    g.add_argument("--full", action="store_const", const="full", dest="mode",
+                   help="1000 spheres / 500 dimers, 20 strain units, all 16 state points")
+    g.add_argument("--scaling", action="store_const", const="scaling", dest="mode",
+                   help="time per step against N (bench_throughput)")
+    p.add_argument("--backend", default="cpu", choices=["cpu", "cuda"])
+    p.add_argument("--dry-run", action="store_true", help="print the runs, run nothing")
+    p.add_argument("--analyse-only", action="store_true", help="no runs, analyse what is there")
+    p.add_argument("--parallel", type=int, default=None, help="runs at a time (default 2 on the CPU, "
+                   "1 with --backend cuda: processes sharing one GPU time-slice it, bench/RESULTS.md)")
+    p.add_argument("--threads", type=int, default=1, help="threads per run")
+    p.add_argument("--build", default=None, help="build directory with densus and the bench programs "
+                   "(default build-accuracy if it exists, else build)")
+    p.add_argument("--out", default=None, help="run directories (default runs/accuracy_<mode>_<backend>)")
+    p.add_argument("--points", default=None, help="comma-separated state point names to keep (e.g. "
+                   "sphere_phi0.45_tau1)")
+    p.add_argument("--count", type=int, default=None, help="override the number of particles "
+                   "(spheres; dimers get half)")
+    p.add_argument("--strain", type=float, default=None, help="override the strain of the measured runs")
+    p.add_argument("--preshear", type=float, default=None, help="override the preshear strain")
+    p.add_argument("--transient", type=float, default=None, help="override the discarded strain")
+    p.add_argument("--no-velocity", action="store_true", help="skip bench_velocity_error")
+    p.add_argument("--sizes", default="1000,10000,100000", help="--scaling: particle numbers")
+    p.add_argument("--particle-steps", type=int, default=50000, help="--scaling: timed steps = "
+                   "max(3, particle-steps / N), warm-up a third of that")
+    p.add_argument("--tag", default=None, help="name of the CSV/figures/Markdown section (default mode_backend)")
+    args = p.parse_args(argv)
+    args.mode = args.mode or "reduced"
+    if args.parallel is None:
+        args.parallel = 2 if args.backend == "cpu" else 1
+    build = Path(args.build) if args.build else (ROOT / "build-accuracy" if (ROOT / "build-accuracy").exists()
+                                                 else ROOT / "build")
+    build = build.relative_to(ROOT) if build.is_absolute() and ROOT in build.parents else build
+    args.densus = str(build / "densus")
+    args.bench_velocity = str(build / "bench_velocity_error")
+    args.bench_scaling = str(build / "bench_scaling")
+    args.argv = argv if argv is not None else sys.argv[1:]
+    os.chdir(ROOT)
+
+    def log(msg):
+        print(msg, flush=True)
+
+    if args.mode == "scaling":
+        scaling(args, log)
+        return 0
+
+    plan = make_plan(args.mode)
+    if args.points:
+        keep = args.points.split(",")
+        plan.points = [q for q in ALL_POINTS if q.name in keep]
+    if args.count:
+        plan.count_spheres, plan.count_dimers = args.count, max(1, args.count // 2)
+    for name in ("strain", "preshear", "transient"):
+        if getattr(args, name) is not None:
+            setattr(plan, name, getattr(args, name))
+    tag = args.tag or f"{plan.mode}_{args.backend}"
+    args.out = args.out or f"runs/accuracy_{tag}"
+    try:
+        keys = scene_keys(args.densus)
+    except (OSError, subprocess.CalledProcessError) as e:
+        if not args.dry_run:
+            raise
+        log(f"# (could not ask {args.densus} for its scene keys: {e}; assuming all)")
+        keys = set(BASELINE) | {"solver.precision"}
+    jobs, skipped = plan_jobs(plan, args, keys)
+    log(f"# {plan.mode}: {len(plan.points)} state points, {len(jobs)} runs, {args.parallel} at a time, "
+        f"{args.threads} thread(s) each, out {args.out}")
+    for point, s, why in skipped:
+        log(f"# skipped {point.name} {s.label}: {why}")
+    if args.dry_run:
+        for j in jobs:
+            log(shlex.join(j.argv))
+        if not args.no_velocity:
+            for _, _, argv in velocity_jobs(plan, args, keys):
+                log(shlex.join(argv))
+        return 0
+    t0 = time.time()
+    if not args.analyse_only:
+        run_jobs(jobs, args.parallel, log)
+    t_runs = time.time() - t0
+    velocity, vel_table = ({}, []) if args.no_velocity else run_velocity(plan, args, keys, log)
+    t_all = time.time() - t0
+    cost_key = "cpu_seconds_per_strain" if args.backend == "cpu" else "seconds_per_strain"
+    cost_label = ("CPU time per strain unit (s, 1 thread)" if args.backend == "cpu"
+                  else "wall time per strain unit (s)")
+    rows = analyse(plan, jobs, velocity, cost_key)
+    data = ROOT / "bench" / "data" / f"accuracy_{tag}.csv"
+    write_csv(rows, data)
+    figs = plot_pareto(rows, ROOT / "bench" / "figures", tag, cost_label)
+    cmd = "/usr/bin/python3 bench/accuracy.py " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
+    header = (
+        f"Machine: {machine()}; {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC; "
+        f"backend {args.backend}, {args.parallel} runs at a time, {args.threads} thread(s) each. "
+        f"Command: `{cmd}`" + (f"; runs {t_runs / 60:.1f} min, velocity errors {(t_all - t_runs) / 60:.1f} min."
+                               if not args.analyse_only else ".")
+        + f"\n\nN = {plan.count_spheres} spheres / {plan.count_dimers} dimers; each point sheared "
+        f"{plan.preshear:g} strain units at the baseline, then every setting runs {plan.strain:g} strain units "
+        f"from that configuration; the first {plan.transient:g} are discarded; records every {plan.interval:g}. "
+        f"Reference: {', '.join(f'{k} = {v:g}' for k, v in plan.reference.items())}. Cells: difference from the "
+        f"reference ± combined error bar (paired error in brackets); **effect** if |Δ| > {SIGNIFICANCE:g} × "
+        f"combined, else noise († noise by the combined error bar but resolved by the paired one: a real "
+        f"change of this trajectory segment). Cost for the Pareto plots and 'dominated by': {cost_label}. CSV `{data.relative_to(ROOT)}`, figures "
+        + ", ".join(f"`{f.relative_to(ROOT)}`" for f in figs) + "."
+    )
+    replace_section(ROOT / "bench" / "ACCURACY.md", f"accuracy {tag}", markdown(rows, vel_table, plan, header))
+    log(f"# wrote {data.relative_to(ROOT)}, {len(figs)} figures, bench/ACCURACY.md section 'accuracy {tag}'")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
