@@ -2,6 +2,7 @@
 #include <CLI/CLI.hpp>
 #include <omp.h>
 
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -15,9 +16,46 @@ namespace {
 
 constexpr int kExitBadInput = 2;
 constexpr int kExitNumerical = 3;
+constexpr int kExitInterrupted = 4;  // SIGINT/SIGTERM: stopped cleanly with a checkpoint
+
+volatile std::sig_atomic_t stopRequested = 0;
+
+// The first SIGINT or SIGTERM asks the run to stop after the current step with a checkpoint;
+// a second one ends the process at once (checkpoints are atomic, so nothing is left half-made).
+extern "C" void onStopSignal(int signal) {
+  if (stopRequested) {
+    std::signal(signal, SIG_DFL);
+    std::raise(signal);
+    return;
+  }
+  stopRequested = 1;
+}
+
+void installStopHandlers() {
+  struct sigaction action {};
+  action.sa_handler = onStopSignal;
+  sigemptyset(&action.sa_mask);
+  action.sa_flags = 0;
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+}
 
 std::string defaultOutDir(const std::string& scenePath) {
   return (std::filesystem::path("runs") / std::filesystem::path(scenePath).stem()).string();
+}
+
+int report(const densus::RunOutcome& outcome, const std::string& outDir) {
+  if (outcome.status == densus::RunStatus::Interrupted) {
+    std::fprintf(stderr, "densus: stopped by a signal at step %lld, strain %.6g; checkpoint %s; "
+                 "continue with: densus run --resume %s\n",
+                 static_cast<long long>(outcome.steps), outcome.strain,
+                 outcome.checkpointPath.c_str(), outDir.c_str());
+    return kExitInterrupted;
+  }
+  std::fprintf(stderr, "densus: %lld steps to strain %.6g in %.1f s; output in %s\n",
+               static_cast<long long>(outcome.steps), outcome.strain, outcome.wallSeconds,
+               outDir.c_str());
+  return 0;
 }
 
 }  // namespace
@@ -31,8 +69,10 @@ int main(int argc, char** argv) {
   int threads = -1;
   bool force = false;
 
-  CLI::App* run = app.add_subcommand("run", "run a scene");
-  run->add_option("scene", scenePath, "scene file (TOML)")->required();
+  std::string resumeDir;
+  CLI::App* run = app.add_subcommand("run", "run a scene, or continue a stopped run (--resume)");
+  run->add_option("scene", scenePath, "scene file (TOML)");
+  run->add_option("--resume", resumeDir, "continue the run in this output directory from its checkpoint");
   run->add_option("--backend", backend, "cpu or cuda (overrides backend.name)");
   run->add_option("--threads", threads, "OpenMP threads (overrides backend.threads)");
   run->add_option("--out", outDir, "output directory (default runs/<scene name>)");
@@ -71,6 +111,21 @@ int main(int argc, char** argv) {
       sweepOptions.executable = std::filesystem::read_symlink("/proc/self/exe").string();
       return densus::runSweepCommand(sweepOptions, std::cout, std::cerr);
     }
+    if (app.got_subcommand("run") && !resumeDir.empty()) {
+      if (!scenePath.empty() || !overrides.empty() || !outDir.empty() || force || !backend.empty())
+        throw densus::InputError("--resume " + resumeDir +
+                                 ": takes no scene, --set, --out, --backend or --force (the run continues "
+                                 "with the scene of its checkpoint; only --threads may change)");
+      densus::RunOptions options;
+      options.outDir = resumeDir;
+      options.threads = threads;
+      options.stopRequested = &stopRequested;
+      installStopHandlers();
+      const densus::RunOutcome outcome = densus::resumeSimulation(options);
+      return report(outcome, options.outDir);
+    }
+    if (app.got_subcommand("run") && scenePath.empty())
+      throw densus::InputError("run: a scene file is required (or --resume DIR)");
     if (!backend.empty()) overrides.push_back("backend.name=\"" + backend + "\"");
     if (threads >= 0) overrides.push_back("backend.threads=" + std::to_string(threads));
     const densus::Scene scene = densus::loadScene(scenePath, overrides);
@@ -82,16 +137,16 @@ int main(int argc, char** argv) {
     options.outDir = outDir.empty() ? defaultOutDir(scenePath) : outDir;
     options.overwrite = force;
     options.scenePath = scenePath;
+    options.stopRequested = &stopRequested;
+    installStopHandlers();
     const densus::RunOutcome outcome = densus::runSimulation(scene, options);
-    std::fprintf(stderr, "densus: %lld steps to strain %.6g in %.1f s; output in %s\n",
-                 static_cast<long long>(outcome.steps), outcome.strain, outcome.wallSeconds,
-                 options.outDir.c_str());
-    return 0;
+    return report(outcome, options.outDir);
   } catch (const densus::InputError& e) {
     std::fprintf(stderr, "densus: error: %s\n", e.what());
     return kExitBadInput;
   } catch (const densus::NumericalError& e) {
     std::fprintf(stderr, "densus: numerical failure: %s\n", e.what());
+    if (!e.detail().empty()) std::fprintf(stderr, "%s\n", e.detail().c_str());
     return kExitNumerical;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "densus: error: %s\n", e.what());

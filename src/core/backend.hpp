@@ -4,6 +4,7 @@
 #include <array>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "box.hpp"
 #include "io/summary.hpp"
@@ -45,6 +46,9 @@ struct PhysicsParameters {
 // rate-proportional problem (gamma_dot = 1), column 1 for the rate-independent one (§9.1).
 enum class SolverVector { X, B, R, Z, P, Q };
 using Pair2 = std::array<double, 2>;
+
+struct CgOptions;  // conjugate_gradient.hpp
+struct CgResult;
 
 struct PairStatistics {
   int pairs = 0, lubricated = 0, contacts = 0, frictional = 0, sliding = 0, repulsive = 0;
@@ -91,6 +95,14 @@ class Backend {
   virtual std::array<Pair2, 2> updateIterate(const Pair2& alpha) = 0;
   // P = Z + beta P.
   virtual void updateDirection(const Pair2& beta) = 0;
+  // A device backend may run the whole CG loop on its device (no host round trip per iteration)
+  // and return true; it must then give conjugate_gradient.cpp's result bitwise. The default
+  // returns false: conjugate_gradient.cpp drives the operations above from the host.
+  virtual bool runConjugateGradient(const CgOptions& options, CgResult& result) {
+    (void)options;
+    (void)result;
+    return false;
+  }
 
   // Stresslets of both parts from the current solution X (§9.2).
   virtual StressSplit stresslets() = 0;
@@ -107,6 +119,17 @@ class Backend {
   virtual void beginStep() = 0;
   virtual void predictorMove(double gammaDot, double dt, double shiftDisplacement) = 0;
   virtual void correctorMove(double gammaDot, double dt, double shiftDisplacement) = 0;
+
+  // Checkpoints (io/checkpoint.hpp). The solver's solution X (the CG warm start) in the state's
+  // particle order, 12 values per particle (two columns of six; rigid bodies: the body's values
+  // on each member). The default exports nothing, and setSolution of an empty vector leaves X as
+  // upload set it (zero), so a resumed run then starts its first solve cold.
+  virtual std::vector<double> solution() { return {}; }
+  virtual void setSolution(const std::vector<double>& x) { (void)x; }
+  // After a failed step: puts back the state saved by beginStep (positions, shift, contact and
+  // bond states) with its pair geometry, so that download() gives the last good state. Returns
+  // false if the backend cannot.
+  virtual bool revertStep() { return false; }
 
   virtual const LeesEdwardsBox& box() const = 0;
   virtual RunSummary& counters() = 0;

@@ -209,6 +209,7 @@ std::vector<Field> fieldsOf(Scene& s) {
       real("output", "interval", o.interval, greaterThan(0)),
       real("output", "particles_interval", o.particles_interval, atLeast(0)),
       real("output", "log_interval", o.log_interval, greaterThan(0)),
+      real("output", "checkpoint_interval", o.checkpoint_interval, atLeast(0)),
 
       text("backend", "name", s.backend.name, {"cpu", "cuda"}),
       integer("backend", "threads", s.backend.threads, intAtLeast(0)),

@@ -74,6 +74,7 @@ struct Scene {
     double interval = 0.05;      // strain between observable records
     double particles_interval = 1.0;  // strain between particle frames (0: first and last only)
     double log_interval = 0.5;   // strain between plain progress lines when not on a terminal
+    double checkpoint_interval = 1.0;  // strain between checkpoints (0: none)
   } output;
 
   struct Backend {

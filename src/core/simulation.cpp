@@ -6,11 +6,17 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <limits>
 #include <sstream>
 
 #include "initial_state.hpp"
 #include "order_parameter.hpp"
+#include "io/checkpoint.hpp"
 #include "io/configuration_io.hpp"
 #include "io/h5md_writer.hpp"
 #include "io/summary.hpp"
@@ -100,6 +106,12 @@ class Progress {
   Progress(double endStrain, double logInterval, bool terminal)
       : end_(endStrain), logInterval_(logInterval), terminal_(terminal), start_(wallClock()) {}
 
+  // A resumed run: rates and the time left count from here.
+  void startAt(const SimulationState& s) {
+    startStep_ = s.step;
+    startStrain_ = s.strain;
+    while (nextLog_ <= s.strain) nextLog_ += logInterval_;
+  }
   void update(const SimulationState& s, const ObservableRecord& r, bool force = false) {
     const double now = wallClock();
     const bool due = terminal_ ? now - lastPrint_ > 0.5 : s.strain >= nextLog_;
@@ -107,8 +119,9 @@ class Progress {
     lastPrint_ = now;
     while (nextLog_ <= s.strain) nextLog_ += logInterval_;
     const double elapsed = now - start_;
-    const double rate = elapsed > 0 ? s.step / elapsed : 0;
-    const double left = s.strain > 0 ? elapsed * (end_ - s.strain) / s.strain : 0;
+    const double rate = elapsed > 0 ? (s.step - startStep_) / elapsed : 0;
+    const double done = s.strain - startStrain_;
+    const double left = done > 0 ? elapsed * (end_ - s.strain) / done : 0;
     std::fprintf(stderr, "%sstrain %.4f/%.4g  rate %.4g  eta_r %.4g  %.1f steps/s  left %.0f s%s",
                  terminal_ ? "\r" : "", s.strain, end_, r.shear_rate, r.rheology.eta_r, rate,
                  std::max(0.0, left), terminal_ ? "   " : "\n");
@@ -122,6 +135,8 @@ class Progress {
   double end_, logInterval_;
   bool terminal_;
   double start_, lastPrint_ = 0, nextLog_ = 0;
+  std::int64_t startStep_ = 0;
+  double startStrain_ = 0;
 };
 
 }  // namespace
@@ -191,143 +206,383 @@ void checkOutputDirectory(const std::string& dir, bool overwrite) {
   const fs::path d(dir);
   if (fs::exists(d) && !fs::is_directory(d))
     throw InputError("--out " + dir + ": exists and is not a directory");
-  for (const char* name : {kTrajectory, kSummary})
+  for (const char* name : {kTrajectory, kSummary, kCheckpointFile})
     if (fs::exists(d / name) && !overwrite)
       throw InputError("--out " + dir + ": already holds a run (" + name +
-                       "); choose another directory or pass --force to overwrite it");
+                       "); choose another directory, pass --force to overwrite it, or --resume " +
+                       dir + " to continue it");
+  // Probe that the directory can be written before anything is computed.
+  fs::path probe = d;
+  while (!probe.empty() && !fs::exists(probe)) probe = probe.parent_path();
+  if (probe.empty()) probe = ".";
+  if (::access(probe.c_str(), W_OK | X_OK) != 0)
+    throw InputError("--out " + dir + ": cannot write in " + probe.string() + " (" +
+                     std::strerror(errno) + ")");
 }
 
-RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
-  const double wallStart = wallClock();
-  checkOutputDirectory(options.outDir, options.overwrite);
-  std::unique_ptr<Backend> backend = makeBackend(scene.backend.name);
-  if (scene.backend.threads > 0) omp_set_num_threads(scene.backend.threads);
+namespace {
 
-  RelaxationReport relaxation;
-  SimulationState state = initialState(scene, &relaxation);
-  const std::vector<Scene::Stage> stages = stagesOf(scene);
-  std::size_t stage = 0;
+// One run, fresh or resumed from a checkpoint: the loop and everything it carries.
+class Run {
+ public:
+  Run(const Scene& scene, const RunOptions& options) : scene_(scene), options_(options) {}
+  RunOutcome execute(Checkpoint* from);
+
+ private:
+  fs::path file(const char* name) const { return fs::path(options_.outDir) / name; }
+  Checkpoint snapshot(const char* reason);
+  void checkpointAndContinue();
+  [[noreturn]] void failure(const NumericalError& error);
+  void writeRunSummary(const std::string& status, const std::string& failure = "");
+  std::string diagnostics();
+
+  const Scene& scene_;
+  const RunOptions& options_;
+  std::unique_ptr<Backend> backend_;
+  std::unique_ptr<Stepper> stepper_;
+  std::unique_ptr<H5mdWriter> writer_;
+  SimulationState state_;
+  std::vector<Scene::Stage> stages_;
+  std::size_t stage_ = 0;
+  double nextRecord_ = 0, nextFrame_ = 0, nextCheckpoint_ = 0;
+  RunTotals totals_;
+  double segmentStart_ = 0;      // wall clock at the start of this process's segment
+  double lastCheckpointStrain_ = -1;
+};
+
+Checkpoint Run::snapshot(const char* reason) {
+  Checkpoint c;
+  c.reason = reason;
+  c.sceneToml = sceneToToml(scene_);
+  c.scenePath = options_.scenePath;
+  c.state = state_;
+  c.stage = stage_;
+  c.nextRecord = nextRecord_;
+  c.nextFrame = nextFrame_;
+  c.nextCheckpoint = nextCheckpoint_;
+  c.totals = totals_;
+  c.totals.wallSeconds += wallClock() - segmentStart_;
+  c.timeStep = stepper_->timeStepState();
+  c.counters = backend_->counters();
+  return c;
+}
+
+// A periodic checkpoint. The state after it must be a function of the checkpoint alone, so the
+// run starts over from it exactly as a resumed run does: upload (new particle order, new
+// neighbour list) and the saved warm start.
+void Run::checkpointAndContinue() {
+  backend_->download(state_);
+  Checkpoint c = snapshot("interval");
+  c.solution = backend_->solution();
+  writeCheckpoint(file(kCheckpointFile).string(), c);
+  lastCheckpointStrain_ = state_.strain;
+  backend_->upload(state_);
+  backend_->setSolution(c.solution);
+  backend_->updatePairs(true);
+}
+
+void Run::writeRunSummary(const std::string& status, const std::string& failure) {
+  RunSummary summary = backend_->counters();
+  const double wall = totals_.wallSeconds + (wallClock() - segmentStart_);
+  summary.phases["output"].seconds += totals_.outputSeconds;
+  summary.values["wall_seconds"] = wall;
+  summary.values["steps"] = static_cast<double>(state_.step);
+  summary.values["strain"] = state_.strain;
+  summary.values["time"] = state_.time;
+  summary.values["cg_iterations"] = static_cast<double>(totals_.cgIterations);
+  summary.values["cg_solves"] = static_cast<double>(totals_.cgSolves);
+  summary.values["cg_iterations_per_solve"] =
+      totals_.cgSolves ? double(totals_.cgIterations) / totals_.cgSolves : 0.0;
+  summary.values["cg_worst_relative_residual"] = totals_.worstResidual;
+  summary.values["cg_max_iterations_per_step"] = totals_.maxStepIterations;
+  summary.values["steps_per_strain"] = state_.strain > 0 ? state_.step / state_.strain : 0.0;
+  summary.values["seconds_per_strain"] = state_.strain > 0 ? wall / state_.strain : 0.0;
+  summary.values["relaxation_iterations"] = totals_.relaxationIterations;
+  summary.values["threads"] = omp_get_max_threads();
+  summary.info["backend"] = backend_->name();
+  summary.info["scene"] = options_.scenePath;
+  summary.info["version"] = DENSUS_VERSION;
+  summary.info["status"] = status;
+  if (!failure.empty()) summary.info["failure"] = failure;
+  writeSummary(file(kSummary).string(), summary);
+}
+
+// Where the state is worst: the first non-finite particle, else the closest pair and the
+// fastest particle of the last completed step.
+std::string Run::diagnostics() {
+  std::ostringstream out;
+  out.precision(6);
+  for (std::size_t p = 0; p < state_.size(); ++p) {
+    const Vec3 r = state_.position[p];
+    if (!std::isfinite(r.x) || !std::isfinite(r.y) || !std::isfinite(r.z)) {
+      out << "particle " << p << " has a non-finite position (" << r.x << ", " << r.y << ", " << r.z << ")";
+      return out.str();
+    }
+  }
+  const cpu::PairList close = cpu::buildPairList(state_.position, state_.radius, state_.partner, state_.box, 0.0, 0.5);
+  double minGap = std::numeric_limits<double>::infinity();
+  std::size_t worst = 0;
+  for (std::size_t k = 0; k < close.size(); ++k) {
+    const Vec3 d = state_.box.minimumImage(state_.position[close.j[k]] - state_.position[close.i[k]]);
+    const double a = state_.radius[close.i[k]] + state_.radius[close.j[k]];
+    const double h = 2 * (norm(d) - a) / a;
+    if (h < minGap) {
+      minGap = h;
+      worst = k;
+    }
+  }
+  if (close.size() > 0)
+    out << "closest pair: particles " << close.i[worst] << " and " << close.j[worst] << " at reduced gap h = " << minGap;
+  else
+    out << "no pair within 0.5 a of contact";
+  double vmax = -1;
+  std::size_t fastest = 0;
+  for (std::size_t p = 0; p < state_.velocity.size(); ++p) {
+    const double v = norm(state_.velocity[p].lin);
+    if (!(v <= vmax)) {
+      vmax = v;
+      fastest = p;
+    }
+  }
+  if (vmax >= 0 || std::isnan(vmax))
+    out << "; fastest particle of the last completed step: " << fastest << ", |v - u_inf| = " << vmax;
+  return out.str();
+}
+
+void Run::failure(const NumericalError& error) {
+  backend_->download(state_);
+  std::string detail = error.detail();
+  auto addLine = [&](const std::string& line) { detail += (detail.empty() ? "" : "\n") + line; };
+  addLine(diagnostics());
+  if (error.stateIsGood()) {
+    Checkpoint c = snapshot("failure");  // no warm start: the failing solve left X unusable
+    try {
+      writeCheckpoint(file(kCheckpointFile).string(), c);
+      std::ostringstream line;
+      line << "the last good state (step " << state_.step << ", strain " << state_.strain
+           << ") is in " << file(kCheckpointFile).string();
+      addLine(line.str());
+    } catch (const std::exception& e) {
+      addLine(std::string("could not write a checkpoint of the last good state: ") + e.what());
+    }
+  } else if (lastCheckpointStrain_ >= 0) {
+    std::ostringstream line;
+    line << "the last checkpoint (strain " << lastCheckpointStrain_ << ") is in " << file(kCheckpointFile).string();
+    addLine(line.str());
+  }
+  try {
+    writeRunSummary("failed", error.what());
+  } catch (const std::exception& e) {
+    addLine(std::string("could not write summary.json: ") + e.what());
+  }
+  throw NumericalError(error.what(), detail, error.stateIsGood());
+}
+
+RunOutcome Run::execute(Checkpoint* from) {
+  segmentStart_ = wallClock();
+  backend_ = makeBackend(scene_.backend.name);
+  if (scene_.backend.threads > 0) omp_set_num_threads(scene_.backend.threads);
+  stages_ = stagesOf(scene_);
   auto target = [&](double value) {
-    return scene.control.mode == "stress" ? units::stressToCode(value) : value;
+    return scene_.control.mode == "stress" ? units::stressToCode(value) : value;
   };
-  backend->configure(physicsFromScene(scene, stages[0].value));
-  backend->upload(state);
-  backend->updatePairs(true);
-  Stepper stepper(*backend, controlFromScene(scene));
-  stepper.setTarget(target(stages[0].value));
+  const double checkpointInterval = scene_.output.checkpoint_interval;
+  if (from) {
+    state_ = std::move(from->state);
+    stage_ = from->stage;
+    nextRecord_ = from->nextRecord;
+    nextFrame_ = from->nextFrame;
+    nextCheckpoint_ = from->nextCheckpoint;
+    totals_ = from->totals;
+    lastCheckpointStrain_ = state_.strain;
+    if (stage_ >= stages_.size())
+      throw InputError(file(kCheckpointFile).string() + ": corrupted checkpoint: stage " +
+                       std::to_string(stage_) + " of a scene with " + std::to_string(stages_.size()));
+  } else {
+    RelaxationReport relaxation;
+    state_ = initialState(scene_, &relaxation);
+    totals_.relaxationIterations = relaxation.iterations;
+    nextRecord_ = scene_.output.interval;
+    nextFrame_ = scene_.output.particles_interval;
+    nextCheckpoint_ = checkpointInterval > 0 ? checkpointInterval : std::numeric_limits<double>::infinity();
+  }
+  backend_->configure(physicsFromScene(scene_, stages_[stage_].value));
+  backend_->upload(state_);
+  stepper_ = std::make_unique<Stepper>(*backend_, controlFromScene(scene_));
+  if (from) {
+    backend_->setSolution(from->solution);
+    backend_->counters() = from->counters;
+    stepper_->setTimeStepState(from->timeStep);
+  }
+  backend_->updatePairs(true);
+  stepper_->setTarget(target(stages_[stage_].value));
 
-  fs::create_directories(options.outDir);
   RunOutcome outcome;
-  outcome.trajectoryPath = (fs::path(options.outDir) / kTrajectory).string();
-  outcome.summaryPath = (fs::path(options.outDir) / kSummary).string();
-  H5mdStatic info;
-  info.creator_version = DENSUS_VERSION;
-  info.resolved_scene_toml = sceneToToml(scene);
-  info.radius = state.radius;
-  for (double a : state.radius) info.species.push_back(a > 1.0 ? 1 : 0);
-  for (const DimerBond& b : state.bonds) info.bonds.push_back({static_cast<int>(b.i), static_cast<int>(b.j)});
-  H5mdWriter writer(outcome.trajectoryPath, info, options.overwrite);
+  outcome.trajectoryPath = file(kTrajectory).string();
+  outcome.summaryPath = file(kSummary).string();
+  outcome.checkpointPath = file(kCheckpointFile).string();
   std::vector<Vec3> u, omega;
   auto writeFrame = [&](double gammaDot) {
-    backend->download(state);
-    totalVelocities(state, gammaDot, u, omega);
-    writer.appendFrame(state.step, state.time, state.strain, state.box, state.position, u, omega);
+    backend_->download(state_);
+    totalVelocities(state_, gammaDot, u, omega);
+    writer_->appendFrame(state_.step, state_.time, state_.strain, state_.box, state_.position, u, omega);
   };
-  writeFrame(0.0);
+  if (from) {
+    writer_ = std::make_unique<H5mdWriter>(outcome.trajectoryPath, state_.size(), state_.step);
+  } else {
+    fs::create_directories(options_.outDir);
+    if (options_.overwrite)  // a stale checkpoint or summary must not outlive the run it belonged to
+      for (const char* name : {kCheckpointFile, kSummary, "final.conf"}) fs::remove(file(name));
+    H5mdStatic info;
+    info.creator_version = DENSUS_VERSION;
+    info.resolved_scene_toml = sceneToToml(scene_);
+    info.radius = state_.radius;
+    for (double a : state_.radius) info.species.push_back(a > 1.0 ? 1 : 0);
+    for (const DimerBond& b : state_.bonds) info.bonds.push_back({static_cast<int>(b.i), static_cast<int>(b.j)});
+    writer_ = std::make_unique<H5mdWriter>(outcome.trajectoryPath, info, options_.overwrite);
+    writeFrame(0.0);
+  }
 
-  const double end = stages.back().end_strain;
-  double nextRecord = scene.output.interval, nextFrame = scene.output.particles_interval;
-  Progress progress(end, scene.output.log_interval,
-                    options.progressOnTerminal && isatty(fileno(stderr)));
-  std::int64_t cgIterations = 0, cgSolves = 0;
-  // CG statistics of every solve since the last record, and over the run.
-  std::int64_t recordIterations = 0;
-  double recordResidual = 0, worstResidual = 0, maxStepIterations = 0;
+  const double end = stages_.back().end_strain;
+  Progress progress(end, scene_.output.log_interval,
+                    options_.progressOnTerminal && isatty(fileno(stderr)));
+  progress.startAt(state_);
   StepResult last;
+  last.corrector.gammaDot = totals_.lastGammaDot;
   ObservableRecord record;
   double outputSeconds = 0;
-  while (state.strain < end * (1 - 1e-12)) {
-    if (state.strain >= stages[stage].end_strain * (1 - 1e-12) && stage + 1 < stages.size()) {
-      ++stage;  // the springs follow the applied stress of the stage
-      backend->configure(physicsFromScene(scene, stages[stage].value));
-      stepper.setTarget(target(stages[stage].value));
+  while (state_.strain < end * (1 - 1e-12)) {
+    if (state_.strain >= stages_[stage_].end_strain * (1 - 1e-12) && stage_ + 1 < stages_.size()) {
+      ++stage_;  // the springs follow the applied stress of the stage
+      backend_->configure(physicsFromScene(scene_, stages_[stage_].value));
+      stepper_->setTarget(target(stages_[stage_].value));
     }
     std::ostringstream where;
-    where << "step " << state.step << " at strain " << state.strain;
-    last = stepper.step(stages[stage].end_strain - state.strain, where.str());
-    state.step += 1;
-    state.strain += last.strainIncrement;
-    state.time += last.dt;
-    cgIterations += last.cgIterations;
-    cgSolves += 2;
-    recordIterations += last.cgIterations;
-    recordResidual = std::max(recordResidual, last.cgResidual);
-    worstResidual = std::max(worstResidual, last.cgResidual);
-    maxStepIterations = std::max(maxStepIterations, double(last.cgIterations));
-    const bool finished = state.strain >= end * (1 - 1e-12);
-    if (state.strain >= nextRecord * (1 - 1e-12) || finished) {
+    where << "step " << state_.step << " at strain " << state_.strain;
+    const double timeBefore = state_.time;
+    try {
+      last = stepper_->step(stages_[stage_].end_strain - state_.strain, where.str());
+    } catch (const NumericalError& e) {
+      totals_.outputSeconds += outputSeconds;
+      failure(e);
+    }
+    state_.step += 1;
+    state_.strain += last.strainIncrement;
+    state_.time += last.dt;
+    totals_.lastGammaDot = last.corrector.gammaDot;
+    totals_.cgIterations += last.cgIterations;
+    totals_.cgSolves += 2;
+    totals_.recordIterations += last.cgIterations;
+    totals_.recordResidual = std::max(totals_.recordResidual, last.cgResidual);
+    totals_.worstResidual = std::max(totals_.worstResidual, last.cgResidual);
+    totals_.maxStepIterations = std::max(totals_.maxStepIterations, double(last.cgIterations));
+    if (!(state_.time > timeBefore)) {  // the absolute floor of the time step
+      std::ostringstream msg;
+      msg << where.str() << ": time step collapsed: dt = " << last.dt
+          << " no longer advances the time t = " << timeBefore;
+      totals_.outputSeconds += outputSeconds;
+      failure(NumericalError(msg.str(), "", true));
+    }
+    const bool finished = state_.strain >= end * (1 - 1e-12);
+    if (state_.strain >= nextRecord_ * (1 - 1e-12) || finished) {
       const double t0 = wallClock();
-      record = makeRecord(state, last, backend->pairStatistics());
-      record.cg_iterations = static_cast<int>(recordIterations);
-      record.cg_residual = recordResidual;
-      recordIterations = 0;
-      recordResidual = 0;
-      writer.appendObservables(record);
-      if (!state.bonds.empty()) {
-        backend->download(state);
-        writeDimerObservables(writer, state);
-        writer.appendSeries("dimers/max_bond_stretch", state.step, state.time,
-                            {backend->pairStatistics().maxBondStretch}, "1");
+      record = makeRecord(state_, last, backend_->pairStatistics());
+      record.cg_iterations = static_cast<int>(totals_.recordIterations);
+      record.cg_residual = totals_.recordResidual;
+      totals_.recordIterations = 0;
+      totals_.recordResidual = 0;
+      writer_->appendObservables(record);
+      if (!state_.bonds.empty()) {
+        backend_->download(state_);
+        writeDimerObservables(*writer_, state_);
+        writer_->appendSeries("dimers/max_bond_stretch", state_.step, state_.time,
+                              {backend_->pairStatistics().maxBondStretch}, "1");
       }
-      writer.appendSeries("stage", state.step, state.time, {double(stage)}, "1");
-      while (nextRecord <= state.strain * (1 + 1e-12)) nextRecord += scene.output.interval;
-      if (scene.output.particles_interval > 0 && state.strain >= nextFrame * (1 - 1e-12) && !finished) {
+      writer_->appendSeries("stage", state_.step, state_.time, {double(stage_)}, "1");
+      while (nextRecord_ <= state_.strain * (1 + 1e-12)) nextRecord_ += scene_.output.interval;
+      if (scene_.output.particles_interval > 0 && state_.strain >= nextFrame_ * (1 - 1e-12) && !finished) {
         writeFrame(last.corrector.gammaDot);
-        while (nextFrame <= state.strain * (1 + 1e-12)) nextFrame += scene.output.particles_interval;
+        while (nextFrame_ <= state_.strain * (1 + 1e-12)) nextFrame_ += scene_.output.particles_interval;
       }
       outputSeconds += wallClock() - t0;
-      PhaseCounter& c = backend->counters().phases["output"];
+      PhaseCounter& c = backend_->counters().phases["output"];
       ++c.calls;
-      progress.update(state, record);
+      progress.update(state_, record);
+    }
+    if (!finished && state_.strain >= nextCheckpoint_ * (1 - 1e-12)) {
+      while (nextCheckpoint_ <= state_.strain * (1 + 1e-12)) nextCheckpoint_ += checkpointInterval;
+      totals_.outputSeconds += outputSeconds;
+      outputSeconds = 0;
+      checkpointAndContinue();
+    }
+    if (!finished && options_.stopRequested && *options_.stopRequested) {
+      totals_.outputSeconds += outputSeconds;
+      backend_->download(state_);
+      Checkpoint c = snapshot("signal");
+      c.solution = backend_->solution();
+      writeCheckpoint(outcome.checkpointPath, c);
+      writer_->flush();
+      writeRunSummary("interrupted");
+      progress.finish();
+      outcome.steps = state_.step;
+      outcome.strain = state_.strain;
+      outcome.wallSeconds = wallClock() - segmentStart_;
+      outcome.status = RunStatus::Interrupted;
+      return outcome;
     }
   }
   writeFrame(last.corrector.gammaDot);
-  progress.update(state, record, true);
+  progress.update(state_, record, true);
   progress.finish();
-  backend->counters().phases["output"].seconds += outputSeconds;
+  totals_.outputSeconds += outputSeconds;
 
   TextConfiguration final;
-  final.Lx = final.Ly = final.Lz = state.box.L;
-  final.shift = state.box.shift;
-  final.position = state.position;
-  final.radius = state.radius;
-  final.partner = state.partner;
-  writeConfiguration((fs::path(options.outDir) / "final.conf").string(), final, true,
-                     "densus final configuration at strain " + std::to_string(state.strain));
+  final.Lx = final.Ly = final.Lz = state_.box.L;
+  final.shift = state_.box.shift;
+  final.position = state_.position;
+  final.radius = state_.radius;
+  final.partner = state_.partner;
+  writeConfiguration(file("final.conf").string(), final, true,
+                     "densus final configuration at strain " + std::to_string(state_.strain));
+  writeRunSummary("completed");
+  fs::remove(file(kCheckpointFile));  // the run is complete: nothing left to resume
 
-  outcome.steps = state.step;
-  outcome.strain = state.strain;
-  outcome.wallSeconds = wallClock() - wallStart;
-  RunSummary summary = backend->counters();
-  summary.values["wall_seconds"] = outcome.wallSeconds;
-  summary.values["steps"] = static_cast<double>(state.step);
-  summary.values["strain"] = state.strain;
-  summary.values["time"] = state.time;
-  summary.values["cg_iterations"] = static_cast<double>(cgIterations);
-  summary.values["cg_solves"] = static_cast<double>(cgSolves);
-  summary.values["cg_iterations_per_solve"] = cgSolves ? double(cgIterations) / cgSolves : 0.0;
-  summary.values["cg_worst_relative_residual"] = worstResidual;
-  summary.values["cg_max_iterations_per_step"] = maxStepIterations;
-  summary.values["steps_per_strain"] = state.strain > 0 ? state.step / state.strain : 0.0;
-  summary.values["seconds_per_strain"] = state.strain > 0 ? outcome.wallSeconds / state.strain : 0.0;
-  summary.values["relaxation_iterations"] = relaxation.iterations;
-  summary.values["threads"] = omp_get_max_threads();
-  summary.info["backend"] = backend->name();
-  summary.info["scene"] = options.scenePath;
-  summary.info["version"] = DENSUS_VERSION;
-  summary.info["status"] = "completed";
-  writeSummary(outcome.summaryPath, summary);
+  outcome.steps = state_.step;
+  outcome.strain = state_.strain;
+  outcome.wallSeconds = totals_.wallSeconds + (wallClock() - segmentStart_);
   return outcome;
+}
+
+}  // namespace
+
+RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
+  checkOutputDirectory(options.outDir, options.overwrite);
+  Run run(scene, options);
+  return run.execute(nullptr);
+}
+
+RunOutcome resumeSimulation(const RunOptions& options) {
+  const fs::path dir(options.outDir);
+  if (!fs::is_directory(dir)) throw InputError("--resume " + options.outDir + ": not a directory");
+  const std::string summaryPath = (dir / kSummary).string();
+  if (fs::exists(summaryPath)) {
+    std::ifstream in(summaryPath);
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (text.find("\"status\": \"completed\"") != std::string::npos)
+      throw InputError("--resume " + options.outDir + ": the run has completed (summary.json); nothing to continue");
+  }
+  Checkpoint checkpoint = readCheckpoint((dir / kCheckpointFile).string());
+  // Temporary files of a checkpoint write that was killed.
+  for (const auto& entry : fs::directory_iterator(dir))
+    if (entry.path().filename().string().rfind(std::string(".") + kCheckpointFile + ".tmp.", 0) == 0)
+      fs::remove(entry.path());
+  std::vector<std::string> overrides;
+  if (options.threads >= 0) overrides.push_back("backend.threads=" + std::to_string(options.threads));
+  const Scene scene = parseScene(checkpoint.sceneToml, overrides, (dir / kCheckpointFile).string() + " (scene)");
+  RunOptions resumed = options;
+  resumed.scenePath = checkpoint.scenePath;
+  Run run(scene, resumed);
+  return run.execute(&checkpoint);
 }
 
 }  // namespace densus

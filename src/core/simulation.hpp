@@ -1,6 +1,7 @@
 #pragma once
 // A whole run: initial state, the time loop, output, summary. Used by the CLI and the tests.
 #include <cmath>
+#include <csignal>
 #include <functional>
 #include <memory>
 #include <string>
@@ -17,12 +18,18 @@ struct RunOptions {
   bool overwrite = false;
   bool progressOnTerminal = true;
   std::string scenePath;       // for the summary only
+  int threads = -1;            // resume only: replaces backend.threads when >= 0
+  // Set (by a signal handler) to ask the run to stop after the current step with a checkpoint.
+  const volatile std::sig_atomic_t* stopRequested = nullptr;
 };
+
+enum class RunStatus { Completed, Interrupted };
 
 struct RunOutcome {
   std::int64_t steps = 0;
   double strain = 0, wallSeconds = 0;
-  std::string trajectoryPath, summaryPath;
+  std::string trajectoryPath, summaryPath, checkpointPath;
+  RunStatus status = RunStatus::Completed;
 };
 
 // The physics of a scene in code units (units resolved here, once). Stiffnesses follow the
@@ -38,5 +45,10 @@ std::unique_ptr<Backend> makeBackend(const std::string& name);
 void checkOutputDirectory(const std::string& dir, bool overwrite);
 
 RunOutcome runSimulation(const Scene& scene, const RunOptions& options);
+// Continues the run in options.outDir from its checkpoint (--resume): the scene is the one the
+// checkpoint holds, and the continued run equals an uninterrupted one bit for bit when the
+// checkpoint was a periodic one (output.checkpoint_interval). Throws InputError if there is no
+// usable checkpoint or trajectory, or the run has completed.
+RunOutcome resumeSimulation(const RunOptions& options);
 
 }  // namespace densus

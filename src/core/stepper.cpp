@@ -16,30 +16,65 @@ StressByEffect combine(const StressSplit& s, double gammaDot) {
   return t;
 }
 
+bool finite(const Sym3& s) {
+  return std::isfinite(s.xx) && std::isfinite(s.yy) && std::isfinite(s.zz) && std::isfinite(s.xy) &&
+         std::isfinite(s.xz) && std::isfinite(s.yz);
+}
+
+// The relative residuals of a solve at iterations 0, 1, 2, 4, 8, ... and the last four.
+std::string historyText(const CgResult& cg) {
+  std::ostringstream out;
+  out.precision(3);
+  out << "residual history of the failing solve (iteration: column 0, column 1):";
+  const std::size_t n = cg.history.size();
+  std::size_t next = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const bool power = k == next;
+    if (power) next = next == 0 ? 1 : 2 * next;
+    if (!power && k + 4 < n) continue;
+    out << " " << k << ": " << cg.history[k][0] << ", " << cg.history[k][1] << ";";
+  }
+  return out.str();
+}
+
 }  // namespace
+
+void Stepper::fail(const std::string& what) const {
+  throw NumericalError(where_ + ": " + what, lastCg_.history.empty() ? "" : historyText(lastCg_));
+}
 
 Evaluation Stepper::evaluate() {
   backend_.computeRhs();
   backend_.prepareOperator();
-  const CgResult cg = conjugateGradient(backend_, settings_.cg);
+  lastCg_ = conjugateGradient(backend_, settings_.cg);
+  const CgResult& cg = lastCg_;
   Evaluation e;
   e.cgIterations = cg.iterations;
   e.cgResidual = std::max(cg.residual[0], cg.residual[1]);
   if (!cg.converged) {
     std::ostringstream msg;
-    msg << where_ << ": conjugate gradient did not converge in " << cg.iterations
-        << " iterations (relative residuals " << cg.residual[0] << ", " << cg.residual[1]
-        << ", tolerance " << settings_.cg.tolerance << ")";
-    throw NumericalError(msg.str());
+    msg << "conjugate gradient ";
+    if (cg.failure == "stalled")
+      msg << "stalled: the residual did not drop by 10% within " << settings_.cg.stallIterations
+          << " iterations (stopped after " << cg.iterations << ")";
+    else if (cg.failure == "not positive definite")
+      msg << "broke down at iteration " << cg.iterations
+          << ": the resistance operator is not positive definite (p.R p <= 0)";
+    else if (cg.failure == "non-finite")
+      msg << "produced a non-finite value at iteration " << cg.iterations;
+    else
+      msg << "did not converge in " << cg.iterations << " iterations";
+    msg << " (relative residuals " << cg.residual[0] << ", " << cg.residual[1] << ", tolerance "
+        << settings_.cg.tolerance << ")";
+    fail(msg.str());
   }
   e.split = backend_.stresslets();
   if (settings_.stressControl) {
     const double prop = e.split.prop.total().xy, indep = e.split.indep.total().xy;
     if (!(prop > 0)) {
       std::ostringstream msg;
-      msg << where_ << ": rate-proportional shear stress " << prop
-          << " is not positive (dissipation must be)";
-      throw NumericalError(msg.str());
+      msg << "rate-proportional shear stress " << prop << " is not positive (dissipation must be)";
+      fail(msg.str());
     }
     e.gammaDot = (settings_.target - indep) / prop;  // §9.3, may be negative
   } else {
@@ -47,33 +82,79 @@ Evaluation Stepper::evaluate() {
   }
   e.byEffect = combine(e.split, e.gammaDot);
   e.stress = e.byEffect.total();
-  if (!std::isfinite(e.gammaDot) || !std::isfinite(e.stress.xx) || !std::isfinite(e.stress.xy)) {
-    throw NumericalError(where_ + ": non-finite shear rate or stress");
+  if (!std::isfinite(e.gammaDot) || !finite(e.stress) || !finite(e.split.prop.total()) ||
+      !finite(e.split.indep.total())) {
+    std::ostringstream msg;
+    msg << "non-finite shear rate or stress (shear rate " << e.gammaDot << ", stress xy " << e.stress.xy
+        << ", xx " << e.stress.xx << ")";
+    fail(msg.str());
   }
   return e;
+}
+
+double Stepper::timeStep(double g1, double maxStrain) {
+  // §10.2: dt = epsilon / v_max, capped by epsilon / |gamma_dot| and the optional max dt.
+  const double vmax = backend_.maxVelocity(g1);
+  if (!std::isfinite(vmax)) {
+    std::ostringstream msg;
+    msg << "non-finite velocity bound v_max = " << vmax;
+    fail(msg.str());
+  }
+  double dt;
+  if (vmax > 0) dt = settings_.epsilon / vmax;
+  else if (g1 != 0) dt = settings_.epsilon / std::fabs(g1);
+  else fail("nothing moves (zero velocity and zero shear rate)");
+  if (g1 != 0) dt = std::min(dt, settings_.epsilon / std::fabs(g1));
+  if (settings_.maxDt > 0) dt = std::min(dt, settings_.maxDt);
+  const bool truncated = g1 != 0 && std::fabs(g1) * dt > maxStrain;
+  if (truncated) dt = maxStrain / std::fabs(g1);
+  if (!(dt > 0) || !std::isfinite(dt)) {
+    std::ostringstream msg;
+    msg << "time step dt = " << dt << " is not positive and finite (v_max " << vmax << ")";
+    fail(msg.str());
+  }
+  // Collapse guard. A step cut short to land on a stage end is neither small nor typical.
+  TimeStepState& t = timeStep_;
+  if (!truncated) {
+    if (t.typical > 0 && dt < settings_.collapseFraction * t.typical) {
+      if (++t.smallSteps >= settings_.collapseSteps) {
+        std::ostringstream msg;
+        msg << "time step collapsed: dt = " << dt << " has been below " << settings_.collapseFraction
+            << " times the typical step " << t.typical << " for " << t.smallSteps
+            << " consecutive steps (v_max " << vmax << ", shear rate " << g1 << ")";
+        fail(msg.str());
+      }
+    } else {
+      t.smallSteps = 0;
+      t.typical = t.typical > 0 ? t.typical + 0.01 * (dt - t.typical) : dt;
+    }
+  }
+  return dt;
 }
 
 StepResult Stepper::step(double maxStrain, const std::string& where) {
   where_ = where;
   backend_.beginStep();
-  const Evaluation predictor = evaluate();
+  Evaluation predictor;
+  double dt = 0;
+  try {
+    predictor = evaluate();
+    dt = timeStep(predictor.gammaDot, maxStrain);
+  } catch (const NumericalError& e) {
+    throw NumericalError(e.what(), e.detail(), true);  // nothing has moved yet
+  }
   const double g1 = predictor.gammaDot;
-
-  // §10.2: dt = epsilon / v_max, capped by epsilon / |gamma_dot| and the optional max dt.
-  const double vmax = backend_.maxVelocity(g1);
-  double dt;
-  if (vmax > 0) dt = settings_.epsilon / vmax;
-  else if (g1 != 0) dt = settings_.epsilon / std::fabs(g1);
-  else throw NumericalError(where + ": nothing moves (zero velocity and zero shear rate)");
-  if (g1 != 0) dt = std::min(dt, settings_.epsilon / std::fabs(g1));
-  if (settings_.maxDt > 0) dt = std::min(dt, settings_.maxDt);
-  if (g1 != 0 && std::fabs(g1) * dt > maxStrain) dt = maxStrain / std::fabs(g1);
 
   const double L = backend_.box().L;
   backend_.predictorMove(g1, dt, g1 * L * dt);
   backend_.updatePairs(false);
   where_ = where + " (corrector)";
-  const Evaluation corrector = evaluate();
+  Evaluation corrector;
+  try {
+    corrector = evaluate();
+  } catch (const NumericalError& e) {
+    throw NumericalError(e.what(), e.detail(), backend_.revertStep());
+  }
   const double g2 = corrector.gammaDot;
   // §10.4: shift and strain advance with the same rate as the affine motion.
   const double strain = settings_.leesEdwardsPredictorRate ? g1 * dt : 0.5 * (g1 + g2) * dt;

@@ -6,14 +6,25 @@
 
 #include "backend.hpp"
 #include "conjugate_gradient.hpp"
+#include "io/checkpoint.hpp"  // TimeStepState
 
 namespace densus {
 
-// A numerical failure (CG not converged, non-positive dissipation, non-finite values).
-// The CLI exits with code 3.
+// A numerical failure (CG not converged or stalled, operator not positive definite,
+// non-positive dissipation, non-finite values, collapsed time step). The CLI exits with code 3.
+// what() is one line; detail() adds lines of diagnostics (e.g. the residual history of the
+// failing solve). stateIsGood(): the backend holds a good state (the start of the failing step)
+// that a checkpoint may save.
 class NumericalError : public std::runtime_error {
  public:
-  using std::runtime_error::runtime_error;
+  explicit NumericalError(const std::string& what, std::string detail = "", bool stateIsGood = false)
+      : std::runtime_error(what), detail_(std::move(detail)), good_(stateIsGood) {}
+  const std::string& detail() const { return detail_; }
+  bool stateIsGood() const { return good_; }
+
+ private:
+  std::string detail_;
+  bool good_;
 };
 
 struct ControlSettings {
@@ -23,6 +34,10 @@ struct ControlSettings {
   double maxDt = 0;         // 0: no cap
   bool leesEdwardsPredictorRate = false;  // compat (§10.4)
   CgOptions cg;
+  // Time-step collapse (docs/robustness.md): dt below collapseFraction times the typical step
+  // (a running mean over the run) for collapseSteps consecutive steps stops the run.
+  double collapseFraction = 1e-6;
+  int collapseSteps = 1000;
 };
 
 // The result of one solve at a fixed configuration.
@@ -48,6 +63,11 @@ class Stepper {
 
   void setTarget(double target) { settings_.target = target; }
   const ControlSettings& settings() const { return settings_; }
+  // The collapse guard's memory (checkpointed with the run).
+  const TimeStepState& timeStepState() const { return timeStep_; }
+  void setTimeStepState(const TimeStepState& s) { timeStep_ = s; }
+  // The last solve's CG result (residual history), for diagnostics.
+  const CgResult& lastSolve() const { return lastCg_; }
 
   // Solves at the current configuration (pairs must be up to date).
   Evaluation evaluate();
@@ -56,9 +76,14 @@ class Stepper {
   StepResult step(double maxStrain, const std::string& where);
 
  private:
+  [[noreturn]] void fail(const std::string& what) const;
+  double timeStep(double gammaDot, double maxStrain);
+
   Backend& backend_;
   ControlSettings settings_;
   std::string where_;
+  TimeStepState timeStep_;
+  CgResult lastCg_;
 };
 
 }  // namespace densus

@@ -773,4 +773,58 @@ void CpuBackend::correctorMove(double gammaDot, double dt, double shiftDisplacem
   tally("move", timer.seconds());
 }
 
+// ---------------------------------------------------------------------------------------------
+// Checkpoints and failed steps
+
+std::vector<double> CpuBackend::solution() {
+  const auto& X = vectors_[static_cast<int>(SolverVector::X)];
+  std::vector<double> out(n_ * kStride, 0.0);
+  auto copyRow = [&](std::size_t from, std::size_t particle) {
+    std::copy(X.begin() + from * kStride, X.begin() + (from + 1) * kStride,
+              out.begin() + order_[particle] * kStride);
+  };
+  if (rigid()) {
+    for (std::size_t b = 0; b < bodyMembers_.size(); ++b)
+      for (int p : bodyMembers_[b])
+        if (p >= 0) copyRow(b, static_cast<std::size_t>(p));
+  } else {
+    for (std::size_t p = 0; p < n_; ++p) copyRow(p, p);
+  }
+  return out;
+}
+
+void CpuBackend::setSolution(const std::vector<double>& x) {
+  if (x.empty()) return;
+  if (x.size() != n_ * kStride)
+    throw std::invalid_argument("setSolution: expected " + std::to_string(n_ * kStride) + " values");
+  auto& X = vectors_[static_cast<int>(SolverVector::X)];
+  auto copyRow = [&](std::size_t particle, std::size_t to) {
+    const auto from = x.begin() + order_[particle] * kStride;
+    std::copy(from, from + kStride, X.begin() + to * kStride);
+  };
+  if (rigid()) {
+    for (std::size_t b = 0; b < bodyMembers_.size(); ++b) copyRow(static_cast<std::size_t>(bodyMembers_[b][0]), b);
+  } else {
+    for (std::size_t p = 0; p < n_; ++p) copyRow(p, p);
+  }
+}
+
+bool CpuBackend::revertStep() {
+  // No rebuild happens inside a step, so the saved per-pair arrays still match the list.
+  if (savedPosition_.size() != n_ || (params_.contact && savedFlags_.size() != pairs_.size()))
+    return false;
+  position_ = savedPosition_;
+  box_ = savedBox_;
+  if (params_.contact) flags_ = savedFlags_;
+  if (frictional()) stretch_ = savedStretch_;
+  if (dimers()) bonds_ = savedBonds_;
+  computeGeometry();
+  if (!params_.contact) updateContacts();  // only the lubrication and repulsion flags
+  blocksFresh_ = false;
+  if (dimers()) bondGeometry();
+  if (rigid()) bodyGeometry();
+  buildHydroRows();
+  return true;
+}
+
 }  // namespace densus::cpu

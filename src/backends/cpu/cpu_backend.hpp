@@ -38,6 +38,10 @@ class CpuBackend final : public Backend {
   void predictorMove(double gammaDot, double dt, double shiftDisplacement) override;
   void correctorMove(double gammaDot, double dt, double shiftDisplacement) override;
 
+  std::vector<double> solution() override;
+  void setSolution(const std::vector<double>& x) override;
+  bool revertStep() override;
+
   const LeesEdwardsBox& box() const override { return box_; }
   RunSummary& counters() override { return counters_; }
 

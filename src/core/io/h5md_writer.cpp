@@ -339,7 +339,99 @@ struct H5mdWriter::Impl {
                    const std::vector<Vec3>& position, const std::vector<Vec3>& velocity,
                    const std::vector<Vec3>& angularVelocity);
   void flush() { check(H5Fflush(file.get(), H5F_SCOPE_GLOBAL), "flushing the file"); }
+  void reopen(std::int64_t lastStep);
+  Element openElement(const std::string& name, std::int64_t lastStep);
+  void openSeries(const std::string& group, const std::string& prefix, std::int64_t lastStep);
 };
+
+// An existing element, cut back to its records with step <= lastStep.
+Element H5mdWriter::Impl::openElement(const std::string& name, std::int64_t lastStep) {
+  const std::string what = "reopening " + name;
+  Element e;
+  e.name = name;
+  auto open = [&](const char* leaf) {
+    return Id(check(H5Dopen2(file.get(), (name + "/" + leaf).c_str(), H5P_DEFAULT), what), H5Dclose);
+  };
+  e.step = open("step");
+  e.time = open("time");
+  e.value = open("value");
+  auto dims = [&](const Id& dataset) {
+    const Id space(check(H5Dget_space(dataset.get()), what), H5Sclose);
+    std::vector<hsize_t> d(static_cast<std::size_t>(check(H5Sget_simple_extent_ndims(space.get()), what)));
+    check(H5Sget_simple_extent_dims(space.get(), d.data(), nullptr), what);
+    if (d.empty()) throw Hdf5Error(what + ": a scalar where records were expected");
+    return d;
+  };
+  const std::vector<hsize_t> valueDims = dims(e.value);
+  e.recordShape.assign(valueDims.begin() + 1, valueDims.end());
+  const Id type(check(H5Dget_type(e.value.get()), what), H5Tclose);
+  e.memoryType = H5Tget_class(type.get()) == H5T_INTEGER ? H5T_NATIVE_INT : H5T_NATIVE_DOUBLE;
+  const hsize_t steps = dims(e.step)[0];
+  std::vector<std::int64_t> step(steps);
+  if (steps > 0)
+    check(H5Dread(e.step.get(), H5T_NATIVE_INT64, H5S_ALL, H5S_ALL, H5P_DEFAULT, step.data()), what);
+  hsize_t keep = 0;
+  while (keep < steps && step[keep] <= lastStep) ++keep;
+  if (dims(e.time)[0] < keep || valueDims[0] < keep)
+    throw Hdf5Error(what + ": records before the checkpoint (step " + std::to_string(lastStep) +
+                    ") are missing");
+  for (const Id* d : {&e.step, &e.time, &e.value}) {
+    std::vector<hsize_t> size = dims(*d);
+    size[0] = keep;
+    check(H5Dset_extent(d->get(), size.data()), what);
+  }
+  e.count = keep;
+  return e;
+}
+
+// Every element under `group` that is not one of the fixed observables is a series.
+void H5mdWriter::Impl::openSeries(const std::string& group, const std::string& prefix,
+                                  std::int64_t lastStep) {
+  const std::string what = "reopening " + group;
+  const Id g(check(H5Gopen2(file.get(), group.c_str(), H5P_DEFAULT), what), H5Gclose);
+  H5G_info_t info;
+  check(H5Gget_info(g.get(), &info), what);
+  for (hsize_t k = 0; k < info.nlinks; ++k) {
+    const ssize_t length = check(H5Lget_name_by_idx(g.get(), ".", H5_INDEX_NAME, H5_ITER_INC, k,
+                                                    nullptr, 0, H5P_DEFAULT), what);
+    std::string name(static_cast<std::size_t>(length) + 1, '\0');
+    check(H5Lget_name_by_idx(g.get(), ".", H5_INDEX_NAME, H5_ITER_INC, k, name.data(), name.size(),
+                             H5P_DEFAULT), what);
+    name.resize(static_cast<std::size_t>(length));
+    const std::string full = prefix.empty() ? name : prefix + "/" + name;
+    bool fixed = full == "stress";
+    for (const RealObservable& o : kRealObservables) fixed = fixed || full == o.name;
+    for (const CountObservable& o : kCountObservables) fixed = fixed || full == o.name;
+    if (fixed) continue;
+    const std::string path = group + "/" + name;
+    if (H5Lexists(g.get(), (name + "/value").c_str(), H5P_DEFAULT) > 0)
+      series.emplace(full, openElement(path, lastStep));
+    else
+      openSeries(path, full, lastStep);
+  }
+}
+
+void H5mdWriter::Impl::reopen(std::int64_t lastStep) {
+  const Id access(check(H5Pcreate(H5P_FILE_ACCESS), "creating file access properties"), H5Pclose);
+#if H5_VERSION_GE(1, 10, 7)
+  check(H5Pset_file_locking(access.get(), false, true), "disabling file locking");
+#endif
+  file = Id(check(H5Fopen(path.c_str(), H5F_ACC_RDWR, access.get()), "opening the file"), H5Fclose);
+  edges = openElement("/particles/all/box/edges", lastStep);
+  position = openElement("/particles/all/position", lastStep);
+  velocity = openElement("/particles/all/velocity", lastStep);
+  angularVelocity = openElement("/particles/all/angular_velocity", lastStep);
+  if (position.recordShape != std::vector<hsize_t>{particleCount, 3})
+    throw Hdf5Error("the file holds frames of another number of particles");
+  for (const RealObservable& o : kRealObservables)
+    reals.push_back(openElement(std::string("/observables/") + o.name, lastStep));
+  for (const CountObservable& o : kCountObservables)
+    counts.push_back(openElement(std::string("/observables/") + o.name, lastStep));
+  for (const StressObservable& o : kStressObservables)
+    stresses.push_back(openElement(std::string("/observables/stress/") + o.name, lastStep));
+  openSeries("/observables", "", lastStep);
+  flush();
+}
 
 void H5mdWriter::Impl::create(const H5mdStatic& info, bool overwrite) {
   const Id access(check(H5Pcreate(H5P_FILE_ACCESS), "creating file access properties"), H5Pclose);
@@ -503,6 +595,22 @@ H5mdWriter::H5mdWriter(const std::string& path, const H5mdStatic& info, bool ove
     impl_.reset();
     if (created) std::filesystem::remove(path, ec);
     rethrowWithPath(path, "cannot create the H5MD file");
+  }
+}
+
+H5mdWriter::H5mdWriter(const std::string& path, std::size_t particleCount, std::int64_t lastStep)
+    : impl_(std::make_unique<Impl>()) {
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec))
+    throw InputError(path + ": no trajectory to continue (the file is missing)");
+  impl_->path = path;
+  impl_->particleCount = particleCount;
+  try {
+    impl_->reopen(lastStep);
+  } catch (const Hdf5Error& error) {
+    impl_.reset();
+    throw InputError(path + ": cannot continue this trajectory: " + error.what());
   }
 }
 

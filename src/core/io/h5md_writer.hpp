@@ -25,6 +25,11 @@ class H5mdWriter {
  public:
   // Creates `path`; if it exists and overwrite is false, throws InputError (nothing is touched).
   H5mdWriter(const std::string& path, const H5mdStatic& info, bool overwrite);
+  // Reopens a trajectory written by this class, for a resumed run (--resume): every element
+  // keeps the records whose step is <= lastStep and drops any later ones, so that appending
+  // continues as if the run had never stopped. Throws InputError if the file is missing,
+  // unreadable, has another particle count, or lacks records up to lastStep.
+  H5mdWriter(const std::string& path, std::size_t particleCount, std::int64_t lastStep);
   ~H5mdWriter();
   H5mdWriter(const H5mdWriter&) = delete;
   H5mdWriter& operator=(const H5mdWriter&) = delete;

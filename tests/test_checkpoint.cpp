@@ -1,0 +1,382 @@
+// Checkpoints and resume (docs/output.md): the file round trip and its corruption checks, a run
+// killed with SIGKILL at a random point and resumed equals the uninterrupted run bit for bit
+// (final configuration and every trajectory dataset), SIGTERM stops cleanly with exit code 4
+// and a checkpoint, and --resume refuses what it cannot continue.
+#include <gtest/gtest.h>
+#include <fcntl.h>
+#include <hdf5.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <random>
+#include <sstream>
+#include <string>
+#include <thread>
+
+#include "core/io/checkpoint.hpp"
+#include "core/scene.hpp"
+
+namespace fs = std::filesystem;
+using namespace densus;
+
+namespace {
+
+std::string readBytes(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+struct Result {
+  int code;
+  std::string output;
+};
+
+Result runCli(const std::string& args, const fs::path& log) {
+  const std::string cmd = std::string(DENSUS_BINARY) + " " + args + " > " + log.string() + " 2>&1";
+  const int status = std::system(cmd.c_str());
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, readBytes(log)};
+}
+
+// Starts densus in the background (stdout and stderr to `log`).
+pid_t spawn(const std::vector<std::string>& args, const fs::path& log) {
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    ::dup2(fd, 1);
+    ::dup2(fd, 2);
+    std::vector<char*> argv{const_cast<char*>(DENSUS_BINARY)};
+    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    ::execv(DENSUS_BINARY, argv.data());
+    ::_exit(127);
+  }
+  return pid;
+}
+
+// Every dataset of an HDF5 file: path -> (shape, raw bytes in the file's own type).
+using Datasets = std::map<std::string, std::pair<std::vector<hsize_t>, std::string>>;
+
+void collect(hid_t file, const std::string& group, Datasets& out) {
+  const hid_t g = H5Gopen2(file, group.c_str(), H5P_DEFAULT);
+  H5G_info_t info;
+  H5Gget_info(g, &info);
+  for (hsize_t k = 0; k < info.nlinks; ++k) {
+    char name[256];
+    H5Lget_name_by_idx(g, ".", H5_INDEX_NAME, H5_ITER_INC, k, name, sizeof name, H5P_DEFAULT);
+    const std::string path = group == "/" ? "/" + std::string(name) : group + "/" + name;
+    const hid_t object = H5Oopen(file, path.c_str(), H5P_DEFAULT);
+    const H5I_type_t kind = H5Iget_type(object);
+    if (kind == H5I_GROUP) {
+      H5Oclose(object);
+      collect(file, path, out);
+      continue;
+    }
+    if (kind == H5I_DATASET) {
+      const hid_t space = H5Dget_space(object), type = H5Dget_type(object);
+      std::vector<hsize_t> dims(static_cast<std::size_t>(std::max(0, H5Sget_simple_extent_ndims(space))));
+      H5Sget_simple_extent_dims(space, dims.data(), nullptr);
+      std::string bytes(static_cast<std::size_t>(H5Sget_simple_extent_npoints(space)) * H5Tget_size(type), '\0');
+      if (!bytes.empty() && H5Tget_class(type) != H5T_REFERENCE)
+        H5Dread(object, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, bytes.data());
+      out[path] = {dims, bytes};
+      H5Tclose(type);
+      H5Sclose(space);
+    }
+    H5Oclose(object);
+  }
+  H5Gclose(g);
+}
+
+Datasets datasets(const fs::path& path) {
+  Datasets out;
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);  // a file being written may not open yet
+  const hid_t access = H5Pcreate(H5P_FILE_ACCESS);
+  H5Pset_file_locking(access, false, true);
+  const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDONLY, access);
+  H5Pclose(access);
+  if (file < 0) return out;
+  collect(file, "/", out);
+  H5Fclose(file);
+  return out;
+}
+
+std::vector<double> doubles(const Datasets& d, const std::string& path) {
+  const std::string& bytes = d.at(path).second;
+  std::vector<double> v(bytes.size() / sizeof(double));
+  std::memcpy(v.data(), bytes.data(), bytes.size());
+  return v;
+}
+std::vector<long long> steps(const Datasets& d, const std::string& path) {
+  const std::string& bytes = d.at(path).second;
+  std::vector<long long> v(bytes.size() / sizeof(long long));
+  std::memcpy(v.data(), bytes.data(), bytes.size());
+  return v;
+}
+
+class CheckpointTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("densus_ck_" + std::to_string(::getpid()) + "_" +
+                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override {
+    if (!HasFailure()) fs::remove_all(dir_);
+  }
+  // 80 spheres with friction, a few hundred steps, many records, frames and checkpoints.
+  std::string scene(const std::string& extra = "") {
+    const fs::path p = dir_ / "scene.toml";
+    std::ofstream(p) << "[particles]\ncount = 80\nphi = 0.5\nseed = 3\n"
+                        "[control]\nmode = \"stress\"\nvalue = 1.0\n"
+                        "[integrator]\nepsilon = 2e-3\nend_strain = 0.3\n"
+                        "[output]\ninterval = 0.005\nparticles_interval = 0.02\ncheckpoint_interval = 0.03\n"
+                     << extra;
+    return p.string();
+  }
+  Result cli(const std::string& args) { return runCli(args, dir_ / "cli.log"); }
+  fs::path dir_;
+};
+
+SimulationState sampleState() {
+  SimulationState s;
+  s.box.L = 10;
+  s.box.shift = 3.25;
+  s.position = {{1, 2, 3}, {4, 5, 6}, {7, 8, 9.5}};
+  s.radius = {1, 1, 1.4};
+  s.partner = {1, 0, -1};
+  s.velocity = {Vec6{{0.1, 0.2, 0.3}, {1, 2, 3}}, Vec6{}, Vec6{{-1, 0, 0}, {0, 0, 1e-300}}};
+  s.contacts = {{0, 2, {1e-3, -2e-3, 3e-3}, true}, {1, 2, {0, 0, 0}, false}};
+  s.bonds = {{0, 1, 0.5, {0.01, 0.02, 0.03}, {-0.1, 0, 0.1}}};
+  s.strain = 12.5;
+  s.time = 1e5 / 3;
+  s.step = 123456789012LL;
+  return s;
+}
+
+}  // namespace
+
+TEST_F(CheckpointTest, FileRoundTripIsExact) {
+  Checkpoint c;
+  c.reason = "interval";
+  c.sceneToml = "[particles]\ncount = 3\n";
+  c.scenePath = "a/b.toml";
+  c.state = sampleState();
+  c.solution.assign(36, 0.0);
+  for (std::size_t k = 0; k < c.solution.size(); ++k) c.solution[k] = 1.0 / (k + 1);
+  c.stage = 2;
+  c.nextRecord = 12.55;
+  c.nextFrame = 13;
+  c.nextCheckpoint = 13.5;
+  c.totals.cgIterations = 777;
+  c.totals.recordResidual = 3e-8;
+  c.totals.lastGammaDot = -0.25;
+  c.timeStep = {0.125, 17};
+  c.counters.phases["cg"] = {10, 1.5};
+  c.counters.effects["contact"] = {4, 0.25};
+  c.counters.storage_bytes["contact"] = 4096;
+  const std::string path = (dir_ / "c.bin").string();
+  writeCheckpoint(path, c);
+  const Checkpoint r = readCheckpoint(path);
+  EXPECT_EQ(r.reason, c.reason);
+  EXPECT_EQ(r.sceneToml, c.sceneToml);
+  EXPECT_EQ(r.scenePath, c.scenePath);
+  EXPECT_EQ(r.state.step, c.state.step);
+  EXPECT_EQ(r.state.strain, c.state.strain);
+  EXPECT_EQ(r.state.time, c.state.time);
+  EXPECT_EQ(r.state.box.shift, c.state.box.shift);
+  for (std::size_t p = 0; p < 3; ++p) {
+    EXPECT_EQ(r.state.position[p].x, c.state.position[p].x);
+    EXPECT_EQ(r.state.position[p].z, c.state.position[p].z);
+    EXPECT_EQ(r.state.radius[p], c.state.radius[p]);
+    EXPECT_EQ(r.state.partner[p], c.state.partner[p]);
+    EXPECT_EQ(r.state.velocity[p].ang.z, c.state.velocity[p].ang.z);
+  }
+  ASSERT_EQ(r.state.contacts.size(), 2u);
+  EXPECT_EQ(r.state.contacts[0].xi.y, -2e-3);
+  EXPECT_FALSE(r.state.contacts[1].sticking);
+  ASSERT_EQ(r.state.bonds.size(), 1u);
+  EXPECT_EQ(r.state.bonds[0].xiA.x, -0.1);
+  EXPECT_EQ(r.solution, c.solution);
+  EXPECT_EQ(r.stage, 2u);
+  EXPECT_EQ(r.nextCheckpoint, 13.5);
+  EXPECT_EQ(r.totals.cgIterations, 777);
+  EXPECT_EQ(r.totals.lastGammaDot, -0.25);
+  EXPECT_EQ(r.timeStep.smallSteps, 17);
+  EXPECT_EQ(r.counters.phases.at("cg").calls, 10);
+  EXPECT_EQ(r.counters.storage_bytes.at("contact"), 4096);
+  // No temporary file is left next to it.
+  int files = 0;
+  for (const auto& e : fs::directory_iterator(dir_)) files += e.path().filename() == "c.bin" ? 0 : 1;
+  EXPECT_EQ(files, 0);
+}
+
+TEST_F(CheckpointTest, TruncatedCorruptedAndForeignFilesAreInputErrors) {
+  Checkpoint c;
+  c.reason = "interval";
+  c.state = sampleState();
+  const fs::path good = dir_ / "good.bin";
+  writeCheckpoint(good.string(), c);
+  const std::string bytes = readBytes(good);
+  auto expectError = [&](const std::string& content, const std::string& mention) {
+    const fs::path p = dir_ / "bad.bin";
+    std::ofstream(p, std::ios::binary) << content;
+    try {
+      readCheckpoint(p.string());
+      ADD_FAILURE() << "accepted: " << mention;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(mention), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("bad.bin"), std::string::npos) << e.what();
+    }
+  };
+  expectError(bytes.substr(0, bytes.size() / 2), "truncated");
+  expectError(bytes.substr(0, 5), "not a densus checkpoint");
+  expectError("", "not a densus checkpoint");
+  std::string flipped = bytes;
+  flipped[bytes.size() / 2] ^= 0x10;
+  expectError(flipped, "checksum");
+  expectError("[particles]\ncount = 3\n", "not a densus checkpoint");
+  EXPECT_THROW(readCheckpoint((dir_ / "absent.bin").string()), InputError);
+}
+
+TEST_F(CheckpointTest, KilledRunResumedEqualsTheUninterruptedRunBitwise) {
+  const std::string sc = scene();
+  const fs::path a = dir_ / "a", b = dir_ / "b";
+  const auto t0 = std::chrono::steady_clock::now();
+  const Result full = cli("run " + sc + " --out " + a.string());
+  ASSERT_EQ(full.code, 0) << full.output;
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_FALSE(fs::exists(a / kCheckpointFile)) << "a completed run keeps no checkpoint";
+
+  std::random_device device;
+  const unsigned seed = device();
+  std::mt19937 rng(seed);
+  bool killed = false;
+  double range = 0.6 * seconds;
+  for (int attempt = 0; attempt < 4 && !killed; ++attempt, range *= 0.5) {
+    fs::remove_all(b);
+    const pid_t pid = spawn({"run", sc, "--out", b.string()}, dir_ / "b.log");
+    // Wait for the first checkpoint, then kill at a random moment after it.
+    int status = 0;
+    bool exited = false;
+    while (!fs::exists(b / kCheckpointFile)) {
+      if (::waitpid(pid, &status, WNOHANG) == pid) {
+        exited = true;
+        break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    if (exited) continue;
+    const double delay = std::uniform_real_distribution<double>(0, range)(rng);
+    std::this_thread::sleep_for(std::chrono::duration<double>(delay));
+    ::kill(pid, SIGKILL);
+    ::waitpid(pid, &status, 0);
+    // A kill that came after the run had written its summary is too late: try again earlier.
+    killed = WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL && !fs::exists(b / "summary.json");
+    if (killed) {
+      ASSERT_TRUE(fs::exists(b / kCheckpointFile));
+      std::printf("killed %.3f s after the first checkpoint (random seed %u); checkpoint at step %lld\n",
+                  delay, seed, static_cast<long long>(readCheckpoint((b / kCheckpointFile).string()).state.step));
+    }
+  }
+  ASSERT_TRUE(killed) << "could not kill the run between its first checkpoint and its end";
+  const Result resumed = cli("run --resume " + b.string());
+  ASSERT_EQ(resumed.code, 0) << resumed.output;
+
+  EXPECT_EQ(readBytes(a / "final.conf"), readBytes(b / "final.conf"));
+  const Datasets da = datasets(a / "trajectory.h5"), db = datasets(b / "trajectory.h5");
+  ASSERT_GT(da.size(), 50u);
+  ASSERT_EQ(da.size(), db.size());
+  for (const auto& [path, content] : da) {
+    ASSERT_TRUE(db.count(path)) << path;
+    EXPECT_EQ(content.first, db.at(path).first) << path << ": shape";
+    EXPECT_TRUE(content.second == db.at(path).second) << path << ": contents differ";
+  }
+  // And the run really is long: several checkpoints, many records.
+  EXPECT_GT(steps(da, "/observables/strain/step").size(), 40u);
+}
+
+TEST_F(CheckpointTest, SigtermStopsWithACheckpointAndExitCodeFour) {
+  const std::string sc = scene();
+  const fs::path a = dir_ / "a", b = dir_ / "b";
+  ASSERT_EQ(cli("run " + sc + " --out " + a.string()).code, 0);
+  const pid_t pid = spawn({"run", sc, "--out", b.string()}, dir_ / "b.log");
+  // Once a few records are out: SIGTERM.
+  while (true) {
+    const Datasets d = datasets(b / "trajectory.h5");
+    if (d.count("/observables/strain/step") && steps(d, "/observables/strain/step").size() >= 5) break;
+    int status;
+    ASSERT_NE(::waitpid(pid, &status, WNOHANG), pid) << "finished before the signal";
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ::kill(pid, SIGTERM);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status)) << readBytes(dir_ / "b.log");
+  ASSERT_EQ(WEXITSTATUS(status), 4) << readBytes(dir_ / "b.log");
+  EXPECT_NE(readBytes(dir_ / "b.log").find("--resume"), std::string::npos);
+  const Checkpoint c = readCheckpoint((b / kCheckpointFile).string());
+  EXPECT_EQ(c.reason, "signal");
+  EXPECT_NE(readBytes(b / "summary.json").find("\"interrupted\""), std::string::npos);
+  // A new run in the same directory is refused, resuming is not.
+  EXPECT_EQ(cli("run " + sc + " --out " + b.string()).code, 2);
+  const Result resumed = cli("run --resume " + b.string() + " --threads 1");
+  ASSERT_EQ(resumed.code, 0) << resumed.output;
+
+  // Records up to the checkpoint are the uninterrupted run's, bit for bit; after it the run
+  // continues from a re-ordered neighbour list, so only round-off may differ.
+  const Datasets da = datasets(a / "trajectory.h5"), db = datasets(b / "trajectory.h5");
+  const auto stepA = steps(da, "/observables/strain/step"), stepB = steps(db, "/observables/strain/step");
+  const auto etaA = doubles(da, "/observables/eta_r/value"), etaB = doubles(db, "/observables/eta_r/value");
+  std::size_t before = 0;
+  while (before < stepA.size() && stepA[before] <= c.state.step) ++before;
+  ASSERT_GE(before, 5u);
+  ASSERT_GE(stepB.size(), before);
+  for (std::size_t k = 0; k < before; ++k) {
+    EXPECT_EQ(stepA[k], stepB[k]);
+    EXPECT_EQ(etaA[k], etaB[k]) << "record " << k;
+  }
+  const auto strainA = doubles(da, "/observables/strain/value"), strainB = doubles(db, "/observables/strain/value");
+  EXPECT_NEAR(strainA.back(), strainB.back(), 1e-12);
+  const auto posA = doubles(da, "/particles/all/position/value"), posB = doubles(db, "/particles/all/position/value");
+  ASSERT_EQ(posA.size(), posB.size());
+  double worst = 0;
+  for (std::size_t k = 0; k < posA.size(); ++k) worst = std::max(worst, std::fabs(posA[k] - posB[k]));
+  EXPECT_LT(worst, 1e-6) << "positions of the continued run drifted from the uninterrupted one";
+}
+
+TEST_F(CheckpointTest, ResumeRefusesWhatItCannotContinue) {
+  const std::string sc = scene("");
+  const fs::path a = dir_ / "a";
+  ASSERT_EQ(cli("run " + sc + " --out " + a.string() + " --set integrator.end_strain=0.01").code, 0);
+  Result r = cli("run --resume " + a.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("completed"), std::string::npos) << r.output;
+  r = cli("run --resume " + (dir_ / "nowhere").string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  fs::create_directories(dir_ / "empty");
+  r = cli("run --resume " + (dir_ / "empty").string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("checkpoint"), std::string::npos) << r.output;
+  r = cli("run " + sc + " --resume " + a.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("--resume"), std::string::npos) << r.output;
+  // A corrupted checkpoint in a stopped run.
+  fs::remove(a / "summary.json");
+  std::ofstream(a / kCheckpointFile, std::ios::binary) << "DENSUSCK garbage";
+  r = cli("run --resume " + a.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("checkpoint"), std::string::npos) << r.output;
+  EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+}
