@@ -9,4 +9,19 @@ target_compile_definitions(densus_tests PRIVATE
   DENSUS_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   DENSUS_BINARY="$<TARGET_FILE:densus>")
 add_dependencies(densus_tests densus)
-gtest_discover_tests(densus_tests PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" DISCOVERY_TIMEOUT 60)
+# Suites named *Long.* (minutes each) carry the label `long`: scripts/test.sh leaves them out
+# unless asked (scripts/test.sh -L long).
+gtest_discover_tests(densus_tests TEST_FILTER "-*Long.*"
+                     PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(densus_tests TEST_FILTER "*Long.*"
+                     PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" LABELS long DISCOVERY_TIMEOUT 60)
+
+# The analysis package's tests (python/tests), with Debian's python3 (numpy, scipy, h5py,
+# matplotlib come from apt, scripts/setup.sh), when it is there.
+find_program(DENSUS_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(DENSUS_PYTHON)
+  add_test(NAME python_analysis
+           COMMAND ${DENSUS_PYTHON} -m unittest discover -s tests
+           WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}/python)
+  set_tests_properties(python_analysis PROPERTIES ENVIRONMENT "MPLBACKEND=Agg" TIMEOUT 900)
+endif()
