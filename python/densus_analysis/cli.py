@@ -1,8 +1,9 @@
-"""Command line: summarize runs into a CSV, plot a run's series, plot flow curves.
+"""Command line: summarize runs into a CSV, plot a run's series, and the paper's figures.
 
-    python3 -m densus_analysis summarize RUN_DIR [RUN_DIR ...] [--transient 5] [--csv out.csv]
+    python3 -m densus_analysis summarize RUN_DIR|SWEEP_DIR ... [--transient 5] [--csv out.csv]
     python3 -m densus_analysis plot-series RUN_DIR --out series.png [--transient 5]
     python3 -m densus_analysis plot-flow-curve runs.csv --out flow.png
+    python3 -m densus_analysis <plot-...> --help     (one subcommand per figure type)
 """
 
 from __future__ import annotations
@@ -10,12 +11,13 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from .reader import Run, load_run
+from .reader import TRAJECTORY, Run, load_run
 from .statistics import DEFAULT_TRANSIENT, describe, steady_mask
 
 STATE_COLUMNS = (
@@ -25,7 +27,13 @@ STATE_COLUMNS = (
     "control.value",
     "contact.friction",
     "particles.seed",
+    "particles.shape",
+    "particles.aspect_ratio",
+    "dimer.bond",
 )
+# Derived state column: the aspect ratio, 1 for spheres (whose resolved scene still carries
+# the default particles.aspect_ratio).
+DERIVED_COLUMNS = ("alpha",)
 SUMMARY_OBSERVABLES = (
     "shear_rate",
     "eta_r",
@@ -37,13 +45,23 @@ SUMMARY_OBSERVABLES = (
     "mu_M",
     "J",
     "contacts",
+    "lambda1",
+    "theta",
+    "varphi",
 )
+# Observables outside the record set (docs/output.md, "Series"): dimers only, empty for spheres.
+SERIES_OBSERVABLES = {
+    "lambda1": "dimers/lambda1",
+    "theta": "dimers/theta",
+    "varphi": "dimers/phi",
+}
 STAT_FIELDS = ("mean", "std", "err", "n_eff", "converged")
 
 
 def summary_columns() -> list:
     """Column names of the summary CSV, in order."""
-    columns = ["run", "status", "n_records", "strain_end", "n_steady", *STATE_COLUMNS]
+    columns = ["run", "status", "n_records", "strain_end", "n_steady", *STATE_COLUMNS,
+               *DERIVED_COLUMNS]
     for name in SUMMARY_OBSERVABLES:
         columns += [f"{name}_{field}" for field in STAT_FIELDS]
     return columns
@@ -64,9 +82,9 @@ def summarize_run(run: Run, transient: float = DEFAULT_TRANSIENT, method: str = 
     }
     for column in STATE_COLUMNS:
         row[column] = run.scene_value(column, "")
+    row["alpha"] = run_alpha(run)
     for name in SUMMARY_OBSERVABLES:
-        values = run.observables.get(name)
-        values = np.zeros(0) if values is None else np.asarray(values, dtype=float)[steady]
+        values = steady_values(run, name, steady)
         stats = describe(values, method=method)
         row[f"{name}_mean"] = stats.mean
         row[f"{name}_std"] = stats.std
@@ -74,6 +92,47 @@ def summarize_run(run: Run, transient: float = DEFAULT_TRANSIENT, method: str = 
         row[f"{name}_n_eff"] = stats.n_eff
         row[f"{name}_converged"] = int(stats.converged)
     return row
+
+
+def run_alpha(run: Run) -> float:
+    """Aspect ratio α of a run: 1 for spheres, particles.aspect_ratio for dimers."""
+    if run.scene_value("particles.shape", "sphere") != "dimer":
+        return 1.0
+    return float(run.scene_value("particles.aspect_ratio", float("nan")))
+
+
+def steady_values(run: Run, name: str, steady: np.ndarray) -> np.ndarray:
+    """The steady-state values of an observable: a record-set array cut by `steady`, or a
+    series (lambda1, theta, varphi) taken at the steps of the steady records."""
+    if name in SERIES_OBSERVABLES:
+        series = run.series.get(SERIES_OBSERVABLES[name])
+        if series is None or run.n_records == 0:
+            return np.zeros(0)
+        keep = np.isin(series.step, run.step[steady])
+        return np.asarray(series.value, dtype=float)[keep]
+    values = run.observables.get(name)
+    return np.zeros(0) if values is None else np.asarray(values, dtype=float)[steady]
+
+
+def expand_run_dirs(paths) -> tuple:
+    """Run directories from the arguments: a sweep directory (holding sweep.json and no
+    trajectory.h5) stands for its points in sweep order. Returns (run dirs, points of a
+    sweep without a trajectory.h5 yet)."""
+    dirs, missing = [], []
+    for arg in paths:
+        path = Path(arg)
+        index = path / "sweep.json"
+        if path.is_dir() and index.is_file() and not (path / TRAJECTORY).exists():
+            try:
+                points = json.loads(index.read_text(encoding="utf-8"))["points"]
+            except (json.JSONDecodeError, KeyError, TypeError) as error:
+                raise ValueError(f"{index}: not a sweep index ({error})") from None
+            for point in points:
+                point_dir = path / point["directory"]
+                (dirs if (point_dir / TRAJECTORY).is_file() else missing).append(point_dir)
+        else:
+            dirs.append(path)
+    return dirs, missing
 
 
 def _format(value) -> str:
@@ -94,7 +153,13 @@ def write_csv(rows, stream) -> None:
 
 
 def _summarize(args) -> int:
-    rows = [summarize_run(load_run(d), args.transient, args.method) for d in args.run_dirs]
+    run_dirs, missing = expand_run_dirs(args.run_dirs)
+    if missing:
+        print(f"note: {len(missing)} sweep point(s) without trajectory.h5 yet, left out: "
+              f"{', '.join(map(str, missing))}", file=sys.stderr)
+    if not run_dirs:
+        raise ValueError("no run with a trajectory.h5 to summarize")
+    rows = [summarize_run(load_run(d), args.transient, args.method) for d in run_dirs]
     if args.csv:
         path = Path(args.csv)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -123,17 +188,124 @@ def _plot_series(args) -> int:
     return 0
 
 
-def _plot_flow_curve(args) -> int:
-    from .plotting import plot_flow_curve
+def _table_rows(args) -> list:
+    """The rows of every CSV given, concatenated, then filtered by --where."""
+    from . import tables
 
-    path = Path(args.csv)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such file (a CSV from `summarize --csv`)")
-    with open(path, newline="", encoding="utf-8") as stream:
-        rows = list(csv.DictReader(stream))
-    paths = plot_flow_curve(rows, args.out)
+    rows = []
+    for path in args.csv:
+        rows += tables.read_rows(path)
+    return tables.select(rows, args.where or [])
+
+
+def _save(fig, out) -> int:
+    from .plotting import save_figure
+
+    paths = save_figure(fig, out)
     print("wrote " + ", ".join(map(str, paths)), file=sys.stderr)
     return 0
+
+
+def _plot_flow_curve(args) -> int:
+    from .figures import figure_flow_curve
+
+    fig, _ = figure_flow_curve(_table_rows(args), args.errorbar, args.overlay_spheres)
+    return _save(fig, args.out)
+
+
+def _plot_normal_stress(args) -> int:
+    from .figures import figure_normal_stress
+
+    fig, _ = figure_normal_stress(_table_rows(args), args.which, args.errorbar, args.inset,
+                                  args.overlay_spheres)
+    return _save(fig, args.out)
+
+
+def _plot_normal_stress_alpha(args) -> int:
+    from .figures import figure_normal_stress_alpha
+
+    fig, data = figure_normal_stress_alpha(_table_rows(args), args.phi, args.tau, args.errorbar)
+    print(f"phi = {args.phi:g}, tau/sigma_r = {', '.join(f'{t:g}' for t in data['taus'])}",
+          file=sys.stderr)
+    return _save(fig, args.out)
+
+
+def _plot_mu_stress(args) -> int:
+    from .figures import figure_mu_stress
+
+    fig, _ = figure_mu_stress(_table_rows(args), args.errorbar)
+    return _save(fig, args.out)
+
+
+def _plot_mu_J(args) -> int:
+    from .figures import figure_mu_J
+
+    fig, data = figure_mu_J(_table_rows(args), args.low_max, args.high_min, args.errorbar)
+    for a, entry in data.items():
+        for name, bound in (("low", f"<= {entry['low_max']:g}"), ("high", f">= {entry['high_min']:g}")):
+            fit = entry[name]
+            text = ("fewer than 3 points, not fitted" if fit is None else
+                    f"mu_c = {fit.mu_c:.4g} +- {fit.mu_c_err:.2g}, c = {fit.c:.4g} +- {fit.c_err:.2g}")
+            print(f"alpha = {a:g}, tau/sigma_r {bound}: {text}", file=sys.stderr)
+    return _save(fig, args.out)
+
+
+def _plot_jamming(args) -> int:
+    from .figures import figure_jamming, jamming_table
+
+    fig, data = figure_jamming(_table_rows(args))
+    table = jamming_table(data)
+    buffer = io.StringIO()
+    if table:
+        writer = csv.DictWriter(buffer, fieldnames=list(table[0]), lineterminator="\n")
+        writer.writeheader()
+        for row in table:
+            writer.writerow({k: _format(v) for k, v in row.items()})
+    if args.fits_csv:
+        Path(args.fits_csv).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.fits_csv).write_text(buffer.getvalue(), encoding="utf-8")
+        print(f"wrote {args.fits_csv}", file=sys.stderr)
+    sys.stdout.write(buffer.getvalue())
+    return _save(fig, args.out)
+
+
+def _plot_order(args) -> int:
+    from .figures import figure_order
+
+    fig, _ = figure_order(_table_rows(args), args.errorbar)
+    return _save(fig, args.out)
+
+
+def _plot_director(args) -> int:
+    from .figures import figure_director
+
+    fig, _ = figure_director(_table_rows(args), args.phi, args.errorbar)
+    return _save(fig, args.out)
+
+
+def _plot_angles_phi(args) -> int:
+    from .figures import figure_angles_phi
+
+    fig, _ = figure_angles_phi(_table_rows(args), args.tau_low, args.tau_high, args.errorbar)
+    return _save(fig, args.out)
+
+
+def _plot_cos_beta(args) -> int:
+    from .figures import figure_cos_beta
+
+    run_dirs, missing = expand_run_dirs(args.run_dirs)
+    if missing:
+        print(f"note: {len(missing)} point(s) without trajectory.h5 left out", file=sys.stderr)
+    runs = [load_run(d) for d in run_dirs]
+    fig, _ = figure_cos_beta(runs, args.transient)
+    return _save(fig, args.out)
+
+
+def _plot_switch(args) -> int:
+    from .figures import figure_switch
+
+    fig, _ = figure_switch(load_run(args.run_dir))
+    return _save(fig, args.out)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -145,7 +317,9 @@ def build_parser() -> argparse.ArgumentParser:
     summarize = commands.add_parser(
         "summarize", help="steady-state statistics of runs, one CSV row per run"
     )
-    summarize.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    summarize.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
+                           help="run directories, or a sweep directory (with sweep.json) "
+                                "for all its points")
     summarize.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT,
                            help="strain discarded at the start (default %(default)s)")
     summarize.add_argument("--csv", metavar="FILE", help="write the CSV here instead of stdout")
@@ -160,10 +334,103 @@ def build_parser() -> argparse.ArgumentParser:
                         help="strain shaded as transient (default %(default)s)")
     series.set_defaults(handler=_plot_series)
 
-    flow = commands.add_parser("plot-flow-curve", help="<eta_r> against <shear rate>, per phi")
-    flow.add_argument("csv", metavar="CSV", help="a CSV written by `summarize`")
-    flow.add_argument("--out", required=True, help="output .png (or .pdf: PDF and PNG)")
-    flow.set_defaults(handler=_plot_flow_curve)
+    def table_command(name, help_text, figure, handler):
+        sub = commands.add_parser(
+            name, help=help_text,
+            description=f"{help_text}. Reproduces {figure} of the paper (docs/analysis.md).")
+        sub.add_argument("csv", nargs="+", metavar="CSV",
+                         help="CSV files written by `summarize --csv` (rows concatenated)")
+        sub.add_argument("--out", required=True, help="output .png (or .pdf: PDF and PNG)")
+        sub.add_argument("--where", action="append", metavar="COLUMN=VALUE",
+                         help="keep only rows with this column value (numbers compared as "
+                              "numbers; `alpha` is the aspect ratio, 1 for spheres); repeatable")
+        sub.add_argument("--errorbar", choices=("std", "err", "none"), default="std",
+                         help="std: standard deviation of the steady-state series (the "
+                              "paper's error bars, default); err: correlation-corrected "
+                              "standard error of the mean; none")
+        sub.set_defaults(handler=handler)
+        return sub
+
+    flow = table_command("plot-flow-curve",
+                         "<eta_r> against <shear rate>, one panel per alpha, one curve per phi",
+                         "Fig. 1 (and Fig. 13, left)", _plot_flow_curve)
+    flow.add_argument("--overlay-spheres", action="store_true",
+                      help="draw spheres (alpha = 1) as dashed lines in the first dimer panel "
+                           "instead of a panel of their own")
+
+    normal = table_command("plot-normal-stress",
+                           "N/(eta_f gdot) against tau/sigma_r with an inset of N/tau",
+                           "Fig. 3 (N1) and Fig. 5 (N2)", _plot_normal_stress)
+    normal.add_argument("--which", choices=("N1", "N2"), default="N1",
+                        help="first or second normal stress difference (default %(default)s)")
+    normal.add_argument("--inset", default="lower left",
+                        choices=("lower left", "lower right", "upper left", "upper right", "none"),
+                        help="where the N/tau inset goes, or none (default %(default)s)")
+    normal.add_argument("--overlay-spheres", action="store_true",
+                        help="spheres as dashed lines in the first dimer panel")
+
+    alpha = table_command("plot-normal-stress-alpha",
+                          "N1/tau and N2/tau against the aspect ratio at one phi",
+                          "Fig. 4", _plot_normal_stress_alpha)
+    alpha.add_argument("--phi", type=float, default=0.5,
+                       help="volume fraction (default %(default)s)")
+    alpha.add_argument("--tau", type=float, action="append",
+                       help="tau/sigma_r of a curve, repeatable (default: the smallest and "
+                            "the largest at that phi; the paper: 0.2 and 100)")
+
+    table_command("plot-mu-stress", "mu_M against tau/sigma_r", "Fig. 6", _plot_mu_stress)
+
+    mu_j = table_command("plot-mu-J",
+                         "mu_M against J with the fits mu_M = mu_c + c J^(1/2) of both branches",
+                         "Fig. 7", _plot_mu_J)
+    mu_j.add_argument("--low-max", type=float, metavar="TAU",
+                      help="low-stress branch: rows with tau/sigma_r <= TAU (default: the "
+                           "smallest tau of each panel)")
+    mu_j.add_argument("--high-min", type=float, metavar="TAU",
+                      help="high-stress branch: rows with tau/sigma_r >= TAU (default: the "
+                           "largest tau of each panel)")
+
+    jam = table_command("plot-jamming",
+                        "eta_min and eta_max against phi with the fits eta ~ (phi_J - phi)^-2",
+                        "Fig. 2", _plot_jamming)
+    jam.add_argument("--fits-csv", metavar="FILE",
+                     help="also write the phi_J^0, phi_J^1 table here (it goes to stdout anyway)")
+
+    table_command("plot-order", "nematic order lambda1 against tau/sigma_r", "Fig. 8",
+                  _plot_order)
+
+    director = table_command("plot-director",
+                             "director angles theta and varphi against tau/sigma_r at one phi",
+                             "Fig. 9 (and Fig. 13, right)", _plot_director)
+    director.add_argument("--phi", type=float, default=0.5,
+                          help="volume fraction (default %(default)s)")
+
+    angles = table_command("plot-angles-phi",
+                           "varphi at a low stress and theta at a high stress against phi",
+                           "Fig. 10", _plot_angles_phi)
+    angles.add_argument("--tau-low", type=float, metavar="TAU",
+                        help="stress of the varphi panel (default: the smallest; the paper: 0.2)")
+    angles.add_argument("--tau-high", type=float, metavar="TAU",
+                        help="stress of the theta panel (default: the largest; the paper: 100)")
+
+    beta = commands.add_parser(
+        "plot-cos-beta", help="P(cos beta) of dimer runs, one panel per alpha",
+        description="The interlocking distribution P(cos beta), summed over the steady "
+                    "records of each run. Reproduces Fig. 11 of the paper (docs/analysis.md).")
+    beta.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
+                      help="dimer run directories, or a sweep directory for all its points")
+    beta.add_argument("--out", required=True, help="output .png (or .pdf: PDF and PNG)")
+    beta.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT,
+                      help="strain discarded at the start (default %(default)s)")
+    beta.set_defaults(handler=_plot_cos_beta)
+
+    switch = commands.add_parser(
+        "plot-switch", help="eta_r, lambda1, theta and varphi against strain across stages",
+        description="The strain series of a run with [[stages]] (a stress switch), the stage "
+                    "changes marked. Reproduces Fig. 12 of the paper (docs/analysis.md).")
+    switch.add_argument("run_dir", metavar="RUN_DIR")
+    switch.add_argument("--out", required=True, help="output .png (or .pdf: PDF and PNG)")
+    switch.set_defaults(handler=_plot_switch)
     return parser
 
 

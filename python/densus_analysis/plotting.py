@@ -85,55 +85,15 @@ def plot_series(run: Run, out, transient: float = DEFAULT_TRANSIENT) -> list:
     return save_figure(fig, out)
 
 
-def _number(text) -> float:
-    try:
-        return float(text)
-    except (TypeError, ValueError):
-        return float("nan")
-
-
-def plot_flow_curve(rows, out) -> list:
-    """<eta_r> against <gdot t0> with error bars, log-log, one curve per phi.
+def plot_flow_curve(rows, out, errorbar: str = "std", overlay_spheres: bool = False) -> list:
+    """<eta_r> against <gdot t0> with error bars, log-log, one curve per phi (one panel per
+    aspect ratio when the rows hold several): `figures.figure_flow_curve`, saved to `out`.
 
     rows: dicts as read from the `summarize` CSV. Within a curve the points are joined in
     order of the imposed control value, so an S-shaped (DST) curve shows as such. When the
-    CSV mixes friction coefficients, curves are split by (phi, mu_p).
+    rows mix friction coefficients, curves are split by (phi, mu_p).
     """
-    rows = list(rows)
-    needed = ("particles.phi", "shear_rate_mean", "eta_r_mean")
-    if not rows or any(key not in rows[0] for key in needed):
-        raise ValueError(f"the CSV needs the columns {', '.join(needed)} (from `summarize`)")
-    frictions = {row.get("contact.friction") for row in rows}
-    split_friction = len(frictions) > 1
-    curves = {}
-    for row in rows:
-        phi = _number(row["particles.phi"])
-        key = (phi, _number(row.get("contact.friction"))) if split_friction else (phi,)
-        curves.setdefault(key, []).append(row)
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
-    plotted = 0
-    for key in sorted(curves):
-        group = curves[key]
-        order = np.argsort([_number(r.get("control.value")) for r in group], kind="stable")
-        group = [group[i] for i in order]
-        x = np.array([_number(r["shear_rate_mean"]) for r in group])
-        y = np.array([_number(r["eta_r_mean"]) for r in group])
-        xerr = np.nan_to_num([_number(r.get("shear_rate_err")) for r in group])
-        yerr = np.nan_to_num([_number(r.get("eta_r_err")) for r in group])
-        ok = (x > 0) & (y > 0)  # log axes
-        if not ok.any():
-            continue
-        label = f"φ = {key[0]:.3g}" + (f", $\\mu_p$ = {key[1]:g}" if split_friction else "")
-        ax.errorbar(x[ok], y[ok], xerr=xerr[ok], yerr=yerr[ok], marker="o", ms=4,
-                    capsize=3, lw=1, label=label)
-        plotted += 1
-    if plotted == 0:
-        plt.close(fig)
-        raise ValueError("no row has a positive mean shear rate and viscosity to plot")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel(r"shear rate $\dot\gamma\,t_0$")
-    ax.set_ylabel(r"relative viscosity $\eta_r$")
-    ax.legend(loc="best", fontsize="small")
-    ax.grid(True, which="both", lw=0.3, alpha=0.5)
+    from .figures import figure_flow_curve
+
+    fig, _ = figure_flow_curve(list(rows), errorbar, overlay_spheres)
     return save_figure(fig, out)

@@ -38,7 +38,8 @@ SCENE_TEMPLATE = """# densus scene, every field resolved (docs/scenes.md)
 count = {count}
 phi = {phi}
 seed = {seed}
-shape = "sphere"
+shape = "{shape}"
+aspect_ratio = {aspect_ratio}
 
 [contact]
 enabled = true
@@ -53,7 +54,7 @@ end_strain = 10.0
 
 [output]
 interval = 0.05
-"""
+{stages}"""
 
 
 def _element(group, name, step, time, value, unit, chunk=64):
@@ -110,11 +111,16 @@ def make_series(rng, n_records: int = 200, interval: float = 0.05, value: float 
 
 
 def write_run(run_dir, rng=None, n_records=200, phi=0.5, value=10.0, mode="stress",
-              friction=0.5, count=500, seed=1, scene=True, summary=None, extra_records=None):
+              friction=0.5, count=500, seed=1, scene=True, summary=None, extra_records=None,
+              dimers=None, aspect_ratio=1.5, stages=None):
     """Write trajectory.h5 (and summary.json if given) in the documented layout.
 
     extra_records: {name: k} appends k more records to that observable only, as a reader
-    sees a file while the writer is between two appends. Returns (scalars, stress, steps).
+    sees a file while the writer is between two appends. dimers: {name: [T, ...] array} for
+    the series /observables/dimers/<name> (lambda1, theta, phi, cos_beta_histogram, ...) and
+    "stage" for /observables/stage, written at the record steps; the scene then says
+    shape = "dimer". stages: [(value, end_strain)] written as [[stages]] in the scene.
+    Returns (scalars, stress, steps).
     """
     rng = np.random.default_rng(0) if rng is None else rng
     run_dir = Path(run_dir)
@@ -135,9 +141,20 @@ def write_run(run_dir, rng=None, n_records=200, phi=0.5, value=10.0, mode="stres
         for effect, tensor in stress.items():
             ds = _element(stress_group, effect, steps, time, tensor, "F0/a^2")
             ds.attrs["components"] = "xx yy zz xy xz yz"
+        for name, series in (dimers or {}).items():
+            series = np.asarray(series)
+            path = "stage" if name == "stage" else f"dimers/{name}"
+            unit = "rad" if name in ("theta", "phi") else ("count" if "histogram" in name else "1")
+            group = obs.require_group("dimers") if path.startswith("dimers/") else obs
+            _element(group, path.split("/")[-1], steps[: len(series)], time[: len(series)],
+                     series, unit)
         if scene:
+            stage_text = "".join(
+                f"\n[[stages]]\nvalue = {v}\nend_strain = {e}\n" for v, e in (stages or ()))
             text = SCENE_TEMPLATE.format(count=count, phi=phi, seed=seed, friction=friction,
-                                         mode=mode, value=value)
+                                         mode=mode, value=value,
+                                         shape="dimer" if dimers else "sphere",
+                                         aspect_ratio=aspect_ratio, stages=stage_text)
             f.create_group("parameters").attrs["scene_toml"] = text
     if summary is not None:
         (run_dir / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
