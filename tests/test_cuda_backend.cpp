@@ -28,6 +28,7 @@
 
 #include "backends/cpu/cpu_backend.hpp"
 #include "backends/cuda/cuda_backend.hpp"
+#include "core/conjugate_gradient.hpp"
 #include "core/initial_state.hpp"
 #include "core/scene.hpp"
 #include "core/simulation.hpp"
@@ -472,6 +473,47 @@ TEST(CudaBackend, PreconditionerAndCgVectorOperationsMatch) {
       }
 }
 
+// The device-resident CG loop against conjugate_gradient.cpp's host-driven loop on the same
+// backend: same kernels, same reductions, so X, the iteration count, the residual history and the
+// failure must be bitwise equal, also when the loop stops on the iteration limit or a stall.
+TEST(CudaBackend, DeviceCgLoopIsTheHostDrivenLoopBitwise) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  for (int count : {500, 3000})
+    for (int limit : {5000, 7}) {
+      PhysicsParameters p = allEffects();
+      SimulationState s = denseState(count, 29 * count, 0.5);
+      addContactHistory(s, p, 4);
+      cuda::CudaBackend gpu;
+      gpu.configure(p);
+      gpu.upload(s);
+      gpu.updatePairs(true);
+      gpu.computeRhs();
+      gpu.prepareOperator();
+      const std::vector<double> guess = randomVector(count, 5, 1e-3);
+      CgOptions options;
+      options.tolerance = 1e-10;
+      options.maxIterations = limit;
+      options.stallIterations = limit == 7 ? 3 : options.stallIterations;
+      CgResult result[2];
+      std::vector<double> x[2];
+      for (int host = 0; host < 2; ++host) {
+        gpu.setDeviceLoop(host == 0);
+        gpu.uploadVector(SolverVector::X, guess);
+        result[host] = conjugateGradient(gpu, options);
+        x[host] = gpu.downloadVector(SolverVector::X);
+      }
+      const std::string where = std::to_string(count) + " spheres, limit " + std::to_string(limit);
+      EXPECT_EQ(result[0].iterations, result[1].iterations) << where;
+      EXPECT_EQ(result[0].converged, result[1].converged) << where;
+      EXPECT_EQ(result[0].failure, result[1].failure) << where;
+      EXPECT_EQ(result[0].residual, result[1].residual) << where;
+      EXPECT_EQ(result[0].history, result[1].history) << where;
+      EXPECT_EQ(x[0], x[1]) << where;
+      if (limit == 5000) EXPECT_TRUE(result[0].converged) << where;
+      else EXPECT_FALSE(result[0].converged) << where;
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Stresslets and the velocity bound
 
@@ -632,13 +674,192 @@ TEST(CudaBackend, StressControlledTrajectoryFollowsTheCpu) {
     for (const auto& [name, counter] : m) k.push_back(name);
     return k;
   };
-  EXPECT_EQ(keys(t.cpu.counters().phases), keys(t.gpu.counters().phases));
+  // The GPU has one phase more: "cg_loop", the device-resident CG (docs/output.md).
+  std::vector<std::string> cpuPhases = keys(t.cpu.counters().phases);
+  cpuPhases.push_back("cg_loop");
+  std::sort(cpuPhases.begin(), cpuPhases.end());
+  EXPECT_EQ(cpuPhases, keys(t.gpu.counters().phases));
   EXPECT_EQ(keys(t.cpu.counters().effects), keys(t.gpu.counters().effects));
   EXPECT_EQ(t.cpu.counters().storage_bytes, t.gpu.counters().storage_bytes);
   for (const char* phase : {"neighbour_search", "pair_geometry", "rhs", "prepare_operator",
                             "stresslets", "move"})
     EXPECT_EQ(t.cpu.counters().phases.at(phase).calls, t.gpu.counters().phases.at(phase).calls)
         << phase;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Spring dimers (PHYSICS.md §7): bond geometry, right-hand sides, dashpot rows and self blocks,
+// bond virials, the bond velocity bound and the Heun stretch updates, kernel by kernel, then a
+// whole stress-controlled trajectory. Dashpots on (relaxation time 0.01) and off.
+
+namespace {
+
+PhysicsParameters dimerEffects(bool dashpots) {
+  PhysicsParameters p = allEffects();
+  p.bondLaw.kt = p.bondLaw.ka = 1e4 * kTau;
+  p.bondLaw.gammaT = p.bondLaw.gammaA = dashpots ? 0.01 * p.bondLaw.kt : 0.0;
+  return p;
+}
+
+// Random dimers (unrelaxed: overlaps between dimers, none within) with random bond stretches of
+// up to 2 % of the rest separation, twins displaced so that the bond lengths differ from s.
+SimulationState dimerState(int dimers, unsigned seed) {
+  SimulationState s = randomDimers(dimers, 0.5, 1.5, 1.4, seed);
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (DimerBond& b : s.bonds) {
+    const double amp = 0.02 * b.rest;
+    b.xiT = {amp * u(rng), amp * u(rng), amp * u(rng)};
+    b.xiA = {0.02 * u(rng), 0.02 * u(rng), 0.02 * u(rng)};
+    s.position[b.j] = s.box.wrap(s.position[b.j] + Vec3{amp * u(rng), amp * u(rng), amp * u(rng)});
+  }
+  return s;
+}
+
+::testing::AssertionResult bondsAgree(const std::vector<DimerBond>& cpu, const std::vector<DimerBond>& gpu,
+                                      double tolerance) {
+  if (cpu.size() != gpu.size())
+    return ::testing::AssertionFailure() << "bond counts differ: cpu " << cpu.size() << ", gpu " << gpu.size();
+  double scaleT = 0, scaleA = 0;
+  for (const DimerBond& b : cpu) scaleT = std::max(scaleT, norm(b.xiT)), scaleA = std::max(scaleA, norm(b.xiA));
+  for (std::size_t k = 0; k < cpu.size(); ++k) {
+    const DimerBond &a = cpu[k], &b = gpu[k];
+    if (scaleT > 0) observe("bond stretches", norm(a.xiT - b.xiT) / scaleT);
+    if (scaleA > 0) observe("bond stretches", norm(a.xiA - b.xiA) / scaleA);
+    if (a.i != b.i || a.j != b.j || a.rest != b.rest)
+      return ::testing::AssertionFailure() << "bond " << k << ": cpu (" << a.i << ", " << a.j << ", s " << a.rest
+                                           << "), gpu (" << b.i << ", " << b.j << ", s " << b.rest << ")";
+    if (!(norm(a.xiT - b.xiT) <= tolerance * scaleT) || !(norm(a.xiA - b.xiA) <= tolerance * scaleA))
+      return ::testing::AssertionFailure()
+             << "bond " << k << " stretches: cpu xi_t (" << a.xiT.x << ", " << a.xiT.y << ", " << a.xiT.z
+             << ") xi_a (" << a.xiA.x << ", " << a.xiA.y << ", " << a.xiA.z << "), gpu xi_t (" << b.xiT.x
+             << ", " << b.xiT.y << ", " << b.xiT.z << ") xi_a (" << b.xiA.x << ", " << b.xiA.y << ", "
+             << b.xiA.z << ")";
+  }
+  return ::testing::AssertionSuccess();
+}
+
+}  // namespace
+
+TEST(CudaBackend, SpringDimerKernelsMatch) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  for (int dimers : {300, 1500})
+    for (bool dashpots : {false, true})
+      for (bool stored : {true, false}) {
+        PhysicsParameters p = dimerEffects(dashpots);
+        p.storedResistance = stored;
+        SimulationState s = dimerState(dimers, 37 * dimers + dashpots);
+        addContactHistory(s, p, 5);
+        const std::size_t n = s.size();
+        Twin t(s, p);
+        const std::string where = std::to_string(dimers) + " dimers, dashpots " + std::to_string(dashpots) +
+                                  ", stored " + std::to_string(stored);
+        ASSERT_TRUE(statisticsAgree(t.cpu.pairStatistics(), t.gpu.pairStatistics())) << where;
+        const PairStatistics ps = t.cpu.pairStatistics(), gs = t.gpu.pairStatistics();
+        EXPECT_EQ(ps.bonds, gs.bonds) << where;
+        EXPECT_TRUE(pairsAgree(ps.maxBondStretch, gs.maxBondStretch, kTight, "max bond stretch")) << where;
+        EXPECT_GT(ps.maxBondStretch, 0.0) << where;
+        // Right-hand sides (spring forces in the independent column, dashpots of the affine flow).
+        t.cpu.computeRhs();
+        t.gpu.computeRhs();
+        EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::B), t.gpu.downloadVector(SolverVector::B), kTight,
+                                 "B (dimers)")) << where;
+        // Operator with the dashpot rows; preconditioner with the dashpot self blocks.
+        t.cpu.prepareOperator();
+        t.gpu.prepareOperator();
+        t.set(SolverVector::P, randomVector(n, 3));
+        t.cpu.applyResistance(SolverVector::P, SolverVector::Q);
+        t.gpu.applyResistance(SolverVector::P, SolverVector::Q);
+        EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::Q), t.gpu.downloadVector(SolverVector::Q), kTight,
+                                 "Q = R_FU P (dimers)")) << where;
+        t.set(SolverVector::B, randomVector(n, 4));
+        t.set(SolverVector::Q, randomVector(n, 5, 0.5));
+        t.cpu.startResidual();
+        t.gpu.startResidual();
+        EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::Z), t.gpu.downloadVector(SolverVector::Z), kTight,
+                                 "Z = M^-1 R (dimers)")) << where;
+        // Bond virials in the stresslets, the velocity bound with the bond rates.
+        t.set(SolverVector::X, randomVector(n, 6, 0.3));
+        const StressSplit a = t.cpu.stresslets(), b = t.gpu.stresslets();
+        EXPECT_TRUE(tensorsAgree(a.prop.total(), b.prop.total(), kTight, "prop.total (dimers)")) << where;
+        EXPECT_TRUE(tensorsAgree(a.indep.total(), b.indep.total(), kTight, "indep.total (dimers)")) << where;
+        EXPECT_TRUE(tensorsAgree(a.indep.bond, b.indep.bond, kTight, "indep.bond")) << where;
+        EXPECT_TRUE(tensorsAgree(a.prop.bond, b.prop.bond, kTight, "prop.bond")) << where;
+        for (double gammaDot : {1.3, -0.4})
+          EXPECT_TRUE(pairsAgree(t.cpu.maxVelocity(gammaDot), t.gpu.maxVelocity(gammaDot), kTight,
+                                 "max velocity (dimers)")) << where << ", gamma_dot " << gammaDot;
+        // Predictor and corrector: positions and both stretches (Heun on the bond rates).
+        for (int round = 0; round < 2; ++round) {
+          const double g1 = 0.6 - 0.5 * round, g2 = g1 + 0.05, dt = 0.02, L = s.box.L;
+          t.cpu.beginStep();
+          t.gpu.beginStep();
+          t.set(SolverVector::X, randomVector(n, 51 + round, 0.5));
+          t.cpu.predictorMove(g1, dt, g1 * L * dt);
+          t.gpu.predictorMove(g1, dt, g1 * L * dt);
+          t.cpu.updatePairs(false);
+          t.gpu.updatePairs(false);
+          t.set(SolverVector::X, randomVector(n, 61 + round, 0.5));
+          t.cpu.correctorMove(g2, dt, 0.5 * (g1 + g2) * dt * L);
+          t.gpu.correctorMove(g2, dt, 0.5 * (g1 + g2) * dt * L);
+          t.cpu.updatePairs(true);
+          t.gpu.updatePairs(true);
+          SimulationState c, g;
+          t.cpu.download(c);
+          t.gpu.download(g);
+          ASSERT_TRUE(positionsAgree(c, g, kTight)) << where << ", round " << round;
+          ASSERT_TRUE(bondsAgree(c.bonds, g.bonds, kTight)) << where << ", round " << round;
+          ASSERT_TRUE(contactsAgree(c.contacts, g.contacts, kTight)) << where << ", round " << round;
+          EXPECT_TRUE(pairsAgree(t.cpu.pairStatistics().maxBondStretch, t.gpu.pairStatistics().maxBondStretch,
+                                 kTight, "max bond stretch")) << where;
+        }
+        EXPECT_EQ(t.cpu.counters().storage_bytes, t.gpu.counters().storage_bytes) << where;
+      }
+}
+
+TEST(CudaBackend, SpringDimerTrajectoryFollowsTheCpu) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  SimulationState s = randomDimers(150, 0.5, 1.5, 1.4, 21);
+  relaxOverlaps(s, 1e-3, 100000);
+  const PhysicsParameters p = dimerEffects(true);
+  Twin t(s, p);
+  ControlSettings c;
+  c.stressControl = true;
+  c.target = kTau;
+  c.epsilon = 1e-3;
+  c.cg.tolerance = 1e-10;
+  Stepper onCpu(t.cpu, c), onGpu(t.gpu, c);
+  // As StressControlledTrajectoryFollowsTheCpu: round-off grows along a chaotic trajectory.
+  double worst = 0;
+  for (int k = 0; k < 150; ++k) {
+    const StepResult a = onCpu.step(100.0, "cpu"), b = onGpu.step(100.0, "gpu");
+    auto rel = [](double x, double y) { return std::fabs(x - y) / std::max(std::fabs(x), 1e-300); };
+    const double d = std::max({rel(a.corrector.gammaDot, b.corrector.gammaDot), rel(a.dt, b.dt),
+                               rel(a.corrector.stress.yy, b.corrector.stress.yy)});
+    worst = std::max(worst, d);
+    ASSERT_LE(d, k < 50 ? 1e-9 : 1e-7) << "step " << k << ": gamma_dot cpu " << a.corrector.gammaDot
+                                        << " gpu " << b.corrector.gammaDot;
+  }
+  SimulationState a, b;
+  t.cpu.download(a);
+  t.gpu.download(b);
+  EXPECT_TRUE(bondsAgree(a.bonds, b.bonds, 1e-6));
+  EXPECT_TRUE(pairsAgree(t.cpu.pairStatistics().maxBondStretch, t.gpu.pairStatistics().maxBondStretch, 1e-6,
+                         "max bond stretch (trajectory)"));
+  std::printf("[ cuda     ] 150 spring dimers, 150 steps: worst relative difference %.3g\n", worst);
+}
+
+TEST(CudaBackend, RigidDimersAreRefusedWithTheFieldNamed) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  PhysicsParameters p = dimerEffects(false);
+  p.rigidDimers = true;
+  cuda::CudaBackend gpu;
+  gpu.configure(p);
+  try {
+    gpu.upload(randomDimers(20, 0.3, 1.5, 1.4, 1));
+    ADD_FAILURE() << "rigid dimers were accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("dimer.bond"), std::string::npos) << e.what();
+  }
 }
 
 TEST(CudaBackend, EffectsThatAreOffAllocateNothing) {

@@ -481,6 +481,10 @@ Parsed parse(const std::string& text, const std::vector<std::string>& overrides,
     if (const toml::node* node = doc[f.table][f.key].node())
       std::visit(FieldReader(f, *node, originOf(f.name())), f.target);
   checkControl(out.scene, fields, originOf("control.value"));
+  if (out.scene.backend.name == "cuda" && out.scene.particles.shape == "dimer" &&
+      out.scene.dimer.bond == "rigid")
+    fail(originOf("dimer.bond"), "dimer.bond = \"rigid\": not available with backend.name = "
+                                 "\"cuda\" (allowed there: \"spring\"; or use backend.name = \"cpu\")");
   for (std::size_t k = 0; k < out.scene.stages.size(); ++k)
     if (out.scene.control.mode == "stress" && !(out.scene.stages[k].value > 0))
       fail(sourceName, "stages[" + std::to_string(k) + "].value = " +

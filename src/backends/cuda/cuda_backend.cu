@@ -9,6 +9,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "core/conjugate_gradient.hpp"
+#include "core/scene.hpp"
 #include "core/spatial_order.hpp"
 #include "kernels.cuh"
 
@@ -76,9 +78,21 @@ struct CudaBackend::Impl {
   HydroCounts hydroCounts;
 
   DeviceBuffer<double> vectors[6];
+  DeviceBuffer<CgControl> cgControl;
+  CgControl* cgHost = nullptr;  // pinned, for the asynchronous read-back of the loop's state
+  DeviceBuffer<double> cgHistory;
+  int lastCgIterations = 0;
+  bool deviceLoop = true;
   DeviceBuffer<Vec6> velocityPredictor, lastVelocity, velocityWork;
   DeviceBuffer<Vec3> displacementPredictor;
   double lastGammaDot = 0;
+
+  // Dimer bonds (spring model), their geometry, saved stretches and rates (predictor, corrector).
+  DeviceBuffer<std::uint32_t> bondI, bondJ;
+  DeviceBuffer<double> bondRest;
+  DeviceBuffer<Vec3> bondXiT, bondXiA, savedXiT, savedXiA, bondVector;
+  DeviceBuffer<Vec3> bondRateT[2], bondRateA[2];
+  DeviceBuffer<int> bondOf;
 
   NeighbourScratch neighbourScratch;
   HydroScratch hydroScratch;
@@ -91,6 +105,8 @@ struct CudaBackend::Impl {
       throw std::runtime_error("CUDA backend: no CUDA device is available");
     }
     DENSUS_CUDA_CHECK(cudaStreamCreate(&stream));
+    DENSUS_CUDA_CHECK(cudaMallocHost(reinterpret_cast<void**>(&cgHost), sizeof(CgControl)));
+    cgControl.resize(1);
     ws.stream = stream;
   }
   ~Impl() {
@@ -98,9 +114,14 @@ struct CudaBackend::Impl {
       cudaStreamSynchronize(stream);
       cudaStreamDestroy(stream);
     }
+    if (cgHost != nullptr) cudaFreeHost(cgHost);
   }
 
   bool frictional() const { return params.contact && params.contactLaw.mu > 0; }
+  bool dimers() const { return !bondI.empty(); }
+  bool bondDashpots() const {
+    return dimers() && (params.bondLaw.gammaT > 0 || params.bondLaw.gammaA > 0);
+  }
   DeviceBuffer<double>& vec(SolverVector v) { return vectors[static_cast<int>(v)]; }
 
   void sync() { DENSUS_CUDA_CHECK(cudaStreamSynchronize(stream)); }
@@ -134,7 +155,19 @@ struct CudaBackend::Impl {
     return v;
   }
   HydroView hydroView() const {
-    return {hydroStart.data(), hydroRows.data(), params.storedResistance ? blocks.data() : nullptr};
+    HydroView v{hydroStart.data(), hydroRows.data(),
+                params.storedResistance ? blocks.data() : nullptr};
+    if (bondDashpots()) {
+      v.bondOf = bondOf.data();
+      v.bondI = bondI.data();
+      v.bondJ = bondJ.data();
+      v.bondVector = bondVector.data();
+    }
+    return v;
+  }
+  BondView bondView() const {
+    return {bondI.size(), bondI.data(), bondJ.data(), bondRest.data(),
+            bondXiT.data(), bondXiA.data(), bondVector.data()};
   }
 
   void rebuildPairList();
@@ -157,9 +190,9 @@ void CudaBackend::configure(const PhysicsParameters& parameters) { impl_->params
 void CudaBackend::upload(const SimulationState& state) {
   Impl& d = *impl_;
   cudaStream_t s = d.stream;
-  if (!state.bonds.empty())
-    throw std::runtime_error("CUDA backend: dimer bonds are not supported yet (spheres only); "
-                             "use backend.name = \"cpu\" for dimers");
+  if (!state.bonds.empty() && d.params.rigidDimers)
+    throw InputError("dimer.bond = \"rigid\": not available with backend.name = \"cuda\" "
+                     "(allowed there: \"spring\"; or use backend.name = \"cpu\")");
   d.n = state.size();
   if (state.radius.size() != d.n)
     throw std::invalid_argument("CudaBackend::upload: " + std::to_string(state.radius.size()) +
@@ -203,6 +236,33 @@ void CudaBackend::upload(const SimulationState& state) {
   d.pairJ.upload(cj, s);
   d.flags.upload(cf, s);
   d.stretch.upload(cx, s);
+  // Bonds keep their orientation (i -> j), so their stretches need no change.
+  std::vector<std::uint32_t> bi, bj;
+  std::vector<double> rest;
+  std::vector<Vec3> xiT, xiA;
+  std::vector<int> bondOf(state.bonds.empty() ? 0 : d.n, -1);
+  for (const DimerBond& b : state.bonds) {
+    bondOf[d.slot[b.i]] = bondOf[d.slot[b.j]] = static_cast<int>(bi.size());
+    bi.push_back(d.slot[b.i]);
+    bj.push_back(d.slot[b.j]);
+    rest.push_back(b.rest);
+    xiT.push_back(b.xiT);
+    xiA.push_back(b.xiA);
+  }
+  d.bondI.upload(bi, s);
+  d.bondJ.upload(bj, s);
+  d.bondRest.upload(rest, s);
+  d.bondXiT.upload(xiT, s);
+  d.bondXiA.upload(xiA, s);
+  d.bondOf.upload(bondOf, s);
+  d.bondVector.resize(bi.size());
+  for (int k = 0; k < 2; ++k) {
+    d.bondRateT[k].assignZero(bi.size(), s);
+    d.bondRateA[k].assignZero(bi.size(), s);
+  }
+  if (!bi.empty())  // the CPU's accounting
+    d.counters.storage_bytes["bond"] = static_cast<std::int64_t>(
+        bi.size() * (2 * sizeof(DimerBond) + 5 * sizeof(Vec3)) + d.n * sizeof(int));
   d.listValid = false;
   d.sync();  // the host vectors above are temporaries
 }
@@ -219,7 +279,14 @@ void CudaBackend::download(SimulationState& state) {
     state.velocity[d.order[p]] = velocity[p];
   }
   state.box = d.box;
-  state.bonds.clear();  // spheres only (upload refuses bonds)
+  state.bonds.clear();
+  if (d.dimers()) {
+    const auto bi = d.bondI.download(s), bj = d.bondJ.download(s);
+    const auto rest = d.bondRest.download(s);
+    const auto xiT = d.bondXiT.download(s), xiA = d.bondXiA.download(s);
+    for (std::size_t b = 0; b < bi.size(); ++b)
+      state.bonds.push_back({d.order[bi[b]], d.order[bj[b]], rest[b], xiT[b], xiA[b]});
+  }
   state.contacts.clear();
   if (!d.params.contact) return;
   const auto i = d.pairI.download(s), j = d.pairJ.download(s);
@@ -318,6 +385,7 @@ void CudaBackend::Impl::updatePairs(bool allowRebuild) {
                    frictional() ? stretch.data() : nullptr, stream);
     if (frictional()) tallyEffect("friction", stop(contactTimer));
   }
+  if (dimers()) bondGeometry(particles(), box, bondView(), bondVector.data(), stream);
   hydroCounts = buildHydroRows(pairView(), n, hydroScratch, hydroPairs, hydroStart, hydroRows, ws);
   tally("pair_geometry", stop(timer));
 }
@@ -325,7 +393,11 @@ void CudaBackend::Impl::updatePairs(bool allowRebuild) {
 void CudaBackend::updatePairs(bool allowRebuild) { impl_->updatePairs(allowRebuild); }
 
 PairStatistics CudaBackend::pairStatistics() {
-  return cuda::pairStatistics(impl_->pairView(), impl_->params.contactLaw.mu, impl_->ws);
+  Impl& d = *impl_;
+  PairStatistics s = cuda::pairStatistics(d.pairView(), d.params.contactLaw.mu, d.ws);
+  s.bonds = static_cast<int>(d.bondI.size());
+  if (d.dimers()) s.maxBondStretch = bondMaxStretch(d.bondView(), d.ws);
+  return s;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -353,6 +425,11 @@ void CudaBackend::computeRhs() {
     Timer t;
     rhsRepulsion(pt, pv, d.params, B, d.stream);
     d.tallyEffect("repulsion", d.stop(t));
+  }
+  if (d.dimers()) {
+    Timer t;
+    bondRhs(d.bondView(), d.params, d.bondDashpots(), B, d.stream);
+    d.tallyEffect("bond", d.stop(t));
   }
   d.tally("rhs", d.stop(timer));
 }
@@ -449,6 +526,77 @@ void CudaBackend::updateDirection(const Pair2& beta) {
   d.tally("cg_vector", d.stop(timer));
 }
 
+void CudaBackend::setDeviceLoop(bool on) { impl_->deviceLoop = on; }
+
+bool CudaBackend::runConjugateGradient(const CgOptions& options, CgResult& result) {
+  Impl& d = *impl_;
+  if (!d.deviceLoop) return false;
+  using V = SolverVector;
+  // Set-up as in conjugate_gradient.cpp (a few host reductions per solve).
+  if (!options.warmStart) zero(V::X);
+  const Pair2 bb = dot(V::B, V::B);
+  const Pair2 keep{bb[0] > 0 ? 1.0 : 0.0, bb[1] > 0 ? 1.0 : 0.0};
+  if (keep[0] == 0 || keep[1] == 0) scale(V::X, keep);
+  applyResistance(V::X, V::Q);
+  const Pair2 rz = startResidual();
+  const Pair2 rr = dot(V::R, V::R);
+
+  Timer timer;
+  CgControl& c = *d.cgHost;
+  c = CgControl{};
+  c.tol2 = options.tolerance * options.tolerance;
+  for (int k = 0; k < 2; ++k) {
+    c.bb[k] = bb[k];
+    c.rz[k] = rz[k];
+    c.rr[k] = rr[k];
+    c.windowBest[k] = rr[k];
+    c.done[k] = bb[k] == 0 || rr[k] <= c.tol2 * bb[k];
+  }
+  c.maxIterations = options.maxIterations;
+  c.stallIterations = options.stallIterations;
+  if (!std::isfinite(bb[0] + bb[1] + rr[0] + rr[1])) c.failure = kCgNonFinite;
+  c.active = c.failure == kCgOk && !(c.done[0] && c.done[1]) && options.maxIterations > 0;
+  auto relative = [&](int k) { return c.bb[k] > 0 ? std::sqrt(c.rr[k] / c.bb[k]) : 0.0; };
+  const Pair2 first{relative(0), relative(1)};
+  d.cgHistory.resize(2 * (static_cast<std::size_t>(std::max(options.maxIterations, 0)) + 1));
+  DENSUS_CUDA_CHECK(cudaMemcpyAsync(d.cgHistory.data(), first.data(), 2 * sizeof(double),
+                                    cudaMemcpyHostToDevice, d.stream));
+  DENSUS_CUDA_CHECK(cudaMemcpyAsync(d.cgControl.data(), d.cgHost, sizeof(CgControl),
+                                    cudaMemcpyHostToDevice, d.stream));
+  const CgVectors v{d.vec(V::X).data(), d.vec(V::R).data(), d.vec(V::Z).data(),
+                    d.vec(V::P).data(), d.vec(V::Q).data(), d.cgHistory.data()};
+  // Read the state back after about as many iterations as the last solve took, then every few:
+  // iterations launched after the loop's end are no-ops, so this choice changes only the cost.
+  int chunk = std::max(1, (3 * d.lastCgIterations) / 4);
+  while (c.active) {
+    for (int k = 0; k < chunk; ++k)
+      cgIteration(d.particles(), d.pairView(), d.hydroView(), d.box, d.params,
+                  d.preconditioner.data(), v, d.cgControl.data(), d.ws);
+    DENSUS_CUDA_CHECK(cudaMemcpyAsync(d.cgHost, d.cgControl.data(), sizeof(CgControl),
+                                      cudaMemcpyDeviceToHost, d.stream));
+    d.sync();
+    chunk = 4;
+  }
+  d.lastCgIterations = c.iterations;
+
+  result = CgResult{};
+  result.iterations = c.iterations;
+  std::vector<double> history(2 * (static_cast<std::size_t>(c.iterations) + 1));
+  DENSUS_CUDA_CHECK(cudaMemcpyAsync(history.data(), d.cgHistory.data(),
+                                    history.size() * sizeof(double), cudaMemcpyDeviceToHost,
+                                    d.stream));
+  d.sync();
+  for (std::size_t k = 0; k + 1 < history.size(); k += 2)
+    result.history.push_back(Pair2{history[k], history[k + 1]});
+  result.residual = Pair2{relative(0), relative(1)};
+  static const char* const kFailure[] = {"", "non-finite", "not positive definite", "stalled"};
+  result.failure = kFailure[c.failure];
+  result.converged = result.failure.empty() && c.done[0] && c.done[1];
+  if (!result.converged && result.failure.empty()) result.failure = "iteration limit";
+  d.tally("cg_loop", timer.seconds());
+  return true;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Stresslets (§4.6, §8, §9.2)
 
@@ -465,6 +613,12 @@ StressSplit CudaBackend::stresslets() {
   split.indep.hydrodynamic = inverseVolume * s.indepHydro;
   split.indep.contact = inverseVolume * s.indepContact;
   split.indep.repulsion = inverseVolume * s.indepRepulsion;
+  if (d.dimers()) {
+    const auto bond = bondVirials(d.bondView(), d.params, d.bondDashpots(),
+                                  d.vec(SolverVector::X).data(), d.ws);
+    split.prop.bond = inverseVolume * bond[0];
+    split.indep.bond = inverseVolume * bond[1];
+  }
   d.tally("stresslets", d.stop(timer));
   return split;
 }
@@ -476,8 +630,10 @@ double CudaBackend::maxVelocity(double gammaDot) {
   Impl& d = *impl_;
   d.velocityWork.resize(d.n);
   currentVelocity(d.n, d.vec(SolverVector::X).data(), gammaDot, d.velocityWork.data(), d.stream);
-  return cuda::maxVelocity(d.particles(), d.pairView(), d.velocityWork.data(), gammaDot,
-                           d.params.interactionRange(), d.frictional(), d.ws);
+  const double pairs = cuda::maxVelocity(d.particles(), d.pairView(), d.velocityWork.data(),
+                                         gammaDot, d.params.interactionRange(), d.frictional(), d.ws);
+  if (!d.dimers()) return pairs;
+  return std::max(pairs, bondMaxVelocity(d.bondView(), d.velocityWork.data(), gammaDot, d.ws));
 }
 
 void CudaBackend::beginStep() {
@@ -486,6 +642,10 @@ void CudaBackend::beginStep() {
   d.savedBox = d.box;
   if (d.params.contact) d.savedFlags.copyFrom(d.flags, d.stream);
   if (d.frictional()) d.savedStretch.copyFrom(d.stretch, d.stream);
+  if (d.dimers()) {
+    d.savedXiT.copyFrom(d.bondXiT, d.stream);
+    d.savedXiA.copyFrom(d.bondXiA, d.stream);
+  }
 }
 
 void CudaBackend::predictorMove(double gammaDot, double dt, double shiftDisplacement) {
@@ -500,6 +660,13 @@ void CudaBackend::predictorMove(double gammaDot, double dt, double shiftDisplace
                  d.ratePredictor.data(), d.stream);
     predictorStretch(d.pairI.size(), d.flags.data(), d.savedStretch.data(), d.ratePredictor.data(),
                      dt, d.stretch.data(), d.stream);
+  }
+  if (d.dimers()) {  // rates at the saved bond geometry
+    bondRates(d.bondView(), d.velocityPredictor.data(), gammaDot, d.bondRateT[0].data(),
+              d.bondRateA[0].data(), d.stream);
+    bondPredictorStretch(d.bondI.size(), d.savedXiT.data(), d.savedXiA.data(),
+                         d.bondRateT[0].data(), d.bondRateA[0].data(), dt, d.bondXiT.data(),
+                         d.bondXiA.data(), d.stream);
   }
   d.box = d.savedBox;
   d.box.advanceShift(shiftDisplacement);
@@ -520,6 +687,12 @@ void CudaBackend::correctorMove(double gammaDot, double dt, double shiftDisplace
     correctorContacts(d.pairI.size(), d.flags.data(), d.savedFlags.data(), d.frictional(),
                       d.savedStretch.data(), d.ratePredictor.data(), d.rateCorrector.data(), dt,
                       d.stretch.data(), d.stream);
+  if (d.dimers()) {  // Heun: the average of the predictor and corrector rates (§10.1)
+    bondRates(d.bondView(), V, gammaDot, d.bondRateT[1].data(), d.bondRateA[1].data(), d.stream);
+    bondCorrectorStretch(d.bondI.size(), d.savedXiT.data(), d.savedXiA.data(),
+                         d.bondRateT[0].data(), d.bondRateA[0].data(), d.bondRateT[1].data(),
+                         d.bondRateA[1].data(), dt, d.bondXiT.data(), d.bondXiA.data(), d.stream);
+  }
   d.box = d.savedBox;
   d.box.advanceShift(shiftDisplacement);
   correctorParticles(d.n, V, d.velocityPredictor.data(), d.savedPosition.data(),
@@ -529,6 +702,56 @@ void CudaBackend::correctorMove(double gammaDot, double dt, double shiftDisplace
   d.lastVelocity.swap(d.velocityWork);  // lastVelocity = V
   d.lastGammaDot = gammaDot;
   d.tally("move", d.stop(timer));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Checkpoints and failed steps (as cpu_backend.cpp)
+
+std::vector<double> CudaBackend::solution() {
+  Impl& d = *impl_;
+  const std::vector<double> X = d.vec(SolverVector::X).download(d.stream);
+  std::vector<double> out(d.n * kStride, 0.0);
+  for (std::size_t p = 0; p < d.n; ++p)
+    std::copy(X.begin() + p * kStride, X.begin() + (p + 1) * kStride,
+              out.begin() + d.order[p] * kStride);
+  return out;
+}
+
+void CudaBackend::setSolution(const std::vector<double>& x) {
+  Impl& d = *impl_;
+  if (x.empty()) return;
+  if (x.size() != d.n * kStride)
+    throw std::invalid_argument("setSolution: expected " + std::to_string(d.n * kStride) + " values");
+  std::vector<double> X(d.n * kStride);
+  for (std::size_t p = 0; p < d.n; ++p) {
+    const auto from = x.begin() + d.order[p] * kStride;
+    std::copy(from, from + kStride, X.begin() + p * kStride);
+  }
+  uploadVector(SolverVector::X, X);
+}
+
+bool CudaBackend::revertStep() {
+  Impl& d = *impl_;
+  // No rebuild happens inside a step, so the saved per-pair arrays still match the list.
+  if (d.savedPosition.size() != d.n || (d.params.contact && d.savedFlags.size() != d.pairI.size()))
+    return false;
+  d.position.copyFrom(d.savedPosition, d.stream);
+  d.box = d.savedBox;
+  if (d.params.contact) d.flags.copyFrom(d.savedFlags, d.stream);
+  if (d.frictional()) d.stretch.copyFrom(d.savedStretch, d.stream);
+  if (d.dimers()) {
+    d.bondXiT.copyFrom(d.savedXiT, d.stream);
+    d.bondXiA.copyFrom(d.savedXiA, d.stream);
+  }
+  computeGeometry(d.particles(), d.box, d.pairI.data(), d.pairJ.data(), d.pairI.size(),
+                  d.separation.data(), d.gap.data(), d.stream);
+  if (!d.params.contact)  // only the lubrication and repulsion flags
+    updateContacts(d.particles(), d.pairView(), d.params, false, d.flags.data(), nullptr, d.stream);
+  if (d.dimers()) bondGeometry(d.particles(), d.box, d.bondView(), d.bondVector.data(), d.stream);
+  d.hydroCounts =
+      buildHydroRows(d.pairView(), d.n, d.hydroScratch, d.hydroPairs, d.hydroStart, d.hydroRows, d.ws);
+  d.sync();
+  return true;
 }
 
 }  // namespace densus::cuda

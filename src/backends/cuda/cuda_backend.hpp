@@ -46,6 +46,11 @@ class CudaBackend final : public Backend {
   Pair2 startResidual() override;
   std::array<Pair2, 2> updateIterate(const Pair2& alpha) override;
   void updateDirection(const Pair2& beta) override;
+  // The CG loop on the device: one host synchronisation per few iterations instead of three per
+  // iteration, with conjugate_gradient.cpp's result bitwise. setDeviceLoop(false) (tests) leaves
+  // the loop to the host.
+  bool runConjugateGradient(const CgOptions& options, CgResult& result) override;
+  void setDeviceLoop(bool on);
 
   StressSplit stresslets() override;
   double maxVelocity(double gammaDot) override;
@@ -53,6 +58,10 @@ class CudaBackend final : public Backend {
   void beginStep() override;
   void predictorMove(double gammaDot, double dt, double shiftDisplacement) override;
   void correctorMove(double gammaDot, double dt, double shiftDisplacement) override;
+
+  std::vector<double> solution() override;
+  void setSolution(const std::vector<double>& x) override;
+  bool revertStep() override;
 
   const LeesEdwardsBox& box() const override;
   RunSummary& counters() override;

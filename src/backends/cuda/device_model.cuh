@@ -52,6 +52,23 @@ struct HydroView {
   const std::uint32_t* start = nullptr;
   const HydroEntry* rows = nullptr;
   const lubrication::PairResistance* blocks = nullptr;  // null in recompute mode
+  // Dimer bond dashpots (R^D, §7.3), null without them: per particle its bond or -1, and per
+  // bond its particles and r_ij.
+  const int* bondOf = nullptr;
+  const std::uint32_t* bondI = nullptr;
+  const std::uint32_t* bondJ = nullptr;
+  const Vec3* bondVector = nullptr;
+};
+
+// Dimer bonds (CPU's bonds_, bondVector_): i -> j, rest separation, the two stretches.
+struct BondView {
+  std::size_t count = 0;
+  const std::uint32_t* i = nullptr;
+  const std::uint32_t* j = nullptr;
+  const double* rest = nullptr;
+  const Vec3* xiT = nullptr;
+  const Vec3* xiA = nullptr;
+  const Vec3* vector = nullptr;  // r_ij, minimum image
 };
 
 namespace device {

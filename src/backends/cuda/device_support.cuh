@@ -196,16 +196,23 @@ void sortPairs(const K* keysIn, K* keysOut, const V* valuesIn, V* valuesOut, std
                                                     valuesOut, count, 0, bits, ws.stream));
 }
 
-// Reduction of item(0) ... item(count - 1) with op (CUB, run-to-run deterministic), to the host.
+// Reduction of item(0) ... item(count - 1) with op (CUB, run-to-run deterministic) into *out on
+// the device, asynchronously (count > 0).
 template <class T, class Item, class Op>
-T transformReduce(std::size_t count, Item item, Op op, T init, Workspace& ws) {
-  if (count == 0) return init;
+void transformReduceOnDevice(std::size_t count, Item item, Op op, T init, T* out, Workspace& ws) {
   auto in = thrust::make_transform_iterator(thrust::make_counting_iterator<std::size_t>(0), item);
-  T* out = ws.resultSlot<T>();
   std::size_t bytes = 0;
   DENSUS_CUDA_CHECK(cub::DeviceReduce::Reduce(nullptr, bytes, in, out, count, op, init, ws.stream));
   void* temp = ws.tempFor(bytes);
   DENSUS_CUDA_CHECK(cub::DeviceReduce::Reduce(temp, bytes, in, out, count, op, init, ws.stream));
+}
+
+// The same reduction, to the host.
+template <class T, class Item, class Op>
+T transformReduce(std::size_t count, Item item, Op op, T init, Workspace& ws) {
+  if (count == 0) return init;
+  T* out = ws.resultSlot<T>();
+  transformReduceOnDevice(count, item, op, init, out, ws);
   T host;
   DENSUS_CUDA_CHECK(cudaMemcpyAsync(&host, out, sizeof(T), cudaMemcpyDeviceToHost, ws.stream));
   DENSUS_CUDA_CHECK(cudaStreamSynchronize(ws.stream));

@@ -140,6 +140,26 @@ void applyResistance(const ParticleView& pt, const PairView& pv, const HydroView
 void applyPreconditioner(std::size_t n, bool blockJacobi, const double* M, const double* r, double* z,
                          cudaStream_t stream);
 
+// dimer_bond_kernels.cu (cpu/dimer_bonds.cpp)
+void bondGeometry(const ParticleView& pt, const LeesEdwardsBox& box, const BondView& bv,
+                  Vec3* vector, cudaStream_t stream);
+void bondRhs(const BondView& bv, const PhysicsParameters& prm, bool dashpots, double* B,
+             cudaStream_t stream);
+void bondRates(const BondView& bv, const Vec6* V, double gammaDot, Vec3* rateT, Vec3* rateA,
+               cudaStream_t stream);
+void bondPredictorStretch(std::size_t count, const Vec3* savedT, const Vec3* savedA,
+                          const Vec3* rateT, const Vec3* rateA, double dt, Vec3* xiT, Vec3* xiA,
+                          cudaStream_t stream);
+void bondCorrectorStretch(std::size_t count, const Vec3* savedT, const Vec3* savedA,
+                          const Vec3* rateT0, const Vec3* rateA0, const Vec3* rateT1,
+                          const Vec3* rateA1, double dt, Vec3* xiT, Vec3* xiA,
+                          cudaStream_t stream);
+double bondMaxVelocity(const BondView& bv, const Vec6* V, double gammaDot, Workspace& ws);
+double bondMaxStretch(const BondView& bv, Workspace& ws);
+// (prop, indep) bond virial sums, not yet divided by the volume.
+std::array<Sym3, 2> bondVirials(const BondView& bv, const PhysicsParameters& prm, bool dashpots,
+                                const double* X, Workspace& ws);
+
 Pair2 dotColumns(std::size_t n, const double* a, const double* b, Workspace& ws);
 void scaleColumns(std::size_t n, double* v, const Pair2& factor, cudaStream_t stream);
 void subtract(std::size_t n, const double* b, const double* q, double* r, cudaStream_t stream);
@@ -151,5 +171,30 @@ std::array<Pair2, 2> residualNorms(std::size_t n, const double* R, const double*
 // P = Z + beta P.
 void updateDirection(std::size_t n, const Pair2& beta, const double* Z, double* P,
                      cudaStream_t stream);
+
+// The scalars of conjugate_gradient.cpp's loop, kept on the device by CudaBackend's CG so that
+// an iteration needs no host round trip. pq and sums are written by the iteration's reductions.
+enum CgFailure : int { kCgOk = 0, kCgNonFinite = 1, kCgNotPositive = 2, kCgStalled = 3 };
+struct CgControl {
+  double bb[2], rz[2], rr[2], alpha[2], beta[2];
+  double pq[2];    // (P.Q) per column
+  double sums[4];  // (R.Z)_0, (R.Z)_1, (R.R)_0, (R.R)_1
+  double windowBest[2];
+  double tol2;
+  int windowStart[2];
+  int done[2];
+  int iterations, maxIterations, stallIterations;
+  int failure;  // CgFailure
+  int active;   // 0 once the loop would have stopped: later iterations are no-ops
+};
+struct CgVectors {
+  double *X, *R, *Z, *P, *Q;
+  double* history;  // 2 values (relative residual per column) per iteration, maxIterations + 1
+};
+// One iteration of conjugate_gradient.cpp's loop with the same kernels and reductions, so that
+// X, the residual history and the failure are bitwise the host-driven ones.
+void cgIteration(const ParticleView& pt, const PairView& pv, const HydroView& hv,
+                 const LeesEdwardsBox& box, const PhysicsParameters& prm, const double* M,
+                 const CgVectors& v, CgControl* control, Workspace& ws);
 
 }  // namespace densus::cuda

@@ -64,6 +64,10 @@ __global__ void preconditionerKernel(std::size_t n, ParticleView pt, PairView pv
                                                    : resistanceOf(pt, pv, box, prm, h.pair),
                               h.first, block);
   }
+  if (hv.bondOf != nullptr && hv.bondOf[p] >= 0) {
+    const int b = hv.bondOf[p];
+    dimer::addDashpotSelfBlock(prm.bondLaw, hv.bondVector[b], p == hv.bondI[b], block);
+  }
   if (prm.blockJacobi) {
     invertSpd6(block, out + p * 36);
   } else {
@@ -74,9 +78,9 @@ __global__ void preconditionerKernel(std::size_t n, ParticleView pt, PairView pv
 // y = R_FU x for particle p's row, both columns.
 __global__ void applyResistanceKernel(std::size_t n, ParticleView pt, PairView pv, HydroView hv,
                                       LeesEdwardsBox box, PhysicsParameters prm, const double* x,
-                                      double* y) {
+                                      double* y, const int* active) {
   const std::size_t p = threadIndex();
-  if (p >= n) return;
+  if (p >= n || (active != nullptr && *active == 0)) return;
   const double at = dragTranslation(pt.radius[p]), ar = dragRotation(pt.radius[p]);
   Vec6 y0 = loadVec6(x, p, 0), y1 = loadVec6(x, p, 1);
   y0 = Vec6{at * y0.lin, ar * y0.ang};
@@ -89,14 +93,22 @@ __global__ void applyResistanceKernel(std::size_t n, ParticleView pt, PairView p
     y0 += lubrication::applyRow(res, h.first, loadVec6(x, i, 0), loadVec6(x, j, 0));
     y1 += lubrication::applyRow(res, h.first, loadVec6(x, i, 1), loadVec6(x, j, 1));
   }
+  if (hv.bondOf != nullptr && hv.bondOf[p] >= 0) {  // the bond dashpot row (cpu bondRow)
+    const int b = hv.bondOf[p];
+    const std::uint32_t i = hv.bondI[b], j = hv.bondJ[b];
+    y0 += dimer::applyDashpotRow(prm.bondLaw, hv.bondVector[b], p == i, loadVec6(x, i, 0),
+                                 loadVec6(x, j, 0));
+    y1 += dimer::applyDashpotRow(prm.bondLaw, hv.bondVector[b], p == i, loadVec6(x, i, 1),
+                                 loadVec6(x, j, 1));
+  }
   storeVec6(y, p, 0, y0);
   storeVec6(y, p, 1, y1);
 }
 
 __global__ void preconditionKernel(std::size_t n, bool blockJacobi, const double* M, const double* r,
-                                   double* z) {
+                                   double* z, const int* active) {
   const std::size_t p = threadIndex();
-  if (p >= n) return;
+  if (p >= n || (active != nullptr && *active == 0)) return;
   for (int c = 0; c < 2; ++c) {
     const double* rp = r + p * kStride + c * 6;
     double* zp = z + p * kStride + c * 6;
@@ -140,6 +152,70 @@ __global__ void directionKernel(std::size_t size, double b0, double b1, const do
   const std::size_t idx = threadIndex();
   if (idx >= size) return;
   P[idx] = Z[idx] + (columnOf(idx) == 0 ? b0 : b1) * P[idx];
+}
+
+// ---- device-resident CG: the host loop's scalar logic (conjugate_gradient.cpp), on one thread ----
+
+__device__ inline double relativeResidual(const CgControl* ctl, int c) {
+  return ctl->bb[c] > 0 ? sqrt(ctl->rr[c] / ctl->bb[c]) : 0.0;
+}
+
+// alpha = rz / pq per column not done; a non-finite or non-positive pq stops the loop before the
+// iterate moves.
+__global__ void cgAlphaKernel(std::size_t, CgControl* ctl) {
+  if (threadIndex() != 0 || ctl->active == 0) return;
+  for (int c = 0; c < 2; ++c) {
+    ctl->alpha[c] = 0.0;
+    if (ctl->done[c]) continue;
+    if (!isfinite(ctl->pq[c])) ctl->failure = kCgNonFinite;
+    else if (ctl->pq[c] <= 0) ctl->failure = kCgNotPositive;
+    else ctl->alpha[c] = ctl->rz[c] / ctl->pq[c];
+  }
+  if (ctl->failure != kCgOk) ctl->active = 0;
+}
+
+__global__ void cgAdvanceKernel(std::size_t size, const CgControl* ctl, const double* P,
+                                const double* Q, double* X, double* R) {
+  const std::size_t idx = threadIndex();
+  if (idx >= size || ctl->active == 0) return;
+  const double alpha = ctl->alpha[columnOf(idx)];
+  X[idx] += alpha * P[idx];
+  R[idx] -= alpha * Q[idx];
+}
+
+// The bookkeeping after updateIterate: convergence, beta, stall windows, history.
+__global__ void cgControlKernel(std::size_t, CgControl* ctl, double* history) {
+  if (threadIndex() != 0 || ctl->active == 0) return;
+  ++ctl->iterations;
+  for (int c = 0; c < 2; ++c) {
+    ctl->beta[c] = 0.0;
+    if (ctl->done[c]) continue;
+    const double rzNew = ctl->sums[c];
+    ctl->rr[c] = ctl->sums[2 + c];
+    if (!isfinite(ctl->rr[c]) || !isfinite(rzNew)) ctl->failure = kCgNonFinite;
+    ctl->done[c] = ctl->rr[c] <= ctl->tol2 * ctl->bb[c];
+    ctl->beta[c] = ctl->done[c] ? 0.0 : rzNew / ctl->rz[c];
+    ctl->rz[c] = rzNew;
+    if (ctl->rr[c] < 0.81 * ctl->windowBest[c]) {
+      ctl->windowBest[c] = ctl->rr[c];
+      ctl->windowStart[c] = ctl->iterations;
+    } else if (!ctl->done[c] && ctl->stallIterations > 0 &&
+               ctl->iterations - ctl->windowStart[c] >= ctl->stallIterations) {
+      ctl->failure = kCgStalled;
+    }
+  }
+  for (int c = 0; c < 2; ++c) history[2 * ctl->iterations + c] = relativeResidual(ctl, c);
+  if (ctl->failure != kCgOk || (ctl->done[0] && ctl->done[1]) ||
+      ctl->iterations >= ctl->maxIterations)
+    ctl->active = 0;
+}
+
+// P = Z + beta P; beta is 0 for done columns, as on the host.
+__global__ void cgDirectionKernel(std::size_t size, const CgControl* ctl, const double* Z,
+                                  double* P) {
+  const std::size_t idx = threadIndex();
+  if (idx >= size) return;
+  P[idx] = Z[idx] + ctl->beta[columnOf(idx)] * P[idx];
 }
 
 // ---- reduction items ----
@@ -203,12 +279,13 @@ void computePreconditioner(const ParticleView& pt, const PairView& pv, const Hyd
 void applyResistance(const ParticleView& pt, const PairView& pv, const HydroView& hv,
                      const LeesEdwardsBox& box, const PhysicsParameters& prm, const double* x,
                      double* y, cudaStream_t stream) {
-  DENSUS_LAUNCH(applyResistanceKernel, pt.n, stream, pt, pv, hv, box, prm, x, y);
+  DENSUS_LAUNCH(applyResistanceKernel, pt.n, stream, pt, pv, hv, box, prm, x, y,
+                static_cast<const int*>(nullptr));
 }
 
 void applyPreconditioner(std::size_t n, bool blockJacobi, const double* M, const double* r, double* z,
                          cudaStream_t stream) {
-  DENSUS_LAUNCH(preconditionKernel, n, stream, blockJacobi, M, r, z);
+  DENSUS_LAUNCH(preconditionKernel, n, stream, blockJacobi, M, r, z, static_cast<const int*>(nullptr));
 }
 
 Pair2 dotColumns(std::size_t n, const double* a, const double* b, Workspace& ws) {
@@ -238,6 +315,24 @@ std::array<Pair2, 2> residualNorms(std::size_t n, const double* R, const double*
 void updateDirection(std::size_t n, const Pair2& beta, const double* Z, double* P,
                      cudaStream_t stream) {
   DENSUS_LAUNCH(directionKernel, n * kStride, stream, beta[0], beta[1], Z, P);
+}
+
+
+void cgIteration(const ParticleView& pt, const PairView& pv, const HydroView& hv,
+                 const LeesEdwardsBox& box, const PhysicsParameters& prm, const double* M,
+                 const CgVectors& v, CgControl* control, Workspace& ws) {
+  const std::size_t n = pt.n;
+  const int* active = &control->active;
+  DENSUS_LAUNCH(applyResistanceKernel, n, ws.stream, pt, pv, hv, box, prm, v.P, v.Q, active);
+  detail::transformReduceOnDevice(n, DotItem{v.P, v.Q}, detail::SumOp{}, Sum2{{0, 0}},
+                                  reinterpret_cast<Sum2*>(control->pq), ws);
+  DENSUS_LAUNCH(cgAlphaKernel, 1, ws.stream, control);
+  DENSUS_LAUNCH(cgAdvanceKernel, n * kStride, ws.stream, control, v.P, v.Q, v.X, v.R);
+  DENSUS_LAUNCH(preconditionKernel, n, ws.stream, prm.blockJacobi, M, v.R, v.Z, active);
+  detail::transformReduceOnDevice(n, ResidualItem{v.R, v.Z}, detail::SumOp{}, Sum4{{0, 0, 0, 0}},
+                                  reinterpret_cast<Sum4*>(control->sums), ws);
+  DENSUS_LAUNCH(cgControlKernel, 1, ws.stream, control, v.history);
+  DENSUS_LAUNCH(cgDirectionKernel, n * kStride, ws.stream, control, v.Z, v.P);
 }
 
 }  // namespace densus::cuda
