@@ -15,6 +15,9 @@
 #include "core/initial_state.hpp"
 #include "core/simulation.hpp"
 #include "core/stepper.hpp"
+#ifdef DENSUS_HAVE_CUDA
+#include "backends/cuda/cuda_backend.hpp"
+#endif
 
 using namespace densus;
 
@@ -60,9 +63,17 @@ struct Run {
 };
 
 // Any backend by name (scene.backend.name), through the same Stepper as a run.
-Measurement measure(const Scene& scene, const SimulationState& start, int threads, int warmup, int steps) {
+// hostCgLoop: the CUDA backend's CG loop driven from the host (the loop before the device
+// loop, kept for before/after measurements); ignored by other backends.
+Measurement measure(const Scene& scene, const SimulationState& start, int threads, int warmup, int steps,
+                    bool hostCgLoop) {
   omp_set_num_threads(threads);
   std::unique_ptr<Backend> backend = makeBackend(scene.backend.name);
+#ifdef DENSUS_HAVE_CUDA
+  if (auto* gpu = dynamic_cast<cuda::CudaBackend*>(backend.get())) gpu->setDeviceLoop(!hostCgLoop);
+#else
+  (void)hostCgLoop;
+#endif
   backend->configure(physicsFromScene(scene));
   backend->upload(start);
   backend->updatePairs(true);
@@ -137,6 +148,7 @@ int main(int argc, char** argv) {
   std::vector<int> threads{1, 2};
   std::vector<double> tolerances;
   int warmup = 100, steps = 400, repeat = 3, samples = 10, every = 20;
+  bool hostCgLoop = false;
   app.add_option("scene", scenePath, "scene file")->required();
   app.add_option("--configuration", configuration, "start from this text configuration");
   app.add_option("--set", overrides, "scene overrides key=value");
@@ -146,6 +158,7 @@ int main(int argc, char** argv) {
   app.add_option("--repeat", repeat, "repeats (the median is reported)");
   app.add_option("--tolerances", tolerances, "CG tolerances for the velocity-error study")->delimiter(',');
   app.add_option("--samples", samples, "velocity-error samples per tolerance");
+  app.add_flag("--host-cg-loop", hostCgLoop, "CUDA: drive the CG loop from the host (before/after comparisons)");
   CLI11_PARSE(app, argc, argv);
 
   try {
@@ -156,13 +169,14 @@ int main(int argc, char** argv) {
                 scene.backend.name.c_str(), start.size(), scene.particles.phi, scene.control.mode.c_str(), scene.control.value,
                 scene.integrator.epsilon, scene.solver.tolerance, scene.solver.preconditioner.c_str(),
                 scene.solver.resistance.c_str());
-    std::printf("# %d warm-up steps, %d timed steps, median of %d repeats\n\n", warmup, steps, repeat);
+    std::printf("# %d warm-up steps, %d timed steps, median of %d repeats%s\n\n", warmup, steps, repeat,
+                hostCgLoop ? ", CG loop driven from the host" : "");
     std::printf("| threads | time per step (ms) | CG iterations per solve | steps per strain | time per strain (s) |\n");
     std::printf("|---|---|---|---|---|\n");
     for (int t : threads) {
       std::vector<double> perStep, iterations, stepsPerStrain, perStrain;
       for (int r = 0; r < repeat; ++r) {
-        const Measurement m = measure(scene, start, t, warmup, steps);
+        const Measurement m = measure(scene, start, t, warmup, steps, hostCgLoop);
         perStep.push_back(m.secondsPerStep);
         iterations.push_back(m.iterationsPerSolve);
         stepsPerStrain.push_back(m.stepsPerStrain);

@@ -112,13 +112,14 @@ int main(int argc, char** argv) {
       return densus::runSweepCommand(sweepOptions, std::cout, std::cerr);
     }
     if (app.got_subcommand("run") && !resumeDir.empty()) {
-      if (!scenePath.empty() || !overrides.empty() || !outDir.empty() || force || !backend.empty())
+      if (!scenePath.empty() || !overrides.empty() || !outDir.empty() || force)
         throw densus::InputError("--resume " + resumeDir +
-                                 ": takes no scene, --set, --out, --backend or --force (the run continues "
-                                 "with the scene of its checkpoint; only --threads may change)");
+                                 ": takes no scene, --set, --out or --force (the run continues with the "
+                                 "scene of its checkpoint; only --threads and --backend may change)");
       densus::RunOptions options;
       options.outDir = resumeDir;
       options.threads = threads;
+      options.backend = backend;
       options.stopRequested = &stopRequested;
       installStopHandlers();
       const densus::RunOutcome outcome = densus::resumeSimulation(options);

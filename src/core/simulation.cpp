@@ -578,6 +578,7 @@ RunOutcome resumeSimulation(const RunOptions& options) {
       fs::remove(entry.path());
   std::vector<std::string> overrides;
   if (options.threads >= 0) overrides.push_back("backend.threads=" + std::to_string(options.threads));
+  if (!options.backend.empty()) overrides.push_back("backend.name=\"" + options.backend + "\"");
   const Scene scene = parseScene(checkpoint.sceneToml, overrides, (dir / kCheckpointFile).string() + " (scene)");
   RunOptions resumed = options;
   resumed.scenePath = checkpoint.scenePath;

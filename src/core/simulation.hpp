@@ -19,6 +19,8 @@ struct RunOptions {
   bool progressOnTerminal = true;
   std::string scenePath;       // for the summary only
   int threads = -1;            // resume only: replaces backend.threads when >= 0
+  std::string backend;         // resume only: replaces backend.name when not empty (a run
+                               // continues on another backend; bitwise only on the same one)
   // Set (by a signal handler) to ask the run to stop after the current step with a checkpoint.
   const volatile std::sig_atomic_t* stopRequested = nullptr;
 };
