@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -97,6 +98,7 @@ TEST_F(CliTest, RefusesToOverwriteWithoutForce) {
 
 TEST_F(CliTest, BadInputExitsWithTwoNamesTheFieldAndWritesNothing) {
   const std::string base = "[particles]\ncount = 100\nphi = 0.45\n";
+  const std::string dimers = "[particles]\nshape = \"dimer\"\naspect_ratio = 1.5\n";
   struct Case { const char* name; std::string body; std::string extraArgs; const char* mustMention; };
   const Case cases[] = {
       {"unknown_key", base + "[contact]\nfrictoin = 0.3\n", "", "contact.frictoin"},
@@ -108,10 +110,27 @@ TEST_F(CliTest, BadInputExitsWithTwoNamesTheFieldAndWritesNothing) {
       {"unknown_override", base, " --set contact.frictoin=0.3", "contact.frictoin"},
       {"bad_backend", base, " --backend gpu", "backend.name"},
       {"missing_configuration", base + "configuration = \"nowhere.conf\"\n", "", "nowhere.conf"},
+      {"count_zero", base, " --set particles.count=0", "particles.count"},
+      {"alpha_range", base + "shape = \"dimer\"\naspect_ratio = 2.5\n", "", "particles.aspect_ratio"},
+      {"phi_unreachable", "[particles]\ncount = 100\nphi = 0.70\n[relaxation]\nmax_iterations = 20000\n", "",
+       "particles.phi"},
+      {"dimer_wrong_rest_length", dimers + "configuration = \"stretched.conf\"\n", "", "stretched.conf:3"},
+      {"dimer_unequal_spheres", dimers + "configuration = \"unequal.conf\"\n", "", "unequal.conf:3"},
+      {"rigid_on_cuda", dimers + "[dimer]\nbond = \"rigid\"\n", " --backend cuda", "dimer.bond"},
+      {"stages_negative", base + "[[stages]]\nvalue = -1.0\nend_strain = 1.0\n", "", "stages[0].value"},
+      {"out_under_a_file", base, " --out-under-file", "not a directory"},
   };
+  // Two dimers at alpha = 1.6 and one of unequal spheres, for a scene that says alpha = 1.5.
+  std::ofstream(dir_ / "stretched.conf") << "# two dimers\n4 12 12 12 0\n1 1 1 1 1\n2.2 1 1 1 0\n5 5 5 1 3\n7 5 5 1 2\n";
+  std::ofstream(dir_ / "unequal.conf") << "# two dimers\n4 12 12 12 0\n1 1 1 1 1\n2.5 1 1 1.4 0\n5 5 5 1 3\n7 5 5 1 2\n";
+  std::ofstream(dir_ / "a_file") << "not a directory\n";
+  std::printf("| case | message (exit code 2) |\n|---|---|\n");
   for (const Case& c : cases) {
-    const fs::path out = dir_ / (std::string("out_") + c.name);
-    const Result r = run("run " + scene(std::string(c.name) + ".toml", c.body) + c.extraArgs + " --out " + out.string());
+    std::string extra = c.extraArgs;
+    fs::path out = dir_ / (std::string("out_") + c.name);
+    if (extra == " --out-under-file") extra = "", out = dir_ / "a_file" / "out";
+    const Result r = run("run " + scene(std::string(c.name) + ".toml", c.body) + extra + " --out " + out.string());
+    std::printf("| %s | `%s` |\n", c.name, r.output.substr(0, r.output.find('\n')).c_str());
     EXPECT_EQ(r.code, 2) << c.name << ": " << r.output;
     EXPECT_NE(r.output.find(c.mustMention), std::string::npos) << c.name << ": " << r.output;
     EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << c.name << ": one line: " << r.output;

@@ -157,6 +157,38 @@ RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int ma
   throw InputError(msg.str());
 }
 
+namespace {
+
+// Dimers read from a file must be what the scene says: two equal spheres at the separation of
+// particles.aspect_ratio (within 0.01 in alpha: a stretched bond of a saved run passes, a file
+// made for another alpha or with overlapping partners does not).
+void checkDimerPartners(const SimulationState& s, const TextConfiguration& c, const std::string& path,
+                        double alpha) {
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    const int j = s.partner[i];
+    if (j <= static_cast<int>(i)) continue;
+    const std::string where = path + ":" + std::to_string(c.line.empty() ? 0 : c.line[i]) + ": particles " +
+                              std::to_string(i) + " and " + std::to_string(j) + " (dimer partners)";
+    const double ai = s.radius[i], aj = s.radius[j];
+    if (std::fabs(ai - aj) > 1e-12 * ai) {
+      std::ostringstream msg;
+      msg << where << " have radii " << ai << " and " << aj << "; a dimer is two equal spheres";
+      throw InputError(msg.str());
+    }
+    const double r = norm(s.box.minimumImage(s.position[j] - s.position[i]));
+    const double measured = 1 + r / (ai + aj);
+    if (!(std::fabs(measured - alpha) <= 0.01)) {
+      std::ostringstream msg;
+      msg << where << " are " << r << " apart, aspect ratio 1 + r/(a_i + a_j) = " << measured
+          << ", but particles.aspect_ratio = " << alpha
+          << " (allowed: within 0.01 of it; set particles.aspect_ratio to the configuration's)";
+      throw InputError(msg.str());
+    }
+  }
+}
+
+}  // namespace
+
 SimulationState initialState(const Scene& scene, RelaxationReport* report) {
   SimulationState s;
   if (!scene.particles.configuration.empty()) {
@@ -167,6 +199,7 @@ SimulationState initialState(const Scene& scene, RelaxationReport* report) {
     s.box.L = c.Lx;
     s.box.shift = c.shift;
     s.velocity.assign(s.size(), Vec6{});
+    checkDimerPartners(s, c, scene.particles.configuration, scene.particles.aspect_ratio);
     bondPartners(s, scene.particles.aspect_ratio);
     if (report) *report = RelaxationReport{0, 0};
     return s;

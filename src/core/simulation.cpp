@@ -215,6 +215,8 @@ void checkOutputDirectory(const std::string& dir, bool overwrite) {
   fs::path probe = d;
   while (!probe.empty() && !fs::exists(probe)) probe = probe.parent_path();
   if (probe.empty()) probe = ".";
+  if (!fs::is_directory(probe))
+    throw InputError("--out " + dir + ": " + probe.string() + " is not a directory");
   if (::access(probe.c_str(), W_OK | X_OK) != 0)
     throw InputError("--out " + dir + ": cannot write in " + probe.string() + " (" +
                      std::strerror(errno) + ")");
@@ -430,7 +432,9 @@ RunOutcome Run::execute(Checkpoint* from) {
   if (from) {
     writer_ = std::make_unique<H5mdWriter>(outcome.trajectoryPath, state_.size(), state_.step);
   } else {
-    fs::create_directories(options_.outDir);
+    std::error_code ec;
+    fs::create_directories(options_.outDir, ec);
+    if (ec) throw InputError("--out " + options_.outDir + ": cannot create the directory (" + ec.message() + ")");
     if (options_.overwrite)  // a stale checkpoint or summary must not outlive the run it belonged to
       for (const char* name : {kCheckpointFile, kSummary, "final.conf"}) fs::remove(file(name));
     H5mdStatic info;

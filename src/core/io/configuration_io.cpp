@@ -289,6 +289,7 @@ TextConfiguration readConfiguration(const std::string& path) {
     parseParticle({path, lineNumber, "particle " + std::to_string(index)}, fields, index, *header,
                   config);
     lineOf.push_back(lineNumber);
+    config.line.push_back(lineNumber);
   }
   if (in.bad()) throw InputError(path + ": cannot read configuration file: " + errnoText());
   if (!header) {

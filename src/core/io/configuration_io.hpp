@@ -14,6 +14,7 @@ struct TextConfiguration {
   std::vector<Vec3> position;
   std::vector<double> radius;
   std::vector<int> partner;
+  std::vector<int> line;  // line of each particle in the file read (empty when built in code)
 };
 
 // Throws InputError naming the file, the line and what is wrong (truncated, non-numeric,
