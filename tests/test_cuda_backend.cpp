@@ -687,6 +687,67 @@ TEST(CudaBackend, StressControlledTrajectoryFollowsTheCpu) {
         << phase;
 }
 
+// Mixed precision (solver.precision = "mixed"): the stored pair blocks in float, every sum in
+// double. Against the double CPU operator the difference is float round-off of the blocks: a few
+// 1e-8 of the column scale, bounded here by 1e-6; a trajectory then follows the CPU to the
+// accuracy of the operator, not of round-off (1e-5 relative over 50 steps, CG tolerance 1e-10).
+TEST(CudaBackend, MixedPrecisionOperatorIsTheDoubleOneToFloatRoundOff) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  for (int count : {500, 3000}) {
+    PhysicsParameters p = allEffects();
+    SimulationState s = denseState(count, 13 * count, 0.77);
+    addContactHistory(s, p, 3);
+    cpu::CpuBackend cpu;
+    cpu.configure(p);
+    cpu.upload(s);
+    cpu.updatePairs(true);
+    PhysicsParameters mixed = p;
+    mixed.mixedPrecision = true;
+    cuda::CudaBackend gpu;
+    gpu.configure(mixed);
+    gpu.upload(s);
+    gpu.updatePairs(true);
+    cpu.prepareOperator();
+    gpu.prepareOperator();
+    const std::vector<double> x = randomVector(count, 1);
+    cpu.vector(SolverVector::P) = x;
+    gpu.uploadVector(SolverVector::P, x);
+    cpu.applyResistance(SolverVector::P, SolverVector::Q);
+    gpu.applyResistance(SolverVector::P, SolverVector::Q);
+    const std::vector<double> qCpu = cpu.vector(SolverVector::Q), qGpu = gpu.downloadVector(SolverVector::Q);
+    EXPECT_TRUE(vectorsAgree(qCpu, qGpu, 1e-6, "Q = R_FU P (mixed)")) << count << " spheres";
+    EXPECT_FALSE(vectorsAgree(qCpu, qGpu, 1e-13, "Q = R_FU P (mixed, must differ)"))
+        << "the mixed operator is bitwise the double one: the blocks are not stored in float";
+    const auto lubricated = cpu.counters().storage_bytes.at("lubrication");
+    EXPECT_EQ(gpu.counters().storage_bytes.at("lubrication") * 2, lubricated) << "float blocks are half the bytes";
+  }
+  SimulationState s = randomSpheres(300, 0.5, 1.4, 17);
+  relaxOverlaps(s, 1e-3, 100000);
+  PhysicsParameters p = allEffects();
+  cpu::CpuBackend cpu;
+  cpu.configure(p);
+  cpu.upload(s);
+  cpu.updatePairs(true);
+  p.mixedPrecision = true;
+  cuda::CudaBackend gpu;
+  gpu.configure(p);
+  gpu.upload(s);
+  gpu.updatePairs(true);
+  ControlSettings c;
+  c.stressControl = true;
+  c.target = kTau;
+  c.epsilon = 1e-3;
+  c.cg.tolerance = 1e-10;
+  Stepper onCpu(cpu, c), onGpu(gpu, c);
+  double worst = 0;
+  for (int k = 0; k < 50; ++k) {
+    const StepResult a = onCpu.step(100.0, "cpu"), b = onGpu.step(100.0, "gpu");
+    worst = std::max(worst, std::fabs(a.corrector.gammaDot - b.corrector.gammaDot) / std::fabs(a.corrector.gammaDot));
+  }
+  EXPECT_LT(worst, 1e-5);
+  std::printf("[ cuda     ] mixed precision, 300 spheres, 50 steps: worst relative shear-rate difference %.3g\n", worst);
+}
+
 // ---------------------------------------------------------------------------------------------
 // Spring dimers (PHYSICS.md §7): bond geometry, right-hand sides, dashpot rows and self blocks,
 // bond virials, the bond velocity bound and the Heun stretch updates, kernel by kernel, then a

@@ -32,6 +32,7 @@ struct PhysicsParameters {
   // "stored": pair blocks computed once per solve; "recompute": from the geometry at every apply.
   bool storedResistance = true;
   bool blockJacobi = true;
+  bool mixedPrecision = false;    // CUDA: stored pair blocks in float, sums in double
 
   // Largest reduced gap at which any enabled effect acts: the interaction range of §2.5.
   double interactionRange() const {

@@ -204,6 +204,7 @@ std::vector<Field> fieldsOf(Scene& s) {
       integer("solver", "max_iterations", v.max_iterations, intAtLeast(1)),
       text("solver", "preconditioner", v.preconditioner, {"block_jacobi", "jacobi"}),
       text("solver", "resistance", v.resistance, {"stored", "recompute"}),
+      text("solver", "precision", v.precision, {"double", "mixed"}),
       flag("solver", "warm_start", v.warm_start),
 
       real("output", "interval", o.interval, greaterThan(0)),
@@ -481,6 +482,10 @@ Parsed parse(const std::string& text, const std::vector<std::string>& overrides,
     if (const toml::node* node = doc[f.table][f.key].node())
       std::visit(FieldReader(f, *node, originOf(f.name())), f.target);
   checkControl(out.scene, fields, originOf("control.value"));
+  if (out.scene.solver.precision == "mixed" &&
+      (out.scene.backend.name != "cuda" || out.scene.solver.resistance != "stored"))
+    fail(originOf("solver.precision"), "solver.precision = \"mixed\": only with backend.name = \"cuda\" and "
+                                       "solver.resistance = \"stored\" (allowed otherwise: \"double\")");
   if (out.scene.backend.name == "cuda" && out.scene.particles.shape == "dimer" &&
       out.scene.dimer.bond == "rigid")
     fail(originOf("dimer.bond"), "dimer.bond = \"rigid\": not available with backend.name = "

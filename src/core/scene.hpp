@@ -67,6 +67,8 @@ struct Scene {
     int max_iterations = 5000;
     std::string preconditioner = "block_jacobi";  // "block_jacobi" (6x6) or "jacobi" (diagonal)
     std::string resistance = "stored";            // "stored" pair blocks or "recompute"
+    std::string precision = "double";             // "double", or "mixed": stored pair blocks in
+                                                  // single precision, double sums (CUDA only)
     bool warm_start = true;
   } solver;
 

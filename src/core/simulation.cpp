@@ -172,6 +172,7 @@ PhysicsParameters physicsFromScene(const Scene& scene, double controlValue) {
   p.dashpotTorqueFromForce = scene.compat.dashpot_torque_from_force;
   p.storedResistance = scene.solver.resistance == "stored";
   p.blockJacobi = scene.solver.preconditioner == "block_jacobi";
+  p.mixedPrecision = scene.solver.precision == "mixed";
   return p;
 }
 

@@ -61,7 +61,12 @@ class Timer {
 
 }  // namespace
 
-void CpuBackend::configure(const PhysicsParameters& parameters) { params_ = parameters; }
+void CpuBackend::configure(const PhysicsParameters& parameters) {
+  // The CPU is the double-precision reference; the scene rejects solver.precision = "mixed" here.
+  if (parameters.mixedPrecision)
+    throw std::invalid_argument("CpuBackend: mixed precision is a CUDA option (solver.precision)");
+  params_ = parameters;
+}
 
 void CpuBackend::computeSpatialOrder(const SimulationState& state) {
   order_ = spatialOrder(state.position, state.box.L);

@@ -74,6 +74,7 @@ struct CudaBackend::Impl {
   DeviceBuffer<std::uint32_t> hydroStart, hydroPairs;
   DeviceBuffer<HydroEntry> hydroRows;
   DeviceBuffer<lubrication::PairResistance> blocks;  // stored mode only
+  DeviceBuffer<PairResistanceF> blocksF;             // stored mode, mixed precision
   DeviceBuffer<double> preconditioner;               // 36 (block) or 6 (diagonal) per particle
   HydroCounts hydroCounts;
 
@@ -155,8 +156,10 @@ struct CudaBackend::Impl {
     return v;
   }
   HydroView hydroView() const {
+    const bool mixed = params.mixedPrecision;
     HydroView v{hydroStart.data(), hydroRows.data(),
-                params.storedResistance ? blocks.data() : nullptr};
+                params.storedResistance && !mixed ? blocks.data() : nullptr,
+                params.storedResistance && mixed ? blocksF.data() : nullptr};
     if (bondDashpots()) {
       v.bondOf = bondOf.data();
       v.bondI = bondI.data();
@@ -441,10 +444,14 @@ void CudaBackend::prepareOperator() {
   Impl& d = *impl_;
   Timer timer;
   const bool stored = d.params.storedResistance;
-  if (stored) {
+  if (stored && d.params.mixedPrecision) {
+    d.blocksF.resize(d.hydroCounts.blocks);
+    computeBlocks(d.particles(), d.pairView(), d.box, d.params, d.hydroPairs.data(),
+                  d.hydroCounts.blocks, nullptr, d.blocksF.data(), d.stream);
+  } else if (stored) {
     d.blocks.resize(d.hydroCounts.blocks);
     computeBlocks(d.particles(), d.pairView(), d.box, d.params, d.hydroPairs.data(),
-                  d.hydroCounts.blocks, d.blocks.data(), d.stream);
+                  d.hydroCounts.blocks, d.blocks.data(), nullptr, d.stream);
   }
   const int per = d.params.blockJacobi ? 36 : 6;
   d.preconditioner.resize(d.n * per);
@@ -453,7 +460,8 @@ void CudaBackend::prepareOperator() {
   // Storage per effect (peak), for the summary: the CPU's accounting.
   const auto lubricated = static_cast<std::int64_t>(d.hydroCounts.lubricated);
   const auto contacts = static_cast<std::int64_t>(d.hydroCounts.contacts);
-  const std::int64_t blockBytes = stored ? sizeof(lubrication::PairResistance) : 0;
+  const std::int64_t blockBytes =
+      !stored ? 0 : d.params.mixedPrecision ? sizeof(PairResistanceF) : sizeof(lubrication::PairResistance);
   auto peak = [&](const char* effect, std::int64_t bytes) {
     std::int64_t& b = d.counters.storage_bytes[effect];
     b = std::max(b, bytes);

@@ -47,11 +47,38 @@ struct ParticleView {
   const double* radius = nullptr;
 };
 
+// A stored pair block in single precision (solver.precision = "mixed"): half the bytes of
+// lubrication::PairResistance, widened to double before use so that every sum stays double.
+struct PairResistanceF {
+  float n[3];
+  float XA[4], YA[4], YB[4], YC[4];
+};
+
+__device__ inline PairResistanceF narrow(const lubrication::PairResistance& r) {
+  PairResistanceF f;
+  f.n[0] = static_cast<float>(r.n.x), f.n[1] = static_cast<float>(r.n.y), f.n[2] = static_cast<float>(r.n.z);
+  for (int k = 0; k < 4; ++k) {
+    f.XA[k] = static_cast<float>(r.XA[k]);
+    f.YA[k] = static_cast<float>(r.YA[k]);
+    f.YB[k] = static_cast<float>(r.YB[k]);
+    f.YC[k] = static_cast<float>(r.YC[k]);
+  }
+  return f;
+}
+
+__device__ inline lubrication::PairResistance widen(const PairResistanceF& f) {
+  lubrication::PairResistance r;
+  r.n = Vec3{f.n[0], f.n[1], f.n[2]};
+  for (int k = 0; k < 4; ++k) r.XA[k] = f.XA[k], r.YA[k] = f.YA[k], r.YB[k] = f.YB[k], r.YC[k] = f.YC[k];
+  return r;
+}
+
 // Operator rows over lubricated pairs and contacts (CPU's hydroStart_/hydroRows_/blocks_).
 struct HydroView {
   const std::uint32_t* start = nullptr;
   const HydroEntry* rows = nullptr;
-  const lubrication::PairResistance* blocks = nullptr;  // null in recompute mode
+  const lubrication::PairResistance* blocks = nullptr;  // stored mode, double precision
+  const PairResistanceF* blocksF = nullptr;             // stored mode, mixed precision
   // Dimer bond dashpots (R^D, §7.3), null without them: per particle its bond or -1, and per
   // bond its particles and r_ij.
   const int* bondOf = nullptr;
@@ -114,6 +141,16 @@ __device__ inline lubrication::PairResistance resistanceOf(const ParticleView& p
   const double h = 2 * (r - ai - aj) / (ai + aj);
   return lubrication::pairResistance(lubrication::prefactors(ai, aj), n,
                                      lubrication::gapFactors(h, prm.delta));
+}
+
+// The block of a hydro entry: stored (double or single precision) or recomputed.
+__device__ inline lubrication::PairResistance hydroBlock(const HydroView& hv, const HydroEntry& h,
+                                                        const ParticleView& pt, const PairView& pv,
+                                                        const LeesEdwardsBox& box,
+                                                        const PhysicsParameters& prm) {
+  if (hv.blocks != nullptr) return hv.blocks[h.block];
+  if (hv.blocksF != nullptr) return widen(hv.blocksF[h.block]);
+  return resistanceOf(pt, pv, box, prm, h.pair);
 }
 
 // CPU's slidingVelocity(k, V, gammaDot): tangential velocity of the contact point.

@@ -124,10 +124,12 @@ double maxNorm(const Vec3* v, std::size_t n, Workspace& ws);
 // ---------------------------------------------------------------------------------------------
 // operator_kernels.cu
 
-// prepareOperator, stored mode: one PairResistance per hydro pair.
+// prepareOperator, stored mode: one PairResistance per hydro pair, into blocksF (single
+// precision) when that is given, else into blocks.
 void computeBlocks(const ParticleView& pt, const PairView& pv, const LeesEdwardsBox& box,
                    const PhysicsParameters& prm, const std::uint32_t* hydroPairs, std::size_t count,
-                   lubrication::PairResistance* blocks, cudaStream_t stream);
+                   lubrication::PairResistance* blocks, PairResistanceF* blocksF,
+                   cudaStream_t stream);
 // prepareOperator: the inverse 6x6 diagonal block (36 values) or the inverse diagonal (6).
 void computePreconditioner(const ParticleView& pt, const PairView& pv, const HydroView& hv,
                            const LeesEdwardsBox& box, const PhysicsParameters& prm, double* out,

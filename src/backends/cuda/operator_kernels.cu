@@ -16,6 +16,13 @@ __global__ void blockKernel(std::size_t count, ParticleView pt, PairView pv, Lee
   if (b < count) blocks[b] = resistanceOf(pt, pv, box, prm, hydroPairs[b]);
 }
 
+__global__ void blockKernelF(std::size_t count, ParticleView pt, PairView pv, LeesEdwardsBox box,
+                             PhysicsParameters prm, const std::uint32_t* hydroPairs,
+                             PairResistanceF* blocks) {
+  const std::size_t b = threadIndex();
+  if (b < count) blocks[b] = narrow(resistanceOf(pt, pv, box, prm, hydroPairs[b]));
+}
+
 // Inverse of a symmetric positive definite 6x6 matrix (row-major, lower triangle read) by
 // Cholesky, L L^T X = I column by column: what the CPU's Eigen llt().solve(I) computes.
 __device__ void invertSpd6(const double* A, double* inverse) {
@@ -60,9 +67,7 @@ __global__ void preconditionerKernel(std::size_t n, ParticleView pt, PairView pv
   }
   for (std::uint32_t e = hv.start[p]; e < hv.start[p + 1]; ++e) {
     const HydroEntry h = hv.rows[e];
-    lubrication::addSelfBlock(hv.blocks != nullptr ? hv.blocks[h.block]
-                                                   : resistanceOf(pt, pv, box, prm, h.pair),
-                              h.first, block);
+    lubrication::addSelfBlock(hydroBlock(hv, h, pt, pv, box, prm), h.first, block);
   }
   if (hv.bondOf != nullptr && hv.bondOf[p] >= 0) {
     const int b = hv.bondOf[p];
@@ -88,8 +93,7 @@ __global__ void applyResistanceKernel(std::size_t n, ParticleView pt, PairView p
   for (std::uint32_t e = hv.start[p]; e < hv.start[p + 1]; ++e) {
     const HydroEntry h = hv.rows[e];
     const std::uint32_t i = pv.i[h.pair], j = pv.j[h.pair];
-    const lubrication::PairResistance res =
-        hv.blocks != nullptr ? hv.blocks[h.block] : resistanceOf(pt, pv, box, prm, h.pair);
+    const lubrication::PairResistance res = hydroBlock(hv, h, pt, pv, box, prm);
     y0 += lubrication::applyRow(res, h.first, loadVec6(x, i, 0), loadVec6(x, j, 0));
     y1 += lubrication::applyRow(res, h.first, loadVec6(x, i, 1), loadVec6(x, j, 1));
   }
@@ -266,8 +270,10 @@ struct ResidualItem {
 
 void computeBlocks(const ParticleView& pt, const PairView& pv, const LeesEdwardsBox& box,
                    const PhysicsParameters& prm, const std::uint32_t* hydroPairs, std::size_t count,
-                   lubrication::PairResistance* blocks, cudaStream_t stream) {
-  DENSUS_LAUNCH(blockKernel, count, stream, pt, pv, box, prm, hydroPairs, blocks);
+                   lubrication::PairResistance* blocks, PairResistanceF* blocksF,
+                   cudaStream_t stream) {
+  if (blocksF != nullptr) DENSUS_LAUNCH(blockKernelF, count, stream, pt, pv, box, prm, hydroPairs, blocksF);
+  else DENSUS_LAUNCH(blockKernel, count, stream, pt, pv, box, prm, hydroPairs, blocks);
 }
 
 void computePreconditioner(const ParticleView& pt, const PairView& pv, const HydroView& hv,
