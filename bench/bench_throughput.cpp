@@ -29,6 +29,7 @@ double now() {
 
 struct Measurement {
   double secondsPerStep = 0, iterationsPerSolve = 0, stepsPerStrain = 0, secondsPerStrain = 0;
+  double blocksPerParticle = 0;  // operator pair blocks (lubricated pairs + contacts) per particle
 };
 
 double median(std::vector<double> v) {
@@ -97,6 +98,8 @@ Measurement measure(const Scene& scene, const SimulationState& start, int thread
   m.iterationsPerSolve = iterations / (2.0 * steps);
   m.stepsPerStrain = steps / std::fabs(strain);
   m.secondsPerStrain = seconds / std::fabs(strain);
+  const PairStatistics ps = backend->pairStatistics();
+  m.blocksPerParticle = static_cast<double>(ps.lubricated + ps.contacts) / static_cast<double>(start.size());
   return m;
 }
 
@@ -171,19 +174,21 @@ int main(int argc, char** argv) {
                 scene.solver.resistance.c_str());
     std::printf("# %d warm-up steps, %d timed steps, median of %d repeats%s\n\n", warmup, steps, repeat,
                 hostCgLoop ? ", CG loop driven from the host" : "");
-    std::printf("| threads | time per step (ms) | CG iterations per solve | steps per strain | time per strain (s) |\n");
-    std::printf("|---|---|---|---|---|\n");
+    std::printf("| threads | time per step (ms) | CG iterations per solve | steps per strain | time per strain (s) | pair blocks per particle |\n");
+    std::printf("|---|---|---|---|---|---|\n");
     for (int t : threads) {
       std::vector<double> perStep, iterations, stepsPerStrain, perStrain;
+      double blocks = 0;
       for (int r = 0; r < repeat; ++r) {
         const Measurement m = measure(scene, start, t, warmup, steps, hostCgLoop);
         perStep.push_back(m.secondsPerStep);
         iterations.push_back(m.iterationsPerSolve);
         stepsPerStrain.push_back(m.stepsPerStrain);
         perStrain.push_back(m.secondsPerStrain);
+        blocks = m.blocksPerParticle;
       }
-      std::printf("| %d | %.2f | %.1f | %.0f | %.1f |\n", t, 1e3 * median(perStep), median(iterations),
-                  median(stepsPerStrain), median(perStrain));
+      std::printf("| %d | %.2f | %.1f | %.0f | %.1f | %.2f |\n", t, 1e3 * median(perStep), median(iterations),
+                  median(stepsPerStrain), median(perStrain), blocks);
       std::fflush(stdout);
     }
     if (!tolerances.empty() && scene.backend.name == "cpu") {
