@@ -67,13 +67,16 @@ struct Run {
 // hostCgLoop: the CUDA backend's CG loop driven from the host (the loop before the device
 // loop, kept for before/after measurements); ignored by other backends.
 Measurement measure(const Scene& scene, const SimulationState& start, int threads, int warmup, int steps,
-                    bool hostCgLoop) {
+                    bool hostCgLoop, bool noPhaseTiming) {
   omp_set_num_threads(threads);
   std::unique_ptr<Backend> backend = makeBackend(scene.backend.name);
 #ifdef DENSUS_HAVE_CUDA
-  if (auto* gpu = dynamic_cast<cuda::CudaBackend*>(backend.get())) gpu->setDeviceLoop(!hostCgLoop);
+  if (auto* gpu = dynamic_cast<cuda::CudaBackend*>(backend.get())) {
+    gpu->setDeviceLoop(!hostCgLoop);
+    gpu->setPhaseTiming(!noPhaseTiming);
+  }
 #else
-  (void)hostCgLoop;
+  (void)hostCgLoop, (void)noPhaseTiming;
 #endif
   backend->configure(physicsFromScene(scene));
   backend->upload(start);
@@ -151,7 +154,7 @@ int main(int argc, char** argv) {
   std::vector<int> threads{1, 2};
   std::vector<double> tolerances;
   int warmup = 100, steps = 400, repeat = 3, samples = 10, every = 20;
-  bool hostCgLoop = false;
+  bool hostCgLoop = false, noPhaseTiming = false;
   app.add_option("scene", scenePath, "scene file")->required();
   app.add_option("--configuration", configuration, "start from this text configuration");
   app.add_option("--set", overrides, "scene overrides key=value");
@@ -162,6 +165,7 @@ int main(int argc, char** argv) {
   app.add_option("--tolerances", tolerances, "CG tolerances for the velocity-error study")->delimiter(',');
   app.add_option("--samples", samples, "velocity-error samples per tolerance");
   app.add_flag("--host-cg-loop", hostCgLoop, "CUDA: drive the CG loop from the host (before/after comparisons)");
+  app.add_flag("--no-phase-timing", noPhaseTiming, "CUDA: no stream synchronisation for phase times");
   CLI11_PARSE(app, argc, argv);
 
   try {
@@ -172,15 +176,15 @@ int main(int argc, char** argv) {
                 scene.backend.name.c_str(), start.size(), scene.particles.phi, scene.control.mode.c_str(), scene.control.value,
                 scene.integrator.epsilon, scene.solver.tolerance, scene.solver.preconditioner.c_str(),
                 scene.solver.resistance.c_str());
-    std::printf("# %d warm-up steps, %d timed steps, median of %d repeats%s\n\n", warmup, steps, repeat,
-                hostCgLoop ? ", CG loop driven from the host" : "");
+    std::printf("# %d warm-up steps, %d timed steps, median of %d repeats%s%s\n\n", warmup, steps, repeat,
+                hostCgLoop ? ", CG loop driven from the host" : "", noPhaseTiming ? ", no phase timing" : "");
     std::printf("| threads | time per step (ms) | CG iterations per solve | steps per strain | time per strain (s) | pair blocks per particle |\n");
     std::printf("|---|---|---|---|---|---|\n");
     for (int t : threads) {
       std::vector<double> perStep, iterations, stepsPerStrain, perStrain;
       double blocks = 0;
       for (int r = 0; r < repeat; ++r) {
-        const Measurement m = measure(scene, start, t, warmup, steps, hostCgLoop);
+        const Measurement m = measure(scene, start, t, warmup, steps, hostCgLoop, noPhaseTiming);
         perStep.push_back(m.secondsPerStep);
         iterations.push_back(m.iterationsPerSolve);
         stepsPerStrain.push_back(m.stepsPerStrain);

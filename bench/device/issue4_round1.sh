@@ -10,7 +10,7 @@ nvidia-smi -L > "$out/gpu.txt" 2>&1; nproc >> "$out/gpu.txt"
 timeout 200 "$B/densus_tests" --gtest_filter='Cuda*' > "$out/cuda_tests.log" 2>&1; echo "rc=$?" >> "$out/cuda_tests.log"
 tp() { timeout 90 "$B/bench_throughput" "$@"; }
 for n in 1000 10000; do
-  for mode in "" "--host-cg-loop"; do
+  for mode in "" "--host-cg-loop" "--no-phase-timing"; do
     echo "## N=$n $mode" >> "$out/throughput.log"
     tp scenes/default.toml --set backend.name=\"cuda\" --set particles.count=$n --threads 16 --warmup 10 --steps 100 --repeat 3 $mode >> "$out/throughput.log" 2>&1
   done
@@ -22,10 +22,12 @@ for n in 1000 10000 100000; do
   done
 done
 # Four concurrent N = 1000 runs (no MPS) against one alone, device loop.
-for k in 1 2 3 4; do
-  tp scenes/default.toml --set backend.name=\"cuda\" --set particles.count=1000 --threads 4 --warmup 10 --steps 100 --repeat 1 > "$out/concurrent_$k.log" 2>&1 &
+for mode in "" "--no-phase-timing"; do
+  for k in 1 2 3 4; do
+    tp scenes/default.toml --set backend.name=\"cuda\" --set particles.count=1000 --threads 4 --warmup 10 --steps 100 --repeat 1 $mode > "$out/concurrent${mode}_$k.log" 2>&1 &
+  done
+  wait
 done
-wait
 # Spring dimers, alpha = 1.5, phi = 0.5, tau/sigma_r = 100: GPU against 16 CPU threads and 1.
 for be in cuda cpu; do
   echo "## dimers $be" >> "$out/dimers.log"

@@ -126,7 +126,11 @@ struct CudaBackend::Impl {
   DeviceBuffer<double>& vec(SolverVector v) { return vectors[static_cast<int>(v)]; }
 
   void sync() { DENSUS_CUDA_CHECK(cudaStreamSynchronize(stream)); }
+  // Phase times need the stream drained; without phase timing a phase only counts its calls
+  // (seconds 0) and the host runs ahead of the device until a value is needed.
+  bool phaseTiming = true;
   double stop(const Timer& t) {
+    if (!phaseTiming) return 0.0;
     sync();
     return t.seconds();
   }
@@ -535,6 +539,7 @@ void CudaBackend::updateDirection(const Pair2& beta) {
 }
 
 void CudaBackend::setDeviceLoop(bool on) { impl_->deviceLoop = on; }
+void CudaBackend::setPhaseTiming(bool on) { impl_->phaseTiming = on; }
 
 bool CudaBackend::runConjugateGradient(const CgOptions& options, CgResult& result) {
   Impl& d = *impl_;

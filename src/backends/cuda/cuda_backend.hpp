@@ -51,6 +51,9 @@ class CudaBackend final : public Backend {
   // the loop to the host.
   bool runConjugateGradient(const CgOptions& options, CgResult& result) override;
   void setDeviceLoop(bool on);
+  // Phase timing drains the stream at the end of every phase; off, phases count calls only
+  // (seconds 0) and the host synchronises only where it needs a value (benchmarks).
+  void setPhaseTiming(bool on);
 
   StressSplit stresslets() override;
   double maxVelocity(double gammaDot) override;
