@@ -425,7 +425,16 @@ TEST(SceneErrors, SolverOutOfRange) {
       {"[solver]\nmax_iterations = 3000000000\n", "solver.max_iterations", "3000000000"},
       {"[solver]\npreconditioner = \"ilu\"\n", "solver.preconditioner", "\"ilu\""},
       {"[solver]\nresistance = \"cached\"\n", "solver.resistance", "\"cached\""},
+      {"[solver]\nprecision = \"single\"\n", "solver.precision", "\"single\""},
+      // Mixed precision is a CUDA option of the stored operator.
+      {"[solver]\nprecision = \"mixed\"\n", "solver.precision", "backend.name = \"cuda\""},
+      {"[backend]\nname = \"cuda\"\n[solver]\nprecision = \"mixed\"\nresistance = \"recompute\"\n",
+       "solver.precision", "\"stored\""},
+      {"[backend]\nname = \"cuda\"\n[particles]\nshape = \"dimer\"\n[dimer]\nbond = \"rigid\"\n", "dimer.bond",
+       "backend.name = \"cuda\""},
   });
+  EXPECT_EQ(parseScene("[backend]\nname = \"cuda\"\n[solver]\nprecision = \"mixed\"\n", {}, "t").solver.precision,
+            "mixed");
 }
 
 TEST(SceneErrors, OutputBackendNeighboursRelaxationOutOfRange) {
