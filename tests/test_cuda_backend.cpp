@@ -19,6 +19,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <cstdio>
 #include <map>
 #include <random>
@@ -99,6 +100,10 @@ class ReportObserved : public ::testing::Environment {
   }
 };
 ::testing::Environment* const kReport = ::testing::AddGlobalTestEnvironment(new ReportObserved);
+
+// The features behind the backend's DENSUS_CUDA_UNVALIDATED gate (device CG loop, spring
+// dimers) are what these tests validate.
+const int kUnvalidated = ::setenv("DENSUS_CUDA_UNVALIDATED", "1", 1);
 
 // Column-wise relative comparison of two solver vectors; names the first mismatches.
 ::testing::AssertionResult vectorsAgree(const std::vector<double>& cpu,

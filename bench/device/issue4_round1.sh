@@ -5,6 +5,7 @@
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 export LD_LIBRARY_PATH=$PWD/.device/lib
+export DENSUS_CUDA_UNVALIDATED=1   # device CG loop and spring dimers (src/backends/cuda/cuda_backend.cu)
 B=$PWD/.device/bin
 nvidia-smi -L > "$out/gpu.txt" 2>&1; nproc >> "$out/gpu.txt"
 timeout 200 "$B/densus_tests" --gtest_filter='Cuda*' > "$out/cuda_tests.log" 2>&1; echo "rc=$?" >> "$out/cuda_tests.log"

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <stdexcept>
 
 #include "core/conjugate_gradient.hpp"
@@ -83,7 +84,12 @@ struct CudaBackend::Impl {
   CgControl* cgHost = nullptr;  // pinned, for the asynchronous read-back of the loop's state
   DeviceBuffer<double> cgHistory;
   int lastCgIterations = 0;
-  bool deviceLoop = true;
+  // Not yet run on a GPU (2026-12-16): the device CG loop and spring dimers are on only with
+  // DENSUS_CUDA_UNVALIDATED=1 (the CUDA tests set it) until tests/test_cuda_backend.cpp has
+  // passed on a device; then this gate goes.
+  bool unvalidated = std::getenv("DENSUS_CUDA_UNVALIDATED") != nullptr &&
+                     std::string(std::getenv("DENSUS_CUDA_UNVALIDATED")) == "1";
+  bool deviceLoop = unvalidated;
   DeviceBuffer<Vec6> velocityPredictor, lastVelocity, velocityWork;
   DeviceBuffer<Vec3> displacementPredictor;
   double lastGammaDot = 0;
@@ -197,6 +203,10 @@ void CudaBackend::configure(const PhysicsParameters& parameters) { impl_->params
 void CudaBackend::upload(const SimulationState& state) {
   Impl& d = *impl_;
   cudaStream_t s = d.stream;
+  if (!state.bonds.empty() && !d.unvalidated)
+    throw InputError("particles.shape = \"dimer\": spring dimers on backend.name = \"cuda\" are implemented but "
+                     "not yet checked against the CPU on a GPU; use backend.name = \"cpu\" (or set "
+                     "DENSUS_CUDA_UNVALIDATED=1 to try them)");
   if (!state.bonds.empty() && d.params.rigidDimers)
     throw InputError("dimer.bond = \"rigid\": not available with backend.name = \"cuda\" "
                      "(allowed there: \"spring\"; or use backend.name = \"cpu\")");
