@@ -748,7 +748,8 @@ def figure_switch(run: Run):
     axes[-1].set_xlabel(r"strain $\gamma$")
     axes[-1].set_xlim(0.0, strain.max())
     a = run.scene_value("particles.aspect_ratio")
-    fig.suptitle(f"stress switch: α = {a:g}, φ = {run.scene_value('particles.phi'):g}",
+    kind = "stress switch" if len(data["stages"]) > 1 else "strain series"
+    fig.suptitle(f"{kind}: α = {a:g}, φ = {run.scene_value('particles.phi'):g}",
                  fontsize="medium")
     fig.align_ylabels(axes)
     fig.tight_layout()
