@@ -733,7 +733,10 @@ def figure_switch(run: Run):
     axes[0].set_ylabel(r"$\eta_r$")
     axes[1].plot(strain, data["lambda1"], lw=0.8, color="C2")
     axes[1].set_ylabel(r"$\lambda_1$")
-    axes[2].plot(strain, data["theta"], lw=0.8, color="C0", label="θ")
+    # The director is a line (n and -n alike): theta and theta + pi are one orientation, so it is
+    # drawn in (-pi/2, pi/2] and a director crossing the flow axis does not jump by pi.
+    theta = np.mod(np.asarray(data["theta"], dtype=float) + 0.5 * np.pi, np.pi) - 0.5 * np.pi
+    axes[2].plot(strain, theta, lw=0.8, color="C0", label="θ")
     axes[2].plot(strain, data["varphi"], lw=0.8, color="C3", label="φ (to vorticity)")
     _angle_axis(axes[2])
     axes[2].legend(loc="best", fontsize="x-small", frameon=False)
