@@ -270,6 +270,32 @@ TEST_F(SweepTest, LocalRunWithTwoJobsThenResumeSkipsFinishedAndRestartsKilled) {
   EXPECT_EQ(densus::pointStatus(b), densus::PointStatus::Finished);
 }
 
+// A point whose run was stopped with a checkpoint (SIGTERM from `timeout`, as a scheduler
+// would) is continued with `densus run --resume`, not restarted: the trajectory keeps the
+// records written before the stop and the run completes.
+TEST_F(SweepTest, KilledPointWithACheckpointIsResumed) {
+  const fs::path file = sweep("\"particles.seed\" = [1]\n",
+                              "[sweep.set]\n\"integrator.end_strain\" = 3.0\n\"output.checkpoint_interval\" = 0.05\n");
+  const fs::path out = dir_ / "out";
+  ASSERT_EQ(runDensus("sweep " + file.string() + " --out " + out.string() + " --slurm").code, 0);
+  const fs::path point = out / "s" / "000_seed=1";
+  const Result stopped = runDensus("run " + (point / "scene.toml").string() + " --out " + point.string() +
+                                   " & pid=$!; sleep 1; kill -TERM $pid; wait $pid");
+  ASSERT_EQ(stopped.code, 4) << "the run finished within 1 s or did not stop cleanly: " << stopped.output;
+  ASSERT_TRUE(fs::exists(point / "checkpoint.bin"));
+  ASSERT_EQ(densus::pointStatus(point), densus::PointStatus::Killed);
+  const Result r = runDensus("sweep " + file.string() + " --out " + out.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("resuming " + point.string()), std::string::npos) << r.output;
+  EXPECT_EQ(densus::pointStatus(point), densus::PointStatus::Finished);
+  std::ifstream in(point / "summary.json");
+  EXPECT_NEAR(nlohmann::json::parse(in)["values"]["strain"].get<double>(), 3.0, 1e-9);
+  // The Slurm task script resumes the same way.
+  std::ifstream script(out / "s" / "sweep.slurm");
+  const std::string text((std::istreambuf_iterator<char>(script)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("run --resume \"$dir\""), std::string::npos) << text;
+}
+
 TEST_F(SweepTest, FailingPointIsReportedAndTheOthersStillRun) {
   const fs::path file = sweep("\"particles.seed\" = [1, 2]\n");
   const fs::path out = dir_ / "out";

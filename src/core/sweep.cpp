@@ -465,7 +465,10 @@ std::string slurmScript(const fs::path& sweepDir, const std::string& name,
     << "  echo \"densus sweep: $dir is already completed; skipping\"\n"
     << "  exit 0\n"
     << "fi\n"
-    << "# Outputs without a completed summary are a killed run: no checkpoints yet, so restart it.\n"
+    << "# A killed run with a checkpoint continues from it; other outputs are restarted.\n"
+    << "if [ \"$rerun_all\" = 0 ] && [ -e \"$dir/checkpoint.bin\" ]; then\n"
+    << "  OMP_NUM_THREADS=\"${SLURM_CPUS_PER_TASK:-" << cpus << "}\" exec \"$densus\" run --resume \"$dir\" >> \"$dir/" << kRunLog << "\" 2>&1\n"
+    << "fi\n"
     << "force=\"\"\n"
     << "if [ \"$rerun_all\" = 1 ] || [ -e \"$dir/trajectory.h5\" ] || [ -e \"$dir/summary.json\" ]; then\n"
     << "  force=--force\n"
@@ -534,7 +537,8 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
   LocalRunCounts counts;
   struct Pending {
     const SweepPoint* point;
-    bool restart;
+    bool restart;  // outputs there: start again with --force
+    bool resume;   // a checkpoint there: continue it (densus run --resume)
   };
   std::vector<Pending> queue;
   for (const SweepPoint& p : points) {
@@ -544,8 +548,10 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
       log << "densus sweep: " << p.directory << ": already completed, skipped\n";
       continue;
     }
-    // No checkpoints yet: a killed run restarts from scratch, which needs --force.
-    queue.push_back({&p, force || status != PointStatus::Fresh});
+    // A killed run continues from its checkpoint; without one it restarts, which needs --force.
+    const bool resume = !force && status == PointStatus::Killed &&
+                        fs::exists(sweepDir / p.directory / "checkpoint.bin");
+    queue.push_back({&p, !resume && (force || status != PointStatus::Fresh), resume});
   }
 
   using Clock = std::chrono::steady_clock;
@@ -561,11 +567,12 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
       const fs::path dir = sweepDir / job.point->directory;
       std::vector<std::string> argv = {executable, "run", (dir / kSceneFile).string(), "--out", dir.string()};
       if (job.restart) argv.push_back("--force");
+      if (job.resume) argv = {executable, "run", "--resume", dir.string()};
       try {
         const pid_t pid = spawnChild(argv, pointThreads(job.point->scene), (dir / kRunLog).string());
         running[pid] = {job.point, Clock::now()};
         log << "densus sweep: [" << next << "/" << queue.size() << "] "
-            << (job.restart ? "restarting " : "running ") << dir.string() << "\n";
+            << (job.resume ? "resuming " : job.restart ? "restarting " : "running ") << dir.string() << "\n";
       } catch (const std::exception& e) {
         ++counts.failed;
         log << "densus sweep: FAILED " << dir.string() << ": " << e.what() << "\n";
