@@ -25,3 +25,9 @@ if(DENSUS_PYTHON)
            WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}/python)
   set_tests_properties(python_analysis PROPERTIES ENVIRONMENT "MPLBACKEND=Agg" TIMEOUT 900)
 endif()
+
+# The Slurm job array on a real one-node cluster on localhost (needs root and Debian's slurm-wlm
+# and munge; skipped otherwise). Label `slurm`, outside the default suite: ctest -L slurm.
+add_test(NAME slurm_local_cluster
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/slurm/local_cluster_test.sh $<TARGET_FILE:densus>)
+set_tests_properties(slurm_local_cluster PROPERTIES LABELS slurm SKIP_RETURN_CODE 77 TIMEOUT 300 RUN_SERIAL TRUE)
