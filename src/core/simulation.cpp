@@ -274,6 +274,10 @@ Checkpoint Run::snapshot(const char* reason) {
 // run starts over from it exactly as a resumed run does: upload (new particle order, new
 // neighbour list) and the saved warm start.
 void Run::checkpointAndContinue() {
+  // Every record up to this step must be on disk before a checkpoint says it was written: a
+  // run killed after the checkpoint but before the writer's next flush would otherwise resume
+  // past a record that never reached the file.
+  writer_->flush();
   backend_->download(state_);
   Checkpoint c = snapshot("interval");
   c.solution = backend_->solution();
