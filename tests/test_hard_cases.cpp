@@ -475,9 +475,7 @@ TEST(HardCasesGuards, FailedStepsLeaveTheLastGoodState) {
   const Scene scene = sceneOf(base(60, 0.52, 10, 1.0));
   SimulationState s = initialState(scene);
   cpu::CpuBackend backend;
-  backend.configure(physicsFromScene(scene));
-  backend.upload(s);
-  backend.updatePairs(true);
+  densus::testing::startBackend(backend, physicsFromScene(scene), s);
   ControlSettings c = controlFromScene(scene);
   Stepper stepper(backend, c);
   for (int k = 0; k < 20; ++k) stepper.step(1.0, "warm up");
@@ -520,9 +518,7 @@ TEST(HardCasesGuards, TimeStepCollapseStopsTheRun) {
   const Scene scene = sceneOf(base(40, 0.45, 1, 1.0));
   SimulationState s = initialState(scene);
   cpu::CpuBackend backend;
-  backend.configure(physicsFromScene(scene));
-  backend.upload(s);
-  backend.updatePairs(true);
+  densus::testing::startBackend(backend, physicsFromScene(scene), s);
   ControlSettings c = controlFromScene(scene);
   c.collapseFraction = 100;
   c.collapseSteps = 5;

@@ -5,10 +5,18 @@
 #include <random>
 #include <string>
 
+#include "core/backend.hpp"
 #include "core/state.hpp"
 #include "core/vec3.hpp"
 
 namespace densus::testing {
+
+// configure, upload and an up-to-date pair list: the start of every backend test.
+inline void startBackend(Backend& b, const PhysicsParameters& p, const SimulationState& s) {
+  b.configure(p);
+  b.upload(s);
+  b.updatePairs(true);
+}
 
 inline const nlohmann::json& reference() {
   static const nlohmann::json values = [] {
