@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <sstream>
 
 #include "backends/cpu/cpu_backend.hpp"
@@ -30,7 +31,29 @@ double now() {
 struct Measurement {
   double secondsPerStep = 0, iterationsPerSolve = 0, stepsPerStrain = 0, secondsPerStrain = 0;
   double blocksPerParticle = 0;  // operator pair blocks (lubricated pairs + contacts) per particle
+  double secondsPerIteration = 0;  // CG loop time over CG iterations (needs phase timing)
+  std::map<std::string, PhaseCounter> phases;  // timed steps only
 };
+
+// Phase counters accumulated between two snapshots.
+std::map<std::string, PhaseCounter> phaseDifference(const std::map<std::string, PhaseCounter>& before,
+                                                    const std::map<std::string, PhaseCounter>& after) {
+  std::map<std::string, PhaseCounter> d;
+  for (const auto& [name, c] : after) {
+    PhaseCounter b;
+    if (auto it = before.find(name); it != before.end()) b = it->second;
+    d[name] = PhaseCounter{c.calls - b.calls, c.seconds - b.seconds};
+  }
+  return d;
+}
+
+// The CG loop's own time: one phase on the device loop, operator + vector phases on the host loop
+// (the first operator application of each solve, for the start residual, is counted in).
+double cgLoopSeconds(const std::map<std::string, PhaseCounter>& phases) {
+  auto seconds = [&](const char* n) { auto it = phases.find(n); return it == phases.end() ? 0.0 : it->second.seconds; };
+  const double loop = seconds("cg_loop");
+  return loop > 0 ? loop : seconds("resistance_apply") + seconds("cg_vector");
+}
 
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
@@ -93,10 +116,13 @@ Measurement measure(const Scene& scene, const SimulationState& start, int thread
   advance(warmup);
   iterations = 0;
   strain = 0;
+  const auto phasesBefore = backend->counters().phases;
   const double t0 = now();
   advance(steps);
   const double seconds = now() - t0;
   Measurement m;
+  m.phases = phaseDifference(phasesBefore, backend->counters().phases);
+  m.secondsPerIteration = iterations > 0 ? cgLoopSeconds(m.phases) / iterations : 0.0;
   m.secondsPerStep = seconds / steps;
   m.iterationsPerSolve = iterations / (2.0 * steps);
   m.stepsPerStrain = steps / std::fabs(strain);
@@ -154,7 +180,7 @@ int main(int argc, char** argv) {
   std::vector<int> threads{1, 2};
   std::vector<double> tolerances;
   int warmup = 100, steps = 400, repeat = 3, samples = 10, every = 20;
-  bool hostCgLoop = false, noPhaseTiming = false;
+  bool hostCgLoop = false, noPhaseTiming = false, printPhases = false;
   app.add_option("scene", scenePath, "scene file")->required();
   app.add_option("--configuration", configuration, "start from this text configuration");
   app.add_option("--set", overrides, "scene overrides key=value");
@@ -166,6 +192,7 @@ int main(int argc, char** argv) {
   app.add_option("--samples", samples, "velocity-error samples per tolerance");
   app.add_flag("--host-cg-loop", hostCgLoop, "CUDA: drive the CG loop from the host (before/after comparisons)");
   app.add_flag("--no-phase-timing", noPhaseTiming, "CUDA: no stream synchronisation for phase times");
+  app.add_flag("--phases", printPhases, "print each phase's calls and time per step (last repeat)");
   CLI11_PARSE(app, argc, argv);
 
   try {
@@ -178,11 +205,12 @@ int main(int argc, char** argv) {
                 scene.solver.resistance.c_str());
     std::printf("# %d warm-up steps, %d timed steps, median of %d repeats%s%s\n\n", warmup, steps, repeat,
                 hostCgLoop ? ", CG loop driven from the host" : "", noPhaseTiming ? ", no phase timing" : "");
-    std::printf("| threads | time per step (ms) | CG iterations per solve | steps per strain | time per strain (s) | pair blocks per particle |\n");
-    std::printf("|---|---|---|---|---|---|\n");
+    std::printf("| threads | time per step (ms) | CG iterations per solve | steps per strain | time per strain (s) | pair blocks per particle | CG µs per iteration |\n");
+    std::printf("|---|---|---|---|---|---|---|\n");
     for (int t : threads) {
-      std::vector<double> perStep, iterations, stepsPerStrain, perStrain;
+      std::vector<double> perStep, iterations, stepsPerStrain, perStrain, perIteration;
       double blocks = 0;
+      std::map<std::string, PhaseCounter> phases;
       for (int r = 0; r < repeat; ++r) {
         const Measurement m = measure(scene, start, t, warmup, steps, hostCgLoop, noPhaseTiming);
         perStep.push_back(m.secondsPerStep);
@@ -190,9 +218,17 @@ int main(int argc, char** argv) {
         stepsPerStrain.push_back(m.stepsPerStrain);
         perStrain.push_back(m.secondsPerStrain);
         blocks = m.blocksPerParticle;
+        perIteration.push_back(m.secondsPerIteration);
+        phases = m.phases;
       }
-      std::printf("| %d | %.2f | %.1f | %.0f | %.1f | %.2f |\n", t, 1e3 * median(perStep), median(iterations),
-                  median(stepsPerStrain), median(perStrain), blocks);
+      std::printf("| %d | %.2f | %.1f | %.0f | %.1f | %.2f | %.1f |\n", t, 1e3 * median(perStep), median(iterations),
+                  median(stepsPerStrain), median(perStrain), blocks, 1e6 * median(perIteration));
+      if (printPhases) {
+        std::printf("\n| phase | calls per step | ms per step |\n|---|---|---|\n");
+        for (const auto& [name, c] : phases)
+          std::printf("| %s | %.1f | %.3f |\n", name.c_str(), static_cast<double>(c.calls) / steps, 1e3 * c.seconds / steps);
+        std::printf("\n");
+      }
       std::fflush(stdout);
     }
     if (!tolerances.empty() && scene.backend.name == "cpu") {

@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Device call 1 of issue 4: the CUDA tests, then N = 1000 (the paper's size, launch-latency bound)
+# from a sheared steady state: device CG loop against the host-driven loop and without phase
+# timing, 1/4/8 concurrent runs on the one GPU, and the CPU backend on 2 and 16 host cores with the
+# same configuration (so steps per strain are the same work).
+# Usage on the GPU host: bash bench/device/issue4_latency.sh OUT_DIR   (binaries in .device)
+set -u
+out=${1:?out dir}; mkdir -p "$out"
+export LD_LIBRARY_PATH=$PWD/.device/lib
+export DENSUS_CUDA_UNVALIDATED=1   # device CG loop and spring dimers (src/backends/cuda/cuda_backend.cu)
+B=$PWD/.device/bin
+{ nvidia-smi -L; nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv; nproc; date -u; } > "$out/gpu.txt" 2>&1
+timeout 200 "$B/densus_tests" --gtest_filter='Cuda*' > "$out/cuda_tests.log" 2>&1; echo "rc=$?" >> "$out/cuda_tests.log"
+conf=(scenes/default.toml --set control.value=1.0 --configuration bench/data/spheres_N1000_phi050_tau1_strain10.conf)
+tp() { timeout 120 "$B/bench_throughput" "$@"; }
+for mode in "" "--host-cg-loop" "--no-phase-timing" "--host-cg-loop --no-phase-timing"; do
+  echo "## cuda N=1000 $mode" >> "$out/n1000.log"
+  tp "${conf[@]}" --set backend.name=\"cuda\" --threads 4 --warmup 50 --steps 300 --repeat 3 --phases $mode >> "$out/n1000.log" 2>&1
+done
+echo "## cpu N=1000" >> "$out/n1000.log"
+tp "${conf[@]}" --threads 2,16 --warmup 50 --steps 300 --repeat 3 >> "$out/n1000.log" 2>&1
+# Concurrent runs without MPS, device loop, no phase timing (a production run times no phases).
+for k in 1 4 8; do
+  for r in $(seq 1 $k); do
+    tp "${conf[@]}" --set backend.name=\"cuda\" --threads 2 --warmup 50 --steps 600 --repeat 1 --no-phase-timing > "$out/concurrent_${k}_$r.log" 2>&1 &
+  done
+  wait
+done
+echo done > "$out/finished"
