@@ -1,6 +1,7 @@
 """Command line: summarize runs into a CSV, plot a run's series, and the paper's figures.
 
     python3 -m densus_analysis summarize RUN_DIR|SWEEP_DIR ... [--transient 5] [--csv out.csv]
+    python3 -m densus_analysis ensemble RUN_DIR ... [--transient 5]   (mean over seeds)
     python3 -m densus_analysis plot-series RUN_DIR --out series.png [--transient 5]
     python3 -m densus_analysis plot-flow-curve runs.csv --out flow.png
     python3 -m densus_analysis <plot-...> --help     (one subcommand per figure type)
@@ -180,6 +181,26 @@ def _summarize(args) -> int:
     return 0
 
 
+def _ensemble(args) -> int:
+    from .ensemble import ensemble_columns, ensemble_rows
+
+    run_dirs, _ = expand_run_dirs(args.run_dirs)
+    if not run_dirs:
+        raise ValueError("no run with a trajectory.h5 to average")
+    rows = [summarize_run(load_run(d), args.transient, args.method) for d in run_dirs]
+    observables = [o for o in SUMMARY_OBSERVABLES if o not in ("theta", "varphi")]
+    groups = ensemble_rows(rows, observables)
+    writer = csv.writer(sys.stdout, lineterminator="\n")
+    columns = ensemble_columns(observables)
+    writer.writerow(columns)
+    for row in groups:
+        writer.writerow([_format(row.get(c, "")) for c in columns])
+    single = [r["runs"] for r in groups if r["n_runs"] < 2]
+    if single:
+        print(f"note: one run only (no seed error bar) for: {', '.join(single)}", file=sys.stderr)
+    return 0
+
+
 def _plot_series(args) -> int:
     from .plotting import plot_series
 
@@ -326,6 +347,16 @@ def build_parser() -> argparse.ArgumentParser:
     summarize.add_argument("--method", choices=("blocking", "tau"), default="blocking",
                            help="error-bar estimator (default %(default)s)")
     summarize.set_defaults(handler=_summarize)
+
+    ensemble = commands.add_parser(
+        "ensemble", help="average runs of one state point over seeds, error bar from their spread"
+    )
+    ensemble.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    ensemble.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT,
+                          help="strain discarded at the start of each run (default %(default)s)")
+    ensemble.add_argument("--method", choices=("blocking", "tau"), default="blocking",
+                          help="per-run error-bar estimator (default %(default)s)")
+    ensemble.set_defaults(handler=_ensemble)
 
     series = commands.add_parser("plot-series", help="eta_r, N1, N2 against strain")
     series.add_argument("run_dir", metavar="RUN_DIR")
