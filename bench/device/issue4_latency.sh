@@ -26,4 +26,12 @@ for k in 1 4 8; do
   done
   wait
 done
+# Issue 5: per-step velocity error of double and mixed precision against a cold double solve at
+# 1e-12 (bench_velocity_error), N = 1000 at phi = 0.56, tau/sigma_r = 10.
+for prec in double mixed; do
+  echo "## velocity error, precision=$prec" >> "$out/velocity_error.log"
+  timeout 100 "$B/bench_velocity_error" scenes/default.toml --set backend.name=\"cuda\" --set particles.phi=0.56 \
+    --set solver.precision=\"$prec\" --reference-set solver.precision=\"double\" --tolerances 1e-4,1e-6,1e-7,1e-8,1e-10 \
+    --threads 4 --warmup 50 --samples 5 --every 20 >> "$out/velocity_error.log" 2>&1
+done
 echo done > "$out/finished"
