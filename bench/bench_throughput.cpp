@@ -9,7 +9,11 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <condition_variable>
+#include <exception>
 #include <map>
+#include <mutex>
+#include <thread>
 #include <sstream>
 
 #include "backends/cpu/cpu_backend.hpp"
@@ -89,18 +93,28 @@ struct Run {
 // Any backend by name (scene.backend.name), through the same Stepper as a run.
 // hostCgLoop: the CUDA backend's CG loop driven from the host (the loop before the device
 // loop, kept for before/after measurements); ignored by other backends.
-Measurement measure(const Scene& scene, const SimulationState& start, int threads, int warmup, int steps,
-                    bool hostCgLoop, bool noPhaseTiming) {
-  omp_set_num_threads(threads);
+struct CudaModes {
+  bool hostCgLoop = false, noPhaseTiming = false, noCgGraph = false;
+};
+
+std::unique_ptr<Backend> benchBackend(const Scene& scene, const CudaModes& modes) {
   std::unique_ptr<Backend> backend = makeBackend(scene.backend.name);
 #ifdef DENSUS_HAVE_CUDA
   if (auto* gpu = dynamic_cast<cuda::CudaBackend*>(backend.get())) {
-    gpu->setDeviceLoop(!hostCgLoop);
-    gpu->setPhaseTiming(!noPhaseTiming);
+    gpu->setDeviceLoop(!modes.hostCgLoop);
+    gpu->setPhaseTiming(!modes.noPhaseTiming);
+    gpu->setCgGraph(!modes.noCgGraph);
   }
 #else
-  (void)hostCgLoop, (void)noPhaseTiming;
+  (void)modes;
 #endif
+  return backend;
+}
+
+Measurement measure(const Scene& scene, const SimulationState& start, int threads, int warmup, int steps,
+                    const CudaModes& modes) {
+  omp_set_num_threads(threads);
+  std::unique_ptr<Backend> backend = benchBackend(scene, modes);
   backend->configure(physicsFromScene(scene));
   backend->upload(start);
   backend->updatePairs(true);
@@ -130,6 +144,63 @@ Measurement measure(const Scene& scene, const SimulationState& start, int thread
   const PairStatistics ps = backend->pairStatistics();
   m.blocksPerParticle = static_cast<double>(ps.lubricated + ps.contacts) / static_cast<double>(start.size());
   return m;
+}
+
+// K independent runs of the same start in K host threads of this process, each with its own
+// backend (on CUDA its own stream: kernels of different runs may overlap on the GPU, which
+// separate processes without MPS cannot). All start timing together after their warm-up.
+void measureConcurrent(const Scene& scene, const SimulationState& start, int runs, int threads,
+                       int warmup, int steps, const CudaModes& modes) {
+  std::vector<double> seconds(runs), strain(runs);
+  std::mutex mutex;
+  std::condition_variable ready;
+  int warmed = 0;
+  double wallStart = 0;
+  auto body = [&](int r) {
+    omp_set_num_threads(threads);
+    std::unique_ptr<Backend> backend = benchBackend(scene, modes);
+    backend->configure(physicsFromScene(scene));
+    backend->upload(start);
+    backend->updatePairs(true);
+    Stepper stepper(*backend, controlFromScene(scene));
+    for (int k = 0; k < warmup; ++k) stepper.step(1e9, "warm-up");
+    {
+      std::unique_lock<std::mutex> lock(mutex);
+      if (++warmed == runs) {
+        wallStart = now();
+        ready.notify_all();
+      } else {
+        ready.wait(lock, [&] { return warmed == runs; });
+      }
+    }
+    const double t0 = now();
+    double s = 0;
+    for (int k = 0; k < steps; ++k) s += stepper.step(1e9, "timed").strainIncrement;
+    seconds[r] = now() - t0;
+    strain[r] = std::fabs(s);
+  };
+  std::vector<std::thread> pool;
+  std::vector<std::exception_ptr> errors(runs);
+  for (int r = 0; r < runs; ++r)
+    pool.emplace_back([&, r] {
+      try {
+        body(r);
+      } catch (...) {
+        errors[r] = std::current_exception();
+        std::lock_guard<std::mutex> lock(mutex);
+        if (++warmed == runs) ready.notify_all();  // let the others go on
+      }
+    });
+  for (auto& t : pool) t.join();
+  const double wall = now() - wallStart;
+  for (auto& e : errors)
+    if (e) std::rethrow_exception(e);
+  double totalStrain = 0;
+  for (double s : strain) totalStrain += s;
+  std::printf("| %d | %.2f | %.1f | %.0f | %.1f |\n", runs, 1e3 * median(seconds) / steps,
+              static_cast<double>(runs) * steps / wall, 3600.0 * totalStrain / wall,
+              3600.0 * totalStrain / wall / runs);
+  std::fflush(stdout);
 }
 
 // Relative velocity error of the production solve (warm-started, tolerance tol) against a cold
@@ -180,7 +251,9 @@ int main(int argc, char** argv) {
   std::vector<int> threads{1, 2};
   std::vector<double> tolerances;
   int warmup = 100, steps = 400, repeat = 3, samples = 10, every = 20;
-  bool hostCgLoop = false, noPhaseTiming = false, printPhases = false;
+  CudaModes modes;
+  bool printPhases = false;
+  std::vector<int> concurrent;
   app.add_option("scene", scenePath, "scene file")->required();
   app.add_option("--configuration", configuration, "start from this text configuration");
   app.add_option("--set", overrides, "scene overrides key=value");
@@ -190,8 +263,12 @@ int main(int argc, char** argv) {
   app.add_option("--repeat", repeat, "repeats (the median is reported)");
   app.add_option("--tolerances", tolerances, "CG tolerances for the velocity-error study")->delimiter(',');
   app.add_option("--samples", samples, "velocity-error samples per tolerance");
-  app.add_flag("--host-cg-loop", hostCgLoop, "CUDA: drive the CG loop from the host (before/after comparisons)");
-  app.add_flag("--no-phase-timing", noPhaseTiming, "CUDA: no stream synchronisation for phase times");
+  app.add_flag("--host-cg-loop", modes.hostCgLoop, "CUDA: drive the CG loop from the host (before/after comparisons)");
+  app.add_flag("--no-phase-timing", modes.noPhaseTiming, "CUDA: no stream synchronisation for phase times");
+  app.add_flag("--no-cg-graph", modes.noCgGraph, "CUDA: launch the device loop's kernels one by one, not as a graph");
+  app.add_option("--concurrent", concurrent,
+                 "numbers of runs in threads of this process at once (per run --threads[0] OpenMP threads)")
+      ->delimiter(',');
   app.add_flag("--phases", printPhases, "print each phase's calls and time per step (last repeat)");
   CLI11_PARSE(app, argc, argv);
 
@@ -204,7 +281,14 @@ int main(int argc, char** argv) {
                 scene.integrator.epsilon, scene.solver.tolerance, scene.solver.preconditioner.c_str(),
                 scene.solver.resistance.c_str());
     std::printf("# %d warm-up steps, %d timed steps, median of %d repeats%s%s\n\n", warmup, steps, repeat,
-                hostCgLoop ? ", CG loop driven from the host" : "", noPhaseTiming ? ", no phase timing" : "");
+                modes.hostCgLoop ? ", CG loop driven from the host" : "", modes.noPhaseTiming ? ", no phase timing" : "");
+    if (modes.noCgGraph) std::printf("# device loop without CUDA graphs\n");
+    if (!concurrent.empty()) {
+      std::printf("| runs at once | ms per step per run (median) | steps per second, all runs | strain units per hour, all runs | per run |\n");
+      std::printf("|---|---|---|---|---|\n");
+      for (int k : concurrent) measureConcurrent(scene, start, k, threads.front(), warmup, steps, modes);
+      return 0;
+    }
     std::printf("| threads | time per step (ms) | CG iterations per solve | steps per strain | time per strain (s) | pair blocks per particle | CG µs per iteration |\n");
     std::printf("|---|---|---|---|---|---|---|\n");
     for (int t : threads) {
@@ -212,7 +296,7 @@ int main(int argc, char** argv) {
       double blocks = 0;
       std::map<std::string, PhaseCounter> phases;
       for (int r = 0; r < repeat; ++r) {
-        const Measurement m = measure(scene, start, t, warmup, steps, hostCgLoop, noPhaseTiming);
+        const Measurement m = measure(scene, start, t, warmup, steps, modes);
         perStep.push_back(m.secondsPerStep);
         iterations.push_back(m.iterationsPerSolve);
         stepsPerStrain.push_back(m.stepsPerStrain);

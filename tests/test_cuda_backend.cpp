@@ -101,10 +101,6 @@ class ReportObserved : public ::testing::Environment {
 };
 ::testing::Environment* const kReport = ::testing::AddGlobalTestEnvironment(new ReportObserved);
 
-// The features behind the backend's DENSUS_CUDA_UNVALIDATED gate (device CG loop, spring
-// dimers) are what these tests validate.
-const int kUnvalidated = ::setenv("DENSUS_CUDA_UNVALIDATED", "1", 1);
-
 // Column-wise relative comparison of two solver vectors; names the first mismatches.
 ::testing::AssertionResult vectorsAgree(const std::vector<double>& cpu,
                                         const std::vector<double>& gpu, double tolerance,
@@ -481,6 +477,8 @@ TEST(CudaBackend, PreconditionerAndCgVectorOperationsMatch) {
 // The device-resident CG loop against conjugate_gradient.cpp's host-driven loop on the same
 // backend: same kernels, same reductions, so X, the iteration count, the residual history and the
 // failure must be bitwise equal, also when the loop stops on the iteration limit or a stall.
+// Three ways of running the same loop: the device loop as CUDA graphs of a few iterations (the
+// default), the device loop as separate launches, and the host-driven loop.
 TEST(CudaBackend, DeviceCgLoopIsTheHostDrivenLoopBitwise) {
   if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
   for (int count : {500, 3000})
@@ -497,23 +495,27 @@ TEST(CudaBackend, DeviceCgLoopIsTheHostDrivenLoopBitwise) {
       options.tolerance = 1e-10;
       options.maxIterations = limit;
       options.stallIterations = limit == 7 ? 3 : options.stallIterations;
-      CgResult result[2];
-      std::vector<double> x[2];
-      for (int host = 0; host < 2; ++host) {
-        gpu.setDeviceLoop(host == 0);
+      CgResult result[3];
+      std::vector<double> x[3];
+      for (int mode = 0; mode < 3; ++mode) {  // graph, launches, host
+        gpu.setDeviceLoop(mode < 2);
+        gpu.setCgGraph(mode == 0);
         gpu.uploadVector(SolverVector::X, guess);
-        result[host] = conjugateGradient(gpu, options);
-        x[host] = gpu.downloadVector(SolverVector::X);
+        result[mode] = conjugateGradient(gpu, options);
+        x[mode] = gpu.downloadVector(SolverVector::X);
       }
-      const std::string where = std::to_string(count) + " spheres, limit " + std::to_string(limit);
-      EXPECT_EQ(result[0].iterations, result[1].iterations) << where;
-      EXPECT_EQ(result[0].converged, result[1].converged) << where;
-      EXPECT_EQ(result[0].failure, result[1].failure) << where;
-      EXPECT_EQ(result[0].residual, result[1].residual) << where;
-      EXPECT_EQ(result[0].history, result[1].history) << where;
-      EXPECT_EQ(x[0], x[1]) << where;
-      if (limit == 5000) EXPECT_TRUE(result[0].converged) << where;
-      else EXPECT_FALSE(result[0].converged) << where;
+      for (int mode = 1; mode < 3; ++mode) {
+        const std::string where = std::to_string(count) + " spheres, limit " + std::to_string(limit) +
+                                  (mode == 1 ? ", graph vs launches" : ", graph vs host loop");
+        EXPECT_EQ(result[0].iterations, result[mode].iterations) << where;
+        EXPECT_EQ(result[0].converged, result[mode].converged) << where;
+        EXPECT_EQ(result[0].failure, result[mode].failure) << where;
+        EXPECT_EQ(result[0].residual, result[mode].residual) << where;
+        EXPECT_EQ(result[0].history, result[mode].history) << where;
+        EXPECT_EQ(x[0], x[mode]) << where;
+      }
+      if (limit == 5000) EXPECT_TRUE(result[0].converged);
+      else EXPECT_FALSE(result[0].converged);
     }
 }
 

@@ -7,7 +7,6 @@
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 export LD_LIBRARY_PATH=$PWD/.device/lib
-export DENSUS_CUDA_UNVALIDATED=1   # device CG loop and spring dimers (src/backends/cuda/cuda_backend.cu)
 B=$PWD/.device/bin
 { nvidia-smi -L; nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv; nproc; date -u; } > "$out/gpu.txt" 2>&1
 timeout 200 "$B/densus_tests" --gtest_filter='Cuda*' > "$out/cuda_tests.log" 2>&1; echo "rc=$?" >> "$out/cuda_tests.log"

@@ -7,7 +7,6 @@
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 export LD_LIBRARY_PATH=$PWD/.device/lib
-export DENSUS_CUDA_UNVALIDATED=1
 B=$PWD/.device/bin
 { nvidia-smi -L; nproc; date -u; } > "$out/gpu.txt" 2>&1
 tp() { local t=$1; shift; timeout "$t" "$B/bench_throughput" "$@"; }

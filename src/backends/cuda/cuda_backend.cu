@@ -84,12 +84,13 @@ struct CudaBackend::Impl {
   CgControl* cgHost = nullptr;  // pinned, for the asynchronous read-back of the loop's state
   DeviceBuffer<double> cgHistory;
   int lastCgIterations = 0;
-  // Not yet run on a GPU (2026-12-16): the device CG loop and spring dimers are on only with
-  // DENSUS_CUDA_UNVALIDATED=1 (the CUDA tests set it) until tests/test_cuda_backend.cpp has
-  // passed on a device; then this gate goes.
-  bool unvalidated = std::getenv("DENSUS_CUDA_UNVALIDATED") != nullptr &&
-                     std::string(std::getenv("DENSUS_CUDA_UNVALIDATED")) == "1";
-  bool deviceLoop = unvalidated;
+  bool deviceLoop = true;  // setDeviceLoop(false): the host-driven loop (tests, before/after)
+  // The device loop launches its iterations as one CUDA graph of kGraphIterations iterations
+  // (10 kernels each): at N = 1000 an iteration is bound by launch latency. Re-captured every
+  // solve (the pair arrays may have moved), updated in place when the topology allows.
+  static constexpr int kGraphIterations = 4;
+  bool cgGraph = true;
+  cudaGraphExec_t cgGraphExec = nullptr;
   DeviceBuffer<Vec6> velocityPredictor, lastVelocity, velocityWork;
   DeviceBuffer<Vec3> displacementPredictor;
   double lastGammaDot = 0;
@@ -111,7 +112,9 @@ struct CudaBackend::Impl {
       cudaGetLastError();
       throw std::runtime_error("CUDA backend: no CUDA device is available");
     }
-    DENSUS_CUDA_CHECK(cudaStreamCreate(&stream));
+    // Non-blocking: several backends (threads of one process) share the GPU without the legacy
+    // default stream serialising them.
+    DENSUS_CUDA_CHECK(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking));
     DENSUS_CUDA_CHECK(cudaMallocHost(reinterpret_cast<void**>(&cgHost), sizeof(CgControl)));
     cgControl.resize(1);
     ws.stream = stream;
@@ -122,6 +125,39 @@ struct CudaBackend::Impl {
       cudaStreamDestroy(stream);
     }
     if (cgHost != nullptr) cudaFreeHost(cgHost);
+    if (cgGraphExec != nullptr) cudaGraphExecDestroy(cgGraphExec);
+  }
+
+  // Captures kGraphIterations CG iterations into cgGraphExec.
+  void captureCgIterations(const CgVectors& v) {
+    reserveCgWorkspace(n, ws);
+    cudaGraph_t graph = nullptr;
+    DENSUS_CUDA_CHECK(cudaStreamBeginCapture(stream, cudaStreamCaptureModeThreadLocal));
+    try {
+      for (int k = 0; k < kGraphIterations; ++k)
+        cgIteration(particles(), pairView(), hydroView(), box, params, preconditioner.data(), v,
+                    cgControl.data(), ws);
+    } catch (...) {
+      cudaStreamEndCapture(stream, &graph);
+      if (graph != nullptr) cudaGraphDestroy(graph);
+      throw;
+    }
+    DENSUS_CUDA_CHECK(cudaStreamEndCapture(stream, &graph));
+    if (cgGraphExec != nullptr) {
+      cudaGraphExecUpdateResultInfo info;
+      if (cudaGraphExecUpdate(cgGraphExec, graph, &info) != cudaSuccess) {
+        cudaGetLastError();
+        cudaGraphExecDestroy(cgGraphExec);
+        cgGraphExec = nullptr;
+      }
+    }
+    if (cgGraphExec == nullptr) {
+      const cudaError_t e = cudaGraphInstantiate(&cgGraphExec, graph, 0);
+      cudaGraphDestroy(graph);
+      DENSUS_CUDA_CHECK(e);
+    } else {
+      cudaGraphDestroy(graph);
+    }
   }
 
   bool frictional() const { return params.contact && params.contactLaw.mu > 0; }
@@ -203,10 +239,6 @@ void CudaBackend::configure(const PhysicsParameters& parameters) { impl_->params
 void CudaBackend::upload(const SimulationState& state) {
   Impl& d = *impl_;
   cudaStream_t s = d.stream;
-  if (!state.bonds.empty() && !d.unvalidated)
-    throw InputError("particles.shape = \"dimer\": spring dimers on backend.name = \"cuda\" are implemented but "
-                     "not yet checked against the CPU on a GPU; use backend.name = \"cpu\" (or set "
-                     "DENSUS_CUDA_UNVALIDATED=1 to try them)");
   if (!state.bonds.empty() && d.params.rigidDimers)
     throw InputError("dimer.bond = \"rigid\": not available with backend.name = \"cuda\" "
                      "(allowed there: \"spring\"; or use backend.name = \"cpu\")");
@@ -550,6 +582,7 @@ void CudaBackend::updateDirection(const Pair2& beta) {
 
 void CudaBackend::setDeviceLoop(bool on) { impl_->deviceLoop = on; }
 void CudaBackend::setPhaseTiming(bool on) { impl_->phaseTiming = on; }
+void CudaBackend::setCgGraph(bool on) { impl_->cgGraph = on; }
 
 bool CudaBackend::runConjugateGradient(const CgOptions& options, CgResult& result) {
   Impl& d = *impl_;
@@ -591,10 +624,17 @@ bool CudaBackend::runConjugateGradient(const CgOptions& options, CgResult& resul
   // Read the state back after about as many iterations as the last solve took, then every few:
   // iterations launched after the loop's end are no-ops, so this choice changes only the cost.
   int chunk = std::max(1, (3 * d.lastCgIterations) / 4);
+  const bool graph = d.cgGraph && c.active && !detail::syncEveryKernel();
+  if (graph) d.captureCgIterations(v);
   while (c.active) {
-    for (int k = 0; k < chunk; ++k)
-      cgIteration(d.particles(), d.pairView(), d.hydroView(), d.box, d.params,
-                  d.preconditioner.data(), v, d.cgControl.data(), d.ws);
+    if (graph) {
+      for (int k = 0; k < chunk; k += Impl::kGraphIterations)
+        DENSUS_CUDA_CHECK(cudaGraphLaunch(d.cgGraphExec, d.stream));
+    } else {
+      for (int k = 0; k < chunk; ++k)
+        cgIteration(d.particles(), d.pairView(), d.hydroView(), d.box, d.params,
+                    d.preconditioner.data(), v, d.cgControl.data(), d.ws);
+    }
     DENSUS_CUDA_CHECK(cudaMemcpyAsync(d.cgHost, d.cgControl.data(), sizeof(CgControl),
                                       cudaMemcpyDeviceToHost, d.stream));
     d.sync();

@@ -54,6 +54,9 @@ class CudaBackend final : public Backend {
   // Phase timing drains the stream at the end of every phase; off, phases count calls only
   // (seconds 0) and the host synchronises only where it needs a value (benchmarks).
   void setPhaseTiming(bool on);
+  // The device loop's iterations as one CUDA graph of a few iterations (default) or as
+  // separate kernel launches (before/after measurements).
+  void setCgGraph(bool on);
 
   StressSplit stresslets() override;
   double maxVelocity(double gammaDot) override;

@@ -198,5 +198,8 @@ struct CgVectors {
 void cgIteration(const ParticleView& pt, const PairView& pv, const HydroView& hv,
                  const LeesEdwardsBox& box, const PhysicsParameters& prm, const double* M,
                  const CgVectors& v, CgControl* control, Workspace& ws);
+// Grows the CUB scratch to what cgIteration's reductions need for n particles, so that the
+// iteration allocates nothing (a CUDA graph captures the scratch pointer).
+void reserveCgWorkspace(std::size_t n, Workspace& ws);
 
 }  // namespace densus::cuda

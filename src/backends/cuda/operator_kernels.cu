@@ -324,6 +324,20 @@ void updateDirection(std::size_t n, const Pair2& beta, const double* Z, double* 
 }
 
 
+void reserveCgWorkspace(std::size_t n, Workspace& ws) {
+  if (n == 0) return;
+  std::size_t bytes2 = 0, bytes4 = 0;
+  auto in2 = thrust::make_transform_iterator(thrust::make_counting_iterator<std::size_t>(0),
+                                             DotItem{nullptr, nullptr});
+  auto in4 = thrust::make_transform_iterator(thrust::make_counting_iterator<std::size_t>(0),
+                                             ResidualItem{nullptr, nullptr});
+  DENSUS_CUDA_CHECK(cub::DeviceReduce::Reduce(nullptr, bytes2, in2, static_cast<Sum2*>(nullptr), n,
+                                              detail::SumOp{}, Sum2{{0, 0}}, ws.stream));
+  DENSUS_CUDA_CHECK(cub::DeviceReduce::Reduce(nullptr, bytes4, in4, static_cast<Sum4*>(nullptr), n,
+                                              detail::SumOp{}, Sum4{{0, 0, 0, 0}}, ws.stream));
+  ws.tempFor(bytes2 > bytes4 ? bytes2 : bytes4);
+}
+
 void cgIteration(const ParticleView& pt, const PairView& pv, const HydroView& hv,
                  const LeesEdwardsBox& box, const PhysicsParameters& prm, const double* M,
                  const CgVectors& v, CgControl* control, Workspace& ws) {

@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Device call 3 of issue 4: the CUDA tests, then N = 1000 from the sheared steady state: the
+# device loop as CUDA graphs against separate launches and the host loop; concurrent runs as
+# threads of one process (own stream each) at 1..16 runs; the CPU backend on 2 host cores.
+# Usage on the GPU host: bash bench/device/issue4_graphs.sh OUT_DIR   (binaries in .device)
+set -u
+out=${1:?out dir}; mkdir -p "$out"
+export LD_LIBRARY_PATH=$PWD/.device/lib
+B=$PWD/.device/bin
+{ nvidia-smi -L; nproc; date -u; } > "$out/gpu.txt" 2>&1
+timeout 200 "$B/densus_tests" --gtest_filter='Cuda*' > "$out/cuda_tests.log" 2>&1; echo "rc=$?" >> "$out/cuda_tests.log"
+conf=(scenes/default.toml --set control.value=1.0 --configuration bench/data/spheres_N1000_phi050_tau1_strain10.conf)
+tp() { timeout 150 "$B/bench_throughput" "$@"; }
+for mode in "" "--no-cg-graph" "--host-cg-loop"; do
+  for timing in "" "--no-phase-timing"; do
+    echo "## cuda N=1000 $mode $timing" >> "$out/n1000.log"
+    tp "${conf[@]}" --set backend.name=\"cuda\" --threads 4 --warmup 50 --steps 300 --repeat 3 --phases $mode $timing >> "$out/n1000.log" 2>&1
+  done
+done
+echo "## cpu N=1000" >> "$out/n1000.log"
+tp "${conf[@]}" --threads 2 --warmup 50 --steps 300 --repeat 3 >> "$out/n1000.log" 2>&1
+for mode in "" "--no-cg-graph"; do
+  echo "## concurrent in one process $mode" >> "$out/concurrent.log"
+  tp "${conf[@]}" --set backend.name=\"cuda\" --threads 1 --warmup 30 --steps 400 --no-phase-timing --concurrent 1,2,4,8,16 $mode >> "$out/concurrent.log" 2>&1
+done
+echo "## cuda N=100000 and 1000000 (graph)" >> "$out/large.log"
+tp scenes/default.toml --set backend.name=\"cuda\" --set particles.count=100000 --threads 16 --warmup 10 --steps 60 --repeat 3 --phases >> "$out/large.log" 2>&1
+echo done > "$out/finished"
