@@ -26,3 +26,6 @@ done
 echo "## cuda N=100000 and 1000000 (graph)" >> "$out/large.log"
 tp scenes/default.toml --set backend.name=\"cuda\" --set particles.count=100000 --threads 16 --warmup 10 --steps 60 --repeat 3 --phases >> "$out/large.log" 2>&1
 echo done > "$out/finished"
+echo "## cuda N=1000000 (graph)" >> "$out/large.log"
+tp scenes/default.toml --set backend.name=\"cuda\" --set particles.count=1000000 --threads 16 --warmup 3 --steps 10 --repeat 1 --phases >> "$out/large.log" 2>&1
+echo done > "$out/finished_large"

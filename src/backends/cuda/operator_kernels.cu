@@ -80,23 +80,46 @@ __global__ void preconditionerKernel(std::size_t n, ParticleView pt, PairView pv
   }
 }
 
-// y = R_FU x for particle p's row, both columns.
-__global__ void applyResistanceKernel(std::size_t n, ParticleView pt, PairView pv, HydroView hv,
+// y = R_FU x for particle p's row, both columns, with kRowLanes threads per particle (lanes of
+// one warp): lane l takes the row's entries l, l + kRowLanes, ...; a fixed shuffle tree sums the
+// lanes, and lane 0 adds the drag and the bond row. A particle has about six entries: one
+// thread per particle left most of the GPU idle at N = 1000 and serialised the dependent loads
+// (entry, pair, block, both velocities) six times over.
+constexpr unsigned kRowLanes = 8;
+
+__device__ inline double laneSum(double v) {
+  for (unsigned offset = kRowLanes / 2; offset > 0; offset /= 2)
+    v += __shfl_xor_sync(0xffffffffu, v, offset, kRowLanes);
+  return v;
+}
+__device__ inline Vec3 laneSum(Vec3 v) { return {laneSum(v.x), laneSum(v.y), laneSum(v.z)}; }
+
+__global__ void applyResistanceKernel(std::size_t count, ParticleView pt, PairView pv, HydroView hv,
                                       LeesEdwardsBox box, PhysicsParameters prm, const double* x,
                                       double* y, const int* active) {
-  const std::size_t p = threadIndex();
-  if (p >= n || (active != nullptr && *active == 0)) return;
-  const double at = dragTranslation(pt.radius[p]), ar = dragRotation(pt.radius[p]);
-  Vec6 y0 = loadVec6(x, p, 0), y1 = loadVec6(x, p, 1);
-  y0 = Vec6{at * y0.lin, ar * y0.ang};
-  y1 = Vec6{at * y1.lin, ar * y1.ang};
-  for (std::uint32_t e = hv.start[p]; e < hv.start[p + 1]; ++e) {
-    const HydroEntry h = hv.rows[e];
-    const std::uint32_t i = pv.i[h.pair], j = pv.j[h.pair];
-    const lubrication::PairResistance res = hydroBlock(hv, h, pt, pv, box, prm);
-    y0 += lubrication::applyRow(res, h.first, loadVec6(x, i, 0), loadVec6(x, j, 0));
-    y1 += lubrication::applyRow(res, h.first, loadVec6(x, i, 1), loadVec6(x, j, 1));
+  if (active != nullptr && *active == 0) return;  // uniform over the grid
+  // No early return below: every lane of the warp takes part in the shuffles.
+  const std::size_t idx = threadIndex();
+  const std::size_t p = idx / kRowLanes;
+  const unsigned lane = static_cast<unsigned>(idx % kRowLanes);
+  const bool valid = idx < count;
+  Vec6 y0, y1;
+  if (valid) {
+    for (std::uint32_t e = hv.start[p] + lane; e < hv.start[p + 1]; e += kRowLanes) {
+      const HydroEntry h = hv.rows[e];
+      const std::uint32_t i = pv.i[h.pair], j = pv.j[h.pair];
+      const lubrication::PairResistance res = hydroBlock(hv, h, pt, pv, box, prm);
+      y0 += lubrication::applyRow(res, h.first, loadVec6(x, i, 0), loadVec6(x, j, 0));
+      y1 += lubrication::applyRow(res, h.first, loadVec6(x, i, 1), loadVec6(x, j, 1));
+    }
   }
+  y0 = Vec6{laneSum(y0.lin), laneSum(y0.ang)};
+  y1 = Vec6{laneSum(y1.lin), laneSum(y1.ang)};
+  if (!valid || lane != 0) return;
+  const double at = dragTranslation(pt.radius[p]), ar = dragRotation(pt.radius[p]);
+  const Vec6 x0 = loadVec6(x, p, 0), x1 = loadVec6(x, p, 1);
+  y0 = Vec6{at * x0.lin, ar * x0.ang} + y0;
+  y1 = Vec6{at * x1.lin, ar * x1.ang} + y1;
   if (hv.bondOf != nullptr && hv.bondOf[p] >= 0) {  // the bond dashpot row (cpu bondRow)
     const int b = hv.bondOf[p];
     const std::uint32_t i = hv.bondI[b], j = hv.bondJ[b];
@@ -285,7 +308,7 @@ void computePreconditioner(const ParticleView& pt, const PairView& pv, const Hyd
 void applyResistance(const ParticleView& pt, const PairView& pv, const HydroView& hv,
                      const LeesEdwardsBox& box, const PhysicsParameters& prm, const double* x,
                      double* y, cudaStream_t stream) {
-  DENSUS_LAUNCH(applyResistanceKernel, pt.n, stream, pt, pv, hv, box, prm, x, y,
+  DENSUS_LAUNCH(applyResistanceKernel, pt.n * kRowLanes, stream, pt, pv, hv, box, prm, x, y,
                 static_cast<const int*>(nullptr));
 }
 
@@ -343,7 +366,7 @@ void cgIteration(const ParticleView& pt, const PairView& pv, const HydroView& hv
                  const CgVectors& v, CgControl* control, Workspace& ws) {
   const std::size_t n = pt.n;
   const int* active = &control->active;
-  DENSUS_LAUNCH(applyResistanceKernel, n, ws.stream, pt, pv, hv, box, prm, v.P, v.Q, active);
+  DENSUS_LAUNCH(applyResistanceKernel, n * kRowLanes, ws.stream, pt, pv, hv, box, prm, v.P, v.Q, active);
   detail::transformReduceOnDevice(n, DotItem{v.P, v.Q}, detail::SumOp{}, Sum2{{0, 0}},
                                   reinterpret_cast<Sum2*>(control->pq), ws);
   DENSUS_LAUNCH(cgAlphaKernel, 1, ws.stream, control);
