@@ -132,24 +132,23 @@ __global__ void applyResistanceKernel(std::size_t count, ParticleView pt, PairVi
   storeVec6(y, p, 1, y1);
 }
 
-__global__ void preconditionKernel(std::size_t n, bool blockJacobi, const double* M, const double* r,
-                                   double* z, const int* active) {
-  const std::size_t p = threadIndex();
-  if (p >= n || (active != nullptr && *active == 0)) return;
-  for (int c = 0; c < 2; ++c) {
-    const double* rp = r + p * kStride + c * 6;
-    double* zp = z + p * kStride + c * 6;
-    if (blockJacobi) {
-      const double* m = M + p * 36;
-      for (int a = 0; a < 6; ++a) {
-        double s = 0;
-        for (int b = 0; b < 6; ++b) s += m[a * 6 + b] * rp[b];
-        zp[a] = s;
-      }
-    } else {
-      const double* d = M + p * 6;
-      for (int a = 0; a < 6; ++a) zp[a] = d[a] * rp[a];
-    }
+// z = M r with one thread per value (12 per particle: column c, row a), so that the threads of a
+// warp read neighbouring rows of M and r: one thread per particle read 288 strided bytes of M
+// each, which at N = 1e6 cost more than the operator itself.
+__global__ void preconditionKernel(std::size_t size, bool blockJacobi, const double* M,
+                                   const double* r, double* z, const int* active) {
+  const std::size_t idx = threadIndex();
+  if (idx >= size || (active != nullptr && *active == 0)) return;
+  const std::size_t p = idx / kStride;
+  const int a = static_cast<int>(idx % 6);
+  const double* rp = r + (idx - a);  // the 6 values of this particle and column
+  if (blockJacobi) {
+    const double* m = M + p * 36 + a * 6;
+    double s = 0;
+    for (int b = 0; b < 6; ++b) s += m[b] * rp[b];
+    z[idx] = s;
+  } else {
+    z[idx] = M[p * 6 + a] * r[idx];
   }
 }
 
@@ -260,16 +259,14 @@ __host__ __device__ inline Sum4 operator+(const Sum4& a, const Sum4& b) {
   return {{a.c[0] + b.c[0], a.c[1] + b.c[1], a.c[2] + b.c[2], a.c[3] + b.c[3]}};
 }
 
+// Reduction items over the 12 n values (coalesced reads; the column of value idx is
+// (idx % 12) / 6), not over particles: a per-particle item read 12 strided values per array.
 struct DotItem {
   const double* a;
   const double* b;
-  __device__ Sum2 operator()(std::size_t p) const {
+  __device__ Sum2 operator()(std::size_t idx) const {
     Sum2 s{{0, 0}};
-    for (int c = 0; c < 2; ++c)
-      for (int k = 0; k < 6; ++k) {
-        const std::size_t idx = p * kStride + c * 6 + k;
-        s.c[c] += a[idx] * b[idx];
-      }
+    s.c[columnOf(idx)] = a[idx] * b[idx];
     return s;
   }
 };
@@ -277,14 +274,11 @@ struct DotItem {
 struct ResidualItem {
   const double* R;
   const double* Z;
-  __device__ Sum4 operator()(std::size_t p) const {
+  __device__ Sum4 operator()(std::size_t idx) const {
     Sum4 s{{0, 0, 0, 0}};
-    for (int c = 0; c < 2; ++c)
-      for (int k = 0; k < 6; ++k) {
-        const std::size_t idx = p * kStride + c * 6 + k;
-        s.c[c] += R[idx] * Z[idx];
-        s.c[2 + c] += R[idx] * R[idx];
-      }
+    const int c = columnOf(idx);
+    s.c[c] = R[idx] * Z[idx];
+    s.c[2 + c] = R[idx] * R[idx];
     return s;
   }
 };
@@ -314,11 +308,11 @@ void applyResistance(const ParticleView& pt, const PairView& pv, const HydroView
 
 void applyPreconditioner(std::size_t n, bool blockJacobi, const double* M, const double* r, double* z,
                          cudaStream_t stream) {
-  DENSUS_LAUNCH(preconditionKernel, n, stream, blockJacobi, M, r, z, static_cast<const int*>(nullptr));
+  DENSUS_LAUNCH(preconditionKernel, n * kStride, stream, blockJacobi, M, r, z, static_cast<const int*>(nullptr));
 }
 
 Pair2 dotColumns(std::size_t n, const double* a, const double* b, Workspace& ws) {
-  const Sum2 s = detail::transformReduce(n, DotItem{a, b}, detail::SumOp{}, Sum2{{0, 0}}, ws);
+  const Sum2 s = detail::transformReduce(n * kStride, DotItem{a, b}, detail::SumOp{}, Sum2{{0, 0}}, ws);
   return {s.c[0], s.c[1]};
 }
 
@@ -337,7 +331,7 @@ void advanceIterate(std::size_t n, const Pair2& alpha, const double* P, const do
 
 std::array<Pair2, 2> residualNorms(std::size_t n, const double* R, const double* Z, Workspace& ws) {
   const Sum4 s =
-      detail::transformReduce(n, ResidualItem{R, Z}, detail::SumOp{}, Sum4{{0, 0, 0, 0}}, ws);
+      detail::transformReduce(n * kStride, ResidualItem{R, Z}, detail::SumOp{}, Sum4{{0, 0, 0, 0}}, ws);
   return {Pair2{s.c[0], s.c[1]}, Pair2{s.c[2], s.c[3]}};
 }
 
@@ -354,9 +348,9 @@ void reserveCgWorkspace(std::size_t n, Workspace& ws) {
                                              DotItem{nullptr, nullptr});
   auto in4 = thrust::make_transform_iterator(thrust::make_counting_iterator<std::size_t>(0),
                                              ResidualItem{nullptr, nullptr});
-  DENSUS_CUDA_CHECK(cub::DeviceReduce::Reduce(nullptr, bytes2, in2, static_cast<Sum2*>(nullptr), n,
+  DENSUS_CUDA_CHECK(cub::DeviceReduce::Reduce(nullptr, bytes2, in2, static_cast<Sum2*>(nullptr), n * kStride,
                                               detail::SumOp{}, Sum2{{0, 0}}, ws.stream));
-  DENSUS_CUDA_CHECK(cub::DeviceReduce::Reduce(nullptr, bytes4, in4, static_cast<Sum4*>(nullptr), n,
+  DENSUS_CUDA_CHECK(cub::DeviceReduce::Reduce(nullptr, bytes4, in4, static_cast<Sum4*>(nullptr), n * kStride,
                                               detail::SumOp{}, Sum4{{0, 0, 0, 0}}, ws.stream));
   ws.tempFor(bytes2 > bytes4 ? bytes2 : bytes4);
 }
@@ -367,12 +361,12 @@ void cgIteration(const ParticleView& pt, const PairView& pv, const HydroView& hv
   const std::size_t n = pt.n;
   const int* active = &control->active;
   DENSUS_LAUNCH(applyResistanceKernel, n * kRowLanes, ws.stream, pt, pv, hv, box, prm, v.P, v.Q, active);
-  detail::transformReduceOnDevice(n, DotItem{v.P, v.Q}, detail::SumOp{}, Sum2{{0, 0}},
+  detail::transformReduceOnDevice(n * kStride, DotItem{v.P, v.Q}, detail::SumOp{}, Sum2{{0, 0}},
                                   reinterpret_cast<Sum2*>(control->pq), ws);
   DENSUS_LAUNCH(cgAlphaKernel, 1, ws.stream, control);
   DENSUS_LAUNCH(cgAdvanceKernel, n * kStride, ws.stream, control, v.P, v.Q, v.X, v.R);
-  DENSUS_LAUNCH(preconditionKernel, n, ws.stream, prm.blockJacobi, M, v.R, v.Z, active);
-  detail::transformReduceOnDevice(n, ResidualItem{v.R, v.Z}, detail::SumOp{}, Sum4{{0, 0, 0, 0}},
+  DENSUS_LAUNCH(preconditionKernel, n * kStride, ws.stream, prm.blockJacobi, M, v.R, v.Z, active);
+  detail::transformReduceOnDevice(n * kStride, ResidualItem{v.R, v.Z}, detail::SumOp{}, Sum4{{0, 0, 0, 0}},
                                   reinterpret_cast<Sum4*>(control->sums), ws);
   DENSUS_LAUNCH(cgControlKernel, 1, ws.stream, control, v.history);
   DENSUS_LAUNCH(cgDirectionKernel, n * kStride, ws.stream, control, v.Z, v.P);

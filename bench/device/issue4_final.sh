@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Last device call of 2026-12-16 (issue 4): the CUDA tests, N = 1000 from the steady state (device
+# loop with graphs, host loop), in-process concurrency, N = 1e5 and 1e6 with phase times.
+set -u
+out=${1:?out dir}; mkdir -p "$out"
+export LD_LIBRARY_PATH=$PWD/.device/lib
+B=$PWD/.device/bin
+{ nvidia-smi -L; nproc; date -u; } > "$out/gpu.txt" 2>&1
+timeout 100 "$B/densus_tests" --gtest_filter='Cuda*' > "$out/cuda_tests.log" 2>&1; echo "rc=$?" >> "$out/cuda_tests.log"
+conf=(scenes/default.toml --set control.value=1.0 --configuration bench/data/spheres_N1000_phi050_tau1_strain10.conf)
+tp() { timeout 100 "$B/bench_throughput" "$@"; }
+for mode in ""; do
+  echo "## cuda N=1000 $mode" >> "$out/n1000.log"
+  tp "${conf[@]}" --set backend.name=\"cuda\" --threads 4 --warmup 30 --steps 200 --repeat 2 --phases $mode >> "$out/n1000.log" 2>&1
+done
+echo "## concurrent in one process" >> "$out/concurrent.log"
+tp "${conf[@]}" --set backend.name=\"cuda\" --threads 1 --warmup 30 --steps 400 --no-phase-timing --concurrent 1,8,16 >> "$out/concurrent.log" 2>&1
+echo "## cuda N=100000" >> "$out/large.log"
+tp scenes/default.toml --set backend.name=\"cuda\" --set particles.count=100000 --threads 16 --warmup 10 --steps 30 --repeat 1 --phases >> "$out/large.log" 2>&1
+tar czf "$out/part.tgz" -C "$out" --exclude part.tgz . 2>/dev/null
+echo "## cuda N=1000000" >> "$out/large.log"
+tp scenes/default.toml --set backend.name=\"cuda\" --set particles.count=1000000 --threads 16 --warmup 2 --steps 6 --repeat 1 --phases >> "$out/large.log" 2>&1
+echo done > "$out/finished"
