@@ -308,3 +308,61 @@ TEST_F(SweepTest, FailingPointIsReportedAndTheOthersStillRun) {
   EXPECT_NE(r.output.find("1 done, 0 skipped (already completed), 1 failed"), std::string::npos) << r.output;
   EXPECT_EQ(densus::pointStatus(out / "s" / "001_seed=2"), densus::PointStatus::Finished);
 }
+
+// --in-process (the mode points on backend cuda always use, so that their runs share the GPU)
+// runs the points as threads of the sweep: the same final configurations as child processes,
+// bit for bit (one OpenMP thread per point either way), logs in each point's run.log.
+TEST_F(SweepTest, InProcessPointsEqualChildProcessPointsBitwise) {
+  const fs::path file = sweep("\"particles.seed\" = [1, 2, 3]\n");
+  const fs::path threads = dir_ / "threads", processes = dir_ / "processes";
+  const Result a = runDensus("sweep " + file.string() + " --out " + threads.string() + " --jobs 2 --in-process");
+  ASSERT_EQ(a.code, 0) << a.output;
+  EXPECT_NE(a.output.find("3 done, 0 skipped"), std::string::npos) << a.output;
+  EXPECT_NE(a.output.find("(in this process)"), std::string::npos) << a.output;
+  const Result b = runDensus("sweep " + file.string() + " --out " + processes.string() + " --jobs 2");
+  ASSERT_EQ(b.code, 0) << b.output;
+  EXPECT_EQ(b.output.find("(in this process)"), std::string::npos) << b.output;
+  for (const char* point : {"000_seed=1", "001_seed=2", "002_seed=3"}) {
+    const fs::path t = threads / "s" / point, p = processes / "s" / point;
+    EXPECT_EQ(densus::pointStatus(t), densus::PointStatus::Finished) << t;
+    const std::string conf = readText(t / "final.conf");
+    EXPECT_FALSE(conf.empty()) << t;
+    EXPECT_EQ(conf, readText(p / "final.conf")) << point;
+    EXPECT_NE(readText(t / "run.log").find("steps to strain"), std::string::npos) << t;
+  }
+}
+
+TEST_F(SweepTest, FailingInProcessPointIsReportedAndTheOthersStillRun) {
+  const fs::path file = sweep("\"particles.seed\" = [1, 2]\n");
+  const fs::path out = dir_ / "out";
+  const fs::path bad = out / "s" / "000_seed=1";
+  fs::create_directories(bad / "trajectory.h5");
+  const Result r = runDensus("sweep " + file.string() + " --out " + out.string() + " --jobs 2 --in-process");
+  EXPECT_EQ(r.code, 1) << r.output;
+  EXPECT_NE(r.output.find("FAILED " + bad.string() + " (exit code"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("1 done, 0 skipped (already completed), 1 failed"), std::string::npos) << r.output;
+  EXPECT_NE(readText(bad / "run.log").find("densus: error:"), std::string::npos) << readText(bad / "run.log");
+  EXPECT_EQ(densus::pointStatus(out / "s" / "001_seed=2"), densus::PointStatus::Finished);
+}
+
+// SIGTERM to an in-process sweep: its running points stop after their step with a checkpoint
+// (run.log says so), no new point starts, and the next sweep resumes them to completion.
+TEST_F(SweepTest, StoppedInProcessSweepLeavesCheckpointsAndResumes) {
+  const fs::path file = sweep("\"particles.seed\" = [1, 2, 3]\n",
+                              "[sweep.set]\n\"integrator.end_strain\" = 1.5\n\"output.checkpoint_interval\" = 0.05\n");
+  const fs::path out = dir_ / "out";
+  const Result stopped = runCommand("{ " + std::string(DENSUS_BINARY) + " sweep " + file.string() + " --out " +
+                                    out.string() + " --jobs 2 --in-process & pid=$!; sleep 1; kill -TERM $pid; wait $pid; }");
+  ASSERT_EQ(stopped.code, 1) << stopped.output;
+  EXPECT_NE(stopped.output.find("stop requested: 1 point(s) not started"), std::string::npos) << stopped.output;
+  for (const char* point : {"000_seed=1", "001_seed=2"}) {
+    const fs::path d = out / "s" / point;
+    EXPECT_EQ(densus::pointStatus(d), densus::PointStatus::Killed) << d;
+    EXPECT_TRUE(fs::exists(d / "checkpoint.bin")) << d;
+    EXPECT_NE(readText(d / "run.log").find("stopped, checkpoint written"), std::string::npos) << readText(d / "run.log");
+  }
+  const Result resumed = runDensus("sweep " + file.string() + " --out " + out.string() + " --jobs 2 --in-process");
+  ASSERT_EQ(resumed.code, 0) << resumed.output;
+  EXPECT_NE(resumed.output.find("resuming " + (out / "s" / "000_seed=1").string()), std::string::npos) << resumed.output;
+  EXPECT_NE(resumed.output.find("3 done, 0 skipped"), std::string::npos) << resumed.output;
+}

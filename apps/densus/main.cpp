@@ -91,6 +91,8 @@ int main(int argc, char** argv) {
   sweep->add_flag("--slurm", sweepOptions.slurm, "write a Slurm job-array script instead of running");
   sweep->add_flag("--dry-run", sweepOptions.dryRun, "print the state points, write nothing");
   sweep->add_flag("--force", sweepOptions.force, "rerun every point, finished ones included");
+  sweep->add_flag("--in-process", sweepOptions.inProcess,
+                  "run points as threads of this process (always so for backend cuda: the runs share the GPU)");
 
   app.add_subcommand("version", "print the version");
 
@@ -109,6 +111,10 @@ int main(int argc, char** argv) {
     if (app.got_subcommand("sweep")) {
       // The points run this very program; resolve the link now, while it names us.
       sweepOptions.executable = std::filesystem::read_symlink("/proc/self/exe").string();
+      // A stop signal: no new points; in-process points stop with a checkpoint, child
+      // processes of the same terminal get the signal themselves.
+      sweepOptions.stopRequested = &stopRequested;
+      installStopHandlers();
       return densus::runSweepCommand(sweepOptions, std::cout, std::cerr);
     }
     if (app.got_subcommand("run") && !resumeDir.empty()) {

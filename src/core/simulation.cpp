@@ -103,8 +103,9 @@ void writeDimerObservables(H5mdWriter& writer, const SimulationState& s) {
 
 class Progress {
  public:
-  Progress(double endStrain, double logInterval, bool terminal)
-      : end_(endStrain), logInterval_(logInterval), terminal_(terminal), start_(wallClock()) {}
+  Progress(double endStrain, double logInterval, bool terminal, std::FILE* out)
+      : end_(endStrain), logInterval_(logInterval), terminal_(terminal), out_(out ? out : stderr),
+        start_(wallClock()) {}
 
   // A resumed run: rates and the time left count from here.
   void startAt(const SimulationState& s) {
@@ -122,18 +123,19 @@ class Progress {
     const double rate = elapsed > 0 ? (s.step - startStep_) / elapsed : 0;
     const double done = s.strain - startStrain_;
     const double left = done > 0 ? elapsed * (end_ - s.strain) / done : 0;
-    std::fprintf(stderr, "%sstrain %.4f/%.4g  rate %.4g  eta_r %.4g  %.1f steps/s  left %.0f s%s",
+    std::fprintf(out_, "%sstrain %.4f/%.4g  rate %.4g  eta_r %.4g  %.1f steps/s  left %.0f s%s",
                  terminal_ ? "\r" : "", s.strain, end_, r.shear_rate, r.rheology.eta_r, rate,
                  std::max(0.0, left), terminal_ ? "   " : "\n");
-    std::fflush(stderr);
+    std::fflush(out_);
   }
   void finish() {
-    if (terminal_) std::fprintf(stderr, "\n");
+    if (terminal_) std::fprintf(out_, "\n");
   }
 
  private:
   double end_, logInterval_;
   bool terminal_;
+  std::FILE* out_;
   double start_, lastPrint_ = 0, nextLog_ = 0;
   std::int64_t startStep_ = 0;
   double startStrain_ = 0;
@@ -453,8 +455,8 @@ RunOutcome Run::execute(Checkpoint* from) {
   }
 
   const double end = stages_.back().end_strain;
-  Progress progress(end, scene_.output.log_interval,
-                    options_.progressOnTerminal && isatty(fileno(stderr)));
+  std::FILE* log = options_.log ? options_.log : stderr;
+  Progress progress(end, scene_.output.log_interval, options_.progressOnTerminal && isatty(fileno(log)), log);
   progress.startAt(state_);
   StepResult last;
   last.corrector.gammaDot = totals_.lastGammaDot;

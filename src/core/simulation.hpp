@@ -2,6 +2,7 @@
 // A whole run: initial state, the time loop, output, summary. Used by the CLI and the tests.
 #include <cmath>
 #include <csignal>
+#include <cstdio>
 #include <functional>
 #include <memory>
 #include <string>
@@ -21,6 +22,8 @@ struct RunOptions {
   int threads = -1;            // resume only: replaces backend.threads when >= 0
   std::string backend;         // resume only: replaces backend.name when not empty (a run
                                // continues on another backend; bitwise only on the same one)
+  // Progress lines go here (nullptr: stderr); runs in threads of one process each get their own.
+  std::FILE* log = nullptr;
   // Set (by a signal handler) to ask the run to stop after the current step with a checkpoint.
   const volatile std::sig_atomic_t* stopRequested = nullptr;
 };

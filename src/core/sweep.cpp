@@ -25,6 +25,13 @@
 #include <stdexcept>
 #include <toml++/toml.h>
 #include <utility>
+#include <condition_variable>
+#include <mutex>
+#include <thread>
+#include <omp.h>
+
+#include "simulation.hpp"
+#include "stepper.hpp"
 
 extern char** environ;
 
@@ -529,10 +536,52 @@ std::string describeExit(int status) {
   return "status " + std::to_string(status);
 }
 
+// A point run in a thread of this process: what `densus run` would do, with its messages in
+// the point's run.log and its exit code (0 done, 2 bad input, 3 numerical failure, 4 stopped
+// with a checkpoint, 1 anything else).
+int runPointInThread(const fs::path& dir, const Scene& scene, bool restart, bool resume,
+                     const volatile std::sig_atomic_t* stop) {
+  std::FILE* log = std::fopen((dir / kRunLog).c_str(), "w");
+  if (log == nullptr) return 1;
+  int code = 1;
+  try {
+    omp_set_num_threads(pointThreads(scene));
+    RunOptions options;
+    options.outDir = dir.string();
+    options.log = log;
+    options.progressOnTerminal = false;
+    options.stopRequested = stop;
+    RunOutcome outcome;
+    if (resume) {
+      outcome = resumeSimulation(options);
+    } else {
+      options.overwrite = restart;
+      options.scenePath = (dir / kSceneFile).string();
+      outcome = runSimulation(loadScene(options.scenePath, {}), options);
+    }
+    std::fprintf(log, "densus: %lld steps to strain %g in %.1f s; output in %s%s\n",
+                 static_cast<long long>(outcome.steps), outcome.strain, outcome.wallSeconds,
+                 dir.c_str(), outcome.status == RunStatus::Interrupted ? " (stopped, checkpoint written)" : "");
+    code = outcome.status == RunStatus::Completed ? 0 : 4;
+  } catch (const InputError& e) {
+    std::fprintf(log, "densus: error: %s\n", e.what());
+    code = 2;
+  } catch (const NumericalError& e) {
+    std::fprintf(log, "densus: numerical failure: %s\n%s\n", e.what(), e.detail().c_str());
+    code = 3;
+  } catch (const std::exception& e) {
+    std::fprintf(log, "densus: error: %s\n", e.what());
+    code = 1;
+  }
+  std::fclose(log);
+  return code;
+}
+
 }  // namespace
 
 LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<SweepPoint>& points,
-                               const std::string& executable, int jobs, bool force, std::ostream& log) {
+                               const std::string& executable, int jobs, bool force, std::ostream& log,
+                               bool inProcess, const volatile std::sig_atomic_t* stopRequested) {
   if (jobs < 1) throw InputError("--jobs " + std::to_string(jobs) + ": must be >= 1");
   LocalRunCounts counts;
   struct Pending {
@@ -559,49 +608,94 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
     const SweepPoint* point;
     Clock::time_point start;
   };
-  std::map<pid_t, Running> running;
+  // Child processes by pid; threads by a negative key, their exit codes posted under `mutex`.
+  std::map<long, Running> running;
+  std::vector<std::thread> threads;
+  std::mutex mutex;
+  std::condition_variable finishedSignal;
+  std::vector<std::pair<long, int>> finishedThreads;
+  long nextThreadKey = -1;
   std::size_t next = 0;
+
+  auto report = [&](long key, const std::string& how, bool ok) {
+    const auto it = running.find(key);
+    const fs::path dir = sweepDir / it->second.point->directory;
+    const double seconds = std::chrono::duration<double>(Clock::now() - it->second.start).count();
+    char took[32];
+    std::snprintf(took, sizeof took, "%.1f s", seconds);
+    if (ok) {
+      ++counts.done;
+      log << "densus sweep: done " << dir.string() << " (" << took << ")\n";
+    } else {
+      ++counts.failed;
+      log << "densus sweep: FAILED " << dir.string() << " (" << how << " after " << took << "; see "
+          << (dir / kRunLog).string() << ")\n";
+    }
+    log.flush();
+    running.erase(it);
+  };
+
   while (next < queue.size() || !running.empty()) {
+    if (stopRequested != nullptr && *stopRequested && next < queue.size()) {
+      log << "densus sweep: stop requested: " << queue.size() - next << " point(s) not started\n";
+      counts.failed += queue.size() - next;
+      next = queue.size();
+    }
     while (next < queue.size() && running.size() < static_cast<std::size_t>(jobs)) {
       const Pending& job = queue[next++];
       const fs::path dir = sweepDir / job.point->directory;
-      std::vector<std::string> argv = {executable, "run", (dir / kSceneFile).string(), "--out", dir.string()};
-      if (job.restart) argv.push_back("--force");
-      if (job.resume) argv = {executable, "run", "--resume", dir.string()};
+      const bool asThread = inProcess || job.point->scene.backend.name == "cuda";
       try {
-        const pid_t pid = spawnChild(argv, pointThreads(job.point->scene), (dir / kRunLog).string());
-        running[pid] = {job.point, Clock::now()};
+        long key;
+        if (asThread) {
+          key = nextThreadKey--;
+          threads.emplace_back([&, key, dir, job] {
+            const int code = runPointInThread(dir, job.point->scene, job.restart, job.resume, stopRequested);
+            std::lock_guard<std::mutex> lock(mutex);
+            finishedThreads.emplace_back(key, code);
+            finishedSignal.notify_all();
+          });
+        } else {
+          std::vector<std::string> argv = {executable, "run", (dir / kSceneFile).string(), "--out", dir.string()};
+          if (job.restart) argv.push_back("--force");
+          if (job.resume) argv = {executable, "run", "--resume", dir.string()};
+          key = spawnChild(argv, pointThreads(job.point->scene), (dir / kRunLog).string());
+        }
+        running[key] = {job.point, Clock::now()};
         log << "densus sweep: [" << next << "/" << queue.size() << "] "
-            << (job.resume ? "resuming " : job.restart ? "restarting " : "running ") << dir.string() << "\n";
+            << (job.resume ? "resuming " : job.restart ? "restarting " : "running ") << dir.string()
+            << (asThread ? " (in this process)" : "") << "\n";
       } catch (const std::exception& e) {
         ++counts.failed;
         log << "densus sweep: FAILED " << dir.string() << ": " << e.what() << "\n";
       }
     }
     if (running.empty()) continue;
+    bool any = false;
+    {
+      std::unique_lock<std::mutex> lock(mutex);
+      std::vector<std::pair<long, int>> done;
+      done.swap(finishedThreads);
+      lock.unlock();
+      for (const auto& [key, code] : done) {
+        report(key, "exit code " + std::to_string(code), code == 0);
+        any = true;
+      }
+    }
     int status = 0;
-    const pid_t pid = ::waitpid(-1, &status, 0);
-    if (pid < 0) {
-      if (errno == EINTR) continue;
+    const pid_t pid = ::waitpid(-1, &status, WNOHANG);
+    if (pid > 0 && running.count(pid)) {
+      report(pid, describeExit(status), WIFEXITED(status) && WEXITSTATUS(status) == 0);
+      any = true;
+    } else if (pid < 0 && errno != ECHILD && errno != EINTR) {
       throw std::runtime_error(std::string("waitpid: ") + std::strerror(errno));
     }
-    const auto it = running.find(pid);
-    if (it == running.end()) continue;  // not one of ours
-    const fs::path dir = sweepDir / it->second.point->directory;
-    const double seconds = std::chrono::duration<double>(Clock::now() - it->second.start).count();
-    char took[32];
-    std::snprintf(took, sizeof took, "%.1f s", seconds);
-    if (WIFEXITED(status) && WEXITSTATUS(status) == 0) {
-      ++counts.done;
-      log << "densus sweep: done " << dir.string() << " (" << took << ")\n";
-    } else {
-      ++counts.failed;
-      log << "densus sweep: FAILED " << dir.string() << " (" << describeExit(status) << " after " << took
-          << "; see " << (dir / kRunLog).string() << ")\n";
+    if (!any) {
+      std::unique_lock<std::mutex> lock(mutex);
+      finishedSignal.wait_for(lock, std::chrono::milliseconds(50), [&] { return !finishedThreads.empty(); });
     }
-    log.flush();
-    running.erase(it);
   }
+  for (auto& t : threads) t.join();
   return counts;
 }
 
@@ -637,7 +731,8 @@ int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream
         << "; submit with: sbatch " << (sweepDir / kSlurmFile).string() << "\n";
     return 0;
   }
-  const LocalRunCounts c = runSweepLocally(sweepDir, points, options.executable, options.jobs, options.force, log);
+  const LocalRunCounts c = runSweepLocally(sweepDir, points, options.executable, options.jobs, options.force, log,
+                                           options.inProcess, options.stopRequested);
   log << "densus sweep " << spec.name << ": " << points.size() << " points: " << c.done << " done, "
       << c.skipped << " skipped (already completed), " << c.failed << " failed\n";
   return c.failed > 0 ? 1 : 0;

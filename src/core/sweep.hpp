@@ -6,6 +6,7 @@
 //
 // Everything is validated (every point's scene included) before anything is written; problems
 // are InputError (exit 2 in the CLI).
+#include <csignal>
 #include <cstddef>
 #include <filesystem>
 #include <iosfwd>
@@ -91,10 +92,13 @@ struct LocalRunCounts {
 // Runs the unfinished points, at most `jobs` child processes at a time; each is
 // `executable run DIR/scene.toml --out DIR [--force]` with OMP_NUM_THREADS = pointThreads and
 // its output in DIR/run.log. `force` reruns finished points too. Progress goes to `log`.
+// With `inProcess` (and for every point on backend.name = "cuda") a point runs in a thread of
+// this process instead, with the same log file and the same exit codes.
 LocalRunCounts runSweepLocally(const std::filesystem::path& sweepDir,
                                const std::vector<SweepPoint>& points,
                                const std::string& executable, int jobs, bool force,
-                               std::ostream& log);
+                               std::ostream& log, bool inProcess = false,
+                               const volatile std::sig_atomic_t* stopRequested = nullptr);
 
 struct SweepOptions {
   std::string sweepPath;
@@ -103,7 +107,13 @@ struct SweepOptions {
   bool slurm = false;
   bool dryRun = false;
   bool force = false;
+  // Points as threads of this process instead of child processes; always so for points on
+  // backend.name = "cuda", whose runs then share the GPU's context and overlap on it (separate
+  // processes without MPS time-slice the GPU: bench/RESULTS.md, concurrent runs).
+  bool inProcess = false;
   std::string executable;  // the densus program the points run with
+  // Set by a signal handler: in-process runs stop after their current step with a checkpoint.
+  const volatile std::sig_atomic_t* stopRequested = nullptr;
 };
 // The `densus sweep` command: returns the exit code (0, or 1 when a point failed); bad input
 // throws InputError before anything is written.
