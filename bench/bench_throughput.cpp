@@ -97,7 +97,8 @@ struct CudaModes {
   bool hostCgLoop = false, noPhaseTiming = false, noCgGraph = false;
 };
 
-std::unique_ptr<Backend> benchBackend(const Scene& scene, const CudaModes& modes) {
+// A backend of the scene (CUDA modes applied) with the start uploaded and its pair list built.
+std::unique_ptr<Backend> startedBackend(const Scene& scene, const SimulationState& start, const CudaModes& modes) {
   std::unique_ptr<Backend> backend = makeBackend(scene.backend.name);
 #ifdef DENSUS_HAVE_CUDA
   if (auto* gpu = dynamic_cast<cuda::CudaBackend*>(backend.get())) {
@@ -108,16 +109,16 @@ std::unique_ptr<Backend> benchBackend(const Scene& scene, const CudaModes& modes
 #else
   (void)modes;
 #endif
+  backend->configure(physicsFromScene(scene));
+  backend->upload(start);
+  backend->updatePairs(true);
   return backend;
 }
 
 Measurement measure(const Scene& scene, const SimulationState& start, int threads, int warmup, int steps,
                     const CudaModes& modes) {
   omp_set_num_threads(threads);
-  std::unique_ptr<Backend> backend = benchBackend(scene, modes);
-  backend->configure(physicsFromScene(scene));
-  backend->upload(start);
-  backend->updatePairs(true);
+  std::unique_ptr<Backend> backend = startedBackend(scene, start, modes);
   Stepper stepper(*backend, controlFromScene(scene));
   double iterations = 0, strain = 0;
   auto advance = [&](int count) {
@@ -158,10 +159,7 @@ void measureConcurrent(const Scene& scene, const SimulationState& start, int run
   double wallStart = 0;
   auto body = [&](int r) {
     omp_set_num_threads(threads);
-    std::unique_ptr<Backend> backend = benchBackend(scene, modes);
-    backend->configure(physicsFromScene(scene));
-    backend->upload(start);
-    backend->updatePairs(true);
+    std::unique_ptr<Backend> backend = startedBackend(scene, start, modes);
     Stepper stepper(*backend, controlFromScene(scene));
     for (int k = 0; k < warmup; ++k) stepper.step(1e9, "warm-up");
     {
