@@ -505,8 +505,10 @@ def jamming_table(data) -> list:
 
 def _angle_axis(ax):
     ax.axhline(np.pi / 2, color="0.6", lw=0.6, ls=":")
-    ax.set_yticks([0, np.pi / 8, np.pi / 4, 3 * np.pi / 8, np.pi / 2])
-    ax.set_yticklabels(["0", "π/8", "π/4", "3π/8", "π/2"])
+    # θ is drawn modulo π around the flow direction, so it may dip below 0: ticks both sides.
+    labels = ["−π/2", "−3π/8", "−π/4", "−π/8", "0", "π/8", "π/4", "3π/8", "π/2"]
+    ax.set_yticks([k * np.pi / 8 for k in range(-4, 5)])
+    ax.set_yticklabels(labels)
     ax.set_ylabel("angle (rad)")
 
 
