@@ -616,6 +616,15 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
   std::vector<std::pair<long, int>> finishedThreads;
   long nextThreadKey = -1;
   std::size_t next = 0;
+  // Point threads are joined on every way out (also an exception of this loop), after the
+  // state they use and before it goes.
+  struct JoinAll {
+    std::vector<std::thread>& threads;
+    ~JoinAll() {
+      for (auto& t : threads)
+        if (t.joinable()) t.join();
+    }
+  } joinAll{threads};
 
   auto report = [&](long key, const std::string& how, bool ok) {
     const auto it = running.find(key);
@@ -695,7 +704,6 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
       finishedSignal.wait_for(lock, std::chrono::milliseconds(50), [&] { return !finishedThreads.empty(); });
     }
   }
-  for (auto& t : threads) t.join();
   return counts;
 }
 
