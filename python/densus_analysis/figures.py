@@ -504,11 +504,15 @@ def jamming_table(data) -> list:
 
 
 def _angle_axis(ax):
+    """Ticks at multiples of π/8 within the data's range (θ is drawn modulo π and may dip below
+    0 in a series, or pass π/2 in a mean); call after plotting."""
     ax.axhline(np.pi / 2, color="0.6", lw=0.6, ls=":")
-    # θ is drawn modulo π around the flow direction, so it may dip below 0: ticks both sides.
-    labels = ["−π/2", "−3π/8", "−π/4", "−π/8", "0", "π/8", "π/4", "3π/8", "π/2"]
-    ax.set_yticks([k * np.pi / 8 for k in range(-4, 5)])
-    ax.set_yticklabels(labels)
+    low, high = ax.get_ylim()
+    names = {0: "0", 1: "π/8", 2: "π/4", 3: "3π/8", 4: "π/2", 5: "5π/8", 6: "3π/4", 7: "7π/8", 8: "π"}
+    ks = [k for k in range(-8, 9) if low <= k * np.pi / 8 <= high]
+    ax.set_yticks([k * np.pi / 8 for k in ks])
+    ax.set_yticklabels([("−" if k < 0 else "") + names[abs(k)] for k in ks])
+    ax.set_ylim(low, high)
     ax.set_ylabel("angle (rad)")
 
 
