@@ -2,6 +2,7 @@
 #include "sweep.hpp"
 
 #include <fcntl.h>
+#include <omp.h>
 #include <spawn.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
@@ -13,22 +14,21 @@
 #include <charconv>
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <map>
+#include <mutex>
 #include <optional>
 #include <nlohmann/json.hpp>
 #include <ostream>
 #include <set>
 #include <sstream>
 #include <stdexcept>
+#include <thread>
 #include <toml++/toml.h>
 #include <utility>
-#include <condition_variable>
-#include <mutex>
-#include <thread>
-#include <omp.h>
 
 #include "simulation.hpp"
 #include "stepper.hpp"

@@ -2,7 +2,8 @@
 // Parameter sweeps (docs/sweeps.md): a sweep file names a base scene and arrays of values for
 // scene fields; the Cartesian product of those arrays is a list of state points, each run in
 // its own directory holding a self-contained scene.toml. Points run locally as child processes
-// (`densus run`) with a job limit, or as a Slurm job array.
+// (`densus run`) or as threads of this process (cuda points, --in-process) with a job limit, or
+// as a Slurm job array.
 //
 // Everything is validated (every point's scene included) before anything is written; problems
 // are InputError (exit 2 in the CLI).

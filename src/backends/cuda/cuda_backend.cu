@@ -7,7 +7,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstdlib>
 #include <stdexcept>
 
 #include "core/conjugate_gradient.hpp"
@@ -86,8 +85,9 @@ struct CudaBackend::Impl {
   int lastCgIterations = 0;
   bool deviceLoop = true;  // setDeviceLoop(false): the host-driven loop (tests, before/after)
   // The device loop launches its iterations as one CUDA graph of kGraphIterations iterations
-  // (10 kernels each): at N = 1000 an iteration is bound by launch latency. Re-captured every
-  // solve (the pair arrays may have moved), updated in place when the topology allows.
+  // (8 small kernels each, the two reductions included): at N = 1000 launches cost as much as
+  // the work. Re-captured every solve (the pair arrays may have moved), updated in place when
+  // the topology allows.
   static constexpr int kGraphIterations = 4;
   bool cgGraph = true;
   cudaGraphExec_t cgGraphExec = nullptr;
