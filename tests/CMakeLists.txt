@@ -11,10 +11,14 @@ target_compile_definitions(densus_tests PRIVATE
 add_dependencies(densus_tests densus)
 # Suites named *Long.* (minutes each) carry the label `long`: scripts/test.sh leaves them out
 # unless asked (scripts/test.sh -L long).
+# Each case runs OpenMP on 2 threads and claims 2 processors, so that `ctest -j 2` on a 2-core
+# machine never runs two of them at once: spinning OpenMP threads oversubscribed 2:1 made single
+# cases 30x slower (CI stop 10: 75 minutes).
 gtest_discover_tests(densus_tests TEST_FILTER "-*Long.*"
-                     PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" DISCOVERY_TIMEOUT 60)
+                     PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" PROCESSORS 2 DISCOVERY_TIMEOUT 60)
 gtest_discover_tests(densus_tests TEST_FILTER "*Long.*"
-                     PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" LABELS long DISCOVERY_TIMEOUT 60)
+                     PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" PROCESSORS 2 LABELS long
+                     DISCOVERY_TIMEOUT 60)
 
 # The analysis package's tests (python/tests), with Debian's python3 (numpy, scipy, h5py,
 # matplotlib come from apt, scripts/setup.sh), when it is there.
