@@ -95,6 +95,7 @@ struct Run {
 // loop, kept for before/after measurements); ignored by other backends.
 struct CudaModes {
   bool hostCgLoop = false, noPhaseTiming = false, noCgGraph = false;
+  long cgClusterLimit = -1;  // -1: the backend's default
 };
 
 // A backend of the scene (CUDA modes applied) with the start uploaded and its pair list built.
@@ -105,6 +106,7 @@ std::unique_ptr<Backend> startedBackend(const Scene& scene, const SimulationStat
     gpu->setDeviceLoop(!modes.hostCgLoop);
     gpu->setPhaseTiming(!modes.noPhaseTiming);
     gpu->setCgGraph(!modes.noCgGraph);
+    if (modes.cgClusterLimit >= 0) gpu->setCgClusterLimit(static_cast<std::size_t>(modes.cgClusterLimit));
   }
 #else
   (void)modes;
@@ -264,6 +266,8 @@ int main(int argc, char** argv) {
   app.add_flag("--host-cg-loop", modes.hostCgLoop, "CUDA: drive the CG loop from the host (before/after comparisons)");
   app.add_flag("--no-phase-timing", modes.noPhaseTiming, "CUDA: no stream synchronisation for phase times");
   app.add_flag("--no-cg-graph", modes.noCgGraph, "CUDA: launch the device loop's kernels one by one, not as a graph");
+  app.add_option("--cg-cluster-limit", modes.cgClusterLimit,
+                 "CUDA: largest N solved in one launch on a thread-block cluster (0: never)");
   app.add_option("--concurrent", concurrent,
                  "numbers of runs in threads of this process at once (per run --threads[0] OpenMP threads)")
       ->delimiter(',');
@@ -281,6 +285,7 @@ int main(int argc, char** argv) {
     std::printf("# %d warm-up steps, %d timed steps, median of %d repeats%s%s\n\n", warmup, steps, repeat,
                 modes.hostCgLoop ? ", CG loop driven from the host" : "", modes.noPhaseTiming ? ", no phase timing" : "");
     if (modes.noCgGraph) std::printf("# device loop without CUDA graphs\n");
+    if (modes.cgClusterLimit >= 0) std::printf("# cluster CG up to N = %ld\n", modes.cgClusterLimit);
     if (!concurrent.empty()) {
       std::printf("| runs at once | ms per step per run (median) | steps per second, all runs | strain units per hour, all runs | per run |\n");
       std::printf("|---|---|---|---|---|\n");

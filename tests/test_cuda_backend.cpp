@@ -487,6 +487,7 @@ TEST(CudaBackend, DeviceCgLoopIsTheHostDrivenLoopBitwise) {
       SimulationState s = denseState(count, 29 * count, 0.5);
       addContactHistory(s, p, 4);
       cuda::CudaBackend gpu;
+      gpu.setCgClusterLimit(0);  // the kernel-per-step loop; the cluster solve is tested below
       densus::testing::startBackend(gpu, p, s);
       gpu.computeRhs();
       gpu.prepareOperator();
@@ -904,6 +905,96 @@ TEST(CudaBackend, SpringDimerTrajectoryFollowsTheCpu) {
   EXPECT_TRUE(pairsAgree(t.cpu.pairStatistics().maxBondStretch, t.gpu.pairStatistics().maxBondStretch, 1e-6,
                          "max bond stretch (trajectory)"));
   std::printf("[ cuda     ] 150 spring dimers, 150 steps: worst relative difference %.3g\n", worst);
+}
+
+// The one-launch cluster solve of small systems against the kernel-per-step device loop and the
+// CPU backend's host loop on the same operator: the same algorithm with sums in another order, so
+// equal to round-off. Converged solves (tolerance 1e-10) must give X to 1e-8 of the column scale
+// (the solution differs by at most the condition number times the tolerance; the kernels agree to
+// 1e-12) and the same iteration count within one; a solve stopped after 7 iterations (or by a
+// stall within 3) the same failure, count and residual history to 1e-9 relative. Spheres and
+// spring dimers with dashpots, a zero column, cold and warm starts.
+TEST(CudaBackend, ClusterCgSolveIsTheKernelLoopToRoundOff) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  struct Case {
+    std::string name;
+    PhysicsParameters p;
+    SimulationState s;
+  };
+  std::vector<Case> cases;
+  for (int count : {100, 1000, 3000}) {
+    PhysicsParameters p = allEffects();
+    SimulationState s = denseState(count, 31 * count, 0.5);
+    addContactHistory(s, p, 4);
+    cases.push_back({std::to_string(count) + " spheres", p, s});
+  }
+  {
+    PhysicsParameters p = dimerEffects(true);
+    SimulationState s = dimerState(400, 77);
+    addContactHistory(s, p, 6);
+    cases.push_back({"400 dimers with dashpots", p, s});
+  }
+  for (const Case& c : cases)
+    for (int variant = 0; variant < 4; ++variant) {  // converged, limit 7, zero column, cold start
+      const std::size_t n = c.s.size();
+      Twin t(c.s, c.p);
+      ASSERT_TRUE(t.gpu.usesClusterCg()) << c.name << ": an H100 launches clusters";
+      for (Backend* b : {static_cast<Backend*>(&t.cpu), static_cast<Backend*>(&t.gpu)}) {
+        b->computeRhs();
+        b->prepareOperator();
+      }
+      if (variant == 2) {  // column 1 of B zero: its solution is zero, column 0 unaffected
+        std::vector<double> B = t.cpu.vector(SolverVector::B);
+        for (std::size_t k = 0; k < B.size(); ++k)
+          if ((k % 12) >= 6) B[k] = 0.0;
+        t.set(SolverVector::B, B);
+      }
+      CgOptions options;
+      options.tolerance = 1e-10;
+      options.warmStart = variant != 3;
+      if (variant == 1) {
+        options.maxIterations = 7;
+        options.stallIterations = 3;
+      }
+      const std::vector<double> guess = randomVector(n, 5, 1e-3);
+      const std::string where = c.name + ", variant " + std::to_string(variant);
+      CgResult result[3];
+      std::vector<double> x[3];
+      for (int mode = 0; mode < 3; ++mode) {  // cluster, kernel loop, CPU
+        if (mode < 2) {
+          t.gpu.setCgClusterLimit(mode == 0 ? cuda::CudaBackend::kDefaultCgClusterLimit : 0);
+          EXPECT_EQ(t.gpu.usesClusterCg(), mode == 0) << where;
+          t.gpu.uploadVector(SolverVector::X, guess);
+          result[mode] = conjugateGradient(t.gpu, options);
+          x[mode] = t.gpu.downloadVector(SolverVector::X);
+        } else {
+          t.cpu.vector(SolverVector::X) = guess;
+          result[mode] = conjugateGradient(t.cpu, options);
+          x[mode] = t.cpu.vector(SolverVector::X);
+        }
+      }
+      for (int mode = 1; mode < 3; ++mode) {
+        const std::string against = where + (mode == 1 ? ", cluster vs kernel loop" : ", cluster vs CPU");
+        EXPECT_EQ(result[0].converged, result[mode].converged) << against;
+        EXPECT_EQ(result[0].failure, result[mode].failure) << against;
+        EXPECT_LE(std::abs(result[0].iterations - result[mode].iterations), variant == 1 ? 0 : 1) << against;
+        EXPECT_TRUE(vectorsAgree(x[mode], x[0], variant == 1 ? 1e-9 : 1e-8, "X (cluster CG)")) << against;
+        if (variant == 1) {
+          ASSERT_EQ(result[0].history.size(), result[mode].history.size()) << against;
+          for (std::size_t k = 0; k < result[0].history.size(); ++k)
+            for (int col = 0; col < 2; ++col)
+              EXPECT_TRUE(pairsAgree(result[mode].history[k][col], result[0].history[k][col], 1e-9,
+                                     "CG residual history (cluster)")) << against << ", iteration " << k;
+        }
+      }
+      if (variant == 1) EXPECT_FALSE(result[0].converged) << where;
+      else EXPECT_TRUE(result[0].converged) << where << ": " << result[0].failure;
+      if (variant == 2) {
+        EXPECT_EQ(result[0].residual[1], 0.0) << where;
+        for (std::size_t k = 0; k < x[0].size(); ++k)
+          if ((k % 12) >= 6) ASSERT_EQ(x[0][k], 0.0) << where << ", value " << k;
+      }
+    }
 }
 
 TEST(CudaBackend, RigidDimersAreRefusedWithTheFieldNamed) {

@@ -91,6 +91,10 @@ struct CudaBackend::Impl {
   static constexpr int kGraphIterations = 4;
   bool cgGraph = true;
   cudaGraphExec_t cgGraphExec = nullptr;
+  // Systems of up to cgClusterLimit particles solve in one launch on a thread-block cluster
+  // (cluster_cg.cu) where the device supports clusters.
+  std::size_t cgClusterLimit = kDefaultCgClusterLimit;
+  bool clusterSupported = false;
   DeviceBuffer<Vec6> velocityPredictor, lastVelocity, velocityWork;
   DeviceBuffer<Vec3> displacementPredictor;
   double lastGammaDot = 0;
@@ -118,6 +122,7 @@ struct CudaBackend::Impl {
     DENSUS_CUDA_CHECK(cudaMallocHost(reinterpret_cast<void**>(&cgHost), sizeof(CgControl)));
     cgControl.resize(1);
     ws.stream = stream;
+    clusterSupported = clusterCgSupported();
   }
   ~Impl() {
     if (stream != nullptr) {
@@ -127,6 +132,9 @@ struct CudaBackend::Impl {
     if (cgHost != nullptr) cudaFreeHost(cgHost);
     if (cgGraphExec != nullptr) cudaGraphExecDestroy(cgGraphExec);
   }
+
+  void clusterSolve(const CgOptions& options, CgResult& result);
+  void finishCg(CgResult& result);
 
   // Captures kGraphIterations CG iterations into cgGraphExec.
   void captureCgIterations(const CgVectors& v) {
@@ -583,10 +591,58 @@ void CudaBackend::updateDirection(const Pair2& beta) {
 void CudaBackend::setDeviceLoop(bool on) { impl_->deviceLoop = on; }
 void CudaBackend::setPhaseTiming(bool on) { impl_->phaseTiming = on; }
 void CudaBackend::setCgGraph(bool on) { impl_->cgGraph = on; }
+void CudaBackend::setCgClusterLimit(std::size_t particles) { impl_->cgClusterLimit = particles; }
+
+bool CudaBackend::usesClusterCg() const {
+  const Impl& d = *impl_;
+  return d.deviceLoop && d.clusterSupported && d.n > 0 && d.n <= d.cgClusterLimit;
+}
+
+// The solve of up to a few thousand particles: one launch, one read-back.
+void CudaBackend::Impl::clusterSolve(const CgOptions& options, CgResult& result) {
+  Timer timer;
+  cgHistory.resize(2 * (static_cast<std::size_t>(std::max(options.maxIterations, 0)) + 1));
+  using V = SolverVector;
+  const CgVectors v{vec(V::X).data(), vec(V::R).data(), vec(V::Z).data(),
+                    vec(V::P).data(), vec(V::Q).data(), cgHistory.data()};
+  const CgSetup setup{options.tolerance * options.tolerance, options.maxIterations,
+                      options.stallIterations, options.warmStart};
+  clusterConjugateGradient(particles(), pairView(), hydroView(), box, params,
+                           preconditioner.data(), vec(V::B).data(), v, setup, cgControl.data(),
+                           stream);
+  DENSUS_CUDA_CHECK(cudaMemcpyAsync(cgHost, cgControl.data(), sizeof(CgControl),
+                                    cudaMemcpyDeviceToHost, stream));
+  finishCg(result);
+  tally("cg_loop", timer.seconds());
+}
+
+// CgResult from the device's CgControl (in cgHost once the stream is drained) and history.
+void CudaBackend::Impl::finishCg(CgResult& result) {
+  const CgControl& c = *cgHost;
+  std::vector<double> history(2 * (static_cast<std::size_t>(c.iterations) + 1));
+  DENSUS_CUDA_CHECK(cudaMemcpyAsync(history.data(), cgHistory.data(),
+                                    history.size() * sizeof(double), cudaMemcpyDeviceToHost,
+                                    stream));
+  sync();
+  lastCgIterations = c.iterations;
+  result = CgResult{};
+  result.iterations = c.iterations;
+  for (std::size_t k = 0; k + 1 < history.size(); k += 2)
+    result.history.push_back(Pair2{history[k], history[k + 1]});
+  for (int k = 0; k < 2; ++k) result.residual[k] = c.bb[k] > 0 ? std::sqrt(c.rr[k] / c.bb[k]) : 0.0;
+  static const char* const kFailure[] = {"", "non-finite", "not positive definite", "stalled"};
+  result.failure = kFailure[c.failure];
+  result.converged = result.failure.empty() && c.done[0] && c.done[1];
+  if (!result.converged && result.failure.empty()) result.failure = "iteration limit";
+}
 
 bool CudaBackend::runConjugateGradient(const CgOptions& options, CgResult& result) {
   Impl& d = *impl_;
   if (!d.deviceLoop) return false;
+  if (usesClusterCg()) {
+    d.clusterSolve(options, result);
+    return true;
+  }
   using V = SolverVector;
   // Set-up as in conjugate_gradient.cpp (a few host reductions per solve).
   if (!options.warmStart) zero(V::X);
@@ -640,22 +696,7 @@ bool CudaBackend::runConjugateGradient(const CgOptions& options, CgResult& resul
     d.sync();
     chunk = 4;
   }
-  d.lastCgIterations = c.iterations;
-
-  result = CgResult{};
-  result.iterations = c.iterations;
-  std::vector<double> history(2 * (static_cast<std::size_t>(c.iterations) + 1));
-  DENSUS_CUDA_CHECK(cudaMemcpyAsync(history.data(), d.cgHistory.data(),
-                                    history.size() * sizeof(double), cudaMemcpyDeviceToHost,
-                                    d.stream));
-  d.sync();
-  for (std::size_t k = 0; k + 1 < history.size(); k += 2)
-    result.history.push_back(Pair2{history[k], history[k + 1]});
-  result.residual = Pair2{relative(0), relative(1)};
-  static const char* const kFailure[] = {"", "non-finite", "not positive definite", "stalled"};
-  result.failure = kFailure[c.failure];
-  result.converged = result.failure.empty() && c.done[0] && c.done[1];
-  if (!result.converged && result.failure.empty()) result.failure = "iteration limit";
+  d.finishCg(result);
   d.tally("cg_loop", timer.seconds());
   return true;
 }

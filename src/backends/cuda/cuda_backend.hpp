@@ -57,6 +57,11 @@ class CudaBackend final : public Backend {
   // The device loop's iterations as one CUDA graph of a few iterations (default) or as
   // separate kernel launches (before/after measurements).
   void setCgGraph(bool on);
+  // Systems of at most this many particles solve in one launch on a thread-block cluster (where
+  // the device has them); 0 keeps every solve on the kernel-per-step loop (before/after, tests).
+  static constexpr std::size_t kDefaultCgClusterLimit = 8192;
+  void setCgClusterLimit(std::size_t particles);
+  bool usesClusterCg() const;
 
   StressSplit stresslets() override;
   double maxVelocity(double gammaDot) override;

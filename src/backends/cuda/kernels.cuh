@@ -202,4 +202,25 @@ void cgIteration(const ParticleView& pt, const PairView& pv, const HydroView& hv
 // iteration allocates nothing (a CUDA graph captures the scratch pointer).
 void reserveCgWorkspace(std::size_t n, Workspace& ws);
 
+// ---------------------------------------------------------------------------------------------
+// cluster_cg.cu
+
+// conjugate_gradient.cpp's options as the one-launch solve reads them.
+struct CgSetup {
+  double tol2;  // tolerance squared
+  int maxIterations, stallIterations;
+  bool warmStart;
+};
+// Whether this device launches thread-block clusters (sm_90 and later).
+bool clusterCgSupported();
+// The cluster size used for n particles (1 to 8 blocks of 512 threads).
+unsigned clusterCgBlocks(std::size_t n);
+// The whole CG solve (set-up and loop) in one launch on one thread-block cluster, for small
+// systems: X, the residual history and *control (iterations, residuals, done, failure) as the
+// kernel-per-step loop leaves them, to round-off (its sums run in another fixed order).
+void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const HydroView& hv,
+                              const LeesEdwardsBox& box, const PhysicsParameters& prm,
+                              const double* M, const double* B, const CgVectors& v,
+                              const CgSetup& setup, CgControl* control, cudaStream_t stream);
+
 }  // namespace densus::cuda

@@ -2,6 +2,7 @@
 // contacts), its block-Jacobi or Jacobi preconditioner, and the vector operations of the CG.
 // Each particle gathers its own row in pair order, as cpu_backend.cpp does.
 #include "kernels.cuh"
+#include "operator_rows.cuh"
 
 namespace densus::cuda {
 namespace {
@@ -80,19 +81,8 @@ __global__ void preconditionerKernel(std::size_t n, ParticleView pt, PairView pv
   }
 }
 
-// y = R_FU x for particle p's row, both columns, with kRowLanes threads per particle (lanes of
-// one warp): lane l takes the row's entries l, l + kRowLanes, ...; a fixed shuffle tree sums the
-// lanes, and lane 0 adds the drag and the bond row. A particle has about six entries: one
-// thread per particle left most of the GPU idle at N = 1000 and serialised the dependent loads
-// (entry, pair, block, both velocities) six times over.
-constexpr unsigned kRowLanes = 8;
-
-__device__ inline double laneSum(double v) {
-  for (unsigned offset = kRowLanes / 2; offset > 0; offset /= 2)
-    v += __shfl_xor_sync(0xffffffffu, v, offset, kRowLanes);
-  return v;
-}
-__device__ inline Vec3 laneSum(Vec3 v) { return {laneSum(v.x), laneSum(v.y), laneSum(v.z)}; }
+using rows::kRowLanes;
+using rows::columnOf;
 
 __global__ void applyResistanceKernel(std::size_t count, ParticleView pt, PairView pv, HydroView hv,
                                       LeesEdwardsBox box, PhysicsParameters prm, const double* x,
@@ -100,36 +90,8 @@ __global__ void applyResistanceKernel(std::size_t count, ParticleView pt, PairVi
   if (active != nullptr && *active == 0) return;  // uniform over the grid
   // No early return below: every lane of the warp takes part in the shuffles.
   const std::size_t idx = threadIndex();
-  const std::size_t p = idx / kRowLanes;
-  const unsigned lane = static_cast<unsigned>(idx % kRowLanes);
-  const bool valid = idx < count;
-  Vec6 y0, y1;
-  if (valid) {
-    for (std::uint32_t e = hv.start[p] + lane; e < hv.start[p + 1]; e += kRowLanes) {
-      const HydroEntry h = hv.rows[e];
-      const std::uint32_t i = pv.i[h.pair], j = pv.j[h.pair];
-      const lubrication::PairResistance res = hydroBlock(hv, h, pt, pv, box, prm);
-      y0 += lubrication::applyRow(res, h.first, loadVec6(x, i, 0), loadVec6(x, j, 0));
-      y1 += lubrication::applyRow(res, h.first, loadVec6(x, i, 1), loadVec6(x, j, 1));
-    }
-  }
-  y0 = Vec6{laneSum(y0.lin), laneSum(y0.ang)};
-  y1 = Vec6{laneSum(y1.lin), laneSum(y1.ang)};
-  if (!valid || lane != 0) return;
-  const double at = dragTranslation(pt.radius[p]), ar = dragRotation(pt.radius[p]);
-  const Vec6 x0 = loadVec6(x, p, 0), x1 = loadVec6(x, p, 1);
-  y0 = Vec6{at * x0.lin, ar * x0.ang} + y0;
-  y1 = Vec6{at * x1.lin, ar * x1.ang} + y1;
-  if (hv.bondOf != nullptr && hv.bondOf[p] >= 0) {  // the bond dashpot row (cpu bondRow)
-    const int b = hv.bondOf[p];
-    const std::uint32_t i = hv.bondI[b], j = hv.bondJ[b];
-    y0 += dimer::applyDashpotRow(prm.bondLaw, hv.bondVector[b], p == i, loadVec6(x, i, 0),
-                                 loadVec6(x, j, 0));
-    y1 += dimer::applyDashpotRow(prm.bondLaw, hv.bondVector[b], p == i, loadVec6(x, i, 1),
-                                 loadVec6(x, j, 1));
-  }
-  storeVec6(y, p, 0, y0);
-  storeVec6(y, p, 1, y1);
+  rows::resistanceRow(idx < count, idx / kRowLanes, static_cast<unsigned>(idx % kRowLanes), pt, pv,
+                      hv, box, prm, x, y);
 }
 
 // z = M r with one thread per value (12 per particle: column c, row a), so that the threads of a
@@ -139,21 +101,10 @@ __global__ void preconditionKernel(std::size_t size, bool blockJacobi, const dou
                                    const double* r, double* z, const int* active) {
   const std::size_t idx = threadIndex();
   if (idx >= size || (active != nullptr && *active == 0)) return;
-  const std::size_t p = idx / kStride;
-  const int a = static_cast<int>(idx % 6);
-  const double* rp = r + (idx - a);  // the 6 values of this particle and column
-  if (blockJacobi) {
-    const double* m = M + p * 36 + a * 6;
-    double s = 0;
-    for (int b = 0; b < 6; ++b) s += m[b] * rp[b];
-    z[idx] = s;
-  } else {
-    z[idx] = M[p * 6 + a] * r[idx];
-  }
+  z[idx] = rows::preconditionValue(idx, blockJacobi, M, r);
 }
 
-// Element-wise kernels over the 12 n values; column of value idx = (idx % 12) / 6.
-__device__ inline int columnOf(std::size_t idx) { return static_cast<int>((idx % kStride) / 6); }
+// Element-wise kernels over the 12 n values.
 
 __global__ void scaleKernel(std::size_t size, double f0, double f1, double* v) {
   const std::size_t idx = threadIndex();
@@ -180,24 +131,10 @@ __global__ void directionKernel(std::size_t size, double b0, double b1, const do
   P[idx] = Z[idx] + (columnOf(idx) == 0 ? b0 : b1) * P[idx];
 }
 
-// ---- device-resident CG: the host loop's scalar logic (conjugate_gradient.cpp), on one thread ----
+// ---- device-resident CG: the host loop's scalar logic (operator_rows.cuh), on one thread ----
 
-__device__ inline double relativeResidual(const CgControl* ctl, int c) {
-  return ctl->bb[c] > 0 ? sqrt(ctl->rr[c] / ctl->bb[c]) : 0.0;
-}
-
-// alpha = rz / pq per column not done; a non-finite or non-positive pq stops the loop before the
-// iterate moves.
 __global__ void cgAlphaKernel(std::size_t, CgControl* ctl) {
-  if (threadIndex() != 0 || ctl->active == 0) return;
-  for (int c = 0; c < 2; ++c) {
-    ctl->alpha[c] = 0.0;
-    if (ctl->done[c]) continue;
-    if (!isfinite(ctl->pq[c])) ctl->failure = kCgNonFinite;
-    else if (ctl->pq[c] <= 0) ctl->failure = kCgNotPositive;
-    else ctl->alpha[c] = ctl->rz[c] / ctl->pq[c];
-  }
-  if (ctl->failure != kCgOk) ctl->active = 0;
+  if (threadIndex() == 0 && ctl->active != 0) rows::cgAlpha(*ctl);
 }
 
 __global__ void cgAdvanceKernel(std::size_t size, const CgControl* ctl, const double* P,
@@ -209,31 +146,8 @@ __global__ void cgAdvanceKernel(std::size_t size, const CgControl* ctl, const do
   R[idx] -= alpha * Q[idx];
 }
 
-// The bookkeeping after updateIterate: convergence, beta, stall windows, history.
 __global__ void cgControlKernel(std::size_t, CgControl* ctl, double* history) {
-  if (threadIndex() != 0 || ctl->active == 0) return;
-  ++ctl->iterations;
-  for (int c = 0; c < 2; ++c) {
-    ctl->beta[c] = 0.0;
-    if (ctl->done[c]) continue;
-    const double rzNew = ctl->sums[c];
-    ctl->rr[c] = ctl->sums[2 + c];
-    if (!isfinite(ctl->rr[c]) || !isfinite(rzNew)) ctl->failure = kCgNonFinite;
-    ctl->done[c] = ctl->rr[c] <= ctl->tol2 * ctl->bb[c];
-    ctl->beta[c] = ctl->done[c] ? 0.0 : rzNew / ctl->rz[c];
-    ctl->rz[c] = rzNew;
-    if (ctl->rr[c] < 0.81 * ctl->windowBest[c]) {
-      ctl->windowBest[c] = ctl->rr[c];
-      ctl->windowStart[c] = ctl->iterations;
-    } else if (!ctl->done[c] && ctl->stallIterations > 0 &&
-               ctl->iterations - ctl->windowStart[c] >= ctl->stallIterations) {
-      ctl->failure = kCgStalled;
-    }
-  }
-  for (int c = 0; c < 2; ++c) history[2 * ctl->iterations + c] = relativeResidual(ctl, c);
-  if (ctl->failure != kCgOk || (ctl->done[0] && ctl->done[1]) ||
-      ctl->iterations >= ctl->maxIterations)
-    ctl->active = 0;
+  if (threadIndex() == 0 && ctl->active != 0) rows::cgControl(*ctl, history);
 }
 
 // P = Z + beta P; beta is 0 for done columns, as on the host.

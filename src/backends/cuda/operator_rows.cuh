@@ -1,0 +1,144 @@
+#pragma once
+// Device pieces of the resistance operator and of the CG loop shared by the kernel-per-step path
+// (operator_kernels.cu) and the one-launch solve of small systems (cluster_cg.cu), so that each
+// row formula, its order of summation and the loop's scalar logic exist once.
+#include "kernels.cuh"
+
+namespace densus::cuda::rows {
+
+using namespace device;
+
+// A particle's row of R_FU runs on kRowLanes threads (lanes of one warp): lane l takes the row's
+// entries l, l + kRowLanes, ...; a fixed shuffle tree sums the lanes, and lane 0 adds the drag
+// and the bond row. A particle has about six entries: one thread per particle left most of the
+// GPU idle at N = 1000 and serialised the dependent loads (entry, pair, block, both velocities).
+constexpr unsigned kRowLanes = 8;
+
+__device__ inline double laneSum(double v) {
+  for (unsigned offset = kRowLanes / 2; offset > 0; offset /= 2)
+    v += __shfl_xor_sync(0xffffffffu, v, offset, kRowLanes);
+  return v;
+}
+__device__ inline Vec3 laneSum(Vec3 v) { return {laneSum(v.x), laneSum(v.y), laneSum(v.z)}; }
+
+// y_p = (R_FU x)_p, both columns, computed by the kRowLanes lanes of particle p. Every lane of
+// the warp must call it (shuffles); `valid` is false for lanes past the last particle.
+__device__ inline void resistanceRow(bool valid, std::size_t p, unsigned lane,
+                                     const ParticleView& pt, const PairView& pv,
+                                     const HydroView& hv, const LeesEdwardsBox& box,
+                                     const PhysicsParameters& prm, const double* x, double* y) {
+  Vec6 y0, y1;
+  if (valid) {
+    for (std::uint32_t e = hv.start[p] + lane; e < hv.start[p + 1]; e += kRowLanes) {
+      const HydroEntry h = hv.rows[e];
+      const std::uint32_t i = pv.i[h.pair], j = pv.j[h.pair];
+      const lubrication::PairResistance res = hydroBlock(hv, h, pt, pv, box, prm);
+      y0 += lubrication::applyRow(res, h.first, loadVec6(x, i, 0), loadVec6(x, j, 0));
+      y1 += lubrication::applyRow(res, h.first, loadVec6(x, i, 1), loadVec6(x, j, 1));
+    }
+  }
+  y0 = Vec6{laneSum(y0.lin), laneSum(y0.ang)};
+  y1 = Vec6{laneSum(y1.lin), laneSum(y1.ang)};
+  if (!valid || lane != 0) return;
+  const double at = dragTranslation(pt.radius[p]), ar = dragRotation(pt.radius[p]);
+  const Vec6 x0 = loadVec6(x, p, 0), x1 = loadVec6(x, p, 1);
+  y0 = Vec6{at * x0.lin, ar * x0.ang} + y0;
+  y1 = Vec6{at * x1.lin, ar * x1.ang} + y1;
+  if (hv.bondOf != nullptr && hv.bondOf[p] >= 0) {  // the bond dashpot row (cpu bondRow)
+    const int b = hv.bondOf[p];
+    const std::uint32_t i = hv.bondI[b], j = hv.bondJ[b];
+    y0 += dimer::applyDashpotRow(prm.bondLaw, hv.bondVector[b], p == i, loadVec6(x, i, 0),
+                                 loadVec6(x, j, 0));
+    y1 += dimer::applyDashpotRow(prm.bondLaw, hv.bondVector[b], p == i, loadVec6(x, i, 1),
+                                 loadVec6(x, j, 1));
+  }
+  storeVec6(y, p, 0, y0);
+  storeVec6(y, p, 1, y1);
+}
+
+// Column (0 or 1) of value idx of a 12-per-particle vector.
+__device__ inline int columnOf(std::size_t idx) { return static_cast<int>((idx % kStride) / 6); }
+
+// Value idx of z = M r: row a of particle p's 6x6 inverse block times its 6 values of r in that
+// column (block Jacobi), or the inverse diagonal times r (Jacobi).
+__device__ inline double preconditionValue(std::size_t idx, bool blockJacobi, const double* M,
+                                           const double* r) {
+  const std::size_t p = idx / kStride;
+  const int a = static_cast<int>(idx % 6);
+  if (!blockJacobi) return M[p * 6 + a] * r[idx];
+  const double* rp = r + (idx - a);  // the 6 values of this particle and column
+  const double* m = M + p * 36 + a * 6;
+  double s = 0;
+  for (int b = 0; b < 6; ++b) s += m[b] * rp[b];
+  return s;
+}
+
+// ---- the scalar logic of conjugate_gradient.cpp's loop on a CgControl ----
+
+__device__ inline double relativeResidual(const CgControl& ctl, int c) {
+  return ctl.bb[c] > 0 ? sqrt(ctl.rr[c] / ctl.bb[c]) : 0.0;
+}
+
+// The state before the first iteration, from bb, rz and rr (tol2, maxIterations and
+// stallIterations already set); history[0, 1] the starting relative residuals.
+__device__ inline void cgStart(CgControl& ctl, const double bb[2], const double rz[2],
+                               const double rr[2], double* history) {
+  ctl.iterations = 0;
+  ctl.failure = kCgOk;
+  for (int c = 0; c < 2; ++c) {
+    ctl.bb[c] = bb[c];
+    ctl.rz[c] = rz[c];
+    ctl.rr[c] = rr[c];
+    ctl.windowBest[c] = rr[c];
+    ctl.windowStart[c] = 0;
+    ctl.alpha[c] = ctl.beta[c] = 0.0;
+    ctl.done[c] = bb[c] == 0 || rr[c] <= ctl.tol2 * bb[c];
+  }
+  if (!isfinite(bb[0] + bb[1] + rr[0] + rr[1])) ctl.failure = kCgNonFinite;
+  ctl.active = ctl.failure == kCgOk && !(ctl.done[0] && ctl.done[1]) && ctl.maxIterations > 0;
+  if (history != nullptr)
+    for (int c = 0; c < 2; ++c) history[c] = relativeResidual(ctl, c);
+}
+
+// alpha = rz / pq per column not done; a non-finite or non-positive pq stops the loop before the
+// iterate moves.
+__device__ inline void cgAlpha(CgControl& ctl) {
+  for (int c = 0; c < 2; ++c) {
+    ctl.alpha[c] = 0.0;
+    if (ctl.done[c]) continue;
+    if (!isfinite(ctl.pq[c])) ctl.failure = kCgNonFinite;
+    else if (ctl.pq[c] <= 0) ctl.failure = kCgNotPositive;
+    else ctl.alpha[c] = ctl.rz[c] / ctl.pq[c];
+  }
+  if (ctl.failure != kCgOk) ctl.active = 0;
+}
+
+// The bookkeeping after the iterate moved, from ctl.sums: convergence, beta, stall windows,
+// history (when not null).
+__device__ inline void cgControl(CgControl& ctl, double* history) {
+  ++ctl.iterations;
+  for (int c = 0; c < 2; ++c) {
+    ctl.beta[c] = 0.0;
+    if (ctl.done[c]) continue;
+    const double rzNew = ctl.sums[c];
+    ctl.rr[c] = ctl.sums[2 + c];
+    if (!isfinite(ctl.rr[c]) || !isfinite(rzNew)) ctl.failure = kCgNonFinite;
+    ctl.done[c] = ctl.rr[c] <= ctl.tol2 * ctl.bb[c];
+    ctl.beta[c] = ctl.done[c] ? 0.0 : rzNew / ctl.rz[c];
+    ctl.rz[c] = rzNew;
+    if (ctl.rr[c] < 0.81 * ctl.windowBest[c]) {
+      ctl.windowBest[c] = ctl.rr[c];
+      ctl.windowStart[c] = ctl.iterations;
+    } else if (!ctl.done[c] && ctl.stallIterations > 0 &&
+               ctl.iterations - ctl.windowStart[c] >= ctl.stallIterations) {
+      ctl.failure = kCgStalled;
+    }
+  }
+  if (history != nullptr)
+    for (int c = 0; c < 2; ++c) history[2 * ctl.iterations + c] = relativeResidual(ctl, c);
+  if (ctl.failure != kCgOk || (ctl.done[0] && ctl.done[1]) ||
+      ctl.iterations >= ctl.maxIterations)
+    ctl.active = 0;
+}
+
+}  // namespace densus::cuda::rows
