@@ -96,6 +96,7 @@ struct Run {
 struct CudaModes {
   bool hostCgLoop = false, noPhaseTiming = false, noCgGraph = false;
   long cgClusterLimit = -1;  // -1: the backend's default
+  std::vector<unsigned> cgClusterShape;  // threads, blocks, particles per block; empty: default
 };
 
 // A backend of the scene (CUDA modes applied) with the start uploaded and its pair list built.
@@ -107,6 +108,8 @@ std::unique_ptr<Backend> startedBackend(const Scene& scene, const SimulationStat
     gpu->setPhaseTiming(!modes.noPhaseTiming);
     gpu->setCgGraph(!modes.noCgGraph);
     if (modes.cgClusterLimit >= 0) gpu->setCgClusterLimit(static_cast<std::size_t>(modes.cgClusterLimit));
+    if (modes.cgClusterShape.size() == 3)
+      gpu->setCgClusterShape(modes.cgClusterShape[0], modes.cgClusterShape[1], modes.cgClusterShape[2]);
   }
 #else
   (void)modes;
@@ -268,6 +271,10 @@ int main(int argc, char** argv) {
   app.add_flag("--no-cg-graph", modes.noCgGraph, "CUDA: launch the device loop's kernels one by one, not as a graph");
   app.add_option("--cg-cluster-limit", modes.cgClusterLimit,
                  "CUDA: largest N solved in one launch on a thread-block cluster (0: never)");
+  app.add_option("--cg-cluster-shape", modes.cgClusterShape,
+                 "CUDA: threads per block, most blocks, particles per block of the cluster CG")
+      ->delimiter(',')
+      ->expected(3);
   app.add_option("--concurrent", concurrent,
                  "numbers of runs in threads of this process at once (per run --threads[0] OpenMP threads)")
       ->delimiter(',');
@@ -286,6 +293,9 @@ int main(int argc, char** argv) {
                 modes.hostCgLoop ? ", CG loop driven from the host" : "", modes.noPhaseTiming ? ", no phase timing" : "");
     if (modes.noCgGraph) std::printf("# device loop without CUDA graphs\n");
     if (modes.cgClusterLimit >= 0) std::printf("# cluster CG up to N = %ld\n", modes.cgClusterLimit);
+    if (modes.cgClusterShape.size() == 3)
+      std::printf("# cluster CG shape: %u threads, at most %u blocks, %u particles per block\n",
+                  modes.cgClusterShape[0], modes.cgClusterShape[1], modes.cgClusterShape[2]);
     if (!concurrent.empty()) {
       std::printf("| runs at once | ms per step per run (median) | steps per second, all runs | strain units per hour, all runs | per run |\n");
       std::printf("|---|---|---|---|---|\n");

@@ -680,8 +680,13 @@ TEST(CudaBackend, StressControlledTrajectoryFollowsTheCpu) {
     for (const auto& [name, counter] : m) k.push_back(name);
     return k;
   };
-  // The GPU has one phase more: "cg_loop", the device-resident CG (docs/output.md).
+  // The GPU has one phase more: "cg_loop", the device-resident CG (docs/output.md); solved in one
+  // launch on a cluster, that is the whole solve, and the set-up's phases do not appear.
   std::vector<std::string> cpuPhases = keys(t.cpu.counters().phases);
+  if (t.gpu.usesClusterCg())
+    cpuPhases.erase(std::remove_if(cpuPhases.begin(), cpuPhases.end(),
+                                   [](const std::string& k) { return k == "resistance_apply" || k == "cg_vector"; }),
+                    cpuPhases.end());
   cpuPhases.push_back("cg_loop");
   std::sort(cpuPhases.begin(), cpuPhases.end());
   EXPECT_EQ(cpuPhases, keys(t.gpu.counters().phases));

@@ -21,18 +21,19 @@ namespace cg = cooperative_groups;
 using rows::columnOf;
 using rows::kRowLanes;
 
-constexpr unsigned kClusterThreads = 512;
-constexpr unsigned kWarps = kClusterThreads / 32;
-constexpr unsigned kMaxClusterBlocks = 8;   // the portable cluster size
-constexpr std::size_t kParticlesPerBlock = 128;
+constexpr unsigned kMaxClusterBlocks = 8;  // the portable cluster size
+constexpr unsigned kMaxWarps = 16;
 
 // Sum over the cluster of each thread's K values; on thread 0 of every block `out` then holds
-// the same K totals. `slots` (this block's shared memory, two buffers used in turn so that a
-// block may write its next partial while another still reads this one) carry the block partials.
+// the same K totals, summed in a fixed order (shuffle tree, warps, blocks by rank). `slots` (this
+// block's shared memory, two buffers used in turn so that a block may write its next partial
+// while another still reads this one) carry the block partials; the first blocks x K threads
+// fetch the remote partials at once (one distributed-shared-memory latency, not blocks x K).
 template <int K>
 __device__ void clusterSum(const cg::cluster_group& cluster, double (&v)[K], double (*slots)[4],
-                           int& buffer, double (*warpSums)[4], double* out) {
-  const unsigned lane = threadIdx.x % 32, warp = threadIdx.x / 32;
+                           int& buffer, double (*warpSums)[4], double (*gathered)[4], double* out) {
+  const unsigned lane = threadIdx.x % 32, warp = threadIdx.x / 32, warps = blockDim.x / 32;
+  const unsigned blocks = cluster.num_blocks();
   for (int k = 0; k < K; ++k)
     for (unsigned offset = 16; offset > 0; offset /= 2)
       v[k] += __shfl_xor_sync(0xffffffffu, v[k], offset);
@@ -42,72 +43,86 @@ __device__ void clusterSum(const cg::cluster_group& cluster, double (&v)[K], dou
   if (threadIdx.x == 0)
     for (int k = 0; k < K; ++k) {
       double s = 0;
-      for (unsigned w = 0; w < kWarps; ++w) s += warpSums[w][k];
+      for (unsigned w = 0; w < warps; ++w) s += warpSums[w][k];
       slots[buffer][k] = s;
     }
   cluster.sync();  // release/acquire at cluster scope: the partials and every global write
+  if (threadIdx.x < blocks * K) {
+    const unsigned r = threadIdx.x / K, k = threadIdx.x % K;
+    gathered[r][k] = cluster.map_shared_rank(&slots[buffer][0], r)[k];
+  }
+  __syncthreads();
   if (threadIdx.x == 0)
     for (int k = 0; k < K; ++k) {
       double s = 0;
-      for (unsigned r = 0; r < cluster.num_blocks(); ++r)
-        s += cluster.map_shared_rank(&slots[buffer][0], r)[k];
+      for (unsigned r = 0; r < blocks; ++r) s += gathered[r][k];
       out[k] = s;
     }
   buffer ^= 1;
 }
 
-__global__ void __launch_bounds__(kClusterThreads)
+// Indices are 32-bit here (the host keeps 12 n below 2^31): index arithmetic in the vector loops
+// was a large part of their cost.
+template <unsigned Threads>
+__global__ void __launch_bounds__(Threads)
     clusterCgKernel(ParticleView pt, PairView pv, HydroView hv, LeesEdwardsBox box,
                     PhysicsParameters prm, const double* M, const double* B, CgVectors v,
                     CgSetup setup, CgControl* control) {
+  static_assert(Threads % 32 == 0 && Threads / 32 <= kMaxWarps, "whole warps, at most 16");
   const cg::cluster_group cluster = cg::this_cluster();
   const unsigned rank = cluster.block_rank(), blocks = cluster.num_blocks();
   __shared__ CgControl ctl;
-  __shared__ double slots[2][4], warpSums[kWarps][4], total[4];
+  __shared__ double slots[2][4], warpSums[kMaxWarps][4], gathered[kMaxClusterBlocks][4], total[4];
   int buffer = 0;
-  const std::size_t p0 = pt.n * rank / blocks, p1 = pt.n * (rank + 1) / blocks;
-  const std::size_t v0 = p0 * kStride, v1 = p1 * kStride;
+  const unsigned n = static_cast<unsigned>(pt.n);
+  const unsigned p0 = static_cast<unsigned>(std::size_t(n) * rank / blocks);
+  const unsigned p1 = static_cast<unsigned>(std::size_t(n) * (rank + 1) / blocks);
+  const unsigned v0 = p0 * unsigned(kStride), v1 = p1 * unsigned(kStride);
   double* history = rank == 0 ? v.history : nullptr;
+  double *X = v.X, *R = v.R, *Z = v.Z, *P = v.P, *Q = v.Q;
   // Loops over this block's values and over its particles' row lanes (uniform trip counts:
   // every lane of a warp reaches the row's shuffles).
   auto eachValue = [&](auto&& f) {
-    for (std::size_t idx = v0 + threadIdx.x; idx < v1; idx += blockDim.x) f(idx);
+    for (unsigned idx = v0 + threadIdx.x; idx < v1; idx += Threads) f(idx);
   };
-  const std::size_t laneCount = (p1 - p0) * kRowLanes;
-  auto applyRows = [&](const double* x, double* y) {
-    for (std::size_t base = 0; base < laneCount; base += blockDim.x) {
-      const std::size_t t = base + threadIdx.x;
-      rows::resistanceRow(t < laneCount, p0 + t / kRowLanes, static_cast<unsigned>(t % kRowLanes),
-                          pt, pv, hv, box, prm, x, y);
+  const unsigned laneCount = (p1 - p0) * kRowLanes;
+  auto applyRows = [&](const double* x, double* y, double (&xy)[2]) {
+    for (unsigned base = 0; base < laneCount; base += Threads) {
+      const unsigned t = base + threadIdx.x;
+      const rows::RowDot d = rows::resistanceRow(t < laneCount, p0 + t / kRowLanes, t % kRowLanes,
+                                                 pt, pv, hv, box, prm, x, y);
+      xy[0] += d.c[0];
+      xy[1] += d.c[1];
     }
   };
 
   // Set-up: X (zero or the warm start, columns with B = 0 zeroed), R = B - R_FU X, Z = M R, P = Z.
-  if (!setup.warmStart) eachValue([&](std::size_t idx) { v.X[idx] = 0.0; });
+  if (!setup.warmStart) eachValue([&](unsigned idx) { X[idx] = 0.0; });
   double bb[2] = {0, 0};
-  eachValue([&](std::size_t idx) { bb[columnOf(idx)] += B[idx] * B[idx]; });
-  clusterSum<2>(cluster, bb, slots, buffer, warpSums, total);
+  eachValue([&](unsigned idx) { bb[columnOf(idx)] += B[idx] * B[idx]; });
+  clusterSum<2>(cluster, bb, slots, buffer, warpSums, gathered, total);
   if (threadIdx.x == 0) {
     ctl.bb[0] = total[0];
     ctl.bb[1] = total[1];
   }
   __syncthreads();
   if (ctl.bb[0] == 0 || ctl.bb[1] == 0)
-    eachValue([&](std::size_t idx) { v.X[idx] *= ctl.bb[columnOf(idx)] > 0 ? 1.0 : 0.0; });
+    eachValue([&](unsigned idx) { X[idx] *= ctl.bb[columnOf(idx)] > 0 ? 1.0 : 0.0; });
   cluster.sync();  // X whole before any row reads it
-  applyRows(v.X, v.Q);
+  double unused[2] = {0, 0};
+  applyRows(X, Q, unused);
   __syncthreads();
-  eachValue([&](std::size_t idx) { v.R[idx] = B[idx] - v.Q[idx]; });
+  eachValue([&](unsigned idx) { R[idx] = B[idx] - Q[idx]; });
   __syncthreads();
   double sums[4] = {0, 0, 0, 0};  // (R.Z)_0, (R.Z)_1, (R.R)_0, (R.R)_1
-  eachValue([&](std::size_t idx) {
-    const double z = rows::preconditionValue(idx, prm.blockJacobi, M, v.R);
-    v.Z[idx] = z;
-    v.P[idx] = z;
-    sums[columnOf(idx)] += v.R[idx] * z;
-    sums[2 + columnOf(idx)] += v.R[idx] * v.R[idx];
+  eachValue([&](unsigned idx) {
+    const double r = R[idx], z = rows::preconditionValue(idx, prm.blockJacobi, M, R);
+    Z[idx] = z;
+    P[idx] = z;
+    sums[columnOf(idx)] += r * z;
+    sums[2 + columnOf(idx)] += r * r;
   });
-  clusterSum<4>(cluster, sums, slots, buffer, warpSums, total);  // also publishes P
+  clusterSum<4>(cluster, sums, slots, buffer, warpSums, gathered, total);  // also publishes P
   if (threadIdx.x == 0) {
     ctl.tol2 = setup.tol2;
     ctl.maxIterations = setup.maxIterations;
@@ -118,11 +133,9 @@ __global__ void __launch_bounds__(kClusterThreads)
   __syncthreads();
 
   while (ctl.active) {
-    applyRows(v.P, v.Q);
-    __syncthreads();
     double pq[2] = {0, 0};
-    eachValue([&](std::size_t idx) { pq[columnOf(idx)] += v.P[idx] * v.Q[idx]; });
-    clusterSum<2>(cluster, pq, slots, buffer, warpSums, total);
+    applyRows(P, Q, pq);  // Q = R_FU P, and P.Q per particle on the rows' lane 0
+    clusterSum<2>(cluster, pq, slots, buffer, warpSums, gathered, total);  // also orders Q
     if (threadIdx.x == 0) {
       ctl.pq[0] = total[0];
       ctl.pq[1] = total[1];
@@ -130,26 +143,28 @@ __global__ void __launch_bounds__(kClusterThreads)
     }
     __syncthreads();
     if (!ctl.active) break;
-    eachValue([&](std::size_t idx) {
-      const double alpha = ctl.alpha[columnOf(idx)];
-      v.X[idx] += alpha * v.P[idx];
-      v.R[idx] -= alpha * v.Q[idx];
+    const double alpha[2] = {ctl.alpha[0], ctl.alpha[1]};
+    eachValue([&](unsigned idx) {
+      const double a = alpha[columnOf(idx)];
+      X[idx] += a * P[idx];
+      R[idx] -= a * Q[idx];
     });
     __syncthreads();
     double rz[4] = {0, 0, 0, 0};
-    eachValue([&](std::size_t idx) {
-      const double z = rows::preconditionValue(idx, prm.blockJacobi, M, v.R);
-      v.Z[idx] = z;
-      rz[columnOf(idx)] += v.R[idx] * z;
-      rz[2 + columnOf(idx)] += v.R[idx] * v.R[idx];
+    eachValue([&](unsigned idx) {
+      const double r = R[idx], z = rows::preconditionValue(idx, prm.blockJacobi, M, R);
+      Z[idx] = z;
+      rz[columnOf(idx)] += r * z;
+      rz[2 + columnOf(idx)] += r * r;
     });
-    clusterSum<4>(cluster, rz, slots, buffer, warpSums, total);
+    clusterSum<4>(cluster, rz, slots, buffer, warpSums, gathered, total);
     if (threadIdx.x == 0) {
       for (int k = 0; k < 4; ++k) ctl.sums[k] = total[k];
       rows::cgControl(ctl, history);
     }
     __syncthreads();
-    eachValue([&](std::size_t idx) { v.P[idx] = v.Z[idx] + ctl.beta[columnOf(idx)] * v.P[idx]; });
+    const double beta[2] = {ctl.beta[0], ctl.beta[1]};
+    eachValue([&](unsigned idx) { P[idx] = Z[idx] + beta[columnOf(idx)] * P[idx]; });
     cluster.sync();  // P whole before the next rows read it
   }
   if (rank == 0 && threadIdx.x == 0) *control = ctl;
@@ -168,16 +183,21 @@ bool clusterCgSupported() {
   return supported != 0;
 }
 
-unsigned clusterCgBlocks(std::size_t n) {
-  const std::size_t blocks = (n + kParticlesPerBlock - 1) / kParticlesPerBlock;
-  return static_cast<unsigned>(blocks < 1 ? 1 : blocks > kMaxClusterBlocks ? kMaxClusterBlocks : blocks);
+unsigned clusterCgBlocks(std::size_t n, const ClusterShape& shape) {
+  const std::size_t perBlock = shape.particlesPerBlock > 0 ? shape.particlesPerBlock : 1;
+  const std::size_t wanted = (n + perBlock - 1) / perBlock;
+  const std::size_t most = shape.maxBlocks < 1 ? 1 : shape.maxBlocks > kMaxClusterBlocks ? kMaxClusterBlocks : shape.maxBlocks;
+  return static_cast<unsigned>(wanted < 1 ? 1 : wanted > most ? most : wanted);
 }
 
 void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const HydroView& hv,
                               const LeesEdwardsBox& box, const PhysicsParameters& prm,
                               const double* M, const double* B, const CgVectors& v,
-                              const CgSetup& setup, CgControl* control, cudaStream_t stream) {
-  const unsigned blocks = clusterCgBlocks(pt.n);
+                              const CgSetup& setup, const ClusterShape& shape, CgControl* control,
+                              cudaStream_t stream) {
+  if (pt.n * kStride >= (std::size_t(1) << 31))
+    throw std::runtime_error("cluster CG: too many particles for 32-bit indices");
+  const unsigned blocks = clusterCgBlocks(pt.n, shape);
   cudaLaunchAttribute attribute[1];
   attribute[0].id = cudaLaunchAttributeClusterDimension;
   attribute[0].val.clusterDim.x = blocks;
@@ -185,13 +205,25 @@ void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const 
   attribute[0].val.clusterDim.z = 1;
   cudaLaunchConfig_t config = {};
   config.gridDim = dim3(blocks);
-  config.blockDim = dim3(kClusterThreads);
+  config.blockDim = dim3(shape.threads);
   config.dynamicSmemBytes = 0;
   config.stream = stream;
   config.attrs = attribute;
   config.numAttrs = 1;
-  DENSUS_CUDA_CHECK(cudaLaunchKernelEx(&config, clusterCgKernel, pt, pv, hv, box, prm, M, B, v,
-                                       setup, control));
+  switch (shape.threads) {
+    case 128:
+      DENSUS_CUDA_CHECK(cudaLaunchKernelEx(&config, clusterCgKernel<128>, pt, pv, hv, box, prm, M, B, v, setup, control));
+      break;
+    case 256:
+      DENSUS_CUDA_CHECK(cudaLaunchKernelEx(&config, clusterCgKernel<256>, pt, pv, hv, box, prm, M, B, v, setup, control));
+      break;
+    case 512:
+      DENSUS_CUDA_CHECK(cudaLaunchKernelEx(&config, clusterCgKernel<512>, pt, pv, hv, box, prm, M, B, v, setup, control));
+      break;
+    default:
+      throw std::invalid_argument("cluster CG: threads per block must be 128, 256 or 512, not " +
+                                  std::to_string(shape.threads));
+  }
   detail::checkLaunch("clusterCgKernel", stream);
 }
 

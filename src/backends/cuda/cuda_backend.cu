@@ -94,6 +94,7 @@ struct CudaBackend::Impl {
   // Systems of up to cgClusterLimit particles solve in one launch on a thread-block cluster
   // (cluster_cg.cu) where the device supports clusters.
   std::size_t cgClusterLimit = kDefaultCgClusterLimit;
+  ClusterShape clusterShape;
   bool clusterSupported = false;
   DeviceBuffer<Vec6> velocityPredictor, lastVelocity, velocityWork;
   DeviceBuffer<Vec3> displacementPredictor;
@@ -592,6 +593,9 @@ void CudaBackend::setDeviceLoop(bool on) { impl_->deviceLoop = on; }
 void CudaBackend::setPhaseTiming(bool on) { impl_->phaseTiming = on; }
 void CudaBackend::setCgGraph(bool on) { impl_->cgGraph = on; }
 void CudaBackend::setCgClusterLimit(std::size_t particles) { impl_->cgClusterLimit = particles; }
+void CudaBackend::setCgClusterShape(unsigned threads, unsigned maxBlocks, std::size_t particlesPerBlock) {
+  impl_->clusterShape = ClusterShape{threads, maxBlocks, particlesPerBlock};
+}
 
 bool CudaBackend::usesClusterCg() const {
   const Impl& d = *impl_;
@@ -608,16 +612,17 @@ void CudaBackend::Impl::clusterSolve(const CgOptions& options, CgResult& result)
   const CgSetup setup{options.tolerance * options.tolerance, options.maxIterations,
                       options.stallIterations, options.warmStart};
   clusterConjugateGradient(particles(), pairView(), hydroView(), box, params,
-                           preconditioner.data(), vec(V::B).data(), v, setup, cgControl.data(),
-                           stream);
+                           preconditioner.data(), vec(V::B).data(), v, setup, clusterShape,
+                           cgControl.data(), stream);
   DENSUS_CUDA_CHECK(cudaMemcpyAsync(cgHost, cgControl.data(), sizeof(CgControl),
                                     cudaMemcpyDeviceToHost, stream));
   finishCg(result);
   tally("cg_loop", timer.seconds());
 }
 
-// CgResult from the device's CgControl (in cgHost once the stream is drained) and history.
+// CgResult from the device's CgControl (copied to cgHost, on the stream) and history.
 void CudaBackend::Impl::finishCg(CgResult& result) {
+  sync();
   const CgControl& c = *cgHost;
   std::vector<double> history(2 * (static_cast<std::size_t>(c.iterations) + 1));
   DENSUS_CUDA_CHECK(cudaMemcpyAsync(history.data(), cgHistory.data(),

@@ -61,6 +61,9 @@ class CudaBackend final : public Backend {
   // the device has them); 0 keeps every solve on the kernel-per-step loop (before/after, tests).
   static constexpr std::size_t kDefaultCgClusterLimit = 8192;
   void setCgClusterLimit(std::size_t particles);
+  // Threads per block (128, 256 or 512), most blocks per cluster (1 to 8), particles per block
+  // (benchmarks; the defaults are 256, 8, 128).
+  void setCgClusterShape(unsigned threads, unsigned maxBlocks, std::size_t particlesPerBlock);
   bool usesClusterCg() const;
 
   StressSplit stresslets() override;

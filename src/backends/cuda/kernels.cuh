@@ -213,14 +213,20 @@ struct CgSetup {
 };
 // Whether this device launches thread-block clusters (sm_90 and later).
 bool clusterCgSupported();
-// The cluster size used for n particles (1 to 8 blocks of 512 threads).
-unsigned clusterCgBlocks(std::size_t n);
+// Threads per block (128, 256 or 512), the most blocks of a cluster (1 to 8) and the particles
+// a block takes before another block joins.
+struct ClusterShape {
+  unsigned threads = 256, maxBlocks = 8;
+  std::size_t particlesPerBlock = 128;
+};
+unsigned clusterCgBlocks(std::size_t n, const ClusterShape& shape);
 // The whole CG solve (set-up and loop) in one launch on one thread-block cluster, for small
 // systems: X, the residual history and *control (iterations, residuals, done, failure) as the
 // kernel-per-step loop leaves them, to round-off (its sums run in another fixed order).
 void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const HydroView& hv,
                               const LeesEdwardsBox& box, const PhysicsParameters& prm,
                               const double* M, const double* B, const CgVectors& v,
-                              const CgSetup& setup, CgControl* control, cudaStream_t stream);
+                              const CgSetup& setup, const ClusterShape& shape, CgControl* control,
+                              cudaStream_t stream);
 
 }  // namespace densus::cuda

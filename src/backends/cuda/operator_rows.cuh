@@ -21,9 +21,15 @@ __device__ inline double laneSum(double v) {
 }
 __device__ inline Vec3 laneSum(Vec3 v) { return {laneSum(v.x), laneSum(v.y), laneSum(v.z)}; }
 
+// x_p . y_p per column, lane 0's by-product of a row (the CG's P.Q without another pass).
+struct RowDot {
+  double c[2] = {0, 0};
+};
+
 // y_p = (R_FU x)_p, both columns, computed by the kRowLanes lanes of particle p. Every lane of
-// the warp must call it (shuffles); `valid` is false for lanes past the last particle.
-__device__ inline void resistanceRow(bool valid, std::size_t p, unsigned lane,
+// the warp must call it (shuffles); `valid` is false for lanes past the last particle. Returns
+// x_p . y_p on lane 0 (zero elsewhere).
+__device__ inline RowDot resistanceRow(bool valid, std::size_t p, unsigned lane,
                                      const ParticleView& pt, const PairView& pv,
                                      const HydroView& hv, const LeesEdwardsBox& box,
                                      const PhysicsParameters& prm, const double* x, double* y) {
@@ -39,7 +45,8 @@ __device__ inline void resistanceRow(bool valid, std::size_t p, unsigned lane,
   }
   y0 = Vec6{laneSum(y0.lin), laneSum(y0.ang)};
   y1 = Vec6{laneSum(y1.lin), laneSum(y1.ang)};
-  if (!valid || lane != 0) return;
+  RowDot xy;
+  if (!valid || lane != 0) return xy;
   const double at = dragTranslation(pt.radius[p]), ar = dragRotation(pt.radius[p]);
   const Vec6 x0 = loadVec6(x, p, 0), x1 = loadVec6(x, p, 1);
   y0 = Vec6{at * x0.lin, ar * x0.ang} + y0;
@@ -54,16 +61,23 @@ __device__ inline void resistanceRow(bool valid, std::size_t p, unsigned lane,
   }
   storeVec6(y, p, 0, y0);
   storeVec6(y, p, 1, y1);
+  xy.c[0] = dot(x0.lin, y0.lin) + dot(x0.ang, y0.ang);
+  xy.c[1] = dot(x1.lin, y1.lin) + dot(x1.ang, y1.ang);
+  return xy;
 }
 
-// Column (0 or 1) of value idx of a 12-per-particle vector.
-__device__ inline int columnOf(std::size_t idx) { return static_cast<int>((idx % kStride) / 6); }
+// Column (0 or 1) of value idx of a 12-per-particle vector (32-bit indices divide faster).
+template <class Index>
+__device__ inline int columnOf(Index idx) {
+  return static_cast<int>((idx % Index(kStride)) / 6);
+}
 
 // Value idx of z = M r: row a of particle p's 6x6 inverse block times its 6 values of r in that
 // column (block Jacobi), or the inverse diagonal times r (Jacobi).
-__device__ inline double preconditionValue(std::size_t idx, bool blockJacobi, const double* M,
+template <class Index>
+__device__ inline double preconditionValue(Index idx, bool blockJacobi, const double* M,
                                            const double* r) {
-  const std::size_t p = idx / kStride;
+  const Index p = idx / Index(kStride);
   const int a = static_cast<int>(idx % 6);
   if (!blockJacobi) return M[p * 6 + a] * r[idx];
   const double* rp = r + (idx - a);  // the 6 values of this particle and column
