@@ -82,6 +82,7 @@ struct CudaBackend::Impl {
   DeviceBuffer<CgControl> cgControl;
   CgControl* cgHost = nullptr;  // pinned, for the asynchronous read-back of the loop's state
   DeviceBuffer<double> cgHistory;
+  detail::PinnedBuffer historyHost;  // the history's read-back
   int lastCgIterations = 0;
   bool deviceLoop = true;  // setDeviceLoop(false): the host-driven loop (tests, before/after)
   // The device loop launches its iterations as one CUDA graph of kGraphIterations iterations
@@ -606,6 +607,7 @@ bool CudaBackend::usesClusterCg() const {
 void CudaBackend::Impl::clusterSolve(const CgOptions& options, CgResult& result) {
   Timer timer;
   cgHistory.resize(2 * (static_cast<std::size_t>(std::max(options.maxIterations, 0)) + 1));
+  historyHost.reserve(cgHistory.size() * sizeof(double));
   using V = SolverVector;
   const CgVectors v{vec(V::X).data(), vec(V::R).data(), vec(V::Z).data(),
                     vec(V::P).data(), vec(V::Q).data(), cgHistory.data()};
@@ -624,15 +626,15 @@ void CudaBackend::Impl::clusterSolve(const CgOptions& options, CgResult& result)
 void CudaBackend::Impl::finishCg(CgResult& result) {
   sync();
   const CgControl& c = *cgHost;
-  std::vector<double> history(2 * (static_cast<std::size_t>(c.iterations) + 1));
-  DENSUS_CUDA_CHECK(cudaMemcpyAsync(history.data(), cgHistory.data(),
-                                    history.size() * sizeof(double), cudaMemcpyDeviceToHost,
-                                    stream));
+  const std::size_t values = 2 * (static_cast<std::size_t>(c.iterations) + 1);
+  double* history = static_cast<double*>(historyHost.reserve(values * sizeof(double)));
+  DENSUS_CUDA_CHECK(cudaMemcpyAsync(history, cgHistory.data(), values * sizeof(double),
+                                    cudaMemcpyDeviceToHost, stream));
   sync();
   lastCgIterations = c.iterations;
   result = CgResult{};
   result.iterations = c.iterations;
-  for (std::size_t k = 0; k + 1 < history.size(); k += 2)
+  for (std::size_t k = 0; k + 1 < values; k += 2)
     result.history.push_back(Pair2{history[k], history[k + 1]});
   for (int k = 0; k < 2; ++k) result.residual[k] = c.bb[k] > 0 ? std::sqrt(c.rr[k] / c.bb[k]) : 0.0;
   static const char* const kFailure[] = {"", "non-finite", "not positive definite", "stalled"};
@@ -676,7 +678,10 @@ bool CudaBackend::runConjugateGradient(const CgOptions& options, CgResult& resul
   auto relative = [&](int k) { return c.bb[k] > 0 ? std::sqrt(c.rr[k] / c.bb[k]) : 0.0; };
   const Pair2 first{relative(0), relative(1)};
   d.cgHistory.resize(2 * (static_cast<std::size_t>(std::max(options.maxIterations, 0)) + 1));
-  DENSUS_CUDA_CHECK(cudaMemcpyAsync(d.cgHistory.data(), first.data(), 2 * sizeof(double),
+  double* firstHost = static_cast<double*>(d.historyHost.reserve(d.cgHistory.size() * sizeof(double)));
+  firstHost[0] = first[0];
+  firstHost[1] = first[1];
+  DENSUS_CUDA_CHECK(cudaMemcpyAsync(d.cgHistory.data(), firstHost, 2 * sizeof(double),
                                     cudaMemcpyHostToDevice, d.stream));
   DENSUS_CUDA_CHECK(cudaMemcpyAsync(d.cgControl.data(), d.cgHost, sizeof(CgControl),
                                     cudaMemcpyHostToDevice, d.stream));

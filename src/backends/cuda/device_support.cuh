@@ -156,11 +156,48 @@ class DeviceBuffer {
   std::size_t size_ = 0, capacity_ = 0;
 };
 
+// Page-locked host memory, grown on demand (never shrunk). Read-backs go through it: a copy to
+// pageable memory is staged by the driver, and with several backends in threads of one process
+// those staged copies were where the runs waited for each other.
+class PinnedBuffer {
+ public:
+  PinnedBuffer() = default;
+  PinnedBuffer(const PinnedBuffer&) = delete;
+  PinnedBuffer& operator=(const PinnedBuffer&) = delete;
+  ~PinnedBuffer() {
+    if (data_ != nullptr) cudaFreeHost(data_);
+  }
+  void* reserve(std::size_t bytes) {
+    if (bytes > capacity_) {
+      if (data_ != nullptr) cudaFreeHost(data_);
+      data_ = nullptr;
+      capacity_ = 0;
+      DENSUS_CUDA_CHECK(cudaMallocHost(&data_, bytes));
+      capacity_ = bytes;
+    }
+    return data_;
+  }
+
+ private:
+  void* data_ = nullptr;
+  std::size_t capacity_ = 0;
+};
+
+// value = device[0], through pinned staging, after the stream's earlier work.
+template <class T>
+T readBack(const T* device, PinnedBuffer& staging, cudaStream_t stream) {
+  T* host = static_cast<T*>(staging.reserve(sizeof(T)));
+  DENSUS_CUDA_CHECK(cudaMemcpyAsync(host, device, sizeof(T), cudaMemcpyDeviceToHost, stream));
+  DENSUS_CUDA_CHECK(cudaStreamSynchronize(stream));
+  return *host;
+}
+
 // Temporary storage of the CUB calls and their one-value results, reused across calls.
 struct Workspace {
   cudaStream_t stream = nullptr;
   DeviceBuffer<unsigned char> temp;
   DeviceBuffer<unsigned char> result;
+  PinnedBuffer staging;  // host side of one-value results
 
   void* tempFor(std::size_t bytes) {
     temp.resize(bytes > 0 ? bytes : 1);
@@ -213,10 +250,7 @@ T transformReduce(std::size_t count, Item item, Op op, T init, Workspace& ws) {
   if (count == 0) return init;
   T* out = ws.resultSlot<T>();
   transformReduceOnDevice(count, item, op, init, out, ws);
-  T host;
-  DENSUS_CUDA_CHECK(cudaMemcpyAsync(&host, out, sizeof(T), cudaMemcpyDeviceToHost, ws.stream));
-  DENSUS_CUDA_CHECK(cudaStreamSynchronize(ws.stream));
-  return host;
+  return readBack(out, ws.staging, ws.stream);
 }
 
 struct MaxOp {

@@ -228,7 +228,7 @@ void buildPairList(const Vec3* position, const double* radius, const int* partne
     DENSUS_LAUNCH(countCellPairsKernel, n, stream, s, scratch.count.data());
   }
   detail::exclusiveScan(scratch.count.data(), start.data(), n + 1, ws);
-  const std::size_t total = start.downloadAt(n, stream);
+  const std::size_t total = detail::readBack(start.data() + n, ws.staging, stream);
   pairI.resize(total);
   pairJ.resize(total);
   if (m < 3)

@@ -333,7 +333,7 @@ HydroCounts buildHydroRows(const PairView& pv, std::size_t n, HydroScratch& scra
   DENSUS_LAUNCH(hydroMarkKernel, pairs + 1, stream, pairs, pv.flags, scratch.mark.data());
   detail::exclusiveScan(scratch.mark.data(), scratch.blockOf.data(), pairs + 1, ws);
   HydroCounts counts;
-  counts.blocks = scratch.blockOf.downloadAt(pairs, stream);
+  counts.blocks = detail::readBack(scratch.blockOf.data() + pairs, ws.staging, stream);
   hydroPairs.resize(counts.blocks);
   DENSUS_LAUNCH(hydroScatterKernel, pairs, stream,
                 static_cast<const std::uint32_t*>(scratch.mark.data()),
