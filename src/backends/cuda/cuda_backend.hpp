@@ -59,10 +59,10 @@ class CudaBackend final : public Backend {
   void setCgGraph(bool on);
   // Systems of at most this many particles solve in one launch on a thread-block cluster (where
   // the device has them); 0 keeps every solve on the kernel-per-step loop (before/after, tests).
-  static constexpr std::size_t kDefaultCgClusterLimit = 8192;
+  static constexpr std::size_t kDefaultCgClusterLimit = 2048;
   void setCgClusterLimit(std::size_t particles);
   // Threads per block (128, 256 or 512), most blocks per cluster (1 to 8), particles per block
-  // (benchmarks; the defaults are 256, 8, 128).
+  // (benchmarks; the defaults are 512, 8, 128).
   void setCgClusterShape(unsigned threads, unsigned maxBlocks, std::size_t particlesPerBlock);
   bool usesClusterCg() const;
 

@@ -216,7 +216,7 @@ bool clusterCgSupported();
 // Threads per block (128, 256 or 512), the most blocks of a cluster (1 to 8) and the particles
 // a block takes before another block joins.
 struct ClusterShape {
-  unsigned threads = 256, maxBlocks = 8;
+  unsigned threads = 512, maxBlocks = 8;
   std::size_t particlesPerBlock = 128;
 };
 unsigned clusterCgBlocks(std::size_t n, const ClusterShape& shape);
