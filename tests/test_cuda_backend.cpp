@@ -943,7 +943,8 @@ TEST(CudaBackend, ClusterCgSolveIsTheKernelLoopToRoundOff) {
     for (int variant = 0; variant < 4; ++variant) {  // converged, limit 7, zero column, cold start
       const std::size_t n = c.s.size();
       Twin t(c.s, c.p);
-      ASSERT_TRUE(t.gpu.usesClusterCg()) << c.name << ": an H100 launches clusters";
+      t.gpu.setCgClusterLimit(n);  // the cluster solve at every size here, not only the default's
+      ASSERT_TRUE(t.gpu.usesClusterCg()) << c.name << ": Hopper launches clusters";
       for (Backend* b : {static_cast<Backend*>(&t.cpu), static_cast<Backend*>(&t.gpu)}) {
         b->computeRhs();
         b->prepareOperator();
@@ -967,7 +968,7 @@ TEST(CudaBackend, ClusterCgSolveIsTheKernelLoopToRoundOff) {
       std::vector<double> x[3];
       for (int mode = 0; mode < 3; ++mode) {  // cluster, kernel loop, CPU
         if (mode < 2) {
-          t.gpu.setCgClusterLimit(mode == 0 ? cuda::CudaBackend::kDefaultCgClusterLimit : 0);
+          t.gpu.setCgClusterLimit(mode == 0 ? n : 0);
           EXPECT_EQ(t.gpu.usesClusterCg(), mode == 0) << where;
           t.gpu.uploadVector(SolverVector::X, guess);
           result[mode] = conjugateGradient(t.gpu, options);

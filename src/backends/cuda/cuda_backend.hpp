@@ -59,7 +59,7 @@ class CudaBackend final : public Backend {
   void setCgGraph(bool on);
   // Systems of at most this many particles solve in one launch on a thread-block cluster (where
   // the device has them); 0 keeps every solve on the kernel-per-step loop (before/after, tests).
-  static constexpr std::size_t kDefaultCgClusterLimit = 2048;
+  static constexpr std::size_t kDefaultCgClusterLimit = 1024;
   void setCgClusterLimit(std::size_t particles);
   // Threads per block (128, 256 or 512), most blocks per cluster (1 to 8), particles per block
   // (benchmarks; the defaults are 512, 8, 128).
