@@ -20,6 +20,7 @@ namespace {
 namespace cg = cooperative_groups;
 using rows::columnOf;
 using rows::kRowLanes;
+using namespace device;
 
 constexpr unsigned kMaxClusterBlocks = 8;  // the portable cluster size
 constexpr unsigned kMaxWarps = 16;
@@ -61,6 +62,12 @@ __device__ void clusterSum(const cg::cluster_group& cluster, double (&v)[K], dou
   buffer ^= 1;
 }
 
+// The vectors only a block's own particles use (X, R, Z, Q and its own part of P) live in its
+// shared memory, 5 x 12 doubles per particle; P also goes to global memory, where the other
+// blocks' rows read it (through L2: it changes every iteration). The operator's arrays and M are
+// read through the read-only path, so that they stay in L1 across iterations.
+constexpr unsigned kSharedVectors = 5;
+
 // Indices are 32-bit here (the host keeps 12 n below 2^31): index arithmetic in the vector loops
 // was a large part of their cost.
 template <unsigned Threads>
@@ -73,33 +80,49 @@ __global__ void __launch_bounds__(Threads)
   const unsigned rank = cluster.block_rank(), blocks = cluster.num_blocks();
   __shared__ CgControl ctl;
   __shared__ double slots[2][4], warpSums[kMaxWarps][4], gathered[kMaxClusterBlocks][4], total[4];
+  extern __shared__ double own[];
   int buffer = 0;
   const unsigned n = static_cast<unsigned>(pt.n);
   const unsigned p0 = static_cast<unsigned>(std::size_t(n) * rank / blocks);
   const unsigned p1 = static_cast<unsigned>(std::size_t(n) * (rank + 1) / blocks);
-  const unsigned v0 = p0 * unsigned(kStride), v1 = p1 * unsigned(kStride);
+  const unsigned v0 = p0 * unsigned(kStride), count = (p1 - p0) * unsigned(kStride);
+  double *sX = own, *sR = own + count, *sZ = own + 2 * count, *sQ = own + 3 * count,
+         *sP = own + 4 * count;
   double* history = rank == 0 ? v.history : nullptr;
-  double *X = v.X, *R = v.R, *Z = v.Z, *P = v.P, *Q = v.Q;
-  // Loops over this block's values and over its particles' row lanes (uniform trip counts:
-  // every lane of a warp reaches the row's shuffles).
+  double *X = v.X, *P = v.P;
+  // Loops over this block's values (local index l, global v0 + l) and over its particles' row
+  // lanes (uniform trip counts: every lane of a warp reaches the row's shuffles).
   auto eachValue = [&](auto&& f) {
-    for (unsigned idx = v0 + threadIdx.x; idx < v1; idx += Threads) f(idx);
+    for (unsigned l = threadIdx.x; l < count; l += Threads) f(l, v0 + l);
   };
   const unsigned laneCount = (p1 - p0) * kRowLanes;
+  // y = R_FU x on this block's rows into shared memory; x . y per column added to xy.
   auto applyRows = [&](const double* x, double* y, double (&xy)[2]) {
     for (unsigned base = 0; base < laneCount; base += Threads) {
-      const unsigned t = base + threadIdx.x;
-      const rows::RowDot d = rows::resistanceRow(t < laneCount, p0 + t / kRowLanes, t % kRowLanes,
-                                                 pt, pv, hv, box, prm, x, y);
-      xy[0] += d.c[0];
-      xy[1] += d.c[1];
+      const unsigned t = base + threadIdx.x, local = t / kRowLanes;
+      const rows::RowResult row = rows::resistanceRow<true>(t < laneCount, p0 + local,
+                                                            t % kRowLanes, pt, pv, hv, box, prm, x);
+      if (row.owner) {
+        storeVec6(y, local, 0, row.y[0]);
+        storeVec6(y, local, 1, row.y[1]);
+        xy[0] += row.xy[0];
+        xy[1] += row.xy[1];
+      }
     }
+  };
+  // z = M r for value l from the shared r.
+  auto precondition = [&](unsigned l, const double* r) {
+    const int a = static_cast<int>(l % 6);
+    return rows::preconditionValue(p0 + l / unsigned(kStride), a, prm.blockJacobi, M, r + (l - a));
   };
 
   // Set-up: X (zero or the warm start, columns with B = 0 zeroed), R = B - R_FU X, Z = M R, P = Z.
-  if (!setup.warmStart) eachValue([&](unsigned idx) { X[idx] = 0.0; });
+  if (!setup.warmStart) eachValue([&](unsigned, unsigned idx) { X[idx] = 0.0; });
   double bb[2] = {0, 0};
-  eachValue([&](unsigned idx) { bb[columnOf(idx)] += B[idx] * B[idx]; });
+  eachValue([&](unsigned, unsigned idx) {
+    const double b = __ldg(B + idx);
+    bb[columnOf(idx)] += b * b;
+  });
   clusterSum<2>(cluster, bb, slots, buffer, warpSums, gathered, total);
   if (threadIdx.x == 0) {
     ctl.bb[0] = total[0];
@@ -107,20 +130,24 @@ __global__ void __launch_bounds__(Threads)
   }
   __syncthreads();
   if (ctl.bb[0] == 0 || ctl.bb[1] == 0)
-    eachValue([&](unsigned idx) { X[idx] *= ctl.bb[columnOf(idx)] > 0 ? 1.0 : 0.0; });
+    eachValue([&](unsigned, unsigned idx) { X[idx] *= ctl.bb[columnOf(idx)] > 0 ? 1.0 : 0.0; });
   cluster.sync();  // X whole before any row reads it
   double unused[2] = {0, 0};
-  applyRows(X, Q, unused);
+  applyRows(X, sQ, unused);
   __syncthreads();
-  eachValue([&](unsigned idx) { R[idx] = B[idx] - Q[idx]; });
+  eachValue([&](unsigned l, unsigned idx) {
+    sX[l] = X[idx];
+    sR[l] = __ldg(B + idx) - sQ[l];
+  });
   __syncthreads();
   double sums[4] = {0, 0, 0, 0};  // (R.Z)_0, (R.Z)_1, (R.R)_0, (R.R)_1
-  eachValue([&](unsigned idx) {
-    const double r = R[idx], z = rows::preconditionValue(idx, prm.blockJacobi, M, R);
-    Z[idx] = z;
+  eachValue([&](unsigned l, unsigned idx) {
+    const double r = sR[l], z = precondition(l, sR);
+    sZ[l] = z;
+    sP[l] = z;
     P[idx] = z;
-    sums[columnOf(idx)] += r * z;
-    sums[2 + columnOf(idx)] += r * r;
+    sums[columnOf(l)] += r * z;
+    sums[2 + columnOf(l)] += r * r;
   });
   clusterSum<4>(cluster, sums, slots, buffer, warpSums, gathered, total);  // also publishes P
   if (threadIdx.x == 0) {
@@ -134,8 +161,8 @@ __global__ void __launch_bounds__(Threads)
 
   while (ctl.active) {
     double pq[2] = {0, 0};
-    applyRows(P, Q, pq);  // Q = R_FU P, and P.Q per particle on the rows' lane 0
-    clusterSum<2>(cluster, pq, slots, buffer, warpSums, gathered, total);  // also orders Q
+    applyRows(P, sQ, pq);  // Q = R_FU P, and P.Q per particle on the rows' lane 0
+    clusterSum<2>(cluster, pq, slots, buffer, warpSums, gathered, total);  // also orders sQ
     if (threadIdx.x == 0) {
       ctl.pq[0] = total[0];
       ctl.pq[1] = total[1];
@@ -144,18 +171,18 @@ __global__ void __launch_bounds__(Threads)
     __syncthreads();
     if (!ctl.active) break;
     const double alpha[2] = {ctl.alpha[0], ctl.alpha[1]};
-    eachValue([&](unsigned idx) {
-      const double a = alpha[columnOf(idx)];
-      X[idx] += a * P[idx];
-      R[idx] -= a * Q[idx];
+    eachValue([&](unsigned l, unsigned) {
+      const double a = alpha[columnOf(l)];
+      sX[l] += a * sP[l];
+      sR[l] -= a * sQ[l];
     });
     __syncthreads();
     double rz[4] = {0, 0, 0, 0};
-    eachValue([&](unsigned idx) {
-      const double r = R[idx], z = rows::preconditionValue(idx, prm.blockJacobi, M, R);
-      Z[idx] = z;
-      rz[columnOf(idx)] += r * z;
-      rz[2 + columnOf(idx)] += r * r;
+    eachValue([&](unsigned l, unsigned) {
+      const double r = sR[l], z = precondition(l, sR);
+      sZ[l] = z;
+      rz[columnOf(l)] += r * z;
+      rz[2 + columnOf(l)] += r * r;
     });
     clusterSum<4>(cluster, rz, slots, buffer, warpSums, gathered, total);
     if (threadIdx.x == 0) {
@@ -164,11 +191,28 @@ __global__ void __launch_bounds__(Threads)
     }
     __syncthreads();
     const double beta[2] = {ctl.beta[0], ctl.beta[1]};
-    eachValue([&](unsigned idx) { P[idx] = Z[idx] + beta[columnOf(idx)] * P[idx]; });
+    eachValue([&](unsigned l, unsigned idx) {
+      const double d = sZ[l] + beta[columnOf(l)] * sP[l];
+      sP[l] = d;
+      P[idx] = d;
+    });
     cluster.sync();  // P whole before the next rows read it
   }
+  eachValue([&](unsigned l, unsigned idx) { X[idx] = sX[l]; });
   if (rank == 0 && threadIdx.x == 0) *control = ctl;
   cluster.sync();  // no block leaves while another may still read its shared memory
+}
+
+template <unsigned Threads>
+void launchCluster(cudaLaunchConfig_t& config, const ParticleView& pt, const PairView& pv,
+                   const HydroView& hv, const LeesEdwardsBox& box, const PhysicsParameters& prm,
+                   const double* M, const double* B, const CgVectors& v, const CgSetup& setup,
+                   CgControl* control) {
+  DENSUS_CUDA_CHECK(cudaFuncSetAttribute(clusterCgKernel<Threads>,
+                                         cudaFuncAttributeMaxDynamicSharedMemorySize,
+                                         static_cast<int>(config.dynamicSmemBytes)));
+  DENSUS_CUDA_CHECK(cudaLaunchKernelEx(&config, clusterCgKernel<Threads>, pt, pv, hv, box, prm, M,
+                                       B, v, setup, control));
 }
 
 }  // namespace
@@ -190,6 +234,22 @@ unsigned clusterCgBlocks(std::size_t n, const ClusterShape& shape) {
   return static_cast<unsigned>(wanted < 1 ? 1 : wanted > most ? most : wanted);
 }
 
+std::size_t clusterCgSharedBytes(std::size_t n, const ClusterShape& shape) {
+  const std::size_t blocks = clusterCgBlocks(n, shape);
+  return kSharedVectors * kStride * sizeof(double) * ((n + blocks - 1) / blocks);
+}
+
+bool clusterCgFits(std::size_t n, const ClusterShape& shape) {
+  int device = 0, most = 0;
+  if (cudaGetDevice(&device) != cudaSuccess ||
+      cudaDeviceGetAttribute(&most, cudaDevAttrMaxSharedMemoryPerBlockOptin, device) != cudaSuccess) {
+    cudaGetLastError();
+    return false;
+  }
+  constexpr std::size_t kStaticBytes = 2048;  // control block and reduction slots, rounded up
+  return clusterCgSharedBytes(n, shape) + kStaticBytes <= static_cast<std::size_t>(most);
+}
+
 void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const HydroView& hv,
                               const LeesEdwardsBox& box, const PhysicsParameters& prm,
                               const double* M, const double* B, const CgVectors& v,
@@ -206,20 +266,14 @@ void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const 
   cudaLaunchConfig_t config = {};
   config.gridDim = dim3(blocks);
   config.blockDim = dim3(shape.threads);
-  config.dynamicSmemBytes = 0;
+  config.dynamicSmemBytes = clusterCgSharedBytes(pt.n, shape);
   config.stream = stream;
   config.attrs = attribute;
   config.numAttrs = 1;
   switch (shape.threads) {
-    case 128:
-      DENSUS_CUDA_CHECK(cudaLaunchKernelEx(&config, clusterCgKernel<128>, pt, pv, hv, box, prm, M, B, v, setup, control));
-      break;
-    case 256:
-      DENSUS_CUDA_CHECK(cudaLaunchKernelEx(&config, clusterCgKernel<256>, pt, pv, hv, box, prm, M, B, v, setup, control));
-      break;
-    case 512:
-      DENSUS_CUDA_CHECK(cudaLaunchKernelEx(&config, clusterCgKernel<512>, pt, pv, hv, box, prm, M, B, v, setup, control));
-      break;
+    case 128: launchCluster<128>(config, pt, pv, hv, box, prm, M, B, v, setup, control); break;
+    case 256: launchCluster<256>(config, pt, pv, hv, box, prm, M, B, v, setup, control); break;
+    case 512: launchCluster<512>(config, pt, pv, hv, box, prm, M, B, v, setup, control); break;
     default:
       throw std::invalid_argument("cluster CG: threads per block must be 128, 256 or 512, not " +
                                   std::to_string(shape.threads));

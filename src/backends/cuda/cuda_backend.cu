@@ -600,7 +600,8 @@ void CudaBackend::setCgClusterShape(unsigned threads, unsigned maxBlocks, std::s
 
 bool CudaBackend::usesClusterCg() const {
   const Impl& d = *impl_;
-  return d.deviceLoop && d.clusterSupported && d.n > 0 && d.n <= d.cgClusterLimit;
+  return d.deviceLoop && d.clusterSupported && d.n > 0 && d.n <= d.cgClusterLimit &&
+         clusterCgFits(d.n, d.clusterShape);
 }
 
 // The solve of up to a few thousand particles: one launch, one read-back.

@@ -220,6 +220,9 @@ struct ClusterShape {
   std::size_t particlesPerBlock = 128;
 };
 unsigned clusterCgBlocks(std::size_t n, const ClusterShape& shape);
+// Dynamic shared memory of one block, and whether the device can give it.
+std::size_t clusterCgSharedBytes(std::size_t n, const ClusterShape& shape);
+bool clusterCgFits(std::size_t n, const ClusterShape& shape);
 // The whole CG solve (set-up and loop) in one launch on one thread-block cluster, for small
 // systems: X, the residual history and *control (iterations, residuals, done, failure) as the
 // kernel-per-step loop leaves them, to round-off (its sums run in another fixed order).

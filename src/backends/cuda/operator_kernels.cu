@@ -90,8 +90,13 @@ __global__ void applyResistanceKernel(std::size_t count, ParticleView pt, PairVi
   if (active != nullptr && *active == 0) return;  // uniform over the grid
   // No early return below: every lane of the warp takes part in the shuffles.
   const std::size_t idx = threadIndex();
-  rows::resistanceRow(idx < count, idx / kRowLanes, static_cast<unsigned>(idx % kRowLanes), pt, pv,
-                      hv, box, prm, x, y);
+  const std::size_t p = idx / kRowLanes;
+  const rows::RowResult row = rows::resistanceRow<false>(
+      idx < count, p, static_cast<unsigned>(idx % kRowLanes), pt, pv, hv, box, prm, x);
+  if (row.owner) {
+    storeVec6(y, p, 0, row.y[0]);
+    storeVec6(y, p, 1, row.y[1]);
+  }
 }
 
 // z = M r with one thread per value (12 per particle: column c, row a), so that the threads of a
@@ -101,7 +106,8 @@ __global__ void preconditionKernel(std::size_t size, bool blockJacobi, const dou
                                    const double* r, double* z, const int* active) {
   const std::size_t idx = threadIndex();
   if (idx >= size || (active != nullptr && *active == 0)) return;
-  z[idx] = rows::preconditionValue(idx, blockJacobi, M, r);
+  const int a = static_cast<int>(idx % 6);
+  z[idx] = rows::preconditionValue(idx / kStride, a, blockJacobi, M, r + (idx - a));
 }
 
 // Element-wise kernels over the 12 n values.

@@ -21,49 +21,96 @@ __device__ inline double laneSum(double v) {
 }
 __device__ inline Vec3 laneSum(Vec3 v) { return {laneSum(v.x), laneSum(v.y), laneSum(v.z)}; }
 
-// x_p . y_p per column, lane 0's by-product of a row (the CG's P.Q without another pass).
-struct RowDot {
-  double c[2] = {0, 0};
+// Loads through the read-only data path (ld.global.nc): the operator's arrays do not change
+// during a solve, so a persistent kernel keeps them in L1 across iterations.
+template <class T>
+__device__ inline T loadConstant(const T* p) {
+  static_assert(sizeof(T) % 4 == 0, "whole words");
+  T value;
+  if constexpr (alignof(T) >= 8 && sizeof(T) % 8 == 0) {
+    double* out = reinterpret_cast<double*>(&value);
+    const double* in = reinterpret_cast<const double*>(p);
+    for (std::size_t k = 0; k < sizeof(T) / 8; ++k) out[k] = __ldg(in + k);
+  } else {
+    unsigned* out = reinterpret_cast<unsigned*>(&value);
+    const unsigned* in = reinterpret_cast<const unsigned*>(p);
+    for (std::size_t k = 0; k < sizeof(T) / 4; ++k) out[k] = __ldg(in + k);
+  }
+  return value;
+}
+
+// Six values of x (particle p, column c); Coherent: through L2 only (ld.global.cg), for vectors
+// that other blocks of a running kernel write.
+template <bool Coherent>
+__device__ inline Vec6 loadX(const double* x, std::size_t p, int column) {
+  const double* d = x + p * kStride + column * 6;
+  if constexpr (Coherent)
+    return {{__ldcg(d), __ldcg(d + 1), __ldcg(d + 2)}, {__ldcg(d + 3), __ldcg(d + 4), __ldcg(d + 5)}};
+  else
+    return {{d[0], d[1], d[2]}, {d[3], d[4], d[5]}};
+}
+
+// The block of a hydro entry (stored in double or single precision, or recomputed), stored
+// blocks read through the read-only path.
+__device__ inline lubrication::PairResistance rowBlock(const HydroView& hv, const HydroEntry& h,
+                                                      const ParticleView& pt, const PairView& pv,
+                                                      const LeesEdwardsBox& box,
+                                                      const PhysicsParameters& prm) {
+  if (hv.blocks != nullptr) return loadConstant(hv.blocks + h.block);
+  if (hv.blocksF != nullptr) return widen(loadConstant(hv.blocksF + h.block));
+  return resistanceOf(pt, pv, box, prm, h.pair);
+}
+
+// Particle p's row of y = R_FU x, both columns, and x_p . y_p per column (the CG's P.Q without
+// another pass); meaningful on the row's lane 0 when `owner` is set.
+struct RowResult {
+  Vec6 y[2];
+  double xy[2] = {0, 0};
+  bool owner = false;
 };
 
-// y_p = (R_FU x)_p, both columns, computed by the kRowLanes lanes of particle p. Every lane of
-// the warp must call it (shuffles); `valid` is false for lanes past the last particle. Returns
-// x_p . y_p on lane 0 (zero elsewhere).
-__device__ inline RowDot resistanceRow(bool valid, std::size_t p, unsigned lane,
-                                     const ParticleView& pt, const PairView& pv,
-                                     const HydroView& hv, const LeesEdwardsBox& box,
-                                     const PhysicsParameters& prm, const double* x, double* y) {
+// Computed by the kRowLanes lanes of particle p. Every lane of the warp must call it
+// (shuffles); `valid` is false for lanes past the last particle.
+template <bool CoherentX>
+__device__ inline RowResult resistanceRow(bool valid, std::size_t p, unsigned lane,
+                                          const ParticleView& pt, const PairView& pv,
+                                          const HydroView& hv, const LeesEdwardsBox& box,
+                                          const PhysicsParameters& prm, const double* x) {
   Vec6 y0, y1;
   if (valid) {
-    for (std::uint32_t e = hv.start[p] + lane; e < hv.start[p + 1]; e += kRowLanes) {
-      const HydroEntry h = hv.rows[e];
-      const std::uint32_t i = pv.i[h.pair], j = pv.j[h.pair];
-      const lubrication::PairResistance res = hydroBlock(hv, h, pt, pv, box, prm);
-      y0 += lubrication::applyRow(res, h.first, loadVec6(x, i, 0), loadVec6(x, j, 0));
-      y1 += lubrication::applyRow(res, h.first, loadVec6(x, i, 1), loadVec6(x, j, 1));
+    const std::uint32_t end = __ldg(hv.start + p + 1);
+    for (std::uint32_t e = __ldg(hv.start + p) + lane; e < end; e += kRowLanes) {
+      const HydroEntry h = loadConstant(hv.rows + e);
+      const std::uint32_t i = __ldg(pv.i + h.pair), j = __ldg(pv.j + h.pair);
+      const lubrication::PairResistance res = rowBlock(hv, h, pt, pv, box, prm);
+      y0 += lubrication::applyRow(res, h.first, loadX<CoherentX>(x, i, 0), loadX<CoherentX>(x, j, 0));
+      y1 += lubrication::applyRow(res, h.first, loadX<CoherentX>(x, i, 1), loadX<CoherentX>(x, j, 1));
     }
   }
   y0 = Vec6{laneSum(y0.lin), laneSum(y0.ang)};
   y1 = Vec6{laneSum(y1.lin), laneSum(y1.ang)};
-  RowDot xy;
-  if (!valid || lane != 0) return xy;
-  const double at = dragTranslation(pt.radius[p]), ar = dragRotation(pt.radius[p]);
-  const Vec6 x0 = loadVec6(x, p, 0), x1 = loadVec6(x, p, 1);
+  RowResult out;
+  if (!valid || lane != 0) return out;
+  const double radius = __ldg(pt.radius + p);
+  const double at = dragTranslation(radius), ar = dragRotation(radius);
+  const Vec6 x0 = loadX<CoherentX>(x, p, 0), x1 = loadX<CoherentX>(x, p, 1);
   y0 = Vec6{at * x0.lin, ar * x0.ang} + y0;
   y1 = Vec6{at * x1.lin, ar * x1.ang} + y1;
-  if (hv.bondOf != nullptr && hv.bondOf[p] >= 0) {  // the bond dashpot row (cpu bondRow)
-    const int b = hv.bondOf[p];
-    const std::uint32_t i = hv.bondI[b], j = hv.bondJ[b];
-    y0 += dimer::applyDashpotRow(prm.bondLaw, hv.bondVector[b], p == i, loadVec6(x, i, 0),
-                                 loadVec6(x, j, 0));
-    y1 += dimer::applyDashpotRow(prm.bondLaw, hv.bondVector[b], p == i, loadVec6(x, i, 1),
-                                 loadVec6(x, j, 1));
+  if (hv.bondOf != nullptr && __ldg(hv.bondOf + p) >= 0) {  // the bond dashpot row (cpu bondRow)
+    const int b = __ldg(hv.bondOf + p);
+    const std::uint32_t i = __ldg(hv.bondI + b), j = __ldg(hv.bondJ + b);
+    const Vec3 r = loadConstant(hv.bondVector + b);
+    y0 += dimer::applyDashpotRow(prm.bondLaw, r, p == i, loadX<CoherentX>(x, i, 0),
+                                 loadX<CoherentX>(x, j, 0));
+    y1 += dimer::applyDashpotRow(prm.bondLaw, r, p == i, loadX<CoherentX>(x, i, 1),
+                                 loadX<CoherentX>(x, j, 1));
   }
-  storeVec6(y, p, 0, y0);
-  storeVec6(y, p, 1, y1);
-  xy.c[0] = dot(x0.lin, y0.lin) + dot(x0.ang, y0.ang);
-  xy.c[1] = dot(x1.lin, y1.lin) + dot(x1.ang, y1.ang);
-  return xy;
+  out.y[0] = y0;
+  out.y[1] = y1;
+  out.xy[0] = dot(x0.lin, y0.lin) + dot(x0.ang, y0.ang);
+  out.xy[1] = dot(x1.lin, y1.lin) + dot(x1.ang, y1.ang);
+  out.owner = true;
+  return out;
 }
 
 // Column (0 or 1) of value idx of a 12-per-particle vector (32-bit indices divide faster).
@@ -72,18 +119,15 @@ __device__ inline int columnOf(Index idx) {
   return static_cast<int>((idx % Index(kStride)) / 6);
 }
 
-// Value idx of z = M r: row a of particle p's 6x6 inverse block times its 6 values of r in that
-// column (block Jacobi), or the inverse diagonal times r (Jacobi).
-template <class Index>
-__device__ inline double preconditionValue(Index idx, bool blockJacobi, const double* M,
-                                           const double* r) {
-  const Index p = idx / Index(kStride);
-  const int a = static_cast<int>(idx % 6);
-  if (!blockJacobi) return M[p * 6 + a] * r[idx];
-  const double* rp = r + (idx - a);  // the 6 values of this particle and column
+// Value a (0..5) of particle p's column of z = M r, from the column's six values r6: row a of
+// p's 6x6 inverse block times r6 (block Jacobi), or the inverse diagonal times r6[a] (Jacobi).
+// M through the read-only path (it does not change during a solve).
+__device__ inline double preconditionValue(std::size_t p, int a, bool blockJacobi, const double* M,
+                                           const double* r6) {
+  if (!blockJacobi) return __ldg(M + p * 6 + a) * r6[a];
   const double* m = M + p * 36 + a * 6;
   double s = 0;
-  for (int b = 0; b < 6; ++b) s += m[b] * rp[b];
+  for (int b = 0; b < 6; ++b) s += __ldg(m + b) * r6[b];
   return s;
 }
 
