@@ -100,7 +100,7 @@ __global__ void __launch_bounds__(Threads)
   auto applyRows = [&](const double* x, double* y, double (&xy)[2]) {
     for (unsigned base = 0; base < laneCount; base += Threads) {
       const unsigned t = base + threadIdx.x, local = t / kRowLanes;
-      const rows::RowResult row = rows::resistanceRow<true>(t < laneCount, p0 + local,
+      const rows::RowResult row = rows::resistanceRow<false>(t < laneCount, p0 + local,
                                                             t % kRowLanes, pt, pv, hv, box, prm, x);
       if (row.owner) {
         storeVec6(y, local, 0, row.y[0]);
