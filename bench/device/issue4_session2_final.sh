@@ -30,9 +30,9 @@ tp scenes/default.toml "${gpu[@]}" --set particles.count=100000 --threads 16 --w
 echo "## cuda N=1000000" >> "$out/large.log"
 tp scenes/default.toml "${gpu[@]}" --set particles.count=1000000 --threads 16 --warmup 2 --steps 6 --repeat 1 --phases >> "$out/large.log" 2>&1
 pack
-start=$(date +%s.%N)
+start=$SECONDS
 timeout 200 "$B/densus" sweep examples/sweep_gpu_n1000.toml --jobs 16 --out "$out/sweep" > "$out/sweep.log" 2>&1; echo "rc=$?" >> "$out/sweep.log"
-echo "wall seconds $(echo "$(date +%s.%N) - $start" | bc)" >> "$out/sweep.log"
+echo "wall seconds $((SECONDS - start))" >> "$out/sweep.log"
 find "$out/sweep" -name "*.h5" -delete
 echo done > "$out/finished"
 pack
