@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <condition_variable>
 #include <exception>
 #include <map>
@@ -297,6 +298,8 @@ int main(int argc, char** argv) {
       std::printf("# cluster CG shape: %u threads, at most %u blocks, %u particles per block\n",
                   modes.cgClusterShape[0], modes.cgClusterShape[1], modes.cgClusterShape[2]);
     if (!concurrent.empty()) {
+      const char* queues = std::getenv("CUDA_DEVICE_MAX_CONNECTIONS");
+      std::printf("# CUDA_DEVICE_MAX_CONNECTIONS=%s\n", queues != nullptr ? queues : "(unset)");
       std::printf("| runs at once | ms per step per run (median) | steps per second, all runs | strain units per hour, all runs | per run |\n");
       std::printf("|---|---|---|---|---|\n");
       for (int k : concurrent) measureConcurrent(scene, start, k, threads.front(), warmup, steps, modes);

@@ -20,7 +20,7 @@ namespace densus::cuda {
 namespace {
 // Backends in threads of one process (densus sweep, bench_throughput --concurrent) each have a
 // stream; the device multiplexes streams onto CUDA_DEVICE_MAX_CONNECTIONS hardware queues (8
-// unless set) and streams that share a queue wait for each other: 16 runs at N = 1000 gave 1.29x
+// unless set) and streams that share a queue wait for each other: 16 runs at N = 1000 gave 8 %
 // more strain per hour with 32 (bench/RESULTS.md). The runtime reads the variable when it
 // creates the context, so it is set at load time, before any CUDA call, unless the user has.
 const bool kWorkQueuesSet = [] { return setenv("CUDA_DEVICE_MAX_CONNECTIONS", "32", 0) == 0; }();
