@@ -2,7 +2,7 @@
 # Issue 4: quick check of one cluster-CG variant: its CUDA tests and N = 1000 runs, cluster and kernel loop.
 set -u
 out=${1:?}; mkdir -p "$out"
-source bench/device/common.sh
+source "$(dirname "$0")/common.sh"
 timeout 200 "$B/densus_tests" --gtest_filter='Cuda*Cluster*:Cuda*Trajectory*' > "$out/cuda_tests.log" 2>&1; echo "rc=$?" >> "$out/cuda_tests.log"
 gpu=(--set backend.name=\"cuda\")
 for shape in 512,8,128 256,8,128; do

@@ -3,12 +3,9 @@
 # loop with graphs, host loop), in-process concurrency, N = 1e5 and 1e6 with phase times.
 set -u
 out=${1:?out dir}; mkdir -p "$out"
-export LD_LIBRARY_PATH=$PWD/.device/lib
-B=$PWD/.device/bin
-{ nvidia-smi -L; nproc; date -u; } > "$out/gpu.txt" 2>&1
+source "$(dirname "$0")/common.sh"
 timeout 100 "$B/densus_tests" --gtest_filter='Cuda*' > "$out/cuda_tests.log" 2>&1; echo "rc=$?" >> "$out/cuda_tests.log"
-conf=(scenes/default.toml --set control.value=1.0 --configuration bench/data/spheres_N1000_phi050_tau1_strain10.conf)
-tp() { timeout 100 "$B/bench_throughput" "$@"; }
+TP_LIMIT=100
 for mode in ""; do
   echo "## cuda N=1000 $mode" >> "$out/n1000.log"
   tp "${conf[@]}" --set backend.name=\"cuda\" --threads 4 --warmup 30 --steps 200 --repeat 2 --phases $mode >> "$out/n1000.log" 2>&1

@@ -5,12 +5,9 @@
 # Usage on the GPU host: bash bench/device/issue4_graphs.sh OUT_DIR   (binaries in .device)
 set -u
 out=${1:?out dir}; mkdir -p "$out"
-export LD_LIBRARY_PATH=$PWD/.device/lib
-B=$PWD/.device/bin
-{ nvidia-smi -L; nproc; date -u; } > "$out/gpu.txt" 2>&1
+source "$(dirname "$0")/common.sh"
 timeout 200 "$B/densus_tests" --gtest_filter='Cuda*' > "$out/cuda_tests.log" 2>&1; echo "rc=$?" >> "$out/cuda_tests.log"
-conf=(scenes/default.toml --set control.value=1.0 --configuration bench/data/spheres_N1000_phi050_tau1_strain10.conf)
-tp() { timeout 150 "$B/bench_throughput" "$@"; }
+TP_LIMIT=150
 for mode in "" "--no-cg-graph" "--host-cg-loop"; do
   for timing in "" "--no-phase-timing"; do
     echo "## cuda N=1000 $mode $timing" >> "$out/n1000.log"

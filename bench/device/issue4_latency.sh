@@ -6,12 +6,9 @@
 # Usage on the GPU host: bash bench/device/issue4_latency.sh OUT_DIR   (binaries in .device)
 set -u
 out=${1:?out dir}; mkdir -p "$out"
-export LD_LIBRARY_PATH=$PWD/.device/lib
-B=$PWD/.device/bin
-{ nvidia-smi -L; nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv; nproc; date -u; } > "$out/gpu.txt" 2>&1
+source "$(dirname "$0")/common.sh"
 timeout 200 "$B/densus_tests" --gtest_filter='Cuda*' > "$out/cuda_tests.log" 2>&1; echo "rc=$?" >> "$out/cuda_tests.log"
-conf=(scenes/default.toml --set control.value=1.0 --configuration bench/data/spheres_N1000_phi050_tau1_strain10.conf)
-tp() { timeout 120 "$B/bench_throughput" "$@"; }
+TP_LIMIT=120
 for mode in "" "--host-cg-loop" "--no-phase-timing" "--host-cg-loop --no-phase-timing"; do
   echo "## cuda N=1000 $mode" >> "$out/n1000.log"
   tp "${conf[@]}" --set backend.name=\"cuda\" --threads 4 --warmup 50 --steps 300 --repeat 3 --phases $mode >> "$out/n1000.log" 2>&1

@@ -6,9 +6,7 @@
 # Usage on the GPU host: bash bench/device/issue4_scaling.sh OUT_DIR   (binaries in .device)
 set -u
 out=${1:?out dir}; mkdir -p "$out"
-export LD_LIBRARY_PATH=$PWD/.device/lib
-B=$PWD/.device/bin
-{ nvidia-smi -L; nproc; date -u; } > "$out/gpu.txt" 2>&1
+source "$(dirname "$0")/common.sh"
 tp() { local t=$1; shift; timeout "$t" "$B/bench_throughput" "$@"; }
 S=scenes/default.toml
 for n in 1000 10000 100000; do
