@@ -1,9 +1,9 @@
 // The whole of conjugate_gradient.cpp (set-up and loop) in one launch on one thread-block
 // cluster (Hopper), for small systems. At N = 1000 an iteration of the kernel-per-step loop is 8
-// small kernels, and with several runs sharing the GPU the rate at which it retires kernels
-// (about 10^6 per second) bounded the throughput. Here the blocks of one cluster each own a
-// contiguous range of particles, and the cluster barrier replaces the kernel boundaries: three
-// barriers per iteration, no launch, no host round trip during the solve.
+// small kernels and a solve reads its state back every few iterations; here the blocks of one
+// cluster each own a contiguous range of particles, and the cluster barrier replaces the kernel
+// boundaries: three barriers per iteration, one launch and one read-back per solve. With 16 runs
+// sharing an H100 this gave 1.3x the strain units per hour of the kernel loop (bench/RESULTS.md).
 //
 // Same row formula, preconditioner and scalar logic as the kernel-per-step loop
 // (operator_rows.cuh); the global sums run in another fixed order (each thread's values, a warp
@@ -64,12 +64,13 @@ __device__ void clusterSum(const cg::cluster_group& cluster, double (&v)[K], dou
 
 // The vectors only a block's own particles use (X, R, Z, Q and its own part of P) live in its
 // shared memory, 5 x 12 doubles per particle; P also goes to global memory, where the other
-// blocks' rows read it (through L2: it changes every iteration). The operator's arrays and M are
-// read through the read-only path, so that they stay in L1 across iterations.
+// blocks' rows read it with plain loads: the cluster barrier's acquire makes their writes
+// visible (loads through L2 only, ld.global.cg, were 2x slower). The operator's arrays and M are
+// read through the read-only path.
 constexpr unsigned kSharedVectors = 5;
 
-// Indices are 32-bit here (the host keeps 12 n below 2^31): index arithmetic in the vector loops
-// was a large part of their cost.
+// Indices are 32-bit here (the host keeps 12 n below 2^31): cheaper index arithmetic in the
+// vector loops.
 template <unsigned Threads>
 __global__ void __launch_bounds__(Threads)
     clusterCgKernel(ParticleView pt, PairView pv, HydroView hv, LeesEdwardsBox box,
