@@ -225,7 +225,8 @@ std::size_t clusterCgSharedBytes(std::size_t n, const ClusterShape& shape);
 bool clusterCgFits(std::size_t n, const ClusterShape& shape);
 // The whole CG solve (set-up and loop) in one launch on one thread-block cluster, for small
 // systems: X, the residual history and *control (iterations, residuals, done, failure) as the
-// kernel-per-step loop leaves them, to round-off (its sums run in another fixed order).
+// kernel-per-step loop leaves them, to round-off (its sums run in another fixed order). R, Z and
+// Q live in shared memory during the solve: their global arrays are scratch afterwards.
 void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const HydroView& hv,
                               const LeesEdwardsBox& box, const PhysicsParameters& prm,
                               const double* M, const double* B, const CgVectors& v,
