@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .reader import TRAJECTORY, Run, load_run
-from .statistics import DEFAULT_TRANSIENT, describe, steady_mask
+from .statistics import DEFAULT_TRANSIENT, axial_unwrap, describe, steady_mask
 
 STATE_COLUMNS = (
     "particles.phi",
@@ -48,6 +48,7 @@ SUMMARY_OBSERVABLES = (
     "contacts",
     "lambda1",
     "theta",
+    "theta_axial",
     "varphi",
 )
 # Observables outside the record set (docs/output.md, "Series"): dimers only, empty for spheres.
@@ -104,7 +105,11 @@ def run_alpha(run: Run) -> float:
 
 def steady_values(run: Run, name: str, steady: np.ndarray) -> np.ndarray:
     """The steady-state values of an observable: a record-set array cut by `steady`, or a
-    series (lambda1, theta, varphi) taken at the steps of the steady records."""
+    series (lambda1, theta, varphi) taken at the steps of the steady records. theta_axial: the
+    steady theta values next to their axial mean (statistics.axial_unwrap), whose plain mean is
+    the mean orientation also near the flow axis."""
+    if name == "theta_axial":
+        return axial_unwrap(steady_values(run, "theta", steady))
     if name in SERIES_OBSERVABLES:
         series = run.series.get(SERIES_OBSERVABLES[name])
         if series is None or run.n_records == 0:
@@ -188,7 +193,7 @@ def _ensemble(args) -> int:
     if not run_dirs:
         raise ValueError("no run with a trajectory.h5 to average")
     rows = [summarize_run(load_run(d), args.transient, args.method) for d in run_dirs]
-    observables = [o for o in SUMMARY_OBSERVABLES if o not in ("theta", "varphi")]
+    observables = [o for o in SUMMARY_OBSERVABLES if o not in ("theta", "theta_axial", "varphi")]
     groups = ensemble_rows(rows, observables)
     writer = csv.writer(sys.stdout, lineterminator="\n")
     columns = ensemble_columns(observables)
@@ -300,14 +305,15 @@ def _plot_order(args) -> int:
 def _plot_director(args) -> int:
     from .figures import figure_director
 
-    fig, _ = figure_director(_table_rows(args), args.phi, args.errorbar)
+    fig, _ = figure_director(_table_rows(args), args.phi, args.errorbar, args.theta)
     return _save(fig, args.out)
 
 
 def _plot_angles_phi(args) -> int:
     from .figures import figure_angles_phi
 
-    fig, _ = figure_angles_phi(_table_rows(args), args.tau_low, args.tau_high, args.errorbar)
+    fig, _ = figure_angles_phi(_table_rows(args), args.tau_low, args.tau_high, args.errorbar,
+                               args.theta)
     return _save(fig, args.out)
 
 
@@ -435,6 +441,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "Fig. 9 (and Fig. 13, right)", _plot_director)
     director.add_argument("--phi", type=float, default=0.5,
                           help="volume fraction (default %(default)s)")
+    theta_help = ("plain: the mean of the [0, pi] values (PHYSICS.md §12, the default); axial: "
+                  "their axial mean (column theta_axial), which stays meaningful for a director "
+                  "near the flow axis, where plain means come out near pi/2")
+    director.add_argument("--theta", choices=("plain", "axial"), default="plain", help=theta_help)
 
     angles = table_command("plot-angles-phi",
                            "varphi at a low stress and theta at a high stress against phi",
@@ -443,6 +453,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="stress of the varphi panel (default: the smallest; the paper: 0.2)")
     angles.add_argument("--tau-high", type=float, metavar="TAU",
                         help="stress of the theta panel (default: the largest; the paper: 100)")
+    angles.add_argument("--theta", choices=("plain", "axial"), default="plain", help=theta_help)
 
     beta = commands.add_parser(
         "plot-cos-beta", help="P(cos beta) of dimer runs, one panel per alpha",

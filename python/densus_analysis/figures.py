@@ -531,12 +531,24 @@ def theta_reported(theta_mean, varphi_mean):
     return theta_mean
 
 
-def figure_director(rows, phi: float = 0.5, errorbar: str = "std"):
+THETA_COLUMNS = {"plain": "theta", "axial": "theta_axial"}
+
+
+def _theta_column(theta: str) -> str:
+    if theta not in THETA_COLUMNS:
+        raise ValueError(f"theta = {theta!r}: expected 'plain' (PHYSICS.md §12) or 'axial'")
+    return THETA_COLUMNS[theta]
+
+
+def figure_director(rows, phi: float = 0.5, errorbar: str = "std", theta: str = "plain"):
     """<theta> and <varphi> against tau/sigma_r at volume fraction `phi`, one panel per alpha.
+    theta = "plain": the mean of the [0, pi] values (PHYSICS.md §12); "axial": the axial mean
+    (column theta_axial, meaningful also for a director near the flow axis).
 
     data: {alpha: {"x", "theta", "theta_err", "varphi", "varphi_err"}}.
     """
-    T.require(rows, ("particles.phi", "control.value", "theta_mean", "varphi_mean"),
+    column = _theta_column(theta)
+    T.require(rows, ("particles.phi", "control.value", f"{column}_mean", "varphi_mean"),
               "the director angles")
     sel = [r for r in _dimer_rows(rows) if T.near(T.number(r.get("particles.phi")), phi)]
     if not sel:
@@ -551,13 +563,14 @@ def figure_director(rows, phi: float = 0.5, errorbar: str = "std"):
         for key, curve in T.curves(group, split).items():
             x = T.column(curve, "control.value")
             varphi = T.column(curve, "varphi_mean")
-            theta = theta_reported(T.column(curve, "theta_mean"), varphi)
+            angle = theta_reported(T.column(curve, f"{column}_mean"), varphi)
             suffix = f" ({T.curve_label(key)[len(f'φ = {key[0]:.3g}'):].lstrip(', ')})" \
                 if len(key) > 1 else ""
-            entry = {"x": x, "theta": theta, "varphi": varphi,
-                     "theta_err": T.error_column(curve, "theta", errorbar),
+            entry = {"x": x, "theta": angle, "varphi": varphi,
+                     "theta_err": T.error_column(curve, column, errorbar),
                      "varphi_err": T.error_column(curve, "varphi", errorbar)}
-            _errorbar(ax, x, theta, entry["theta_err"], marker="o", label=f"θ{suffix}")
+            label = "θ (axial mean)" if theta == "axial" else "θ"
+            _errorbar(ax, x, angle, entry["theta_err"], marker="o", label=f"{label}{suffix}")
             _errorbar(ax, x, varphi, entry["varphi_err"], marker="s", label=f"φ{suffix}")
             data[a][key] = entry
         ax.set_title(f"{T.alpha_label(a)}, volume fraction {phi:g}", fontsize="medium")
@@ -570,14 +583,15 @@ def figure_director(rows, phi: float = 0.5, errorbar: str = "std"):
 
 
 def figure_angles_phi(rows, tau_low: float | None = None, tau_high: float | None = None,
-                      errorbar: str = "std"):
+                      errorbar: str = "std", theta: str = "plain"):
     """Left: <varphi> against the volume fraction at tau_low (default: the smallest applied
     stress); right: <theta> against the volume fraction at tau_high (default: the largest);
-    one curve per alpha.
+    one curve per alpha. theta: "plain" or "axial", as in figure_director.
 
     data: {"tau_low", "tau_high", "varphi": {alpha: (phi, y, err)}, "theta": {...}}.
     """
-    T.require(rows, ("particles.phi", "control.value", "theta_mean", "varphi_mean"),
+    column = _theta_column(theta)
+    T.require(rows, ("particles.phi", "control.value", f"{column}_mean", "varphi_mean"),
               "the director angles")
     dimers = _dimer_rows(rows)
     taus = _taus(dimers)
@@ -593,14 +607,15 @@ def figure_angles_phi(rows, tau_low: float | None = None, tau_high: float | None
             group = sorted(group, key=lambda r: T.number(r.get("particles.phi")))
             phi = T.column(group, "particles.phi")
             varphi = T.column(group, "varphi_mean")
-            y = varphi if name == "varphi" else theta_reported(T.column(group, "theta_mean"),
+            y = varphi if name == "varphi" else theta_reported(T.column(group, f"{column}_mean"),
                                                                varphi)
-            err = T.error_column(group, name, errorbar)
+            err = T.error_column(group, name if name == "varphi" else column, errorbar)
             _errorbar(ax, phi, y, err, marker=MARKERS[i % len(MARKERS)], label=T.alpha_label(a))
             data[name][a] = (phi, y, err)
         ax.set_xlabel(r"volume fraction $\phi$")
         _angle_axis(ax)
-        ax.set_ylabel(("angle to vorticity φ" if name == "varphi" else "angle θ") + " (rad)")
+        theta_label = "angle θ, axial mean" if theta == "axial" else "angle θ"
+        ax.set_ylabel(("angle to vorticity φ" if name == "varphi" else theta_label) + " (rad)")
         ax.set_title(f"{TAU_LABEL} = {tau:g}", fontsize="medium")
         ax.legend(loc="best", fontsize="x-small", frameon=False)
         ax.grid(True, lw=0.3, alpha=0.5)

@@ -305,3 +305,22 @@ def steady_state(
             )
         out[name] = describe(values[mask], **options)
     return out
+
+
+def axial_unwrap(theta) -> np.ndarray:
+    """Angles of a line (theta and theta + pi are one orientation) moved next to their axial mean.
+
+    The axial mean is half the mean direction of 2 theta, in (-pi/2, pi/2]; each finite value is
+    shifted by a multiple of pi to within pi/2 of it (NaN stays NaN). The plain mean of the
+    result is then the mean orientation also when the director lies near the flow axis, where
+    the [0, pi] values of PHYSICS.md §12 fall near 0 and near pi and their plain mean near pi/2
+    says nothing. Far from the ends of [0, pi] the values are returned unchanged.
+    """
+    t = np.asarray(theta, dtype=float)
+    out = t.copy()
+    finite = np.isfinite(t)
+    if not finite.any():
+        return out
+    centre = 0.5 * float(np.arctan2(np.mean(np.sin(2.0 * t[finite])), np.mean(np.cos(2.0 * t[finite]))))
+    out[finite] = centre + np.mod(t[finite] - centre + 0.5 * np.pi, np.pi) - 0.5 * np.pi
+    return out

@@ -18,8 +18,9 @@ import numpy as np
 
 from densus_analysis import figures as F
 from densus_analysis import tables as T
-from densus_analysis.cli import main, summary_columns
+from densus_analysis.cli import main, summarize_run, summary_columns
 from densus_analysis.reader import load_run
+from densus_analysis.statistics import steady_mask
 from synthetic import write_run
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -72,6 +73,7 @@ def make_rows(alphas=ALPHAS, phis=PHIS, taus=TAUS, friction=0.5):
                     "N2_tau": -0.2 - 0.1 * phi / a, "mu_M": mu_of(a, phi, tau),
                     "J": j_of(a, phi, tau), "lambda1": 0.1 * a * phi + 0.01 * math.log10(tau),
                     "theta": 0.2 + 0.1 * math.log10(tau) + phi / 10,
+                    "theta_axial": -0.3 + 0.1 * math.log10(tau) + phi / 10,
                     "varphi": 0.05 if tau < 1 and a < 2 else 1.2 + phi / 10,
                 }
                 row = {"particles.phi": f"{phi}", "control.mode": "stress",
@@ -83,7 +85,7 @@ def make_rows(alphas=ALPHAS, phis=PHIS, taus=TAUS, friction=0.5):
                     row[f"{name}_std"] = repr(abs(v) * 0.1 + 0.01)
                     row[f"{name}_err"] = repr(abs(v) * 0.01 + 0.001)
                 if a == 1.0:
-                    for name in ("lambda1", "theta", "varphi"):
+                    for name in ("lambda1", "theta", "theta_axial", "varphi"):
                         for field in ("mean", "std", "err"):
                             row[f"{name}_{field}"] = "nan"
                 rows.append(row)
@@ -311,6 +313,20 @@ class TestTableFigures(unittest.TestCase):
         self.assertTrue(has_line(fig.axes[1], TAUS, data[2.0][(0.5,)]["theta"]))
         close(fig)
 
+    def test_director_axial_mean_option(self):
+        fig, data = F.figure_director(self.rows, phi=0.5, theta="axial")
+        d15 = data[1.5][(0.5,)]
+        self.assertTrue(np.isnan(d15["theta"][0]))  # varphi <= 0.1 there, as for the plain mean
+        np.testing.assert_allclose(d15["theta"][1:],
+                                   [-0.3 + 0.1 * math.log10(t) + 0.05 for t in TAUS[1:]])
+        self.assertTrue(has_line(fig.axes[0], TAUS[1:], d15["theta"][1:]))
+        close(fig)
+        fig, data = F.figure_angles_phi(self.rows, theta="axial")
+        np.testing.assert_allclose(data["theta"][2.0][1], [-0.3 + 0.2 + p / 10 for p in PHIS])
+        close(fig)
+        with self.assertRaises(ValueError):
+            F.figure_director(self.rows, phi=0.5, theta="circular")
+
     def test_angles_against_phi(self):
         fig, data = F.figure_angles_phi(self.rows)
         self.assertEqual((data["tau_low"], data["tau_high"]), (0.2, 100.0))
@@ -426,9 +442,33 @@ class TestRunFigures(unittest.TestCase):
         self.assertAlmostEqual(float(dimer["lambda1_mean"]), 0.3, places=12)
         self.assertAlmostEqual(float(dimer["lambda1_std"]), 0.0, places=12)
         self.assertAlmostEqual(float(dimer["theta_mean"]), 0.6, places=12)
+        self.assertAlmostEqual(float(dimer["theta_axial_mean"]), 0.6, places=12)  # far from 0, pi
         self.assertAlmostEqual(float(dimer["varphi_mean"]), 1.2, places=12)
         self.assertTrue(math.isnan(float(sphere["lambda1_mean"])))
         self.assertEqual(Path(d0).name, "000_a")
+
+
+class TestThetaNearTheFlowAxis(unittest.TestCase):
+    """A director tilted by +-0.1 rad about the flow axis: the [0, pi] values alternate between
+    0.1 and pi - 0.1, their plain mean is near pi/2, their axial mean near 0."""
+
+    def test_summary_columns(self):
+        with tempfile.TemporaryDirectory() as tmp:
+            n = 160  # records at strain 0.05 .. 8; steady from strain 5 (records 99 .. 159)
+            theta = np.where(np.arange(n) % 2 == 0, 0.1, np.pi - 0.1)
+            write_run(Path(tmp) / "d", n_records=n, aspect_ratio=1.5,
+                      dimers={"lambda1": np.full(n, 0.2), "theta": theta, "phi": np.full(n, 1.2)})
+            run = load_run(Path(tmp) / "d")
+            row = summarize_run(run, transient=5.0)
+        index = np.flatnonzero(steady_mask(run.observables["strain"], 5.0))
+        even, odd = int(np.sum(index % 2 == 0)), int(np.sum(index % 2 == 1))
+        self.assertGreater(min(even, odd), 20)
+        total = even + odd
+        self.assertAlmostEqual(row["theta_mean"], (even * 0.1 + odd * (np.pi - 0.1)) / total,
+                               places=12)
+        self.assertAlmostEqual(row["theta_axial_mean"], (even * 0.1 - odd * 0.1) / total, places=12)
+        self.assertAlmostEqual(row["theta_axial_std"], float(np.std([0.1] * even + [-0.1] * odd,
+                                                                    ddof=1)), places=12)
 
 
 def run_cli(*argv):

@@ -10,6 +10,7 @@ import numpy as np
 
 from densus_analysis.statistics import (
     autocorrelation,
+    axial_unwrap,
     blocking_error,
     blocking_table,
     describe,
@@ -235,6 +236,38 @@ class TestTransient(unittest.TestCase):
     def test_length_mismatch(self):
         with self.assertRaises(ValueError):
             steady_state(self.strain, {"x": self.values[:-1]})
+
+
+class TestAxialUnwrap(unittest.TestCase):
+    """A director angle theta in [0, pi] describes a line: theta and theta + pi are the same."""
+
+    def test_director_near_the_flow_axis(self):
+        # tilts of +-0.1 rad about the flow axis, written as 0.1 and pi - 0.1 in [0, pi]
+        theta = np.array([0.1, np.pi - 0.1, 0.1, np.pi - 0.1, 0.2, np.pi - 0.2])
+        self.assertAlmostEqual(float(theta.mean()), np.pi / 2, places=12)  # the plain mean
+        np.testing.assert_allclose(axial_unwrap(theta), [0.1, -0.1, 0.1, -0.1, 0.2, -0.2],
+                                   atol=1e-12)
+        self.assertAlmostEqual(float(axial_unwrap(theta).mean()), 0.0, places=12)
+
+    def test_values_away_from_the_ends_are_unchanged(self):
+        theta = np.array([0.6, 0.8, 1.1, 0.7, 1.4])
+        np.testing.assert_allclose(axial_unwrap(theta), theta, rtol=0, atol=1e-12)
+
+    def test_a_director_near_pi_over_two_and_nan(self):
+        theta = np.array([np.pi / 2 - 0.3, np.nan, np.pi / 2 + 0.3])
+        out = axial_unwrap(theta)
+        self.assertTrue(np.isnan(out[1]))
+        np.testing.assert_allclose(out[[0, 2]], theta[[0, 2]], atol=1e-12)
+        self.assertTrue(np.all(np.isnan(axial_unwrap(np.array([np.nan, np.nan])))))
+        self.assertEqual(axial_unwrap(np.zeros(0)).size, 0)
+
+    def test_invariant_under_a_half_turn_of_any_value(self):
+        rng = np.random.default_rng(5)
+        theta = np.mod(0.3 + 0.2 * rng.standard_normal(50), np.pi)
+        shifted = theta.copy()
+        shifted[::3] = np.mod(shifted[::3] + np.pi, np.pi)  # same lines, some written differently
+        shifted[1::3] += np.pi
+        np.testing.assert_allclose(axial_unwrap(shifted), axial_unwrap(theta), atol=1e-12)
 
 
 if __name__ == "__main__":
