@@ -19,6 +19,8 @@ $A plot-mu-J $R/dimers.csv $R/spheres.csv --out $F/paper_small_fig7_mu_J.png
 $A plot-order $R/dimers.csv --out $F/paper_small_fig8_lambda1.png
 $A plot-director $R/dimers.csv --phi 0.48 --out $F/paper_small_fig9_director.png
 $A plot-angles-phi $R/dimers.csv --out $F/paper_small_fig10_angles_phi.png
+$A plot-director $R/dimers.csv --phi 0.48 --theta axial --out $F/paper_small_fig9_director_axial.png
+$A plot-angles-phi $R/dimers.csv --theta axial --out $F/paper_small_fig10_angles_phi_axial.png
 $A plot-cos-beta $R/figures_small/*phi=0.48_value=0.2 $R/figures_small/*phi=0.48_value=10 --transient 1 --out $F/paper_small_fig11_cos_beta.png
 [ -f $R/figures_small_switch/summary.json ] && $A plot-switch $R/figures_small_switch --out $F/paper_small_fig12_switch.png
 if [ -f $R/frictionless.csv ]; then
