@@ -7,3 +7,8 @@ conf=(scenes/default.toml --set control.value=1.0 --configuration bench/data/sph
 tp() { timeout "${TP_LIMIT:-120}" "$B/bench_throughput" "$@"; }
 # Everything under $out in one archive (a device call brings back only a few files).
 pack() { tar czf "$out/all.tgz" -C "$out" --exclude all.tgz . 2>/dev/null; }
+# The CUDA tests (GoogleTest filter, default every Cuda* case) into cuda_tests.log, exit code last.
+cuda_tests() {
+  timeout "${TEST_LIMIT:-200}" "$B/densus_tests" --gtest_filter="${1:-Cuda*}" > "$out/cuda_tests.log" 2>&1
+  echo "rc=$?" >> "$out/cuda_tests.log"
+}

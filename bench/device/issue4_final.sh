@@ -4,7 +4,7 @@
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
-timeout 100 "$B/densus_tests" --gtest_filter='Cuda*' > "$out/cuda_tests.log" 2>&1; echo "rc=$?" >> "$out/cuda_tests.log"
+TEST_LIMIT=100 cuda_tests
 TP_LIMIT=100
 for mode in ""; do
   echo "## cuda N=1000 $mode" >> "$out/n1000.log"

@@ -6,7 +6,7 @@
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
-timeout 200 "$B/densus_tests" --gtest_filter='Cuda*' > "$out/cuda_tests.log" 2>&1; echo "rc=$?" >> "$out/cuda_tests.log"
+cuda_tests
 TP_LIMIT=150
 for mode in "" "--no-cg-graph" "--host-cg-loop"; do
   for timing in "" "--no-phase-timing"; do

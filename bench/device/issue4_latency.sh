@@ -7,7 +7,7 @@
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
-timeout 200 "$B/densus_tests" --gtest_filter='Cuda*' > "$out/cuda_tests.log" 2>&1; echo "rc=$?" >> "$out/cuda_tests.log"
+cuda_tests
 TP_LIMIT=120
 for mode in "" "--host-cg-loop" "--no-phase-timing" "--host-cg-loop --no-phase-timing"; do
   echo "## cuda N=1000 $mode" >> "$out/n1000.log"

@@ -6,7 +6,7 @@
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
-timeout 200 "$B/densus_tests" --gtest_filter='Cuda*' > "$out/cuda_tests.log" 2>&1; echo "rc=$?" >> "$out/cuda_tests.log"
+cuda_tests
 pack
 echo "## cpu 2 threads N=1000" >> "$out/cpu.log"
 tp "${conf[@]}" --threads 2 --warmup 20 --steps 200 --repeat 3 >> "$out/cpu.log" 2>&1
