@@ -346,17 +346,23 @@ TEST_F(SweepTest, FailingInProcessPointIsReportedAndTheOthersStillRun) {
 }
 
 // SIGTERM to an in-process sweep: its running points stop after their step with a checkpoint
-// (run.log says so), no new point starts, and the next sweep resumes them to completion.
+// (run.log and the sweep say so, not as a failure), no new point starts, the sweep exits 4 as
+// densus run does, and the next sweep resumes them to completion.
 TEST_F(SweepTest, StoppedInProcessSweepLeavesCheckpointsAndResumes) {
   const fs::path file = sweep("\"particles.seed\" = [1, 2, 3]\n",
                               "[sweep.set]\n\"integrator.end_strain\" = 1.5\n\"output.checkpoint_interval\" = 0.05\n");
   const fs::path out = dir_ / "out";
   const Result stopped = runCommand("{ " + std::string(DENSUS_BINARY) + " sweep " + file.string() + " --out " +
                                     out.string() + " --jobs 2 --in-process & pid=$!; sleep 1; kill -TERM $pid; wait $pid; }");
-  ASSERT_EQ(stopped.code, 1) << stopped.output;
+  ASSERT_EQ(stopped.code, 4) << "stopped, nothing failed: " << stopped.output;
   EXPECT_NE(stopped.output.find("stop requested: 1 point(s) not started"), std::string::npos) << stopped.output;
+  EXPECT_NE(stopped.output.find("0 failed, 2 stopped with a checkpoint, 1 not started"), std::string::npos)
+      << stopped.output;
+  EXPECT_EQ(stopped.output.find("FAILED"), std::string::npos) << stopped.output;
   for (const char* point : {"000_seed=1", "001_seed=2"}) {
     const fs::path d = out / "s" / point;
+    EXPECT_NE(stopped.output.find("stopped " + d.string() + " with a checkpoint"), std::string::npos)
+        << stopped.output;
     EXPECT_EQ(densus::pointStatus(d), densus::PointStatus::Killed) << d;
     EXPECT_TRUE(fs::exists(d / "checkpoint.bin")) << d;
     EXPECT_NE(readText(d / "run.log").find("stopped, checkpoint written"), std::string::npos) << readText(d / "run.log");

@@ -536,6 +536,9 @@ std::string describeExit(int status) {
   return "status " + std::to_string(status);
 }
 
+// densus run's exit code for a run that a stop signal ended with a checkpoint (apps/densus).
+constexpr int kStoppedWithCheckpoint = 4;
+
 // A point run in a thread of this process: what `densus run` would do, with its messages in
 // the point's run.log and its exit code (0 done, 2 bad input, 3 numerical failure, 4 stopped
 // with a checkpoint, 1 anything else).
@@ -562,7 +565,7 @@ int runPointInThread(const fs::path& dir, const Scene& scene, bool restart, bool
     std::fprintf(log, "densus: %lld steps to strain %g in %.1f s; output in %s%s\n",
                  static_cast<long long>(outcome.steps), outcome.strain, outcome.wallSeconds,
                  dir.c_str(), outcome.status == RunStatus::Interrupted ? " (stopped, checkpoint written)" : "");
-    code = outcome.status == RunStatus::Completed ? 0 : 4;
+    code = outcome.status == RunStatus::Completed ? 0 : kStoppedWithCheckpoint;
   } catch (const InputError& e) {
     std::fprintf(log, "densus: error: %s\n", e.what());
     code = 2;
@@ -626,15 +629,20 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
     }
   } joinAll{threads};
 
-  auto report = [&](long key, const std::string& how, bool ok) {
+  // A point's end: exit code 0 done, 4 stopped with a checkpoint (a stop signal), else failed.
+  auto report = [&](long key, const std::string& how, int code) {
     const auto it = running.find(key);
     const fs::path dir = sweepDir / it->second.point->directory;
     const double seconds = std::chrono::duration<double>(Clock::now() - it->second.start).count();
     char took[32];
     std::snprintf(took, sizeof took, "%.1f s", seconds);
-    if (ok) {
+    if (code == 0) {
       ++counts.done;
       log << "densus sweep: done " << dir.string() << " (" << took << ")\n";
+    } else if (code == kStoppedWithCheckpoint) {
+      ++counts.stopped;
+      log << "densus sweep: stopped " << dir.string() << " with a checkpoint after " << took
+          << " (the same command resumes it)\n";
     } else {
       ++counts.failed;
       log << "densus sweep: FAILED " << dir.string() << " (" << how << " after " << took << "; see "
@@ -647,7 +655,7 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
   while (next < queue.size() || !running.empty()) {
     if (stopRequested != nullptr && *stopRequested && next < queue.size()) {
       log << "densus sweep: stop requested: " << queue.size() - next << " point(s) not started\n";
-      counts.failed += queue.size() - next;
+      counts.notStarted += queue.size() - next;
       next = queue.size();
     }
     while (next < queue.size() && running.size() < static_cast<std::size_t>(jobs)) {
@@ -687,14 +695,14 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
       done.swap(finishedThreads);
       lock.unlock();
       for (const auto& [key, code] : done) {
-        report(key, "exit code " + std::to_string(code), code == 0);
+        report(key, "exit code " + std::to_string(code), code);
         any = true;
       }
     }
     int status = 0;
     const pid_t pid = ::waitpid(-1, &status, WNOHANG);
     if (pid > 0 && running.count(pid)) {
-      report(pid, describeExit(status), WIFEXITED(status) && WEXITSTATUS(status) == 0);
+      report(pid, describeExit(status), WIFEXITED(status) ? WEXITSTATUS(status) : -1);
       any = true;
     } else if (pid < 0 && errno != ECHILD && errno != EINTR) {
       throw std::runtime_error(std::string("waitpid: ") + std::strerror(errno));
@@ -742,8 +750,13 @@ int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream
   const LocalRunCounts c = runSweepLocally(sweepDir, points, options.executable, options.jobs, options.force, log,
                                            options.inProcess, options.stopRequested);
   log << "densus sweep " << spec.name << ": " << points.size() << " points: " << c.done << " done, "
-      << c.skipped << " skipped (already completed), " << c.failed << " failed\n";
-  return c.failed > 0 ? 1 : 0;
+      << c.skipped << " skipped (already completed), " << c.failed << " failed";
+  if (c.stopped + c.notStarted > 0)
+    log << ", " << c.stopped << " stopped with a checkpoint, " << c.notStarted
+        << " not started (the same command goes on)";
+  log << "\n";
+  if (c.failed > 0) return 1;
+  return c.stopped + c.notStarted > 0 ? kStoppedWithCheckpoint : 0;
 }
 
 }  // namespace densus

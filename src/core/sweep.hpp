@@ -89,6 +89,9 @@ void writeSlurmFiles(const std::filesystem::path& sweepDir, const std::string& n
 
 struct LocalRunCounts {
   std::size_t done = 0, skipped = 0, failed = 0;
+  // After a stop signal: points that stopped with a checkpoint (exit code 4) and points not
+  // started; the same command resumes or starts them.
+  std::size_t stopped = 0, notStarted = 0;
 };
 // Runs the unfinished points, at most `jobs` child processes at a time; each is
 // `executable run DIR/scene.toml --out DIR [--force]` with OMP_NUM_THREADS = pointThreads and
@@ -116,7 +119,8 @@ struct SweepOptions {
   // Set by a signal handler: in-process runs stop after their current step with a checkpoint.
   const volatile std::sig_atomic_t* stopRequested = nullptr;
 };
-// The `densus sweep` command: returns the exit code (0, or 1 when a point failed); bad input
+// The `densus sweep` command: returns the exit code (0; 1 when a point failed; 4 when none
+// failed but a stop signal left points stopped with a checkpoint or not started); bad input
 // throws InputError before anything is written.
 int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream& log);
 
