@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "core/simulation.hpp"
 #include "core/sweep.hpp"
 
 namespace fs = std::filesystem;
@@ -151,6 +152,29 @@ TEST_F(SweepTest, BadSweepsAreOneLineInputErrorsAndCreateNothing) {
       EXPECT_FALSE(fs::exists(out)) << c.name << mode;
     }
   }
+}
+
+// Points on backend cuda where there is no CUDA device (or no CUDA build): one line naming
+// backend.name, exit 2, nothing written, before any point starts; --slurm still writes the
+// array (its nodes may have GPUs), --dry-run still lists the points.
+TEST_F(SweepTest, CudaPointsWithoutADeviceAreOneInputErrorNotSixteenFailures) {
+  try {
+    densus::checkBackendAvailable("cuda");
+    GTEST_SKIP() << "a CUDA device is present: the points would run";
+  } catch (const densus::InputError&) {
+  }
+  const fs::path file = sweep("\"particles.seed\" = [1, 2]\n", "[sweep.set]\n\"backend.name\" = \"cuda\"\n");
+  const fs::path out = dir_ / "out_cuda";
+  const Result r = runDensus("sweep " + file.string() + " --out " + out.string() + " --jobs 2");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("backend.name = \"cuda\""), std::string::npos) << r.output;
+  EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+  EXPECT_FALSE(fs::exists(out)) << r.output;
+  const Result slurm = runDensus("sweep " + file.string() + " --out " + out.string() + " --slurm");
+  EXPECT_EQ(slurm.code, 0) << slurm.output;
+  EXPECT_TRUE(fs::exists(out / "s" / "sweep.slurm")) << slurm.output;
+  const Result dry = runDensus("sweep " + file.string() + " --out " + (dir_ / "dry").string() + " --dry-run");
+  EXPECT_EQ(dry.code, 0) << dry.output;
 }
 
 TEST_F(SweepTest, StatusOfHandMadeDirectories) {

@@ -191,17 +191,25 @@ ControlSettings controlFromScene(const Scene& scene) {
   return c;
 }
 
-std::unique_ptr<Backend> makeBackend(const std::string& name) {
-  if (name == "cpu") return std::make_unique<cpu::CpuBackend>();
+void checkBackendAvailable(const std::string& name) {
+  if (name == "cpu") return;
 #ifdef DENSUS_HAVE_CUDA
   if (name == "cuda" && !cuda::deviceAvailable())
     throw InputError("backend.name = \"cuda\": no CUDA device is available");
-  if (name == "cuda") return std::make_unique<cuda::CudaBackend>();
+  if (name == "cuda") return;
 #endif
   if (name == "cuda")
     throw InputError("backend.name = \"cuda\": this build has no CUDA backend "
                      "(configure with -DDENSUS_CUDA=ON on a machine with nvcc); allowed here: cpu");
   throw InputError("backend.name = \"" + name + "\": allowed values are cpu, cuda");
+}
+
+std::unique_ptr<Backend> makeBackend(const std::string& name) {
+  checkBackendAvailable(name);
+#ifdef DENSUS_HAVE_CUDA
+  if (name == "cuda") return std::make_unique<cuda::CudaBackend>();
+#endif
+  return std::make_unique<cpu::CpuBackend>();
 }
 
 void checkOutputDirectory(const std::string& dir, bool overwrite) {

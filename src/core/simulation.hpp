@@ -45,6 +45,8 @@ std::vector<Scene::Stage> stagesOf(const Scene& scene);
 ControlSettings controlFromScene(const Scene& scene);
 // "cpu" always; "cuda" when compiled in. Throws InputError naming backend.name otherwise.
 std::unique_ptr<Backend> makeBackend(const std::string& name);
+// The same check without making a backend (a device must be present for "cuda").
+void checkBackendAvailable(const std::string& name);
 
 // Checks that the output directory can be used (before anything is computed or written).
 void checkOutputDirectory(const std::string& dir, bool overwrite);

@@ -739,6 +739,20 @@ int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream
     return 0;
   }
 
+  // Points run here need their backend here (a Slurm array runs on other nodes): say so once,
+  // before anything is written, rather than failing every point.
+  if (!options.slurm) {
+    std::set<std::string> backends;
+    for (const SweepPoint& p : points) backends.insert(p.scene.backend.name);
+    for (const std::string& name : backends) {
+      try {
+        checkBackendAvailable(name);
+      } catch (const InputError& e) {
+        throw InputError(std::string(e.what()) + " (points of this sweep run on it; --slurm writes a job "
+                         "array for nodes that have it)");
+      }
+    }
+  }
   checkExistingPoints(sweepDir, points, options.force);
   writeSweepFiles(sweepDir, spec, points);
   if (options.slurm) {
