@@ -101,7 +101,7 @@ __global__ void __launch_bounds__(Threads)
   auto applyRows = [&](const double* x, double* y, double (&xy)[2]) {
     for (unsigned base = 0; base < laneCount; base += Threads) {
       const unsigned t = base + threadIdx.x, local = t / kRowLanes;
-      const rows::RowResult row = rows::resistanceRow<false>(t < laneCount, p0 + local,
+      const rows::RowResult row = rows::resistanceRow(t < laneCount, p0 + local,
                                                             t % kRowLanes, pt, pv, hv, box, prm, x);
       if (row.owner) {
         storeVec6(y, local, 0, row.y[0]);
@@ -229,10 +229,9 @@ bool clusterCgSupported() {
 }
 
 unsigned clusterCgBlocks(std::size_t n, const ClusterShape& shape) {
-  const std::size_t perBlock = shape.particlesPerBlock > 0 ? shape.particlesPerBlock : 1;
-  const std::size_t wanted = (n + perBlock - 1) / perBlock;
-  const std::size_t most = shape.maxBlocks < 1 ? 1 : shape.maxBlocks > kMaxClusterBlocks ? kMaxClusterBlocks : shape.maxBlocks;
-  return static_cast<unsigned>(wanted < 1 ? 1 : wanted > most ? most : wanted);
+  // shape is checked by CudaBackend::setCgClusterShape (1 to 8 blocks, at least 1 particle).
+  const std::size_t wanted = (n + shape.particlesPerBlock - 1) / shape.particlesPerBlock;
+  return static_cast<unsigned>(wanted < 1 ? 1 : wanted > shape.maxBlocks ? shape.maxBlocks : wanted);
 }
 
 std::size_t clusterCgSharedBytes(std::size_t n, const ClusterShape& shape) {

@@ -605,6 +605,14 @@ void CudaBackend::setPhaseTiming(bool on) { impl_->phaseTiming = on; }
 void CudaBackend::setCgGraph(bool on) { impl_->cgGraph = on; }
 void CudaBackend::setCgClusterLimit(std::size_t particles) { impl_->cgClusterLimit = particles; }
 void CudaBackend::setCgClusterShape(unsigned threads, unsigned maxBlocks, std::size_t particlesPerBlock) {
+  if (threads != 128 && threads != 256 && threads != 512)
+    throw std::invalid_argument("cluster CG: threads per block = " + std::to_string(threads) +
+                                ": allowed are 128, 256, 512");
+  if (maxBlocks < 1 || maxBlocks > 8)
+    throw std::invalid_argument("cluster CG: most blocks = " + std::to_string(maxBlocks) +
+                                ": allowed are 1 to 8 (the portable cluster size)");
+  if (particlesPerBlock < 1)
+    throw std::invalid_argument("cluster CG: particles per block = 0: must be at least 1");
   impl_->clusterShape = ClusterShape{threads, maxBlocks, particlesPerBlock};
 }
 

@@ -143,16 +143,6 @@ __device__ inline lubrication::PairResistance resistanceOf(const ParticleView& p
                                      lubrication::gapFactors(h, prm.delta));
 }
 
-// The block of a hydro entry: stored (double or single precision) or recomputed.
-__device__ inline lubrication::PairResistance hydroBlock(const HydroView& hv, const HydroEntry& h,
-                                                        const ParticleView& pt, const PairView& pv,
-                                                        const LeesEdwardsBox& box,
-                                                        const PhysicsParameters& prm) {
-  if (hv.blocks != nullptr) return hv.blocks[h.block];
-  if (hv.blocksF != nullptr) return widen(hv.blocksF[h.block]);
-  return resistanceOf(pt, pv, box, prm, h.pair);
-}
-
 // CPU's slidingVelocity(k, V, gammaDot): tangential velocity of the contact point.
 __device__ inline Vec3 slidingVelocity(const ParticleView& pt, const PairView& pv, const Vec6* V,
                                        std::uint32_t k, double gammaDot) {

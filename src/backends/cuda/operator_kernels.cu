@@ -68,7 +68,7 @@ __global__ void preconditionerKernel(std::size_t n, ParticleView pt, PairView pv
   }
   for (std::uint32_t e = hv.start[p]; e < hv.start[p + 1]; ++e) {
     const HydroEntry h = hv.rows[e];
-    lubrication::addSelfBlock(hydroBlock(hv, h, pt, pv, box, prm), h.first, block);
+    lubrication::addSelfBlock(rows::rowBlock(hv, h, pt, pv, box, prm), h.first, block);
   }
   if (hv.bondOf != nullptr && hv.bondOf[p] >= 0) {
     const int b = hv.bondOf[p];
@@ -91,7 +91,7 @@ __global__ void applyResistanceKernel(std::size_t count, ParticleView pt, PairVi
   // No early return below: every lane of the warp takes part in the shuffles.
   const std::size_t idx = threadIndex();
   const std::size_t p = idx / kRowLanes;
-  const rows::RowResult row = rows::resistanceRow<false>(
+  const rows::RowResult row = rows::resistanceRow(
       idx < count, p, static_cast<unsigned>(idx % kRowLanes), pt, pv, hv, box, prm, x);
   if (row.owner) {
     storeVec6(y, p, 0, row.y[0]);

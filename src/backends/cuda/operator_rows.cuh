@@ -39,17 +39,6 @@ __device__ inline T loadConstant(const T* p) {
   return value;
 }
 
-// Six values of x (particle p, column c); Coherent: through L2 only (ld.global.cg), for vectors
-// that other blocks of a running kernel write.
-template <bool Coherent>
-__device__ inline Vec6 loadX(const double* x, std::size_t p, int column) {
-  const double* d = x + p * kStride + column * 6;
-  if constexpr (Coherent)
-    return {{__ldcg(d), __ldcg(d + 1), __ldcg(d + 2)}, {__ldcg(d + 3), __ldcg(d + 4), __ldcg(d + 5)}};
-  else
-    return {{d[0], d[1], d[2]}, {d[3], d[4], d[5]}};
-}
-
 // The block of a hydro entry (stored in double or single precision, or recomputed), stored
 // blocks read through the read-only path.
 __device__ inline lubrication::PairResistance rowBlock(const HydroView& hv, const HydroEntry& h,
@@ -71,7 +60,6 @@ struct RowResult {
 
 // Computed by the kRowLanes lanes of particle p. Every lane of the warp must call it
 // (shuffles); `valid` is false for lanes past the last particle.
-template <bool CoherentX>
 __device__ inline RowResult resistanceRow(bool valid, std::size_t p, unsigned lane,
                                           const ParticleView& pt, const PairView& pv,
                                           const HydroView& hv, const LeesEdwardsBox& box,
@@ -83,8 +71,8 @@ __device__ inline RowResult resistanceRow(bool valid, std::size_t p, unsigned la
       const HydroEntry h = loadConstant(hv.rows + e);
       const std::uint32_t i = __ldg(pv.i + h.pair), j = __ldg(pv.j + h.pair);
       const lubrication::PairResistance res = rowBlock(hv, h, pt, pv, box, prm);
-      y0 += lubrication::applyRow(res, h.first, loadX<CoherentX>(x, i, 0), loadX<CoherentX>(x, j, 0));
-      y1 += lubrication::applyRow(res, h.first, loadX<CoherentX>(x, i, 1), loadX<CoherentX>(x, j, 1));
+      y0 += lubrication::applyRow(res, h.first, loadVec6(x, i, 0), loadVec6(x, j, 0));
+      y1 += lubrication::applyRow(res, h.first, loadVec6(x, i, 1), loadVec6(x, j, 1));
     }
   }
   y0 = Vec6{laneSum(y0.lin), laneSum(y0.ang)};
@@ -93,17 +81,17 @@ __device__ inline RowResult resistanceRow(bool valid, std::size_t p, unsigned la
   if (!valid || lane != 0) return out;
   const double radius = __ldg(pt.radius + p);
   const double at = dragTranslation(radius), ar = dragRotation(radius);
-  const Vec6 x0 = loadX<CoherentX>(x, p, 0), x1 = loadX<CoherentX>(x, p, 1);
+  const Vec6 x0 = loadVec6(x, p, 0), x1 = loadVec6(x, p, 1);
   y0 = Vec6{at * x0.lin, ar * x0.ang} + y0;
   y1 = Vec6{at * x1.lin, ar * x1.ang} + y1;
   if (hv.bondOf != nullptr && __ldg(hv.bondOf + p) >= 0) {  // the bond dashpot row (cpu bondRow)
     const int b = __ldg(hv.bondOf + p);
     const std::uint32_t i = __ldg(hv.bondI + b), j = __ldg(hv.bondJ + b);
     const Vec3 r = loadConstant(hv.bondVector + b);
-    y0 += dimer::applyDashpotRow(prm.bondLaw, r, p == i, loadX<CoherentX>(x, i, 0),
-                                 loadX<CoherentX>(x, j, 0));
-    y1 += dimer::applyDashpotRow(prm.bondLaw, r, p == i, loadX<CoherentX>(x, i, 1),
-                                 loadX<CoherentX>(x, j, 1));
+    y0 += dimer::applyDashpotRow(prm.bondLaw, r, p == i, loadVec6(x, i, 0),
+                                 loadVec6(x, j, 0));
+    y1 += dimer::applyDashpotRow(prm.bondLaw, r, p == i, loadVec6(x, i, 1),
+                                 loadVec6(x, j, 1));
   }
   out.y[0] = y0;
   out.y[1] = y1;
