@@ -310,11 +310,13 @@ def steady_state(
 def axial_unwrap(theta) -> np.ndarray:
     """Angles of a line (theta and theta + pi are one orientation) moved next to their axial mean.
 
-    The axial mean is half the mean direction of 2 theta, in (-pi/2, pi/2]; each finite value is
-    shifted by a multiple of pi to within pi/2 of it (NaN stays NaN). The plain mean of the
-    result is then the mean orientation also when the director lies near the flow axis, where
-    the [0, pi] values of PHYSICS.md §12 fall near 0 and near pi and their plain mean near pi/2
-    says nothing. Far from the ends of [0, pi] the values are returned unchanged.
+    The axial mean c is half the mean direction of 2 theta, taken in [-pi/4, 3pi/4): the cut
+    lies at the compressional axis, where sheared dimers rarely point. Each finite value is
+    shifted by a multiple of pi to within pi/2 of c (NaN stays NaN). The plain mean of the result
+    is then the mean orientation also when the director lies near the flow axis, where the
+    [0, pi] values of PHYSICS.md §12 fall near 0 and near pi and their plain mean near pi/2 says
+    nothing. Values already within pi/2 of c are returned unchanged: a director around 2 rad
+    stays around 2 rad, one around 0.1 rad written partly as pi - 0.05 comes back near 0.
     """
     t = np.asarray(theta, dtype=float)
     out = t.copy()
@@ -322,5 +324,7 @@ def axial_unwrap(theta) -> np.ndarray:
     if not finite.any():
         return out
     centre = 0.5 * float(np.arctan2(np.mean(np.sin(2.0 * t[finite])), np.mean(np.cos(2.0 * t[finite]))))
+    if centre < -0.25 * np.pi:
+        centre += np.pi
     out[finite] = centre + np.mod(t[finite] - centre + 0.5 * np.pi, np.pi) - 0.5 * np.pi
     return out

@@ -250,8 +250,9 @@ class TestAxialUnwrap(unittest.TestCase):
         self.assertAlmostEqual(float(axial_unwrap(theta).mean()), 0.0, places=12)
 
     def test_values_away_from_the_ends_are_unchanged(self):
-        theta = np.array([0.6, 0.8, 1.1, 0.7, 1.4])
-        np.testing.assert_allclose(axial_unwrap(theta), theta, rtol=0, atol=1e-12)
+        for theta in (np.array([0.6, 0.8, 1.1, 0.7, 1.4]),      # towards extension
+                      np.array([1.7, 2.0, 2.2, 1.9, 2.1])):      # past pi/2, towards compression
+            np.testing.assert_allclose(axial_unwrap(theta), theta, rtol=0, atol=1e-12)
 
     def test_a_director_near_pi_over_two_and_nan(self):
         theta = np.array([np.pi / 2 - 0.3, np.nan, np.pi / 2 + 0.3])
