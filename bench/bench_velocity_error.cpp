@@ -42,7 +42,7 @@ std::vector<double> solutionOf(Backend& backend, std::size_t n) {
   }
 #ifdef DENSUS_HAVE_CUDA
   else if (auto* g = dynamic_cast<cuda::CudaBackend*>(&backend)) {
-    stored = g->downloadVector(SolverVector::X);
+    stored = g->readVector(SolverVector::X);
     for (std::size_t p = 0; p < n; ++p) slot[p] = g->slot(p);
   }
 #endif

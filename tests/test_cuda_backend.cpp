@@ -71,7 +71,7 @@ struct Twin {
   // The same vector on both sides.
   void set(SolverVector v, const std::vector<double>& values) {
     cpu.vector(v) = values;
-    gpu.uploadVector(v, values);
+    gpu.writeVector(v, values);
   }
 };
 
@@ -166,7 +166,7 @@ class ReportObserved : public ::testing::Environment {
                                        << " relative:" << msg.str();
 }
 
-::testing::AssertionResult listsAgree(const cpu::PairList& cpu, const cuda::PairIndices& gpu) {
+::testing::AssertionResult listsAgree(const cpu::PairList& cpu, const ListedPairs& gpu) {
   const std::size_t common = std::min(cpu.size(), gpu.size());
   for (std::size_t k = 0; k < common; ++k)
     if (cpu.i[k] != gpu.i[k] || cpu.j[k] != gpu.j[k])
@@ -300,8 +300,8 @@ TEST(CudaBackend, PairListIsTheCpuListUnderAnyShift) {
       const cpu::PairList want = cpu::buildPairList(stored.position, stored.radius, stored.partner,
                                                     s.box, p.interactionRange(), p.skin);
       ASSERT_GT(want.size(), 3u * count);
-      EXPECT_TRUE(listsAgree(want, t.gpu.downloadPairList())) << count << " spheres, shift " << shift;
-      EXPECT_TRUE(listsAgree(t.cpu.pairList(), t.gpu.downloadPairList()));
+      EXPECT_TRUE(listsAgree(want, t.gpu.listedPairs())) << count << " spheres, shift " << shift;
+      EXPECT_TRUE(listsAgree(t.cpu.pairList(), t.gpu.listedPairs()));
     }
 }
 
@@ -310,7 +310,7 @@ TEST(CudaBackend, SmallBoxesUseTheBruteForceSearchAndTooSmallOnesThrow) {
   // L = 7.5 holds 2 cells of width 3.48: the O(N^2) kernel.
   SimulationState s = densus::testing::randomDense(40, 7.5, 1, 2.3);
   Twin t(s, PhysicsParameters{});
-  EXPECT_TRUE(listsAgree(t.cpu.pairList(), t.gpu.downloadPairList()));
+  EXPECT_TRUE(listsAgree(t.cpu.pairList(), t.gpu.listedPairs()));
   EXPECT_GT(t.cpu.pairList().size(), 40u);
   SimulationState tiny = densus::testing::randomDense(10, 6.0, 2);
   cuda::CudaBackend gpu;
@@ -338,9 +338,9 @@ TEST(CudaBackend, FlagsGapsAndContactStatesMatch) {
     EXPECT_GT(a.lubricated, count / 2);
     // Gaps against the host formula (bitwise without FMA contraction), flags against the
     // thresholds of updateContacts applied to the device's own gaps.
-    const cuda::PairIndices list = t.gpu.downloadPairList();
-    const std::vector<double> gap = t.gpu.downloadPairGaps();
-    const std::vector<std::uint8_t> flags = t.gpu.downloadPairFlags();
+    const ListedPairs list = t.gpu.listedPairs();
+    const std::vector<double>& gap = list.gap;
+    const std::vector<std::uint8_t>& flags = list.flags;
     ASSERT_EQ(gap.size(), list.size());
     ASSERT_EQ(flags.size(), list.size());
     for (std::size_t k = 0; k < list.size(); ++k) {
@@ -391,7 +391,7 @@ TEST(CudaBackend, RightHandSidesMatch) {
       Twin t(s, c.p);
       t.cpu.computeRhs();
       t.gpu.computeRhs();
-      EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::B), t.gpu.downloadVector(SolverVector::B), kTight, "B (right-hand sides)"))
+      EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::B), t.gpu.readVector(SolverVector::B), kTight, "B (right-hand sides)"))
           << c.name << ", " << count << " spheres";
     }
 }
@@ -413,7 +413,7 @@ TEST(CudaBackend, ResistanceOperatorMatchesInBothModes) {
           t.set(SolverVector::P, randomVector(count, seed));
           t.cpu.applyResistance(SolverVector::P, SolverVector::Q);
           t.gpu.applyResistance(SolverVector::P, SolverVector::Q);
-          EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::Q), t.gpu.downloadVector(SolverVector::Q), kTight, "Q = R_FU P"))
+          EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::Q), t.gpu.readVector(SolverVector::Q), kTight, "Q = R_FU P"))
               << count << " spheres, stored " << stored << ", block " << block << ", seed " << seed;
         }
         EXPECT_EQ(t.cpu.counters().storage_bytes, t.gpu.counters().storage_bytes);
@@ -436,12 +436,12 @@ TEST(CudaBackend, PreconditionerAndCgVectorOperationsMatch) {
         const std::string where = std::to_string(count) + " spheres, stored " +
                                   std::to_string(stored) + ", block " + std::to_string(block);
         auto same = [&](SolverVector v, const char* name) {
-          EXPECT_TRUE(vectorsAgree(t.cpu.vector(v), t.gpu.downloadVector(v), kTight, name)) << name << ", " << where;
+          EXPECT_TRUE(vectorsAgree(t.cpu.vector(v), t.gpu.readVector(v), kTight, name)) << name << ", " << where;
         };
         // startResidual: R = B - Q, Z = M^-1 R, P = Z, returns R.Z.
         t.set(SolverVector::B, randomVector(count, 1));
         t.set(SolverVector::Q, randomVector(count, 2, 0.5));
-        const Pair2 rzCpu = t.cpu.startResidual(), rzGpu = t.gpu.startResidual();
+        const PerColumn rzCpu = t.cpu.startResidual(), rzGpu = t.gpu.startResidual();
         same(SolverVector::R, "R");
         same(SolverVector::Z, "Z = M^-1 R");
         same(SolverVector::P, "P");
@@ -449,7 +449,7 @@ TEST(CudaBackend, PreconditionerAndCgVectorOperationsMatch) {
         // updateIterate: X += alpha P, R -= alpha Q, Z = M^-1 R, returns (R.Z, R.R).
         t.set(SolverVector::X, randomVector(count, 3));
         t.set(SolverVector::Q, randomVector(count, 4));
-        const Pair2 alpha{0.3, -0.7};
+        const PerColumn alpha{0.3, -0.7};
         const auto sumsCpu = t.cpu.updateIterate(alpha), sumsGpu = t.gpu.updateIterate(alpha);
         same(SolverVector::X, "X");
         same(SolverVector::R, "R");
@@ -462,8 +462,8 @@ TEST(CudaBackend, PreconditionerAndCgVectorOperationsMatch) {
         t.cpu.updateDirection({0.2, 1.5});
         t.gpu.updateDirection({0.2, 1.5});
         same(SolverVector::P, "P = Z + beta P");
-        const Pair2 dCpu = t.cpu.dot(SolverVector::X, SolverVector::P);
-        const Pair2 dGpu = t.gpu.dot(SolverVector::X, SolverVector::P);
+        const PerColumn dCpu = t.cpu.dot(SolverVector::X, SolverVector::P);
+        const PerColumn dGpu = t.gpu.dot(SolverVector::X, SolverVector::P);
         for (int c = 0; c < 2; ++c) EXPECT_TRUE(pairsAgree(dCpu[c], dGpu[c], 1e-11, "X.P")) << where;
         t.cpu.scale(SolverVector::X, {2.0, 0.0});
         t.gpu.scale(SolverVector::X, {2.0, 0.0});
@@ -501,9 +501,9 @@ TEST(CudaBackend, DeviceCgLoopIsTheHostDrivenLoopBitwise) {
       for (int mode = 0; mode < 3; ++mode) {  // graph, launches, host
         gpu.setDeviceLoop(mode < 2);
         gpu.setCgGraph(mode == 0);
-        gpu.uploadVector(SolverVector::X, guess);
+        gpu.writeVector(SolverVector::X, guess);
         result[mode] = conjugateGradient(gpu, options);
-        x[mode] = gpu.downloadVector(SolverVector::X);
+        x[mode] = gpu.readVector(SolverVector::X);
       }
       for (int mode = 1; mode < 3; ++mode) {
         const std::string where = std::to_string(count) + " spheres, limit " + std::to_string(limit) +
@@ -601,7 +601,7 @@ TEST(CudaBackend, PredictorCorrectorMovesMatch) {
       t.cpu.download(a);
       t.gpu.download(b);
       ASSERT_TRUE(positionsAgree(a, b, kTight)) << "corrector, " << where;
-      ASSERT_TRUE(listsAgree(t.cpu.pairList(), t.gpu.downloadPairList())) << "corrector, " << where;
+      ASSERT_TRUE(listsAgree(t.cpu.pairList(), t.gpu.listedPairs())) << "corrector, " << where;
       ASSERT_TRUE(statisticsAgree(t.cpu.pairStatistics(), t.gpu.pairStatistics())) << "corrector, " << where;
       ASSERT_TRUE(contactsAgree(a.contacts, b.contacts, kTight)) << "corrector, " << where;
       ASSERT_EQ(a.velocity.size(), b.velocity.size());
@@ -718,10 +718,10 @@ TEST(CudaBackend, MixedPrecisionOperatorIsTheDoubleOneToFloatRoundOff) {
     gpu.prepareOperator();
     const std::vector<double> x = randomVector(count, 1);
     cpu.vector(SolverVector::P) = x;
-    gpu.uploadVector(SolverVector::P, x);
+    gpu.writeVector(SolverVector::P, x);
     cpu.applyResistance(SolverVector::P, SolverVector::Q);
     gpu.applyResistance(SolverVector::P, SolverVector::Q);
-    const std::vector<double> qCpu = cpu.vector(SolverVector::Q), qGpu = gpu.downloadVector(SolverVector::Q);
+    const std::vector<double> qCpu = cpu.vector(SolverVector::Q), qGpu = gpu.readVector(SolverVector::Q);
     EXPECT_TRUE(vectorsAgree(qCpu, qGpu, 1e-6, "Q = R_FU P (mixed)")) << count << " spheres";
     EXPECT_FALSE(vectorsAgree(qCpu, qGpu, 1e-13, "Q = R_FU P (mixed, must differ)"))
         << "the mixed operator is bitwise the double one: the blocks are not stored in float";
@@ -826,7 +826,7 @@ TEST(CudaBackend, SpringDimerKernelsMatch) {
         // Right-hand sides (spring forces in the independent column, dashpots of the affine flow).
         t.cpu.computeRhs();
         t.gpu.computeRhs();
-        EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::B), t.gpu.downloadVector(SolverVector::B), kTight,
+        EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::B), t.gpu.readVector(SolverVector::B), kTight,
                                  "B (dimers)")) << where;
         // Operator with the dashpot rows; preconditioner with the dashpot self blocks.
         t.cpu.prepareOperator();
@@ -834,13 +834,13 @@ TEST(CudaBackend, SpringDimerKernelsMatch) {
         t.set(SolverVector::P, randomVector(n, 3));
         t.cpu.applyResistance(SolverVector::P, SolverVector::Q);
         t.gpu.applyResistance(SolverVector::P, SolverVector::Q);
-        EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::Q), t.gpu.downloadVector(SolverVector::Q), kTight,
+        EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::Q), t.gpu.readVector(SolverVector::Q), kTight,
                                  "Q = R_FU P (dimers)")) << where;
         t.set(SolverVector::B, randomVector(n, 4));
         t.set(SolverVector::Q, randomVector(n, 5, 0.5));
         t.cpu.startResidual();
         t.gpu.startResidual();
-        EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::Z), t.gpu.downloadVector(SolverVector::Z), kTight,
+        EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::Z), t.gpu.readVector(SolverVector::Z), kTight,
                                  "Z = M^-1 R (dimers)")) << where;
         // Bond virials in the stresslets, the velocity bound with the bond rates.
         t.set(SolverVector::X, randomVector(n, 6, 0.3));
@@ -970,9 +970,9 @@ TEST(CudaBackend, ClusterCgSolveIsTheKernelLoopToRoundOff) {
         if (mode < 2) {
           t.gpu.setCgClusterLimit(mode == 0 ? n : 0);
           EXPECT_EQ(t.gpu.usesClusterCg(), mode == 0) << where;
-          t.gpu.uploadVector(SolverVector::X, guess);
+          t.gpu.writeVector(SolverVector::X, guess);
           result[mode] = conjugateGradient(t.gpu, options);
-          x[mode] = t.gpu.downloadVector(SolverVector::X);
+          x[mode] = t.gpu.readVector(SolverVector::X);
         } else {
           t.cpu.vector(SolverVector::X) = guess;
           result[mode] = conjugateGradient(t.cpu, options);

@@ -8,9 +8,9 @@
 #include <random>
 #include <string>
 
-#include "core/box.hpp"
+#include "physics/box.hpp"
 #include "core/order_parameter.hpp"
-#include "core/physics/dimer_bond.hpp"
+#include "physics/dimer_bond.hpp"
 #include "test_support.hpp"
 
 using namespace densus;

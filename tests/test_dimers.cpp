@@ -9,7 +9,7 @@
 #include "core/conjugate_gradient.hpp"
 #include "core/initial_state.hpp"
 #include "core/order_parameter.hpp"
-#include "core/physics/dimer_bond.hpp"
+#include "physics/dimer_bond.hpp"
 #include "core/stepper.hpp"
 #include "core/units.hpp"
 #include "dense_check.hpp"

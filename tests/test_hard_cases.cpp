@@ -353,31 +353,31 @@ class MatrixBackend final : public Backend {
   void computeRhs() override {}
   void prepareOperator() override {}
   void applyResistance(SolverVector in, SolverVector out) override { at(out) = A_ * at(in); }
-  Pair2 dot(SolverVector a, SolverVector b) override {
+  PerColumn dot(SolverVector a, SolverVector b) override {
     return {at(a).col(0).dot(at(b).col(0)), at(a).col(1).dot(at(b).col(1))};
   }
   void zero(SolverVector v) override { at(v).setZero(); }
-  void scale(SolverVector v, const Pair2& f) override {
+  void scale(SolverVector v, const PerColumn& f) override {
     at(v).col(0) *= f[0];
     at(v).col(1) *= f[1];
   }
-  Pair2 startResidual() override {
+  PerColumn startResidual() override {
     at(SolverVector::R) = at(SolverVector::B) - at(SolverVector::Q);
     at(SolverVector::Z) = at(SolverVector::R);
     at(SolverVector::P) = at(SolverVector::Z);
     return dot(SolverVector::R, SolverVector::Z);
   }
-  std::array<Pair2, 2> updateIterate(const Pair2& alpha) override {
+  std::array<PerColumn, 2> updateIterate(const PerColumn& alpha) override {
     for (int c = 0; c < 2; ++c) {
       at(SolverVector::X).col(c) += alpha[c] * at(SolverVector::P).col(c);
       at(SolverVector::R).col(c) -= alpha[c] * at(SolverVector::Q).col(c);
     }
     at(SolverVector::Z) = at(SolverVector::R);
     // Frozen: the residual reported stays at |b|^2 (its starting value from X = 0).
-    const Pair2 rr = frozen ? Pair2{b_.squaredNorm(), b_.squaredNorm()} : dot(SolverVector::R, SolverVector::R);
+    const PerColumn rr = frozen ? PerColumn{b_.squaredNorm(), b_.squaredNorm()} : dot(SolverVector::R, SolverVector::R);
     return {rr, rr};
   }
-  void updateDirection(const Pair2& beta) override {
+  void updateDirection(const PerColumn& beta) override {
     for (int c = 0; c < 2; ++c)
       at(SolverVector::P).col(c) = at(SolverVector::Z).col(c) + beta[c] * at(SolverVector::P).col(c);
   }
@@ -386,6 +386,10 @@ class MatrixBackend final : public Backend {
   void beginStep() override {}
   void predictorMove(double, double, double) override {}
   void correctorMove(double, double, double) override {}
+  std::size_t slot(std::size_t p) const override { return p; }
+  std::vector<double> readVector(SolverVector) const override { return {}; }
+  void writeVector(SolverVector, const std::vector<double>&) override {}
+  ListedPairs listedPairs() const override { return {}; }
   const LeesEdwardsBox& box() const override { return box_; }
   RunSummary& counters() override { return counters_; }
 

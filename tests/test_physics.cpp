@@ -3,11 +3,11 @@
 
 #include <Eigen/Dense>
 
-#include "core/box.hpp"
+#include "physics/box.hpp"
 #include "core/initial_state.hpp"
-#include "core/physics/contact.hpp"
-#include "core/physics/lubrication.hpp"
-#include "core/physics/repulsion.hpp"
+#include "physics/contact.hpp"
+#include "physics/lubrication.hpp"
+#include "physics/repulsion.hpp"
 #include "core/units.hpp"
 #include "test_support.hpp"
 

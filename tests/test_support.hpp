@@ -7,7 +7,7 @@
 
 #include "core/backend.hpp"
 #include "core/state.hpp"
-#include "core/vec3.hpp"
+#include "physics/vec3.hpp"
 
 namespace densus::testing {
 

@@ -2,51 +2,32 @@
 // The Backend interface: the only thing the time loop talks to (DESIGN.md). A backend owns the
 // particle and pair arrays where it computes; the host state is synchronised only for output.
 #include <array>
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
 
-#include "box.hpp"
+#include "physics/box.hpp"
 #include "io/summary.hpp"
 #include "observables.hpp"
-#include "physics/contact.hpp"
-#include "physics/dimer_bond.hpp"
-#include "physics/repulsion.hpp"
+#include "physics/parameters.hpp"
 #include "state.hpp"
 
 namespace densus {
 
-// Physics switched on by the scene, in code units. An effect that is off is never computed.
-struct PhysicsParameters {
-  bool lubrication = true, contact = true, repulsion = true;
-  double delta = 1e-2;            // roughness
-  double lubricationRange = 0.2;  // h_lub
-  contact::ContactLaw contactLaw;
-  repulsion::RepulsionLaw repulsionLaw;
-  dimer::BondLaw bondLaw;         // dimer springs and dashpots (used when bonds are uploaded)
-  bool dimerStressDoubleCount = false;  // compat (§8)
-  bool rigidDimers = false;       // dimers move as rigid bodies (no bond springs)
-  double skin = 0.4;              // Verlet skin
-  bool stressletRotationUsesYM = false;
-  bool dashpotTorqueFromForce = false;
-  // "stored": pair blocks computed once per solve; "recompute": from the geometry at every apply.
-  bool storedResistance = true;
-  bool blockJacobi = true;
-  bool mixedPrecision = false;    // CUDA: stored pair blocks in float, sums in double
-
-  // Largest reduced gap at which any enabled effect acts: the interaction range of §2.5.
-  double interactionRange() const {
-    double h = 0;
-    if (lubrication) h = lubricationRange;
-    if (repulsion && repulsionLaw.cutoff > h) h = repulsionLaw.cutoff;
-    return h;
-  }
-};
-
 // The solver's work vectors: each holds two columns of 6N values, column 0 for the
 // rate-proportional problem (gamma_dot = 1), column 1 for the rate-independent one (§9.1).
 enum class SolverVector { X, B, R, Z, P, Q };
-using Pair2 = std::array<double, 2>;
+using PerColumn = std::array<double, 2>;
+
+// The pair list as a backend stores it, for inspection: stored particle indices, i < j, sorted
+// by (i, j), with each pair's reduced gap and its flag bits (physics/pair_state.hpp).
+struct ListedPairs {
+  std::vector<std::uint32_t> i, j;
+  std::vector<double> gap;
+  std::vector<std::uint8_t> flags;
+  std::size_t size() const { return i.size(); }
+};
 
 struct CgOptions;  // conjugate_gradient.hpp
 struct CgResult;
@@ -87,15 +68,15 @@ class Backend {
 
   // Vector operations of the Jacobi-preconditioned CG (conjugate_gradient.cpp drives them).
   virtual void applyResistance(SolverVector in, SolverVector out) = 0;  // out = R_FU in
-  virtual Pair2 dot(SolverVector a, SolverVector b) = 0;
+  virtual PerColumn dot(SolverVector a, SolverVector b) = 0;
   virtual void zero(SolverVector v) = 0;
-  virtual void scale(SolverVector v, const Pair2& factor) = 0;  // per column
+  virtual void scale(SolverVector v, const PerColumn& factor) = 0;  // per column
   // R = B - Q; Z = M^-1 R; P = Z. Returns (R.Z) per column.
-  virtual Pair2 startResidual() = 0;
+  virtual PerColumn startResidual() = 0;
   // X += alpha P; R -= alpha Q; Z = M^-1 R. Returns (R.Z) and (R.R) per column.
-  virtual std::array<Pair2, 2> updateIterate(const Pair2& alpha) = 0;
+  virtual std::array<PerColumn, 2> updateIterate(const PerColumn& alpha) = 0;
   // P = Z + beta P.
-  virtual void updateDirection(const Pair2& beta) = 0;
+  virtual void updateDirection(const PerColumn& beta) = 0;
   // A device backend may run the whole CG loop on its device (no host round trip per iteration)
   // and return true; it must then give conjugate_gradient.cpp's result bitwise. The default
   // returns false: conjugate_gradient.cpp drives the operations above from the host.
@@ -131,6 +112,15 @@ class Backend {
   // bond states) with its pair geometry, so that download() gives the last good state. Returns
   // false if the backend cannot.
   virtual bool revertStep() { return false; }
+
+  // Inspection, for tests and diagnostics (never on the time loop's path). A backend stores the
+  // particles in its own (spatial) order: slot(p) is where the state's particle p is stored.
+  // A solver vector has 12 values per unknown (two columns of six) in that order; with rigid
+  // dimers the unknowns are the bodies.
+  virtual std::size_t slot(std::size_t p) const = 0;
+  virtual std::vector<double> readVector(SolverVector v) const = 0;
+  virtual void writeVector(SolverVector v, const std::vector<double>& values) = 0;
+  virtual ListedPairs listedPairs() const = 0;
 
   virtual const LeesEdwardsBox& box() const = 0;
   virtual RunSummary& counters() = 0;

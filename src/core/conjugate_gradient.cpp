@@ -8,33 +8,33 @@ CgResult conjugateGradient(Backend& backend, const CgOptions& options) {
   if (CgResult onDevice; backend.runConjugateGradient(options, onDevice)) return onDevice;
   using V = SolverVector;
   if (!options.warmStart) backend.zero(V::X);
-  const Pair2 bb = backend.dot(V::B, V::B);
+  const PerColumn bb = backend.dot(V::B, V::B);
   // A zero right-hand side has the zero solution; no iteration can reach a relative residual.
-  const Pair2 keep{bb[0] > 0 ? 1.0 : 0.0, bb[1] > 0 ? 1.0 : 0.0};
+  const PerColumn keep{bb[0] > 0 ? 1.0 : 0.0, bb[1] > 0 ? 1.0 : 0.0};
   if (keep[0] == 0 || keep[1] == 0) backend.scale(V::X, keep);
 
   backend.applyResistance(V::X, V::Q);
-  Pair2 rz = backend.startResidual();
-  Pair2 rr = backend.dot(V::R, V::R);
+  PerColumn rz = backend.startResidual();
+  PerColumn rr = backend.dot(V::R, V::R);
   const double tol2 = options.tolerance * options.tolerance;
   bool done[2];
   for (int c = 0; c < 2; ++c) done[c] = bb[c] == 0 || rr[c] <= tol2 * bb[c];
 
   CgResult result;
   auto relative = [&] {
-    Pair2 r{0, 0};
+    PerColumn r{0, 0};
     for (int c = 0; c < 2; ++c) r[c] = bb[c] > 0 ? std::sqrt(rr[c] / bb[c]) : 0.0;
     return r;
   };
   // Stall detection: per column, the best rr and the iteration where the current window began.
-  Pair2 windowBest = rr;
+  PerColumn windowBest = rr;
   int windowStart[2] = {0, 0};
   result.history.push_back(relative());
   if (!std::isfinite(bb[0] + bb[1] + rr[0] + rr[1])) result.failure = "non-finite";
   while (result.failure.empty() && !(done[0] && done[1]) && result.iterations < options.maxIterations) {
     backend.applyResistance(V::P, V::Q);
-    const Pair2 pq = backend.dot(V::P, V::Q);
-    Pair2 alpha{0, 0};
+    const PerColumn pq = backend.dot(V::P, V::Q);
+    PerColumn alpha{0, 0};
     for (int c = 0; c < 2; ++c) {
       if (done[c]) continue;
       if (!std::isfinite(pq[c])) result.failure = "non-finite";
@@ -44,7 +44,7 @@ CgResult conjugateGradient(Backend& backend, const CgOptions& options) {
     if (!result.failure.empty()) break;
     const auto [rzNew, rrNew] = backend.updateIterate(alpha);
     ++result.iterations;
-    Pair2 beta{0, 0};
+    PerColumn beta{0, 0};
     for (int c = 0; c < 2; ++c) {
       if (done[c]) continue;
       rr[c] = rrNew[c];

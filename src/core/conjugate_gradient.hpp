@@ -19,12 +19,12 @@ struct CgOptions {
 
 struct CgResult {
   int iterations = 0;
-  Pair2 residual{0, 0};      // final relative residual per column
+  PerColumn residual{0, 0};      // final relative residual per column
   bool converged = false;
   // Why it stopped without converging: "" (converged), "iteration limit", "stalled",
   // "not positive definite" (p.Rp <= 0: the operator lost definiteness) or "non-finite".
   std::string failure;
-  std::vector<Pair2> history;  // relative residual per column before each iteration, and at the end
+  std::vector<PerColumn> history;  // relative residual per column before each iteration, and at the end
 };
 
 // Solves R_FU X = B for both columns, X on entry is the initial guess (warm start).

@@ -5,8 +5,8 @@
 #include <cstdint>
 #include <vector>
 
-#include "box.hpp"
-#include "vec3.hpp"
+#include "physics/box.hpp"
+#include "physics/vec3.hpp"
 
 namespace densus {
 

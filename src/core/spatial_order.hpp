@@ -8,7 +8,7 @@
 #include <vector>
 
 #include "state.hpp"
-#include "vec3.hpp"
+#include "physics/vec3.hpp"
 
 namespace densus {
 

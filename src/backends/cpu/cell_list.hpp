@@ -3,8 +3,8 @@
 #include <cstdint>
 #include <vector>
 
-#include "core/box.hpp"
-#include "core/vec3.hpp"
+#include "physics/box.hpp"
+#include "physics/vec3.hpp"
 
 namespace densus::cpu {
 

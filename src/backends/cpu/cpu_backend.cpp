@@ -8,10 +8,10 @@
 #include <limits>
 #include <stdexcept>
 
-#include "core/physics/contact.hpp"
-#include "core/physics/lubrication.hpp"
-#include "core/physics/repulsion.hpp"
-#include "core/pair_stress.hpp"
+#include "physics/contact.hpp"
+#include "physics/lubrication.hpp"
+#include "physics/repulsion.hpp"
+#include "physics/pair_stress.hpp"
 #include "core/spatial_order.hpp"
 
 namespace densus::cpu {
@@ -35,7 +35,7 @@ T deterministicSum(std::size_t n, RangeSum&& rangeSum) {
 }
 
 struct Sums2 {
-  Pair2 a{0, 0}, b{0, 0};
+  PerColumn a{0, 0}, b{0, 0};
   Sums2& operator+=(const Sums2& o) {
     for (int c = 0; c < 2; ++c) { a[c] += o.a[c]; b[c] += o.b[c]; }
     return *this;
@@ -250,25 +250,25 @@ void CpuBackend::updateContacts() {
   if (friction) tallyEffect("friction", timer.seconds());
 }
 
-void CpuBackend::buildHydroRows() {
-  hydroPairs_.clear();
+void CpuBackend::buildOperatorRows() {
+  operatorPairs_.clear();
   std::vector<std::uint32_t> blockOf(pairs_.size(), 0);
   for (std::size_t k = 0; k < pairs_.size(); ++k)
     if (flags_[k] & (Lubricated | InContact)) {
-      blockOf[k] = static_cast<std::uint32_t>(hydroPairs_.size());
-      hydroPairs_.push_back(static_cast<std::uint32_t>(k));
+      blockOf[k] = static_cast<std::uint32_t>(operatorPairs_.size());
+      operatorPairs_.push_back(static_cast<std::uint32_t>(k));
     }
-  hydroStart_.assign(n_ + 1, 0);
-  for (std::uint32_t k : hydroPairs_) {
-    ++hydroStart_[pairs_.i[k] + 1];
-    ++hydroStart_[pairs_.j[k] + 1];
+  operatorStart_.assign(n_ + 1, 0);
+  for (std::uint32_t k : operatorPairs_) {
+    ++operatorStart_[pairs_.i[k] + 1];
+    ++operatorStart_[pairs_.j[k] + 1];
   }
-  for (std::size_t p = 0; p < n_; ++p) hydroStart_[p + 1] += hydroStart_[p];
-  hydroRows_.resize(hydroStart_[n_]);
-  std::vector<std::size_t> fill(hydroStart_.begin(), hydroStart_.end() - 1);
-  for (std::uint32_t k : hydroPairs_) {
-    hydroRows_[fill[pairs_.i[k]]++] = {k, blockOf[k], true};
-    hydroRows_[fill[pairs_.j[k]]++] = {k, blockOf[k], false};
+  for (std::size_t p = 0; p < n_; ++p) operatorStart_[p + 1] += operatorStart_[p];
+  operatorRows_.resize(operatorStart_[n_]);
+  std::vector<std::size_t> fill(operatorStart_.begin(), operatorStart_.end() - 1);
+  for (std::uint32_t k : operatorPairs_) {
+    operatorRows_[fill[pairs_.i[k]]++] = {k, blockOf[k], true};
+    operatorRows_[fill[pairs_.j[k]]++] = {k, blockOf[k], false};
   }
 }
 
@@ -289,7 +289,7 @@ void CpuBackend::updatePairs(bool allowRebuild) {
   if (dimers()) bondGeometry();
   if (rigid()) bodyGeometry();
   updateContacts();
-  buildHydroRows();
+  buildOperatorRows();
   tally("pair_geometry", timer.seconds());
 }
 
@@ -419,10 +419,10 @@ lubrication::PairResistance CpuBackend::resistanceOf(std::uint32_t k) const {
 
 void CpuBackend::buildBlocks() {
   if (blocksFresh_ || !params_.storedResistance) return;
-  blocks_.resize(hydroPairs_.size());
-  const auto count = static_cast<std::ptrdiff_t>(hydroPairs_.size());
+  blocks_.resize(operatorPairs_.size());
+  const auto count = static_cast<std::ptrdiff_t>(operatorPairs_.size());
 #pragma omp parallel for schedule(static)
-  for (std::ptrdiff_t b = 0; b < count; ++b) blocks_[b] = resistanceOf(hydroPairs_[b]);
+  for (std::ptrdiff_t b = 0; b < count; ++b) blocks_[b] = resistanceOf(operatorPairs_[b]);
   blocksFresh_ = true;
 }
 
@@ -443,8 +443,8 @@ void CpuBackend::prepareOperator() {
       block[c * 7] = dragTranslation(radius_[p]);
       block[(c + 3) * 7] = dragRotation(radius_[p]);
     }
-    for (std::size_t e = hydroStart_[p]; e < hydroStart_[p + 1]; ++e) {
-      const HydroEntry& h = hydroRows_[e];
+    for (std::size_t e = operatorStart_[p]; e < operatorStart_[p + 1]; ++e) {
+      const OperatorEntry& h = operatorRows_[e];
       lubrication::addSelfBlock(stored ? blocks_[h.block] : resistanceOf(h.pair), h.first, block);
     }
     if (bondDashpots() && !rigid()) addBondSelfBlock(p, block);
@@ -453,7 +453,7 @@ void CpuBackend::prepareOperator() {
   if (rigid()) bodyPreconditioner();
   // Storage per effect (peak), for the summary.
   std::int64_t lubricated = 0, contacts = 0;
-  for (std::uint32_t k : hydroPairs_) (flags_[k] & InContact ? contacts : lubricated)++;
+  for (std::uint32_t k : operatorPairs_) (flags_[k] & InContact ? contacts : lubricated)++;
   const std::int64_t blockBytes = stored ? sizeof(lubrication::PairResistance) : 0;
   auto peak = [&](const char* effect, std::int64_t bytes) {
     std::int64_t& b = counters_.storage_bytes[effect];
@@ -501,8 +501,8 @@ void CpuBackend::applySpheres(const std::vector<double>& x, std::vector<double>&
     Vec6 y0 = particleVelocity(x, p, 0), y1 = particleVelocity(x, p, 1);
     y0 = Vec6{at * y0.lin, ar * y0.ang};
     y1 = Vec6{at * y1.lin, ar * y1.ang};
-    for (std::size_t e = hydroStart_[p]; e < hydroStart_[p + 1]; ++e) {
-      const HydroEntry& h = hydroRows_[e];
+    for (std::size_t e = operatorStart_[p]; e < operatorStart_[p + 1]; ++e) {
+      const OperatorEntry& h = operatorRows_[e];
       const std::uint32_t i = pairs_.i[h.pair], j = pairs_.j[h.pair];
       const lubrication::PairResistance res = stored ? blocks_[h.block] : resistanceOf(h.pair);
       y0 += lubrication::applyRow(res, h.first, particleVelocity(x, i, 0), particleVelocity(x, j, 0));
@@ -540,7 +540,7 @@ void CpuBackend::applyPreconditioner(const std::vector<double>& r, std::vector<d
   }
 }
 
-Pair2 CpuBackend::dot(SolverVector a, SolverVector b) {
+PerColumn CpuBackend::dot(SolverVector a, SolverVector b) {
   const std::vector<double>& x = vectors_[static_cast<int>(a)];
   const std::vector<double>& y = vectors_[static_cast<int>(b)];
   const Sums2 s = deterministicSum<Sums2>(unknowns_, [&](std::size_t begin, std::size_t end) {
@@ -561,12 +561,12 @@ void CpuBackend::zero(SolverVector v) {
   std::fill(x.begin(), x.end(), 0.0);
 }
 
-void CpuBackend::scale(SolverVector v, const Pair2& factor) {
+void CpuBackend::scale(SolverVector v, const PerColumn& factor) {
   std::vector<double>& x = vectors_[static_cast<int>(v)];
   for (std::size_t idx = 0; idx < x.size(); ++idx) x[idx] *= factor[(idx % kStride) / 6];
 }
 
-Pair2 CpuBackend::startResidual() {
+PerColumn CpuBackend::startResidual() {
   Timer timer;
   auto& B = vector(SolverVector::B);
   auto& Q = vector(SolverVector::Q);
@@ -578,12 +578,12 @@ Pair2 CpuBackend::startResidual() {
   for (std::ptrdiff_t k = 0; k < size; ++k) R[k] = B[k] - Q[k];
   applyPreconditioner(R, Z);
   P = Z;
-  const Pair2 rz = dot(SolverVector::R, SolverVector::Z);
+  const PerColumn rz = dot(SolverVector::R, SolverVector::Z);
   tally("cg_vector", timer.seconds());
   return rz;
 }
 
-std::array<Pair2, 2> CpuBackend::updateIterate(const Pair2& alpha) {
+std::array<PerColumn, 2> CpuBackend::updateIterate(const PerColumn& alpha) {
   Timer timer;
   auto& X = vector(SolverVector::X);
   auto& R = vector(SolverVector::R);
@@ -615,7 +615,7 @@ std::array<Pair2, 2> CpuBackend::updateIterate(const Pair2& alpha) {
   return {s.a, s.b};
 }
 
-void CpuBackend::updateDirection(const Pair2& beta) {
+void CpuBackend::updateDirection(const PerColumn& beta) {
   Timer timer;
   auto& P = vector(SolverVector::P);
   const auto& Z = vector(SolverVector::Z);
@@ -814,6 +814,23 @@ void CpuBackend::setSolution(const std::vector<double>& x) {
   }
 }
 
+void CpuBackend::writeVector(SolverVector v, const std::vector<double>& values) {
+  std::vector<double>& x = vectors_[static_cast<int>(v)];
+  if (values.size() != x.size())
+    throw std::invalid_argument("CpuBackend::writeVector: " + std::to_string(values.size()) +
+                                " values, expected " + std::to_string(x.size()));
+  x = values;
+}
+
+ListedPairs CpuBackend::listedPairs() const {
+  ListedPairs list;
+  list.i = pairs_.i;
+  list.j = pairs_.j;
+  list.gap = gap_;
+  list.flags = flags_;
+  return list;
+}
+
 bool CpuBackend::revertStep() {
   // No rebuild happens inside a step, so the saved per-pair arrays still match the list.
   if (savedPosition_.size() != n_ || (params_.contact && savedFlags_.size() != pairs_.size()))
@@ -828,7 +845,7 @@ bool CpuBackend::revertStep() {
   blocksFresh_ = false;
   if (dimers()) bondGeometry();
   if (rigid()) bodyGeometry();
-  buildHydroRows();
+  buildOperatorRows();
   return true;
 }
 

@@ -7,7 +7,7 @@
 
 #include "cell_list.hpp"
 #include "core/backend.hpp"
-#include "core/physics/lubrication.hpp"
+#include "physics/lubrication.hpp"
 
 namespace densus::cpu {
 
@@ -24,12 +24,12 @@ class CpuBackend final : public Backend {
   void prepareOperator() override;
 
   void applyResistance(SolverVector in, SolverVector out) override;
-  Pair2 dot(SolverVector a, SolverVector b) override;
+  PerColumn dot(SolverVector a, SolverVector b) override;
   void zero(SolverVector v) override;
-  void scale(SolverVector v, const Pair2& factor) override;
-  Pair2 startResidual() override;
-  std::array<Pair2, 2> updateIterate(const Pair2& alpha) override;
-  void updateDirection(const Pair2& beta) override;
+  void scale(SolverVector v, const PerColumn& factor) override;
+  PerColumn startResidual() override;
+  std::array<PerColumn, 2> updateIterate(const PerColumn& alpha) override;
+  void updateDirection(const PerColumn& beta) override;
 
   StressSplit stresslets() override;
   double maxVelocity(double gammaDot) override;
@@ -42,18 +42,22 @@ class CpuBackend final : public Backend {
   void setSolution(const std::vector<double>& x) override;
   bool revertStep() override;
 
+  std::size_t slot(std::size_t p) const override { return slot_[p]; }
+  std::vector<double> readVector(SolverVector v) const override { return vectors_[static_cast<int>(v)]; }
+  void writeVector(SolverVector v, const std::vector<double>& values) override;
+  ListedPairs listedPairs() const override;
+
   const LeesEdwardsBox& box() const override { return box_; }
   RunSummary& counters() override { return counters_; }
 
   // For tests: the vectors are laid out particle by particle in the backend's own (spatial)
   // order, 2 columns of 6 values each; slot(p) is where the state's particle p is stored.
   std::vector<double>& vector(SolverVector v) { return vectors_[static_cast<int>(v)]; }
-  std::size_t slot(std::size_t p) const { return slot_[p]; }
   const PairList& pairList() const { return pairs_; }
 
  private:
   enum PairFlag : std::uint8_t { Lubricated = 1, InContact = 2, Repulsive = 4, Sticking = 8 };
-  struct HydroEntry {   // one row entry of the compact operator: pair k seen from one side
+  struct OperatorEntry {   // one row entry of the compact operator: pair k seen from one side
     std::uint32_t pair;
     std::uint32_t block;  // index into blocks_ (stored mode)
     bool first;
@@ -66,7 +70,7 @@ class CpuBackend final : public Backend {
   void rebuildPairList();
   void computeGeometry();
   void updateContacts();
-  void buildHydroRows();
+  void buildOperatorRows();
   lubrication::PairResistance resistanceOf(std::uint32_t k) const;
   Vec6 particleVelocity(const std::vector<double>& v, std::size_t p, int column) const;
   Vec3 affineRelative(std::uint32_t k, double gammaDot) const;
@@ -128,9 +132,9 @@ class CpuBackend final : public Backend {
   std::vector<std::uint8_t> savedFlags_;
 
   // Compact operator rows over lubricated pairs and contacts.
-  std::vector<std::size_t> hydroStart_;
-  std::vector<HydroEntry> hydroRows_;
-  std::vector<std::uint32_t> hydroPairs_;           // pair index per stored block
+  std::vector<std::size_t> operatorStart_;
+  std::vector<OperatorEntry> operatorRows_;
+  std::vector<std::uint32_t> operatorPairs_;           // pair index per stored block
   std::vector<lubrication::PairResistance> blocks_;  // stored mode only
   bool blocksFresh_ = false;
   std::vector<double> preconditioner_;               // 36 (block) or 6 (diagonal) per particle

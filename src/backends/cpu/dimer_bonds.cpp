@@ -4,7 +4,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "core/physics/dimer_bond.hpp"
+#include "physics/dimer_bond.hpp"
 #include "cpu_backend.hpp"
 
 namespace densus::cpu {

@@ -11,7 +11,7 @@
 #include <Eigen/Dense>
 #include <cmath>
 
-#include "core/physics/dimer_bond.hpp"
+#include "physics/dimer_bond.hpp"
 #include "cpu_backend.hpp"
 
 namespace densus::cpu {

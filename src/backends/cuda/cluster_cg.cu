@@ -11,7 +11,7 @@
 // round-off and is run-to-run deterministic.
 #include <cooperative_groups.h>
 
-#include "kernels.cuh"
+#include "launchers.cuh"
 #include "operator_rows.cuh"
 
 namespace densus::cuda {
@@ -73,7 +73,7 @@ constexpr unsigned kSharedVectors = 5;
 // vector loops.
 template <unsigned Threads>
 __global__ void __launch_bounds__(Threads)
-    clusterCgKernel(ParticleView pt, PairView pv, HydroView hv, LeesEdwardsBox box,
+    clusterCgKernel(ParticleView pt, PairView pv, OperatorView hv, LeesEdwardsBox box,
                     PhysicsParameters prm, const double* M, const double* B, CgVectors v,
                     CgSetup setup, CgControl* control) {
   static_assert(Threads % 32 == 0 && Threads / 32 <= kMaxWarps, "whole warps, at most 16");
@@ -206,7 +206,7 @@ __global__ void __launch_bounds__(Threads)
 
 template <unsigned Threads>
 void launchCluster(cudaLaunchConfig_t& config, const ParticleView& pt, const PairView& pv,
-                   const HydroView& hv, const LeesEdwardsBox& box, const PhysicsParameters& prm,
+                   const OperatorView& hv, const LeesEdwardsBox& box, const PhysicsParameters& prm,
                    const double* M, const double* B, const CgVectors& v, const CgSetup& setup,
                    CgControl* control) {
   DENSUS_CUDA_CHECK(cudaFuncSetAttribute(clusterCgKernel<Threads>,
@@ -250,7 +250,7 @@ bool clusterCgFits(std::size_t n, const ClusterShape& shape) {
   return clusterCgSharedBytes(n, shape) + kStaticBytes <= static_cast<std::size_t>(most);
 }
 
-void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const HydroView& hv,
+void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                               const LeesEdwardsBox& box, const PhysicsParameters& prm,
                               const double* M, const double* B, const CgVectors& v,
                               const CgSetup& setup, const ClusterShape& shape, CgControl* control,

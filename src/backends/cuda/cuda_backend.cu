@@ -13,7 +13,7 @@
 #include "core/conjugate_gradient.hpp"
 #include "core/scene.hpp"
 #include "core/spatial_order.hpp"
-#include "kernels.cuh"
+#include "launchers.cuh"
 
 namespace densus::cuda {
 
@@ -81,12 +81,12 @@ struct CudaBackend::Impl {
   DeviceBuffer<std::uint8_t> savedFlags;
 
   // Compact operator rows over lubricated pairs and contacts.
-  DeviceBuffer<std::uint32_t> hydroStart, hydroPairs;
-  DeviceBuffer<HydroEntry> hydroRows;
+  DeviceBuffer<std::uint32_t> operatorStart, operatorPairs;
+  DeviceBuffer<OperatorEntry> operatorRows;
   DeviceBuffer<lubrication::PairResistance> blocks;  // stored mode only
   DeviceBuffer<PairResistanceF> blocksF;             // stored mode, mixed precision
   DeviceBuffer<double> preconditioner;               // 36 (block) or 6 (diagonal) per particle
-  HydroCounts hydroCounts;
+  OperatorCounts operatorCounts;
 
   DeviceBuffer<double> vectors[6];
   DeviceBuffer<CgControl> cgControl;
@@ -119,7 +119,7 @@ struct CudaBackend::Impl {
   DeviceBuffer<int> bondOf;
 
   NeighbourScratch neighbourScratch;
-  HydroScratch hydroScratch;
+  OperatorScratch operatorScratch;
   RunSummary counters;
 
   Impl() {
@@ -155,7 +155,7 @@ struct CudaBackend::Impl {
     DENSUS_CUDA_CHECK(cudaStreamBeginCapture(stream, cudaStreamCaptureModeThreadLocal));
     try {
       for (int k = 0; k < kGraphIterations; ++k)
-        cgIteration(particles(), pairView(), hydroView(), box, params, preconditioner.data(), v,
+        cgIteration(particles(), pairView(), operatorView(), box, params, preconditioner.data(), v,
                     cgControl.data(), ws);
     } catch (...) {
       cudaStreamEndCapture(stream, &graph);
@@ -221,9 +221,9 @@ struct CudaBackend::Impl {
     v.rowPairs = rowPairs.data();
     return v;
   }
-  HydroView hydroView() const {
+  OperatorView operatorView() const {
     const bool mixed = params.mixedPrecision;
-    HydroView v{hydroStart.data(), hydroRows.data(),
+    OperatorView v{operatorStart.data(), operatorRows.data(),
                 params.storedResistance && !mixed ? blocks.data() : nullptr,
                 params.storedResistance && mixed ? blocksF.data() : nullptr};
     if (bondDashpots()) {
@@ -370,32 +370,26 @@ void CudaBackend::download(SimulationState& state) {
 
 std::size_t CudaBackend::slot(std::size_t p) const { return impl_->slot[p]; }
 
-std::vector<double> CudaBackend::downloadVector(SolverVector v) const {
+std::vector<double> CudaBackend::readVector(SolverVector v) const {
   return impl_->vectors[static_cast<int>(v)].download(impl_->stream);
 }
 
-void CudaBackend::uploadVector(SolverVector v, const std::vector<double>& values) {
+void CudaBackend::writeVector(SolverVector v, const std::vector<double>& values) {
   Impl& d = *impl_;
   if (values.size() != d.n * kStride)
-    throw std::invalid_argument("CudaBackend::uploadVector: " + std::to_string(values.size()) +
+    throw std::invalid_argument("CudaBackend::writeVector: " + std::to_string(values.size()) +
                                 " values, expected " + std::to_string(d.n * kStride));
   d.vec(v).upload(values, d.stream);
   d.sync();
 }
 
-PairIndices CudaBackend::downloadPairList() const {
-  PairIndices list;
+ListedPairs CudaBackend::listedPairs() const {
+  ListedPairs list;
   list.i = impl_->pairI.download(impl_->stream);
   list.j = impl_->pairJ.download(impl_->stream);
+  list.gap = impl_->gap.download(impl_->stream);
+  list.flags = impl_->flags.download(impl_->stream);
   return list;
-}
-
-std::vector<double> CudaBackend::downloadPairGaps() const {
-  return impl_->gap.download(impl_->stream);
-}
-
-std::vector<std::uint8_t> CudaBackend::downloadPairFlags() const {
-  return impl_->flags.download(impl_->stream);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -455,7 +449,7 @@ void CudaBackend::Impl::updatePairs(bool allowRebuild) {
     if (frictional()) tallyEffect("friction", stop(contactTimer));
   }
   if (dimers()) bondGeometry(particles(), box, bondView(), bondVector.data(), stream);
-  hydroCounts = buildHydroRows(pairView(), n, hydroScratch, hydroPairs, hydroStart, hydroRows, ws);
+  operatorCounts = buildOperatorRows(pairView(), n, operatorScratch, operatorPairs, operatorStart, operatorRows, ws);
   tally("pair_geometry", stop(timer));
 }
 
@@ -511,21 +505,21 @@ void CudaBackend::prepareOperator() {
   Timer timer;
   const bool stored = d.params.storedResistance;
   if (stored && d.params.mixedPrecision) {
-    d.blocksF.resize(d.hydroCounts.blocks);
-    computeBlocks(d.particles(), d.pairView(), d.box, d.params, d.hydroPairs.data(),
-                  d.hydroCounts.blocks, nullptr, d.blocksF.data(), d.stream);
+    d.blocksF.resize(d.operatorCounts.blocks);
+    computeBlocks(d.particles(), d.pairView(), d.box, d.params, d.operatorPairs.data(),
+                  d.operatorCounts.blocks, nullptr, d.blocksF.data(), d.stream);
   } else if (stored) {
-    d.blocks.resize(d.hydroCounts.blocks);
-    computeBlocks(d.particles(), d.pairView(), d.box, d.params, d.hydroPairs.data(),
-                  d.hydroCounts.blocks, d.blocks.data(), nullptr, d.stream);
+    d.blocks.resize(d.operatorCounts.blocks);
+    computeBlocks(d.particles(), d.pairView(), d.box, d.params, d.operatorPairs.data(),
+                  d.operatorCounts.blocks, d.blocks.data(), nullptr, d.stream);
   }
   const int per = d.params.blockJacobi ? 36 : 6;
   d.preconditioner.resize(d.n * per);
-  computePreconditioner(d.particles(), d.pairView(), d.hydroView(), d.box, d.params,
+  computePreconditioner(d.particles(), d.pairView(), d.operatorView(), d.box, d.params,
                         d.preconditioner.data(), d.stream);
   // Storage per effect (peak), for the summary: the CPU's accounting.
-  const auto lubricated = static_cast<std::int64_t>(d.hydroCounts.lubricated);
-  const auto contacts = static_cast<std::int64_t>(d.hydroCounts.contacts);
+  const auto lubricated = static_cast<std::int64_t>(d.operatorCounts.lubricated);
+  const auto contacts = static_cast<std::int64_t>(d.operatorCounts.contacts);
   const std::int64_t blockBytes =
       !stored ? 0 : d.params.mixedPrecision ? sizeof(PairResistanceF) : sizeof(lubrication::PairResistance);
   auto peak = [&](const char* effect, std::int64_t bytes) {
@@ -546,12 +540,12 @@ void CudaBackend::prepareOperator() {
 void CudaBackend::applyResistance(SolverVector in, SolverVector out) {
   Impl& d = *impl_;
   Timer timer;
-  cuda::applyResistance(d.particles(), d.pairView(), d.hydroView(), d.box, d.params,
+  cuda::applyResistance(d.particles(), d.pairView(), d.operatorView(), d.box, d.params,
                         d.vec(in).data(), d.vec(out).data(), d.stream);
   d.tally("resistance_apply", d.stop(timer));
 }
 
-Pair2 CudaBackend::dot(SolverVector a, SolverVector b) {
+PerColumn CudaBackend::dot(SolverVector a, SolverVector b) {
   Impl& d = *impl_;
   return dotColumns(d.n, d.vec(a).data(), d.vec(b).data(), d.ws);
 }
@@ -561,12 +555,12 @@ void CudaBackend::zero(SolverVector v) {
   d.vec(v).assignZero(d.n * kStride, d.stream);
 }
 
-void CudaBackend::scale(SolverVector v, const Pair2& factor) {
+void CudaBackend::scale(SolverVector v, const PerColumn& factor) {
   Impl& d = *impl_;
   scaleColumns(d.n, d.vec(v).data(), factor, d.stream);
 }
 
-Pair2 CudaBackend::startResidual() {
+PerColumn CudaBackend::startResidual() {
   Impl& d = *impl_;
   Timer timer;
   double* R = d.vec(SolverVector::R).data();
@@ -574,12 +568,12 @@ Pair2 CudaBackend::startResidual() {
   subtract(d.n, d.vec(SolverVector::B).data(), d.vec(SolverVector::Q).data(), R, d.stream);
   applyPreconditioner(d.n, d.params.blockJacobi, d.preconditioner.data(), R, Z, d.stream);
   d.vec(SolverVector::P).copyFrom(d.vec(SolverVector::Z), d.stream);
-  const Pair2 rz = dotColumns(d.n, R, Z, d.ws);
+  const PerColumn rz = dotColumns(d.n, R, Z, d.ws);
   d.tally("cg_vector", d.stop(timer));
   return rz;
 }
 
-std::array<Pair2, 2> CudaBackend::updateIterate(const Pair2& alpha) {
+std::array<PerColumn, 2> CudaBackend::updateIterate(const PerColumn& alpha) {
   Impl& d = *impl_;
   Timer timer;
   double* R = d.vec(SolverVector::R).data();
@@ -587,12 +581,12 @@ std::array<Pair2, 2> CudaBackend::updateIterate(const Pair2& alpha) {
   advanceIterate(d.n, alpha, d.vec(SolverVector::P).data(), d.vec(SolverVector::Q).data(),
                  d.vec(SolverVector::X).data(), R, d.stream);
   applyPreconditioner(d.n, d.params.blockJacobi, d.preconditioner.data(), R, Z, d.stream);
-  const std::array<Pair2, 2> sums = residualNorms(d.n, R, Z, d.ws);
+  const std::array<PerColumn, 2> sums = residualNorms(d.n, R, Z, d.ws);
   d.tally("cg_vector", d.stop(timer));
   return sums;
 }
 
-void CudaBackend::updateDirection(const Pair2& beta) {
+void CudaBackend::updateDirection(const PerColumn& beta) {
   Impl& d = *impl_;
   Timer timer;
   cuda::updateDirection(d.n, beta, d.vec(SolverVector::Z).data(), d.vec(SolverVector::P).data(),
@@ -632,7 +626,7 @@ void CudaBackend::Impl::clusterSolve(const CgOptions& options, CgResult& result)
                     vec(V::P).data(), vec(V::Q).data(), cgHistory.data()};
   const CgSetup setup{options.tolerance * options.tolerance, options.maxIterations,
                       options.stallIterations, options.warmStart};
-  clusterConjugateGradient(particles(), pairView(), hydroView(), box, params,
+  clusterConjugateGradient(particles(), pairView(), operatorView(), box, params,
                            preconditioner.data(), vec(V::B).data(), v, setup, clusterShape,
                            cgControl.data(), stream);
   DENSUS_CUDA_CHECK(cudaMemcpyAsync(cgHost, cgControl.data(), sizeof(CgControl),
@@ -654,7 +648,7 @@ void CudaBackend::Impl::finishCg(CgResult& result) {
   result = CgResult{};
   result.iterations = c.iterations;
   for (std::size_t k = 0; k + 1 < values; k += 2)
-    result.history.push_back(Pair2{history[k], history[k + 1]});
+    result.history.push_back(PerColumn{history[k], history[k + 1]});
   for (int k = 0; k < 2; ++k) result.residual[k] = c.bb[k] > 0 ? std::sqrt(c.rr[k] / c.bb[k]) : 0.0;
   static const char* const kFailure[] = {"", "non-finite", "not positive definite", "stalled"};
   result.failure = kFailure[c.failure];
@@ -672,12 +666,12 @@ bool CudaBackend::runConjugateGradient(const CgOptions& options, CgResult& resul
   using V = SolverVector;
   // Set-up as in conjugate_gradient.cpp (a few host reductions per solve).
   if (!options.warmStart) zero(V::X);
-  const Pair2 bb = dot(V::B, V::B);
-  const Pair2 keep{bb[0] > 0 ? 1.0 : 0.0, bb[1] > 0 ? 1.0 : 0.0};
+  const PerColumn bb = dot(V::B, V::B);
+  const PerColumn keep{bb[0] > 0 ? 1.0 : 0.0, bb[1] > 0 ? 1.0 : 0.0};
   if (keep[0] == 0 || keep[1] == 0) scale(V::X, keep);
   applyResistance(V::X, V::Q);
-  const Pair2 rz = startResidual();
-  const Pair2 rr = dot(V::R, V::R);
+  const PerColumn rz = startResidual();
+  const PerColumn rr = dot(V::R, V::R);
 
   Timer timer;
   CgControl& c = *d.cgHost;
@@ -695,7 +689,7 @@ bool CudaBackend::runConjugateGradient(const CgOptions& options, CgResult& resul
   if (!std::isfinite(bb[0] + bb[1] + rr[0] + rr[1])) c.failure = kCgNonFinite;
   c.active = c.failure == kCgOk && !(c.done[0] && c.done[1]) && options.maxIterations > 0;
   auto relative = [&](int k) { return c.bb[k] > 0 ? std::sqrt(c.rr[k] / c.bb[k]) : 0.0; };
-  const Pair2 first{relative(0), relative(1)};
+  const PerColumn first{relative(0), relative(1)};
   d.cgHistory.resize(2 * (static_cast<std::size_t>(std::max(options.maxIterations, 0)) + 1));
   double* firstHost = static_cast<double*>(d.historyHost.reserve(d.cgHistory.size() * sizeof(double)));
   firstHost[0] = first[0];
@@ -717,7 +711,7 @@ bool CudaBackend::runConjugateGradient(const CgOptions& options, CgResult& resul
         DENSUS_CUDA_CHECK(cudaGraphLaunch(d.cgGraphExec, d.stream));
     } else {
       for (int k = 0; k < chunk; ++k)
-        cgIteration(d.particles(), d.pairView(), d.hydroView(), d.box, d.params,
+        cgIteration(d.particles(), d.pairView(), d.operatorView(), d.box, d.params,
                     d.preconditioner.data(), v, d.cgControl.data(), d.ws);
     }
     DENSUS_CUDA_CHECK(cudaMemcpyAsync(d.cgHost, d.cgControl.data(), sizeof(CgControl),
@@ -860,7 +854,7 @@ void CudaBackend::setSolution(const std::vector<double>& x) {
     const auto from = x.begin() + d.order[p] * kStride;
     std::copy(from, from + kStride, X.begin() + p * kStride);
   }
-  uploadVector(SolverVector::X, X);
+  writeVector(SolverVector::X, X);
 }
 
 bool CudaBackend::revertStep() {
@@ -881,8 +875,8 @@ bool CudaBackend::revertStep() {
   if (!d.params.contact)  // only the lubrication and repulsion flags
     updateContacts(d.particles(), d.pairView(), d.params, false, d.flags.data(), nullptr, d.stream);
   if (d.dimers()) bondGeometry(d.particles(), d.box, d.bondView(), d.bondVector.data(), d.stream);
-  d.hydroCounts =
-      buildHydroRows(d.pairView(), d.n, d.hydroScratch, d.hydroPairs, d.hydroStart, d.hydroRows, d.ws);
+  d.operatorCounts =
+      buildOperatorRows(d.pairView(), d.n, d.operatorScratch, d.operatorPairs, d.operatorStart, d.operatorRows, d.ws);
   d.sync();
   return true;
 }

@@ -16,12 +16,6 @@ namespace densus::cuda {
 // True when the CUDA runtime sees at least one device (false, never an exception, otherwise).
 bool deviceAvailable();
 
-// The pair list as the CPU's cpu::PairList: i < j, sorted by (i, j).
-struct PairIndices {
-  std::vector<std::uint32_t> i, j;
-  std::size_t size() const { return i.size(); }
-};
-
 class CudaBackend final : public Backend {
  public:
   CudaBackend();  // throws std::runtime_error when no device can be used
@@ -40,12 +34,12 @@ class CudaBackend final : public Backend {
   void prepareOperator() override;
 
   void applyResistance(SolverVector in, SolverVector out) override;
-  Pair2 dot(SolverVector a, SolverVector b) override;
+  PerColumn dot(SolverVector a, SolverVector b) override;
   void zero(SolverVector v) override;
-  void scale(SolverVector v, const Pair2& factor) override;
-  Pair2 startResidual() override;
-  std::array<Pair2, 2> updateIterate(const Pair2& alpha) override;
-  void updateDirection(const Pair2& beta) override;
+  void scale(SolverVector v, const PerColumn& factor) override;
+  PerColumn startResidual() override;
+  std::array<PerColumn, 2> updateIterate(const PerColumn& alpha) override;
+  void updateDirection(const PerColumn& beta) override;
   // The CG loop on the device: one host synchronisation per few iterations instead of three per
   // iteration, with conjugate_gradient.cpp's result bitwise. setDeviceLoop(false) (tests) leaves
   // the loop to the host.
@@ -80,18 +74,10 @@ class CudaBackend final : public Backend {
   const LeesEdwardsBox& box() const override;
   RunSummary& counters() override;
 
-  // For tests and debugging. Vectors have the CPU's layout (CpuBackend::vector): particle by
-  // particle in the backend's own (spatial, core/spatial_order.hpp) order, 2 columns of 6 values
-  // each, 12 doubles per particle; slot(p) is where the state's particle p is stored. Pair
-  // indices are stored indices too.
-  std::size_t slot(std::size_t p) const;
-  std::vector<double> downloadVector(SolverVector v) const;
-  void uploadVector(SolverVector v, const std::vector<double>& values);
-  PairIndices downloadPairList() const;
-  // Per listed pair: reduced gap h and the flag bits (Lubricated = 1, InContact = 2,
-  // Repulsive = 4, Sticking = 8, as in the CPU backend).
-  std::vector<double> downloadPairGaps() const;
-  std::vector<std::uint8_t> downloadPairFlags() const;
+  std::size_t slot(std::size_t p) const override;
+  std::vector<double> readVector(SolverVector v) const override;
+  void writeVector(SolverVector v, const std::vector<double>& values) override;
+  ListedPairs listedPairs() const override;
 
  private:
   struct Impl;

@@ -6,19 +6,19 @@
 #include <cstdint>
 
 #include "core/backend.hpp"
-#include "core/box.hpp"
-#include "core/physics/contact.hpp"
-#include "core/physics/lubrication.hpp"
-#include "core/physics/repulsion.hpp"
-#include "core/vec3.hpp"
+#include "physics/box.hpp"
+#include "physics/contact.hpp"
+#include "physics/lubrication.hpp"
+#include "physics/repulsion.hpp"
+#include "physics/vec3.hpp"
 
 namespace densus::cuda {
 
 // The CPU backend's PairFlag bits.
 enum PairFlag : std::uint8_t { Lubricated = 1, InContact = 2, Repulsive = 4, Sticking = 8 };
 
-// One row entry of the compact operator: pair `pair` seen from one side (CPU's HydroEntry).
-struct HydroEntry {
+// One row entry of the compact operator: pair `pair` seen from one side (CPU's OperatorEntry).
+struct OperatorEntry {
   std::uint32_t pair;
   std::uint32_t block;  // index into the stored blocks (stored mode)
   bool first;           // the row's particle is i
@@ -73,10 +73,10 @@ __device__ inline lubrication::PairResistance widen(const PairResistanceF& f) {
   return r;
 }
 
-// Operator rows over lubricated pairs and contacts (CPU's hydroStart_/hydroRows_/blocks_).
-struct HydroView {
+// Operator rows over lubricated pairs and contacts (CPU's operatorStart_/operatorRows_/blocks_).
+struct OperatorView {
   const std::uint32_t* start = nullptr;
-  const HydroEntry* rows = nullptr;
+  const OperatorEntry* rows = nullptr;
   const lubrication::PairResistance* blocks = nullptr;  // stored mode, double precision
   const PairResistanceF* blocksF = nullptr;             // stored mode, mixed precision
   // Dimer bond dashpots (R^D, §7.3), null without them: per particle its bond or -1, and per

@@ -3,7 +3,7 @@
 // the rate-proportional one, the bond virial, the rates of the two integrated stretches and the
 // velocity bound. A particle has at most one bond, so a bond thread owns the rows of its two
 // particles and adds to them without races, after the pair passes, as the CPU does.
-#include "kernels.cuh"
+#include "launchers.cuh"
 
 namespace densus::cuda {
 namespace {

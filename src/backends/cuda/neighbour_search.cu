@@ -6,7 +6,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "kernels.cuh"
+#include "launchers.cuh"
 
 namespace densus::cuda {
 namespace {

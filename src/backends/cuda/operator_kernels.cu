@@ -1,7 +1,7 @@
 // The resistance operator R_FU on the device (drag plus the pair blocks of lubricated pairs and
 // contacts), its block-Jacobi or Jacobi preconditioner, and the vector operations of the CG.
 // Each particle gathers its own row in pair order, as cpu_backend.cpp does.
-#include "kernels.cuh"
+#include "launchers.cuh"
 #include "operator_rows.cuh"
 
 namespace densus::cuda {
@@ -11,17 +11,17 @@ using detail::threadIndex;
 using namespace device;
 
 __global__ void blockKernel(std::size_t count, ParticleView pt, PairView pv, LeesEdwardsBox box,
-                            PhysicsParameters prm, const std::uint32_t* hydroPairs,
+                            PhysicsParameters prm, const std::uint32_t* operatorPairs,
                             lubrication::PairResistance* blocks) {
   const std::size_t b = threadIndex();
-  if (b < count) blocks[b] = resistanceOf(pt, pv, box, prm, hydroPairs[b]);
+  if (b < count) blocks[b] = resistanceOf(pt, pv, box, prm, operatorPairs[b]);
 }
 
 __global__ void blockKernelF(std::size_t count, ParticleView pt, PairView pv, LeesEdwardsBox box,
-                             PhysicsParameters prm, const std::uint32_t* hydroPairs,
+                             PhysicsParameters prm, const std::uint32_t* operatorPairs,
                              PairResistanceF* blocks) {
   const std::size_t b = threadIndex();
-  if (b < count) blocks[b] = narrow(resistanceOf(pt, pv, box, prm, hydroPairs[b]));
+  if (b < count) blocks[b] = narrow(resistanceOf(pt, pv, box, prm, operatorPairs[b]));
 }
 
 // Inverse of a symmetric positive definite 6x6 matrix (row-major, lower triangle read) by
@@ -57,7 +57,7 @@ __device__ void invertSpd6(const double* A, double* inverse) {
 
 // Per particle: its 6x6 diagonal block (drag plus the self blocks of its pairs, in row order),
 // then its inverse (block Jacobi) or the inverse of its diagonal.
-__global__ void preconditionerKernel(std::size_t n, ParticleView pt, PairView pv, HydroView hv,
+__global__ void preconditionerKernel(std::size_t n, ParticleView pt, PairView pv, OperatorView hv,
                                      LeesEdwardsBox box, PhysicsParameters prm, double* out) {
   const std::size_t p = threadIndex();
   if (p >= n) return;
@@ -67,7 +67,7 @@ __global__ void preconditionerKernel(std::size_t n, ParticleView pt, PairView pv
     block[(c + 3) * 7] = dragRotation(pt.radius[p]);
   }
   for (std::uint32_t e = hv.start[p]; e < hv.start[p + 1]; ++e) {
-    const HydroEntry h = hv.rows[e];
+    const OperatorEntry h = hv.rows[e];
     lubrication::addSelfBlock(rows::rowBlock(hv, h, pt, pv, box, prm), h.first, block);
   }
   if (hv.bondOf != nullptr && hv.bondOf[p] >= 0) {
@@ -84,7 +84,7 @@ __global__ void preconditionerKernel(std::size_t n, ParticleView pt, PairView pv
 using rows::kRowLanes;
 using rows::columnOf;
 
-__global__ void applyResistanceKernel(std::size_t count, ParticleView pt, PairView pv, HydroView hv,
+__global__ void applyResistanceKernel(std::size_t count, ParticleView pt, PairView pv, OperatorView hv,
                                       LeesEdwardsBox box, PhysicsParameters prm, const double* x,
                                       double* y, const int* active) {
   if (active != nullptr && *active == 0) return;  // uniform over the grid
@@ -206,20 +206,20 @@ struct ResidualItem {
 }  // namespace
 
 void computeBlocks(const ParticleView& pt, const PairView& pv, const LeesEdwardsBox& box,
-                   const PhysicsParameters& prm, const std::uint32_t* hydroPairs, std::size_t count,
+                   const PhysicsParameters& prm, const std::uint32_t* operatorPairs, std::size_t count,
                    lubrication::PairResistance* blocks, PairResistanceF* blocksF,
                    cudaStream_t stream) {
-  if (blocksF != nullptr) DENSUS_LAUNCH(blockKernelF, count, stream, pt, pv, box, prm, hydroPairs, blocksF);
-  else DENSUS_LAUNCH(blockKernel, count, stream, pt, pv, box, prm, hydroPairs, blocks);
+  if (blocksF != nullptr) DENSUS_LAUNCH(blockKernelF, count, stream, pt, pv, box, prm, operatorPairs, blocksF);
+  else DENSUS_LAUNCH(blockKernel, count, stream, pt, pv, box, prm, operatorPairs, blocks);
 }
 
-void computePreconditioner(const ParticleView& pt, const PairView& pv, const HydroView& hv,
+void computePreconditioner(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                            const LeesEdwardsBox& box, const PhysicsParameters& prm, double* out,
                            cudaStream_t stream) {
   DENSUS_LAUNCH(preconditionerKernel, pt.n, stream, pt, pv, hv, box, prm, out);
 }
 
-void applyResistance(const ParticleView& pt, const PairView& pv, const HydroView& hv,
+void applyResistance(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                      const LeesEdwardsBox& box, const PhysicsParameters& prm, const double* x,
                      double* y, cudaStream_t stream) {
   DENSUS_LAUNCH(applyResistanceKernel, pt.n * kRowLanes, stream, pt, pv, hv, box, prm, x, y,
@@ -231,12 +231,12 @@ void applyPreconditioner(std::size_t n, bool blockJacobi, const double* M, const
   DENSUS_LAUNCH(preconditionKernel, n * kStride, stream, blockJacobi, M, r, z, static_cast<const int*>(nullptr));
 }
 
-Pair2 dotColumns(std::size_t n, const double* a, const double* b, Workspace& ws) {
+PerColumn dotColumns(std::size_t n, const double* a, const double* b, Workspace& ws) {
   const Sum2 s = detail::transformReduce(n * kStride, DotItem{a, b}, detail::SumOp{}, Sum2{{0, 0}}, ws);
   return {s.c[0], s.c[1]};
 }
 
-void scaleColumns(std::size_t n, double* v, const Pair2& factor, cudaStream_t stream) {
+void scaleColumns(std::size_t n, double* v, const PerColumn& factor, cudaStream_t stream) {
   DENSUS_LAUNCH(scaleKernel, n * kStride, stream, factor[0], factor[1], v);
 }
 
@@ -244,18 +244,18 @@ void subtract(std::size_t n, const double* b, const double* q, double* r, cudaSt
   DENSUS_LAUNCH(subtractKernel, n * kStride, stream, b, q, r);
 }
 
-void advanceIterate(std::size_t n, const Pair2& alpha, const double* P, const double* Q, double* X,
+void advanceIterate(std::size_t n, const PerColumn& alpha, const double* P, const double* Q, double* X,
                     double* R, cudaStream_t stream) {
   DENSUS_LAUNCH(advanceIterateKernel, n * kStride, stream, alpha[0], alpha[1], P, Q, X, R);
 }
 
-std::array<Pair2, 2> residualNorms(std::size_t n, const double* R, const double* Z, Workspace& ws) {
+std::array<PerColumn, 2> residualNorms(std::size_t n, const double* R, const double* Z, Workspace& ws) {
   const Sum4 s =
       detail::transformReduce(n * kStride, ResidualItem{R, Z}, detail::SumOp{}, Sum4{{0, 0, 0, 0}}, ws);
-  return {Pair2{s.c[0], s.c[1]}, Pair2{s.c[2], s.c[3]}};
+  return {PerColumn{s.c[0], s.c[1]}, PerColumn{s.c[2], s.c[3]}};
 }
 
-void updateDirection(std::size_t n, const Pair2& beta, const double* Z, double* P,
+void updateDirection(std::size_t n, const PerColumn& beta, const double* Z, double* P,
                      cudaStream_t stream) {
   DENSUS_LAUNCH(directionKernel, n * kStride, stream, beta[0], beta[1], Z, P);
 }
@@ -275,7 +275,7 @@ void reserveCgWorkspace(std::size_t n, Workspace& ws) {
   ws.tempFor(bytes2 > bytes4 ? bytes2 : bytes4);
 }
 
-void cgIteration(const ParticleView& pt, const PairView& pv, const HydroView& hv,
+void cgIteration(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                  const LeesEdwardsBox& box, const PhysicsParameters& prm, const double* M,
                  const CgVectors& v, CgControl* control, Workspace& ws) {
   const std::size_t n = pt.n;

@@ -2,7 +2,7 @@
 // Device pieces of the resistance operator and of the CG loop shared by the kernel-per-step path
 // (operator_kernels.cu) and the one-launch solve of small systems (cluster_cg.cu), so that each
 // row formula, its order of summation and the loop's scalar logic exist once.
-#include "kernels.cuh"
+#include "launchers.cuh"
 
 namespace densus::cuda::rows {
 
@@ -39,9 +39,9 @@ __device__ inline T loadConstant(const T* p) {
   return value;
 }
 
-// The block of a hydro entry (stored in double or single precision, or recomputed), stored
+// The block of an operator entry (stored in double or single precision, or recomputed), stored
 // blocks read through the read-only path.
-__device__ inline lubrication::PairResistance rowBlock(const HydroView& hv, const HydroEntry& h,
+__device__ inline lubrication::PairResistance rowBlock(const OperatorView& hv, const OperatorEntry& h,
                                                       const ParticleView& pt, const PairView& pv,
                                                       const LeesEdwardsBox& box,
                                                       const PhysicsParameters& prm) {
@@ -62,13 +62,13 @@ struct RowResult {
 // (shuffles); `valid` is false for lanes past the last particle.
 __device__ inline RowResult resistanceRow(bool valid, std::size_t p, unsigned lane,
                                           const ParticleView& pt, const PairView& pv,
-                                          const HydroView& hv, const LeesEdwardsBox& box,
+                                          const OperatorView& hv, const LeesEdwardsBox& box,
                                           const PhysicsParameters& prm, const double* x) {
   Vec6 y0, y1;
   if (valid) {
     const std::uint32_t end = __ldg(hv.start + p + 1);
     for (std::uint32_t e = __ldg(hv.start + p) + lane; e < end; e += kRowLanes) {
-      const HydroEntry h = loadConstant(hv.rows + e);
+      const OperatorEntry h = loadConstant(hv.rows + e);
       const std::uint32_t i = __ldg(pv.i + h.pair), j = __ldg(pv.j + h.pair);
       const lubrication::PairResistance res = rowBlock(hv, h, pt, pv, box, prm);
       y0 += lubrication::applyRow(res, h.first, loadVec6(x, i, 0), loadVec6(x, j, 0));

@@ -3,7 +3,7 @@
 // one loop of cpu_backend.cpp, with the same expressions in the same order.
 #include <limits>
 
-#include "kernels.cuh"
+#include "launchers.cuh"
 
 namespace densus::cuda {
 namespace {
@@ -56,22 +56,22 @@ __global__ void contactStateKernel(std::size_t count, ParticleView pt, PairView 
 }
 
 // 1 for pairs in the operator (lubricated or in contact), 0 past the end (for the scan's total).
-__global__ void hydroMarkKernel(std::size_t count, std::size_t pairs, const std::uint8_t* flags,
+__global__ void operatorMarkKernel(std::size_t count, std::size_t pairs, const std::uint8_t* flags,
                                 std::uint32_t* mark) {
   const std::size_t k = threadIndex();
   if (k >= count) return;
   mark[k] = k < pairs && (flags[k] & (Lubricated | InContact)) ? 1u : 0u;
 }
 
-// hydroPairs[block] = pair, blocks in pair order.
-__global__ void hydroScatterKernel(std::size_t count, const std::uint32_t* mark,
-                                   const std::uint32_t* blockOf, std::uint32_t* hydroPairs) {
+// operatorPairs[block] = pair, blocks in pair order.
+__global__ void operatorScatterKernel(std::size_t count, const std::uint32_t* mark,
+                                   const std::uint32_t* blockOf, std::uint32_t* operatorPairs) {
   const std::size_t k = threadIndex();
-  if (k < count && mark[k]) hydroPairs[blockOf[k]] = static_cast<std::uint32_t>(k);
+  if (k < count && mark[k]) operatorPairs[blockOf[k]] = static_cast<std::uint32_t>(k);
 }
 
 // Number of operator entries of each particle (0 for the extra last entry).
-__global__ void hydroRowCountKernel(std::size_t count, std::size_t n, PairView pv,
+__global__ void operatorRowCountKernel(std::size_t count, std::size_t n, PairView pv,
                                     std::uint32_t* rowCount) {
   const std::size_t p = threadIndex();
   if (p >= count) return;
@@ -83,11 +83,11 @@ __global__ void hydroRowCountKernel(std::size_t count, std::size_t n, PairView p
 }
 
 // Operator row of p: its Verlet row filtered, so in increasing pair order as on the CPU.
-__global__ void hydroRowFillKernel(std::size_t n, PairView pv, const std::uint32_t* blockOf,
-                                   const std::uint32_t* hydroStart, HydroEntry* rows) {
+__global__ void operatorRowFillKernel(std::size_t n, PairView pv, const std::uint32_t* blockOf,
+                                   const std::uint32_t* operatorStart, OperatorEntry* rows) {
   const std::size_t p = threadIndex();
   if (p >= n) return;
-  std::size_t out = hydroStart[p];
+  std::size_t out = operatorStart[p];
   for (std::uint32_t e = pv.rowStart[p]; e < pv.rowStart[p + 1]; ++e) {
     const std::uint32_t k = pv.rowPairs[e] >> 1;
     if (pv.flags[k] & (Lubricated | InContact)) rows[out++] = {k, blockOf[k], (pv.rowPairs[e] & 1) == 0};
@@ -322,31 +322,31 @@ void updateContacts(const ParticleView& pt, const PairView& pv, const PhysicsPar
   DENSUS_LAUNCH(contactStateKernel, pv.count, stream, pt, pv, prm, friction, flags, stretch);
 }
 
-HydroCounts buildHydroRows(const PairView& pv, std::size_t n, HydroScratch& scratch,
-                           DeviceBuffer<std::uint32_t>& hydroPairs,
-                           DeviceBuffer<std::uint32_t>& hydroStart,
-                           DeviceBuffer<HydroEntry>& hydroRows, Workspace& ws) {
+OperatorCounts buildOperatorRows(const PairView& pv, std::size_t n, OperatorScratch& scratch,
+                           DeviceBuffer<std::uint32_t>& operatorPairs,
+                           DeviceBuffer<std::uint32_t>& operatorStart,
+                           DeviceBuffer<OperatorEntry>& operatorRows, Workspace& ws) {
   cudaStream_t stream = ws.stream;
   const std::size_t pairs = pv.count;
   scratch.mark.resize(pairs + 1);
   scratch.blockOf.resize(pairs + 1);
-  DENSUS_LAUNCH(hydroMarkKernel, pairs + 1, stream, pairs, pv.flags, scratch.mark.data());
+  DENSUS_LAUNCH(operatorMarkKernel, pairs + 1, stream, pairs, pv.flags, scratch.mark.data());
   detail::exclusiveScan(scratch.mark.data(), scratch.blockOf.data(), pairs + 1, ws);
-  HydroCounts counts;
+  OperatorCounts counts;
   counts.blocks = detail::readBack(scratch.blockOf.data() + pairs, ws.staging, stream);
-  hydroPairs.resize(counts.blocks);
-  DENSUS_LAUNCH(hydroScatterKernel, pairs, stream,
+  operatorPairs.resize(counts.blocks);
+  DENSUS_LAUNCH(operatorScatterKernel, pairs, stream,
                 static_cast<const std::uint32_t*>(scratch.mark.data()),
-                static_cast<const std::uint32_t*>(scratch.blockOf.data()), hydroPairs.data());
+                static_cast<const std::uint32_t*>(scratch.blockOf.data()), operatorPairs.data());
 
   scratch.rowCount.resize(n + 1);
-  hydroStart.resize(n + 1);
-  DENSUS_LAUNCH(hydroRowCountKernel, n + 1, stream, n, pv, scratch.rowCount.data());
-  detail::exclusiveScan(scratch.rowCount.data(), hydroStart.data(), n + 1, ws);
-  hydroRows.resize(2 * counts.blocks);
-  DENSUS_LAUNCH(hydroRowFillKernel, n, stream, pv,
+  operatorStart.resize(n + 1);
+  DENSUS_LAUNCH(operatorRowCountKernel, n + 1, stream, n, pv, scratch.rowCount.data());
+  detail::exclusiveScan(scratch.rowCount.data(), operatorStart.data(), n + 1, ws);
+  operatorRows.resize(2 * counts.blocks);
+  DENSUS_LAUNCH(operatorRowFillKernel, n, stream, pv,
                 static_cast<const std::uint32_t*>(scratch.blockOf.data()),
-                static_cast<const std::uint32_t*>(hydroStart.data()), hydroRows.data());
+                static_cast<const std::uint32_t*>(operatorStart.data()), operatorRows.data());
 
   counts.contacts =
       detail::transformReduce(pairs, ContactItem{pv.flags}, detail::SumOp{}, std::size_t{0}, ws);

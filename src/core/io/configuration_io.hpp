@@ -5,7 +5,7 @@
 #include <string>
 #include <vector>
 
-#include "../vec3.hpp"
+#include "physics/vec3.hpp"
 
 namespace densus {
 

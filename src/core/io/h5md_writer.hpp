@@ -7,9 +7,9 @@
 #include <utility>
 #include <vector>
 
-#include "../box.hpp"
+#include "physics/box.hpp"
 #include "../observables.hpp"
-#include "../vec3.hpp"
+#include "physics/vec3.hpp"
 
 namespace densus {
 

@@ -1,10 +1,10 @@
 #pragma once
 // One pair's stresslet contributions to both parts of the stress split (PHYSICS.md §4.6, §8,
 // §9.2), shared by the backends so that the assembly exists once. Sums are not divided by V.
-#include "backend.hpp"
-#include "physics/contact.hpp"
-#include "physics/lubrication.hpp"
-#include "physics/repulsion.hpp"
+#include "parameters.hpp"
+#include "contact.hpp"
+#include "lubrication.hpp"
+#include "repulsion.hpp"
 
 namespace densus {
 

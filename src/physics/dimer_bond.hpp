@@ -4,7 +4,7 @@
 // Everything is per bond and allocation-free.
 #include <cmath>
 
-#include "../vec3.hpp"
+#include "vec3.hpp"
 
 namespace densus::dimer {
 

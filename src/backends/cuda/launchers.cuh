@@ -6,7 +6,7 @@
 #include <cstddef>
 #include <cstdint>
 
-#include "core/pair_stress.hpp"
+#include "physics/pair_stress.hpp"
 #include "device_model.cuh"
 #include "device_support.cuh"
 
@@ -59,18 +59,18 @@ void computeGeometry(const ParticleView& pt, const LeesEdwardsBox& box, const st
 void updateContacts(const ParticleView& pt, const PairView& pv, const PhysicsParameters& prm,
                     bool friction, std::uint8_t* flags, Vec3* stretch, cudaStream_t stream);
 
-struct HydroScratch {
+struct OperatorScratch {
   DeviceBuffer<std::uint32_t> mark, blockOf, rowCount;
 };
-struct HydroCounts {
+struct OperatorCounts {
   std::size_t blocks = 0, lubricated = 0, contacts = 0;
 };
-// buildHydroRows: the pairs with Lubricated | InContact in pair order (one block each) and the
-// per-particle rows over them (CPU's hydroPairs_, hydroStart_, hydroRows_).
-HydroCounts buildHydroRows(const PairView& pv, std::size_t n, HydroScratch& scratch,
-                           DeviceBuffer<std::uint32_t>& hydroPairs,
-                           DeviceBuffer<std::uint32_t>& hydroStart,
-                           DeviceBuffer<HydroEntry>& hydroRows, Workspace& ws);
+// buildOperatorRows: the pairs with Lubricated | InContact in pair order (one block each) and the
+// per-particle rows over them (CPU's operatorPairs_, operatorStart_, operatorRows_).
+OperatorCounts buildOperatorRows(const PairView& pv, std::size_t n, OperatorScratch& scratch,
+                           DeviceBuffer<std::uint32_t>& operatorPairs,
+                           DeviceBuffer<std::uint32_t>& operatorStart,
+                           DeviceBuffer<OperatorEntry>& operatorRows, Workspace& ws);
 
 PairStatistics pairStatistics(const PairView& pv, double mu, Workspace& ws);
 
@@ -124,18 +124,18 @@ double maxNorm(const Vec3* v, std::size_t n, Workspace& ws);
 // ---------------------------------------------------------------------------------------------
 // operator_kernels.cu
 
-// prepareOperator, stored mode: one PairResistance per hydro pair, into blocksF (single
+// prepareOperator, stored mode: one PairResistance per operator pair, into blocksF (single
 // precision) when that is given, else into blocks.
 void computeBlocks(const ParticleView& pt, const PairView& pv, const LeesEdwardsBox& box,
-                   const PhysicsParameters& prm, const std::uint32_t* hydroPairs, std::size_t count,
+                   const PhysicsParameters& prm, const std::uint32_t* operatorPairs, std::size_t count,
                    lubrication::PairResistance* blocks, PairResistanceF* blocksF,
                    cudaStream_t stream);
 // prepareOperator: the inverse 6x6 diagonal block (36 values) or the inverse diagonal (6).
-void computePreconditioner(const ParticleView& pt, const PairView& pv, const HydroView& hv,
+void computePreconditioner(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                            const LeesEdwardsBox& box, const PhysicsParameters& prm, double* out,
                            cudaStream_t stream);
 // applyResistance: y = R_FU x, both columns.
-void applyResistance(const ParticleView& pt, const PairView& pv, const HydroView& hv,
+void applyResistance(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                      const LeesEdwardsBox& box, const PhysicsParameters& prm, const double* x,
                      double* y, cudaStream_t stream);
 // applyPreconditioner: z = M^-1 r.
@@ -162,16 +162,16 @@ double bondMaxStretch(const BondView& bv, Workspace& ws);
 std::array<Sym3, 2> bondVirials(const BondView& bv, const PhysicsParameters& prm, bool dashpots,
                                 const double* X, Workspace& ws);
 
-Pair2 dotColumns(std::size_t n, const double* a, const double* b, Workspace& ws);
-void scaleColumns(std::size_t n, double* v, const Pair2& factor, cudaStream_t stream);
+PerColumn dotColumns(std::size_t n, const double* a, const double* b, Workspace& ws);
+void scaleColumns(std::size_t n, double* v, const PerColumn& factor, cudaStream_t stream);
 void subtract(std::size_t n, const double* b, const double* q, double* r, cudaStream_t stream);
 // X += alpha P, R -= alpha Q (per column).
-void advanceIterate(std::size_t n, const Pair2& alpha, const double* P, const double* Q, double* X,
+void advanceIterate(std::size_t n, const PerColumn& alpha, const double* P, const double* Q, double* X,
                     double* R, cudaStream_t stream);
 // (R.Z, R.R) per column.
-std::array<Pair2, 2> residualNorms(std::size_t n, const double* R, const double* Z, Workspace& ws);
+std::array<PerColumn, 2> residualNorms(std::size_t n, const double* R, const double* Z, Workspace& ws);
 // P = Z + beta P.
-void updateDirection(std::size_t n, const Pair2& beta, const double* Z, double* P,
+void updateDirection(std::size_t n, const PerColumn& beta, const double* Z, double* P,
                      cudaStream_t stream);
 
 // The scalars of conjugate_gradient.cpp's loop, kept on the device by CudaBackend's CG so that
@@ -195,7 +195,7 @@ struct CgVectors {
 };
 // One iteration of conjugate_gradient.cpp's loop with the same kernels and reductions, so that
 // X, the residual history and the failure are bitwise the host-driven ones.
-void cgIteration(const ParticleView& pt, const PairView& pv, const HydroView& hv,
+void cgIteration(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                  const LeesEdwardsBox& box, const PhysicsParameters& prm, const double* M,
                  const CgVectors& v, CgControl* control, Workspace& ws);
 // Grows the CUB scratch to what cgIteration's reductions need for n particles, so that the
@@ -227,7 +227,7 @@ bool clusterCgFits(std::size_t n, const ClusterShape& shape);
 // systems: X, the residual history and *control (iterations, residuals, done, failure) as the
 // kernel-per-step loop leaves them, to round-off (its sums run in another fixed order). R, Z and
 // Q live in shared memory during the solve: their global arrays are scratch afterwards.
-void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const HydroView& hv,
+void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                               const LeesEdwardsBox& box, const PhysicsParameters& prm,
                               const double* M, const double* B, const CgVectors& v,
                               const CgSetup& setup, const ClusterShape& shape, CgControl* control,

@@ -3,7 +3,7 @@
 // dimensional gap in the exponent, constant below contact, sharp cut-off on the reduced gap.
 #include <cmath>
 
-#include "../vec3.hpp"
+#include "vec3.hpp"
 
 namespace densus::repulsion {
 

@@ -3,7 +3,7 @@
 // functions, regularised by the roughness delta. Everything here is per pair and allocation-free.
 #include <cmath>
 
-#include "../vec3.hpp"
+#include "vec3.hpp"
 
 namespace densus::lubrication {
 

@@ -1,7 +1,7 @@
 #pragma once
 // Frictional contacts (PHYSICS.md §5): Cundall–Strack springs, Coulomb rule with the stretch kept,
 // and the dashpot, which is the lubrication block frozen at h = 0.
-#include "../vec3.hpp"
+#include "vec3.hpp"
 #include "lubrication.hpp"
 
 namespace densus::contact {
