@@ -45,6 +45,7 @@ if(DENSUS_CUDA)
     # Only the headers of src: densus_core links densus_cuda, not the other way round.
     target_include_directories(densus_cuda PUBLIC ${PROJECT_SOURCE_DIR}/src)
     target_link_libraries(densus_cuda PUBLIC CUDA::cudart)
+    target_link_libraries(densus_cuda PUBLIC densus_core)
     set_target_properties(densus_cuda PROPERTIES CUDA_ARCHITECTURES "90-real;90-virtual")
     # Without FMA contraction the kernels round like the CPU build (x86-64, no FMA), so pair
     # lists, flags and gathers agree bitwise except where device log/exp differ by an ulp.

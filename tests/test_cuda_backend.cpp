@@ -994,7 +994,7 @@ TEST(CudaBackend, ClusterCgSolveIsTheKernelLoopToRoundOff) {
         }
       }
       if (variant == 1) EXPECT_FALSE(result[0].converged) << where;
-      else EXPECT_TRUE(result[0].converged) << where << ": " << result[0].failure;
+      else EXPECT_TRUE(result[0].converged) << where << ": " << describe(result[0].failure);
       if (variant == 2) {
         EXPECT_EQ(result[0].residual[1], 0.0) << where;
         for (std::size_t k = 0; k < x[0].size(); ++k)

@@ -414,7 +414,7 @@ TEST(HardCasesGuards, ConjugateGradientReportsWhyItFailed) {
     MatrixBackend m(A, b);
     const CgResult r = conjugateGradient(m, options);
     EXPECT_TRUE(r.converged);
-    EXPECT_EQ(r.failure, "");
+    EXPECT_EQ(r.failure, CgFailure::None);
     EXPECT_EQ(r.history.front()[0], 1.0);
     EXPECT_LE(r.history.back()[0], 1e-12);
     EXPECT_EQ(r.history.size(), static_cast<std::size_t>(r.iterations + 1));
@@ -425,7 +425,7 @@ TEST(HardCasesGuards, ConjugateGradientReportsWhyItFailed) {
     MatrixBackend m(A, Eigen::VectorXd::Ones(n));
     const CgResult r = conjugateGradient(m, options);
     EXPECT_FALSE(r.converged);
-    EXPECT_EQ(r.failure, "not positive definite");
+    EXPECT_EQ(r.failure, CgFailure::NotPositiveDefinite);
     EXPECT_LT(r.iterations, 3);
   }
   {  // A NaN in the right-hand side.
@@ -434,7 +434,7 @@ TEST(HardCasesGuards, ConjugateGradientReportsWhyItFailed) {
     MatrixBackend m(Eigen::MatrixXd::Identity(n, n), bad);
     const CgResult r = conjugateGradient(m, options);
     EXPECT_FALSE(r.converged);
-    EXPECT_EQ(r.failure, "non-finite");
+    EXPECT_EQ(r.failure, CgFailure::NonFinite);
     EXPECT_EQ(r.iterations, 0);
   }
   {  // An iteration that makes no progress is a stall after stallIterations.
@@ -442,7 +442,7 @@ TEST(HardCasesGuards, ConjugateGradientReportsWhyItFailed) {
     m.frozen = true;
     options.stallIterations = 30;
     const CgResult r = conjugateGradient(m, options);
-    EXPECT_EQ(r.failure, "stalled");
+    EXPECT_EQ(r.failure, CgFailure::Stalled);
     EXPECT_EQ(r.iterations, 30);
   }
 }

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "backend.hpp"
+#include "cg_control.hpp"
 
 namespace densus {
 
@@ -21,13 +22,25 @@ struct CgResult {
   int iterations = 0;
   PerColumn residual{0, 0};      // final relative residual per column
   bool converged = false;
-  // Why it stopped without converging: "" (converged), "iteration limit", "stalled",
-  // "not positive definite" (p.Rp <= 0: the operator lost definiteness) or "non-finite".
-  std::string failure;
+  CgFailure failure = CgFailure::None;  // why it stopped without converging
   std::vector<PerColumn> history;  // relative residual per column before each iteration, and at the end
 };
 
+inline CgLimits limitsOf(const CgOptions& o) {
+  return {o.tolerance * o.tolerance, o.maxIterations, o.stallIterations};
+}
+
 // Solves R_FU X = B for both columns, X on entry is the initial guess (warm start).
 CgResult conjugateGradient(Backend& backend, const CgOptions& options);
+
+// The set-up of a solve through the Backend's vector operations (warm or cold start, a zero
+// column's solution set to zero, Q = R X, R = B - Q, Z = M^-1 R, P = Z), and its control state;
+// used by the host loop and by a backend's device loop.
+CgControl startConjugateGradient(Backend& backend, const CgOptions& options);
+// The result of a stopped solve from its control state and residual history.
+CgResult cgResult(const CgControl& control, std::vector<PerColumn> history);
+
+// "" for None, else a few words: "iteration limit", "stalled", ...
+const char* describe(CgFailure failure);
 
 }  // namespace densus

@@ -54,13 +54,13 @@ Evaluation Stepper::evaluate() {
   if (!cg.converged) {
     std::ostringstream msg;
     msg << "conjugate gradient ";
-    if (cg.failure == "stalled")
+    if (cg.failure == CgFailure::Stalled)
       msg << "stalled: the residual did not drop by 10% within " << settings_.cg.stallIterations
           << " iterations (stopped after " << cg.iterations << ")";
-    else if (cg.failure == "not positive definite")
+    else if (cg.failure == CgFailure::NotPositiveDefinite)
       msg << "broke down at iteration " << cg.iterations
           << ": the resistance operator is not positive definite (p.R p <= 0)";
-    else if (cg.failure == "non-finite")
+    else if (cg.failure == CgFailure::NonFinite)
       msg << "produced a non-finite value at iteration " << cg.iterations;
     else
       msg << "did not converge in " << cg.iterations << " iterations";

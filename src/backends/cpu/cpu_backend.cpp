@@ -8,10 +8,11 @@
 #include <limits>
 #include <stdexcept>
 
-#include "physics/contact.hpp"
-#include "physics/lubrication.hpp"
-#include "physics/repulsion.hpp"
+#include "physics/dimer_bond_terms.hpp"
+#include "physics/pair_state.hpp"
 #include "physics/pair_stress.hpp"
+#include "physics/pair_terms.hpp"
+#include "physics/predictor_corrector.hpp"
 #include "core/spatial_order.hpp"
 
 namespace densus::cpu {
@@ -19,8 +20,6 @@ namespace {
 
 constexpr std::size_t kStride = 12;  // two columns of six values per particle
 constexpr std::size_t kBlock = 256;  // fixed reduction blocks: sums independent of threads
-const Sym3 kUnitStrain{0, 0, 0, 0.5, 0, 0};  // E^inf at gamma_dot = 1 (§3)
-const Vec3 kUnitVorticity{0, 0, -0.5};       // Omega^inf at gamma_dot = 1
 
 template <class T, class RangeSum>
 T deterministicSum(std::size_t n, RangeSum&& rangeSum) {
@@ -42,9 +41,6 @@ struct Sums2 {
   }
 };
 
-
-double dragTranslation(double a) { return a; }                 // 6 pi eta_f a in code units
-double dragRotation(double a) { return 4.0 / 3.0 * a * a * a; }  // 8 pi eta_f a^3
 
 void store(std::vector<double>& v, std::size_t p, int column, const Vec6& x) {
   double* d = v.data() + p * kStride + column * 6;
@@ -214,7 +210,7 @@ void CpuBackend::computeGeometry() {
     const std::uint32_t i = pairs_.i[k], j = pairs_.j[k];
     const Vec3 d = box_.minimumImage(position_[j] - position_[i]);
     separation_[k] = d;
-    gap_[k] = 2 * (norm(d) - radius_[i] - radius_[j]) / (radius_[i] + radius_[j]);
+    gap_[k] = reducedGap(norm(d), radius_[i], radius_[j]);
   }
 }
 
@@ -224,28 +220,10 @@ void CpuBackend::updateContacts() {
   const bool friction = frictional();
 #pragma omp parallel for schedule(static)
   for (std::ptrdiff_t k = 0; k < count; ++k) {
-    const double h = gap_[k];
-    std::uint8_t f = flags_[k] & (InContact | Sticking);
-    if (params_.contact) {
-      if ((f & InContact) && h > 0) {  // §5.1: destroyed as soon as h > 0
-        f = 0;
-        if (friction) stretch_[k] = Vec3{};
-      } else if (!(f & InContact) && h <= 0) {  // created with zero stretch
-        f = InContact | Sticking;
-        if (friction) stretch_[k] = Vec3{};
-      }
-      if ((f & InContact) && friction) {
-        const std::uint32_t i = pairs_.i[k], j = pairs_.j[k];
-        const Vec3 n = (1.0 / norm(separation_[k])) * separation_[k];
-        const bool sticks = contact::projectAndCoulomb(params_.contactLaw, radius_[i], radius_[j],
-                                                       h, n, stretch_[k]);
-        f = InContact | (sticks ? Sticking : 0);
-      }
-    }
-    if (params_.lubrication && !(f & InContact) && h > 0 && h <= params_.lubricationRange)
-      f |= Lubricated;
-    if (params_.repulsion && h <= params_.repulsionLaw.cutoff) f |= Repulsive;
-    flags_[k] = f;
+    Vec3 none;
+    Vec3& stretch = friction ? stretch_[k] : none;
+    flags_[k] = updatePairState(params_, friction, radius_[pairs_.i[k]], radius_[pairs_.j[k]],
+                                separation_[k], gap_[k], flags_[k], stretch);
   }
   if (friction) tallyEffect("friction", timer.seconds());
 }
@@ -254,7 +232,7 @@ void CpuBackend::buildOperatorRows() {
   operatorPairs_.clear();
   std::vector<std::uint32_t> blockOf(pairs_.size(), 0);
   for (std::size_t k = 0; k < pairs_.size(); ++k)
-    if (flags_[k] & (Lubricated | InContact)) {
+    if (inOperator(flags_[k])) {
       blockOf[k] = static_cast<std::uint32_t>(operatorPairs_.size());
       operatorPairs_.push_back(static_cast<std::uint32_t>(k));
     }
@@ -278,9 +256,8 @@ void CpuBackend::updatePairs(bool allowRebuild) {
     double maxDisplacement = 0;
     for (const Vec3& d : displacementSinceBuild_) maxDisplacement = std::max(maxDisplacement, norm(d));
     const double amax = n_ ? *std::max_element(radius_.begin(), radius_.end()) : 1.0;
-    const double reach = 2 * amax * (1 + 0.5 * params_.interactionRange()) + params_.skin;
-    // Margin for the moves of the next step, which are of order epsilon.
-    rebuild = 2 * maxDisplacement + strainSinceBuild_ * reach > 0.9 * params_.skin;
+    rebuild = verletListExpired(maxDisplacement, strainSinceBuild_, amax, params_.interactionRange(),
+                                params_.skin);
   }
   if (rebuild) rebuildPairList();
   Timer timer;
@@ -294,26 +271,21 @@ void CpuBackend::updatePairs(bool allowRebuild) {
 }
 
 PairStatistics CpuBackend::pairStatistics() {
+  PairCounts c;
+  c.minGap = std::numeric_limits<double>::infinity();
+  const bool friction = params_.contactLaw.mu > 0;
+  for (std::size_t k = 0; k < pairs_.size(); ++k) c = combine(c, countPair(flags_[k], gap_[k], friction));
   PairStatistics s;
-  s.pairs = static_cast<int>(pairs_.size());
-  s.minGap = std::numeric_limits<double>::infinity();
-  for (std::size_t k = 0; k < pairs_.size(); ++k) {
-    const std::uint8_t f = flags_[k];
-    s.minGap = std::min(s.minGap, gap_[k]);
-    if (f & Lubricated) ++s.lubricated;
-    if (f & Repulsive) ++s.repulsive;
-    if (f & InContact) {
-      ++s.contacts;
-      if (params_.contactLaw.mu > 0) {
-        ++s.frictional;
-        if (!(f & Sticking)) ++s.sliding;
-      }
-    }
-  }
+  s.pairs = c.pairs;
+  s.lubricated = c.lubricated;
+  s.contacts = c.contacts;
+  s.frictional = c.frictional;
+  s.sliding = c.sliding;
+  s.repulsive = c.repulsive;
+  s.minGap = c.minGap;
   s.bonds = static_cast<int>(bonds_.size());
   for (std::size_t b = 0; b < bonds_.size(); ++b)
-    if (bonds_[b].rest > 0)
-      s.maxBondStretch = std::max(s.maxBondStretch, std::fabs(norm(bondVector_[b]) / bonds_[b].rest - 1));
+    s.maxBondStretch = std::max(s.maxBondStretch, bondStretchDeviation(bondVector_[b], bonds_[b].rest));
   return s;
 }
 
@@ -326,10 +298,6 @@ Vec6 CpuBackend::particleVelocity(const std::vector<double>& v, std::size_t p, i
   return {{d[0], d[1], d[2]}, {d[3], d[4], d[5]}};
 }
 
-Vec3 CpuBackend::affineRelative(std::uint32_t k, double gammaDot) const {
-  return {gammaDot * separation_[k].y, 0, 0};
-}
-
 void CpuBackend::computeRhs() {
   Timer timer;
   // Rigid dimers: the spheres' right-hand sides first, then projected on the bodies.
@@ -337,7 +305,7 @@ void CpuBackend::computeRhs() {
   B.assign(n_ * kStride, 0.0);
   const auto n = static_cast<std::ptrdiff_t>(n_);
 
-  // Each pass adds one effect's rows: `term(k, first)` returns (column 0, column 1) on p.
+  // Each pass adds one effect's rows: `term(k, first)` returns both columns' terms on p.
   auto gather = [&](std::uint8_t flag, const char* effect, auto&& term) {
     Timer t;
 #pragma omp parallel for schedule(static)
@@ -346,50 +314,30 @@ void CpuBackend::computeRhs() {
       for (std::size_t e = rowStart_[p]; e < rowStart_[p + 1]; ++e) {
         const std::uint32_t k = rowPairs_[e] >> 1;
         if (!(flags_[k] & flag)) continue;
-        const auto [t0, t1] = term(k, (rowPairs_[e] & 1) == 0);
-        c0 += t0;
-        c1 += t1;
+        const ColumnTerms t = term(k, (rowPairs_[e] & 1) == 0);
+        c0 += t.rate;
+        c1 += t.indep;
       }
       store(B, p, 0, c0);
       store(B, p, 1, c1);
     }
     tallyEffect(effect, t.seconds());
   };
-  auto unitNormal = [&](std::uint32_t k) { return (1.0 / norm(separation_[k])) * separation_[k]; };
-
+  auto radii = [&](std::uint32_t k) { return std::pair{radius_[pairs_.i[k]], radius_[pairs_.j[k]]}; };
   if (params_.lubrication)
     gather(Lubricated, "lubrication", [&](std::uint32_t k, bool first) {
-      const double ai = radius_[pairs_.i[k]], aj = radius_[pairs_.j[k]];
-      const auto c = lubrication::prefactors(ai, aj);
-      const auto f = lubrication::strainForce(c, unitNormal(k),
-                                              lubrication::gapFactors(gap_[k], params_.delta),
-                                              kUnitStrain);
-      return std::pair<Vec6, Vec6>{first ? Vec6{f.Fi, f.Ti} : Vec6{f.Fj, f.Tj}, Vec6{}};
+      const auto [ai, aj] = radii(k);
+      return lubricationRhs(params_, ai, aj, separation_[k], gap_[k], first);
     });
-
   if (params_.contact)
     gather(InContact, "contact", [&](std::uint32_t k, bool first) {
-      const double ai = radius_[pairs_.i[k]], aj = radius_[pairs_.j[k]];
-      const Vec3 n = unitNormal(k);
-      // Dashpot on the affine motion, -R^C U^inf, in the frame where i's affine velocity is 0.
-      const auto res = contact::dashpotResistance(params_.contactLaw, ai, aj, n);
-      const Vec6 Ui{{}, kUnitVorticity}, Uj{affineRelative(k, 1.0), kUnitVorticity};
-      Vec6 dash = -1.0 * lubrication::applyRow(res, first, Ui, Uj);
-      if (params_.dashpotTorqueFromForce) {  // compat: the reference's a n x F torque (§5.4)
-        const Vec3 Fi = -1.0 * lubrication::applyRow(res, true, Ui, Uj).lin;
-        dash.ang = (first ? ai : aj) * cross(n, Fi);
-      }
-      const auto spring = contact::springForce(params_.contactLaw, ai, aj, gap_[k], n, stretchOf(k));
-      const Vec6 s = first ? Vec6{spring.Fi, spring.Ti} : Vec6{-spring.Fi, spring.Tj};
-      return std::pair<Vec6, Vec6>{dash, s};
+      const auto [ai, aj] = radii(k);
+      return contactRhs(params_, ai, aj, separation_[k], gap_[k], stretchOf(k), first);
     });
-
   if (params_.repulsion)
     gather(Repulsive, "repulsion", [&](std::uint32_t k, bool first) {
-      const double ai = radius_[pairs_.i[k]], aj = radius_[pairs_.j[k]];
-      const Vec3 f = repulsion::forceOnI(params_.repulsionLaw, ai, aj, norm(separation_[k]),
-                                         unitNormal(k));
-      return std::pair<Vec6, Vec6>{Vec6{}, Vec6{first ? f : -f, {}}};
+      const auto [ai, aj] = radii(k);
+      return repulsionRhs(params_, ai, aj, separation_[k], first);
     });
   if (dimers() && !rigid()) {
     Timer t;
@@ -407,14 +355,9 @@ void CpuBackend::computeRhs() {
 // Resistance operator (§4.1): drag plus the pair blocks of lubricated pairs and contacts.
 
 lubrication::PairResistance CpuBackend::resistanceOf(std::uint32_t k) const {
-  const double ai = radius_[pairs_.i[k]], aj = radius_[pairs_.j[k]];
-  const Vec3 d = box_.minimumImage(position_[pairs_.j[k]] - position_[pairs_.i[k]]);
-  const double r = norm(d);
-  const Vec3 n = (1.0 / r) * d;
-  if (flags_[k] & InContact) return contact::dashpotResistance(params_.contactLaw, ai, aj, n);
-  const double h = 2 * (r - ai - aj) / (ai + aj);
-  return lubrication::pairResistance(lubrication::prefactors(ai, aj), n,
-                                     lubrication::gapFactors(h, params_.delta));
+  const std::uint32_t i = pairs_.i[k], j = pairs_.j[k];
+  return pairResistance(params_, flags_[k] & InContact, radius_[i], radius_[j],
+                        box_.minimumImage(position_[j] - position_[i]));
 }
 
 void CpuBackend::buildBlocks() {
@@ -438,11 +381,7 @@ void CpuBackend::prepareOperator() {
   for (std::ptrdiff_t p = 0; p < n; ++p) {
     double local[36] = {0};
     double* block = rigid() ? sphereBlocks_.data() + p * 36 : local;
-    std::fill(block, block + 36, 0.0);
-    for (int c = 0; c < 3; ++c) {
-      block[c * 7] = dragTranslation(radius_[p]);
-      block[(c + 3) * 7] = dragRotation(radius_[p]);
-    }
+    setDragBlock(radius_[p], block);
     for (std::size_t e = operatorStart_[p]; e < operatorStart_[p + 1]; ++e) {
       const OperatorEntry& h = operatorRows_[e];
       lubrication::addSelfBlock(stored ? blocks_[h.block] : resistanceOf(h.pair), h.first, block);
@@ -497,10 +436,8 @@ void CpuBackend::applySpheres(const std::vector<double>& x, std::vector<double>&
   const auto n = static_cast<std::ptrdiff_t>(n_);
 #pragma omp parallel for schedule(static)
   for (std::ptrdiff_t p = 0; p < n; ++p) {
-    const double at = dragTranslation(radius_[p]), ar = dragRotation(radius_[p]);
-    Vec6 y0 = particleVelocity(x, p, 0), y1 = particleVelocity(x, p, 1);
-    y0 = Vec6{at * y0.lin, ar * y0.ang};
-    y1 = Vec6{at * y1.lin, ar * y1.ang};
+    Vec6 y0 = dragRow(radius_[p], particleVelocity(x, p, 0));
+    Vec6 y1 = dragRow(radius_[p], particleVelocity(x, p, 1));
     for (std::size_t e = operatorStart_[p]; e < operatorStart_[p + 1]; ++e) {
       const OperatorEntry& h = operatorRows_[e];
       const std::uint32_t i = pairs_.i[h.pair], j = pairs_.j[h.pair];
@@ -641,7 +578,7 @@ StressSplit CpuBackend::stresslets() {
     PairStress t;
     for (std::size_t k = b; k < e; ++k) {
       const std::uint8_t f = flags_[k];
-      if (!(f & (Lubricated | InContact | Repulsive))) continue;
+      if (!interacts(f)) continue;
       const std::uint32_t i = pairs_.i[k], j = pairs_.j[k];
       t += pairStress(params_, f & Lubricated, f & InContact, f & Repulsive, radius_[i], radius_[j],
                       separation_[k], gap_[k], particleVelocity(X, i, 0), particleVelocity(X, j, 0),
@@ -671,16 +608,13 @@ std::vector<Vec6> CpuBackend::currentVelocity(double gammaDot) {
   const auto& X = rigid() ? sphereX_ : vectors_[static_cast<int>(SolverVector::X)];
   std::vector<Vec6> V(n_);
   for (std::size_t p = 0; p < n_; ++p)
-    V[p] = gammaDot * particleVelocity(X, p, 0) + particleVelocity(X, p, 1);
+    V[p] = velocityOf(gammaDot, particleVelocity(X, p, 0), particleVelocity(X, p, 1));
   return V;
 }
 
 Vec3 CpuBackend::slidingVelocity(std::uint32_t k, const std::vector<Vec6>& V, double gammaDot) const {
   const std::uint32_t i = pairs_.i[k], j = pairs_.j[k];
-  const Vec3 n = (1.0 / norm(separation_[k])) * separation_[k];
-  const Vec3 du = V[j].lin - V[i].lin + affineRelative(k, gammaDot);
-  const Vec3 spin = gammaDot * kUnitVorticity;
-  return contact::slidingVelocity(n, du, V[i].ang + spin, V[j].ang + spin, radius_[i], radius_[j]);
+  return contactSlidingVelocity(separation_[k], radius_[i], radius_[j], V[i], V[j], gammaDot);
 }
 
 double CpuBackend::maxVelocity(double gammaDot) {
@@ -690,13 +624,9 @@ double CpuBackend::maxVelocity(double gammaDot) {
   const double range = params_.interactionRange();
   const bool friction = frictional();
   for (std::size_t k = 0; k < pairs_.size(); ++k) {
-    const bool touching = flags_[k] & InContact;
-    if (gap_[k] > range && !touching) continue;
     const std::uint32_t i = pairs_.i[k], j = pairs_.j[k];
-    const Vec3 n = (1.0 / norm(separation_[k])) * separation_[k];
-    vmax = std::max(vmax, std::fabs(densus::dot(n, V[j].lin - V[i].lin + affineRelative(k, gammaDot))));
-    if (touching && friction)
-      vmax = std::max(vmax, norm(slidingVelocity(static_cast<std::uint32_t>(k), V, gammaDot)));
+    vmax = std::max(vmax, pairSpeedBound(range, friction, flags_[k], gap_[k], separation_[k],
+                                         radius_[i], radius_[j], V[i], V[j], gammaDot));
   }
   if (dimers() && !rigid()) vmax = std::max(vmax, bondMaxVelocity(V, gammaDot));
   return vmax;
@@ -722,18 +652,17 @@ void CpuBackend::predictorMove(double gammaDot, double dt, double shiftDisplacem
   velocityPredictor_ = currentVelocity(gammaDot);
   displacementPredictor_.resize(n_);
   for (std::size_t p = 0; p < n_; ++p)
-    displacementPredictor_[p] =
-        dt * (velocityPredictor_[p].lin + Vec3{gammaDot * savedPosition_[p].y, 0, 0});
+    displacementPredictor_[p] = predictorDisplacement(velocityPredictor_[p], savedPosition_[p], gammaDot, dt);
   if (frictional()) {
     advanceSprings(velocityPredictor_, gammaDot, ratePredictor_);
     for (std::size_t k = 0; k < pairs_.size(); ++k)
-      if (flags_[k] & InContact) stretch_[k] = savedStretch_[k] + dt * ratePredictor_[k];
+      if (flags_[k] & InContact) stretch_[k] = predictorStretch(savedStretch_[k], ratePredictor_[k], dt);
   }
   if (dimers() && !rigid()) {
     bondRates(velocityPredictor_, gammaDot, bondRateT_[0], bondRateA_[0]);
     for (std::size_t b = 0; b < bonds_.size(); ++b) {
-      bonds_[b].xiT = savedBonds_[b].xiT + dt * bondRateT_[0][b];
-      bonds_[b].xiA = savedBonds_[b].xiA + dt * bondRateA_[0][b];
+      bonds_[b].xiT = predictorStretch(savedBonds_[b].xiT, bondRateT_[0][b], dt);
+      bonds_[b].xiA = predictorStretch(savedBonds_[b].xiA, bondRateA_[0][b], dt);
     }
   }
   box_ = savedBox_;
@@ -752,24 +681,23 @@ void CpuBackend::correctorMove(double gammaDot, double dt, double shiftDisplacem
       const bool atPredictor = flags_[k] & InContact;
       flags_[k] = savedFlags_[k];
       if (!frictional() || !(savedFlags_[k] & InContact)) continue;  // new contacts: next step
-      const Vec3 second = atPredictor ? rateCorrector_[k] : ratePredictor_[k];
-      stretch_[k] = savedStretch_[k] + (0.5 * dt) * (ratePredictor_[k] + second);
+      stretch_[k] = correctorContactStretch(savedStretch_[k], ratePredictor_[k], rateCorrector_[k],
+                                            atPredictor, dt);
     }
   }
   if (dimers() && !rigid()) {  // Heun: the average of the predictor and corrector rates (§10.1)
     bondRates(V, gammaDot, bondRateT_[1], bondRateA_[1]);
     for (std::size_t b = 0; b < bonds_.size(); ++b) {
-      bonds_[b].xiT = savedBonds_[b].xiT + (0.5 * dt) * (bondRateT_[0][b] + bondRateT_[1][b]);
-      bonds_[b].xiA = savedBonds_[b].xiA + (0.5 * dt) * (bondRateA_[0][b] + bondRateA_[1][b]);
+      bonds_[b].xiT = correctorStretch(savedBonds_[b].xiT, bondRateT_[0][b], bondRateT_[1][b], dt);
+      bonds_[b].xiA = correctorStretch(savedBonds_[b].xiA, bondRateA_[0][b], bondRateA_[1][b], dt);
     }
   }
   box_ = savedBox_;
   box_.advanceShift(shiftDisplacement);
   for (std::size_t p = 0; p < n_; ++p) {
-    const Vec3 affine{gammaDot * (savedPosition_[p].y + displacementPredictor_[p].y), 0, 0};
-    const Vec3 second = dt * (V[p].lin + affine);
-    position_[p] = box_.wrap(savedPosition_[p] + 0.5 * (displacementPredictor_[p] + second));
-    displacementSinceBuild_[p] += (0.5 * dt) * (velocityPredictor_[p].lin + V[p].lin);
+    position_[p] = box_.wrap(savedPosition_[p] + correctorDisplacement(V[p], savedPosition_[p],
+                                                                       displacementPredictor_[p], gammaDot, dt));
+    displacementSinceBuild_[p] += nonAffineDisplacement(velocityPredictor_[p], V[p], dt);
   }
   if (rigid()) moveBodies(gammaDot, dt, false);
   strainSinceBuild_ += std::fabs(shiftDisplacement) / box_.L;

@@ -8,6 +8,7 @@
 #include "cell_list.hpp"
 #include "core/backend.hpp"
 #include "physics/lubrication.hpp"
+#include "physics/pair_state.hpp"
 
 namespace densus::cpu {
 
@@ -56,7 +57,6 @@ class CpuBackend final : public Backend {
   const PairList& pairList() const { return pairs_; }
 
  private:
-  enum PairFlag : std::uint8_t { Lubricated = 1, InContact = 2, Repulsive = 4, Sticking = 8 };
   struct OperatorEntry {   // one row entry of the compact operator: pair k seen from one side
     std::uint32_t pair;
     std::uint32_t block;  // index into blocks_ (stored mode)
@@ -73,7 +73,6 @@ class CpuBackend final : public Backend {
   void buildOperatorRows();
   lubrication::PairResistance resistanceOf(std::uint32_t k) const;
   Vec6 particleVelocity(const std::vector<double>& v, std::size_t p, int column) const;
-  Vec3 affineRelative(std::uint32_t k, double gammaDot) const;
   Vec3 slidingVelocity(std::uint32_t k, const std::vector<Vec6>& V, double gammaDot) const;
   void advanceSprings(const std::vector<Vec6>& V, double gammaDot, std::vector<Vec3>& rate);
   std::vector<Vec6> currentVelocity(double gammaDot);

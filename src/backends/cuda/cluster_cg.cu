@@ -152,11 +152,9 @@ __global__ void __launch_bounds__(Threads)
   });
   clusterSum<4>(cluster, sums, slots, buffer, warpSums, gathered, total);  // also publishes P
   if (threadIdx.x == 0) {
-    ctl.tol2 = setup.tol2;
-    ctl.maxIterations = setup.maxIterations;
-    ctl.stallIterations = setup.stallIterations;
     const double bbStart[2] = {ctl.bb[0], ctl.bb[1]};
-    rows::cgStart(ctl, bbStart, total, total + 2, history);
+    ctl = cgStart(setup.limits, bbStart, total, total + 2);
+    if (history != nullptr) recordResidual(ctl, history);
   }
   __syncthreads();
 
@@ -167,7 +165,7 @@ __global__ void __launch_bounds__(Threads)
     if (threadIdx.x == 0) {
       ctl.pq[0] = total[0];
       ctl.pq[1] = total[1];
-      rows::cgAlpha(ctl);
+      cgAlpha(ctl);
     }
     __syncthreads();
     if (!ctl.active) break;
@@ -188,7 +186,8 @@ __global__ void __launch_bounds__(Threads)
     clusterSum<4>(cluster, rz, slots, buffer, warpSums, gathered, total);
     if (threadIdx.x == 0) {
       for (int k = 0; k < 4; ++k) ctl.sums[k] = total[k];
-      rows::cgControl(ctl, history);
+      cgAdvance(ctl);
+      if (history != nullptr) recordResidual(ctl, history);
     }
     __syncthreads();
     const double beta[2] = {ctl.beta[0], ctl.beta[1]};

@@ -624,8 +624,7 @@ void CudaBackend::Impl::clusterSolve(const CgOptions& options, CgResult& result)
   using V = SolverVector;
   const CgVectors v{vec(V::X).data(), vec(V::R).data(), vec(V::Z).data(),
                     vec(V::P).data(), vec(V::Q).data(), cgHistory.data()};
-  const CgSetup setup{options.tolerance * options.tolerance, options.maxIterations,
-                      options.stallIterations, options.warmStart};
+  const CgSetup setup{limitsOf(options), options.warmStart};
   clusterConjugateGradient(particles(), pairView(), operatorView(), box, params,
                            preconditioner.data(), vec(V::B).data(), v, setup, clusterShape,
                            cgControl.data(), stream);
@@ -645,15 +644,9 @@ void CudaBackend::Impl::finishCg(CgResult& result) {
                                     cudaMemcpyDeviceToHost, stream));
   sync();
   lastCgIterations = c.iterations;
-  result = CgResult{};
-  result.iterations = c.iterations;
-  for (std::size_t k = 0; k + 1 < values; k += 2)
-    result.history.push_back(PerColumn{history[k], history[k + 1]});
-  for (int k = 0; k < 2; ++k) result.residual[k] = c.bb[k] > 0 ? std::sqrt(c.rr[k] / c.bb[k]) : 0.0;
-  static const char* const kFailure[] = {"", "non-finite", "not positive definite", "stalled"};
-  result.failure = kFailure[c.failure];
-  result.converged = result.failure.empty() && c.done[0] && c.done[1];
-  if (!result.converged && result.failure.empty()) result.failure = "iteration limit";
+  std::vector<PerColumn> residuals;
+  for (std::size_t k = 0; k + 1 < values; k += 2) residuals.push_back(PerColumn{history[k], history[k + 1]});
+  result = cgResult(c, std::move(residuals));
 }
 
 bool CudaBackend::runConjugateGradient(const CgOptions& options, CgResult& result) {
@@ -664,32 +657,11 @@ bool CudaBackend::runConjugateGradient(const CgOptions& options, CgResult& resul
     return true;
   }
   using V = SolverVector;
-  // Set-up as in conjugate_gradient.cpp (a few host reductions per solve).
-  if (!options.warmStart) zero(V::X);
-  const PerColumn bb = dot(V::B, V::B);
-  const PerColumn keep{bb[0] > 0 ? 1.0 : 0.0, bb[1] > 0 ? 1.0 : 0.0};
-  if (keep[0] == 0 || keep[1] == 0) scale(V::X, keep);
-  applyResistance(V::X, V::Q);
-  const PerColumn rz = startResidual();
-  const PerColumn rr = dot(V::R, V::R);
-
-  Timer timer;
+  // The set-up through this backend's vector operations (a few host reductions per solve).
   CgControl& c = *d.cgHost;
-  c = CgControl{};
-  c.tol2 = options.tolerance * options.tolerance;
-  for (int k = 0; k < 2; ++k) {
-    c.bb[k] = bb[k];
-    c.rz[k] = rz[k];
-    c.rr[k] = rr[k];
-    c.windowBest[k] = rr[k];
-    c.done[k] = bb[k] == 0 || rr[k] <= c.tol2 * bb[k];
-  }
-  c.maxIterations = options.maxIterations;
-  c.stallIterations = options.stallIterations;
-  if (!std::isfinite(bb[0] + bb[1] + rr[0] + rr[1])) c.failure = kCgNonFinite;
-  c.active = c.failure == kCgOk && !(c.done[0] && c.done[1]) && options.maxIterations > 0;
-  auto relative = [&](int k) { return c.bb[k] > 0 ? std::sqrt(c.rr[k] / c.bb[k]) : 0.0; };
-  const PerColumn first{relative(0), relative(1)};
+  c = startConjugateGradient(*this, options);
+  Timer timer;
+  const PerColumn first{relativeResidual(c, 0), relativeResidual(c, 1)};
   d.cgHistory.resize(2 * (static_cast<std::size_t>(std::max(options.maxIterations, 0)) + 1));
   double* firstHost = static_cast<double*>(d.historyHost.reserve(d.cgHistory.size() * sizeof(double)));
   firstHost[0] = first[0];

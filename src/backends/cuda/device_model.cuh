@@ -1,21 +1,18 @@
 #pragma once
-// What the kernels share: the pair flags and operator rows of the CPU backend (same meaning, same
-// layout), read-only views of the device arrays, and the per-pair glue of cpu_backend.cpp written
-// once for the device. The pair formulas themselves come from src/core/physics (DENSUS_HD).
+// What the kernels share: the operator rows of the CPU backend (same meaning, same layout) and
+// read-only views of the device arrays. Every pair, bond and particle term the kernels evaluate
+// comes from src/physics (host and device), the same functions the CPU backend calls.
 #include <cstddef>
 #include <cstdint>
 
 #include "core/backend.hpp"
 #include "physics/box.hpp"
-#include "physics/contact.hpp"
-#include "physics/lubrication.hpp"
-#include "physics/repulsion.hpp"
+#include "physics/pair_state.hpp"
+#include "physics/pair_terms.hpp"
+#include "physics/predictor_corrector.hpp"
 #include "physics/vec3.hpp"
 
 namespace densus::cuda {
-
-// The CPU backend's PairFlag bits.
-enum PairFlag : std::uint8_t { Lubricated = 1, InContact = 2, Repulsive = 4, Sticking = 8 };
 
 // One row entry of the compact operator: pair `pair` seen from one side (CPU's OperatorEntry).
 struct OperatorEntry {
@@ -100,13 +97,6 @@ struct BondView {
 
 namespace device {
 
-// Drag of an isolated sphere in code units (cpu_backend.cpp: 6 pi eta_f a and 8 pi eta_f a^3).
-__host__ __device__ inline double dragTranslation(double a) { return a; }
-__host__ __device__ inline double dragRotation(double a) { return 4.0 / 3.0 * a * a * a; }
-
-__host__ __device__ inline Sym3 unitStrain() { return Sym3{0, 0, 0, 0.5, 0, 0}; }    // E^inf, gdot = 1
-__host__ __device__ inline Vec3 unitVorticity() { return Vec3{0, 0, -0.5}; }        // Omega^inf
-
 __device__ inline Vec6 loadVec6(const double* v, std::size_t p, int column) {
   const double* d = v + p * kStride + column * 6;
   return {{d[0], d[1], d[2]}, {d[3], d[4], d[5]}};
@@ -116,42 +106,25 @@ __device__ inline void storeVec6(double* v, std::size_t p, int column, const Vec
   d[0] = x.lin.x; d[1] = x.lin.y; d[2] = x.lin.z; d[3] = x.ang.x; d[4] = x.ang.y; d[5] = x.ang.z;
 }
 
-__device__ inline Vec3 unitNormal(const PairView& pv, std::size_t k) {
-  return (1.0 / norm(pv.separation[k])) * pv.separation[k];
-}
 __device__ inline Vec3 stretchOf(const PairView& pv, std::size_t k) {
   return pv.stretch != nullptr ? pv.stretch[k] : Vec3{};
 }
-// Affine velocity of j relative to i (i's taken as zero).
-__device__ inline Vec3 affineRelative(const PairView& pv, std::size_t k, double gammaDot) {
-  return {gammaDot * pv.separation[k].y, 0, 0};
-}
 
-// CPU's resistanceOf: the pair block from the positions (dashpot for contacts).
+// The pair block from the positions (solver.resistance = "recompute").
 __device__ inline lubrication::PairResistance resistanceOf(const ParticleView& pt, const PairView& pv,
                                                           const LeesEdwardsBox& box,
                                                           const PhysicsParameters& prm,
                                                           std::uint32_t k) {
   const std::uint32_t i = pv.i[k], j = pv.j[k];
-  const double ai = pt.radius[i], aj = pt.radius[j];
-  const Vec3 d = box.minimumImage(pt.position[j] - pt.position[i]);
-  const double r = norm(d);
-  const Vec3 n = (1.0 / r) * d;
-  if (pv.flags[k] & InContact) return contact::dashpotResistance(prm.contactLaw, ai, aj, n);
-  const double h = 2 * (r - ai - aj) / (ai + aj);
-  return lubrication::pairResistance(lubrication::prefactors(ai, aj), n,
-                                     lubrication::gapFactors(h, prm.delta));
+  return pairResistance(prm, pv.flags[k] & InContact, pt.radius[i], pt.radius[j],
+                        box.minimumImage(pt.position[j] - pt.position[i]));
 }
 
-// CPU's slidingVelocity(k, V, gammaDot): tangential velocity of the contact point.
+// The sliding velocity of listed pair k from the particles' non-affine velocities V.
 __device__ inline Vec3 slidingVelocity(const ParticleView& pt, const PairView& pv, const Vec6* V,
                                        std::uint32_t k, double gammaDot) {
   const std::uint32_t i = pv.i[k], j = pv.j[k];
-  const Vec3 n = unitNormal(pv, k);
-  const Vec3 du = V[j].lin - V[i].lin + affineRelative(pv, k, gammaDot);
-  const Vec3 spin = gammaDot * unitVorticity();
-  return contact::slidingVelocity(n, du, V[i].ang + spin, V[j].ang + spin, pt.radius[i],
-                                  pt.radius[j]);
+  return contactSlidingVelocity(pv.separation[k], pt.radius[i], pt.radius[j], V[i], V[j], gammaDot);
 }
 
 }  // namespace device

@@ -1,9 +1,10 @@
-// Dimer bonds on the device (PHYSICS.md §7, §8), one thread per bond, mirroring
-// src/backends/cpu/dimer_bonds.cpp: springs in the rate-independent right-hand side, dashpots in
+// Dimer bonds on the device (PHYSICS.md §7, §8), one thread per bond, scheduling the per-bond
+// terms of physics/dimer_bond_terms.hpp as src/backends/cpu/dimer_bonds.cpp does: springs in the rate-independent right-hand side, dashpots in
 // the rate-proportional one, the bond virial, the rates of the two integrated stretches and the
 // velocity bound. A particle has at most one bond, so a bond thread owns the rows of its two
 // particles and adds to them without races, after the pair passes, as the CPU does.
 #include "launchers.cuh"
+#include "physics/dimer_bond_terms.hpp"
 
 namespace densus::cuda {
 namespace {
@@ -17,10 +18,10 @@ __global__ void bondGeometryKernel(std::size_t count, ParticleView pt, LeesEdwar
   if (b < count) vector[b] = box.minimumImage(pt.position[bv.j[b]] - pt.position[bv.i[b]]);
 }
 
-__device__ void addRow(double* B, std::uint32_t p, const Vec6& rate, const Vec6& indep) {
+__device__ void addRow(double* B, std::uint32_t p, const ColumnTerms& t) {
   double* d = B + p * kStride;
-  const double add0[6] = {rate.lin.x, rate.lin.y, rate.lin.z, rate.ang.x, rate.ang.y, rate.ang.z};
-  const double add1[6] = {indep.lin.x, indep.lin.y, indep.lin.z, indep.ang.x, indep.ang.y, indep.ang.z};
+  const double add0[6] = {t.rate.lin.x, t.rate.lin.y, t.rate.lin.z, t.rate.ang.x, t.rate.ang.y, t.rate.ang.z};
+  const double add1[6] = {t.indep.lin.x, t.indep.lin.y, t.indep.lin.z, t.indep.ang.x, t.indep.ang.y, t.indep.ang.z};
   for (int k = 0; k < 6; ++k) {
     d[k] += add0[k];
     d[6 + k] += add1[k];
@@ -31,17 +32,9 @@ __global__ void bondRhsKernel(std::size_t count, BondView bv, dimer::BondLaw law
                               double* B) {
   const std::size_t b = threadIndex();
   if (b >= count) return;
-  const Vec3 r = bv.vector[b];
-  const auto spring = dimer::springForce(law, r, bv.xiT[b], bv.xiA[b]);
-  const Vec6 onI{spring.Fi, spring.Ti}, onJ{-1.0 * spring.Fi, spring.Tj};
-  Vec6 dashI{}, dashJ{};
-  if (dashpots) {  // -R^D U^inf, i's affine velocity taken as 0 (rigid modes are null)
-    const Vec6 Ui{{}, unitVorticity()}, Uj{{r.y, 0, 0}, unitVorticity()};
-    dashI = -1.0 * dimer::applyDashpotRow(law, r, true, Ui, Uj);
-    dashJ = -1.0 * dimer::applyDashpotRow(law, r, false, Ui, Uj);
-  }
-  addRow(B, bv.i[b], dashI, onI);
-  addRow(B, bv.j[b], dashJ, onJ);
+  const BondRhs t = densus::bondRhs(law, bv.vector[b], bv.xiT[b], bv.xiA[b], dashpots);
+  addRow(B, bv.i[b], t.onI);
+  addRow(B, bv.j[b], t.onJ);
 }
 
 // Rates of the stretches from V (non-affine velocities) at the bond geometry of the sub-step.
@@ -49,12 +42,9 @@ __global__ void bondRateKernel(std::size_t count, BondView bv, const Vec6* V, do
                                Vec3* rateT, Vec3* rateA) {
   const std::size_t b = threadIndex();
   if (b >= count) return;
-  const std::uint32_t i = bv.i[b], j = bv.j[b];
-  const Vec3 r = bv.vector[b];
-  const Vec3 spin = gammaDot * unitVorticity();
-  rateT[b] = dimer::bondRelativeVelocity(r, V[i].lin, V[j].lin + Vec3{gammaDot * r.y, 0, 0},
-                                         V[i].ang + spin, V[j].ang + spin);
-  rateA[b] = V[j].ang - V[i].ang;
+  const BondRates r = densus::bondRates(bv.vector[b], V[bv.i[b]], V[bv.j[b]], gammaDot);
+  rateT[b] = r.translational;
+  rateA[b] = r.angular;
 }
 
 __global__ void bondPredictorKernel(std::size_t count, const Vec3* savedT, const Vec3* savedA,
@@ -62,8 +52,8 @@ __global__ void bondPredictorKernel(std::size_t count, const Vec3* savedT, const
                                     Vec3* xiA) {
   const std::size_t b = threadIndex();
   if (b >= count) return;
-  xiT[b] = savedT[b] + dt * rateT[b];
-  xiA[b] = savedA[b] + dt * rateA[b];
+  xiT[b] = densus::predictorStretch(savedT[b], rateT[b], dt);
+  xiA[b] = densus::predictorStretch(savedA[b], rateA[b], dt);
 }
 
 __global__ void bondCorrectorKernel(std::size_t count, const Vec3* savedT, const Vec3* savedA,
@@ -71,8 +61,8 @@ __global__ void bondCorrectorKernel(std::size_t count, const Vec3* savedT, const
                                     const Vec3* rateA1, double dt, Vec3* xiT, Vec3* xiA) {
   const std::size_t b = threadIndex();
   if (b >= count) return;
-  xiT[b] = savedT[b] + (0.5 * dt) * (rateT0[b] + rateT1[b]);
-  xiA[b] = savedA[b] + (0.5 * dt) * (rateA0[b] + rateA1[b]);
+  xiT[b] = densus::correctorStretch(savedT[b], rateT0[b], rateT1[b], dt);
+  xiA[b] = densus::correctorStretch(savedA[b], rateA0[b], rateA1[b], dt);
 }
 
 struct BondSpeedItem {  // max(|u_D,t|, a |dw|) with a = 1, as bondMaxVelocity
@@ -80,29 +70,16 @@ struct BondSpeedItem {  // max(|u_D,t|, a |dw|) with a = 1, as bondMaxVelocity
   const Vec6* V;
   double gammaDot;
   __device__ double operator()(std::size_t b) const {
-    const std::uint32_t i = bv.i[b], j = bv.j[b];
-    const Vec3 r = bv.vector[b];
-    const Vec3 spin = gammaDot * unitVorticity();
-    const Vec3 t = dimer::bondRelativeVelocity(r, V[i].lin, V[j].lin + Vec3{gammaDot * r.y, 0, 0},
-                                               V[i].ang + spin, V[j].ang + spin);
-    const double a = norm(t), w = norm(V[j].ang - V[i].ang);
-    return a < w ? w : a;
+    return bondSpeedBound(densus::bondRates(bv.vector[b], V[bv.i[b]], V[bv.j[b]], gammaDot));
   }
 };
 
 struct BondStretchItem {  // | |r_ij| / s - 1 |
   BondView bv;
   __device__ double operator()(std::size_t b) const {
-    return bv.rest[b] > 0 ? fabs(norm(bv.vector[b]) / bv.rest[b] - 1) : 0.0;
+    return bondStretchDeviation(bv.vector[b], bv.rest[b]);
   }
 };
-
-struct BondVirials {
-  Sym3 prop, indep;
-};
-__host__ __device__ inline BondVirials operator+(const BondVirials& a, const BondVirials& b) {
-  return {a.prop + b.prop, a.indep + b.indep};
-}
 
 struct BondVirialItem {  // bondStress: the virial of both parts of one bond
   BondView bv;
@@ -111,18 +88,8 @@ struct BondVirialItem {  // bondStress: the virial of both parts of one bond
   const double* X;
   __device__ BondVirials operator()(std::size_t b) const {
     const std::uint32_t i = bv.i[b], j = bv.j[b];
-    const Vec3 r = bv.vector[b];
-    BondVirials out;
-    Vec3 f = dimer::springForce(law, r, bv.xiT[b], bv.xiA[b]).Fi;
-    if (dashpots) {
-      const Vec6 vi0 = loadVec6(X, i, 0), vj0 = loadVec6(X, j, 0);
-      const Vec6 Ui{vi0.lin, vi0.ang + unitVorticity()};
-      const Vec6 Uj{vj0.lin + Vec3{r.y, 0, 0}, vj0.ang + unitVorticity()};
-      out.prop = dimer::bondVirial(r, dimer::dashpotForce(law, r, Ui, Uj).Fi, twice);
-      f += dimer::dashpotForce(law, r, loadVec6(X, i, 1), loadVec6(X, j, 1)).Fi;
-    }
-    out.indep = dimer::bondVirial(r, f, twice);
-    return out;
+    return densus::bondVirials(law, bv.vector[b], bv.xiT[b], bv.xiA[b], dashpots, twice, loadVec6(X, i, 0),
+                       loadVec6(X, j, 0), loadVec6(X, i, 1), loadVec6(X, j, 1));
   }
 };
 

@@ -6,6 +6,7 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "core/cg_control.hpp"
 #include "physics/pair_stress.hpp"
 #include "device_model.cuh"
 #include "device_support.cuh"
@@ -174,21 +175,8 @@ std::array<PerColumn, 2> residualNorms(std::size_t n, const double* R, const dou
 void updateDirection(std::size_t n, const PerColumn& beta, const double* Z, double* P,
                      cudaStream_t stream);
 
-// The scalars of conjugate_gradient.cpp's loop, kept on the device by CudaBackend's CG so that
-// an iteration needs no host round trip. pq and sums are written by the iteration's reductions.
-enum CgFailure : int { kCgOk = 0, kCgNonFinite = 1, kCgNotPositive = 2, kCgStalled = 3 };
-struct CgControl {
-  double bb[2], rz[2], rr[2], alpha[2], beta[2];
-  double pq[2];    // (P.Q) per column
-  double sums[4];  // (R.Z)_0, (R.Z)_1, (R.R)_0, (R.R)_1
-  double windowBest[2];
-  double tol2;
-  int windowStart[2];
-  int done[2];
-  int iterations, maxIterations, stallIterations;
-  int failure;  // CgFailure
-  int active;   // 0 once the loop would have stopped: later iterations are no-ops
-};
+// The CG's control state (core/cg_control.hpp) lives on the device during a kernel-loop or
+// cluster solve, so that an iteration needs no host round trip.
 struct CgVectors {
   double *X, *R, *Z, *P, *Q;
   double* history;  // 2 values (relative residual per column) per iteration, maxIterations + 1
@@ -207,8 +195,7 @@ void reserveCgWorkspace(std::size_t n, Workspace& ws);
 
 // conjugate_gradient.cpp's options as the one-launch solve reads them.
 struct CgSetup {
-  double tol2;  // tolerance squared
-  int maxIterations, stallIterations;
+  CgLimits limits;
   bool warmStart;
 };
 // Whether this device launches thread-block clusters (sm_90 and later).

@@ -61,11 +61,8 @@ __global__ void preconditionerKernel(std::size_t n, ParticleView pt, PairView pv
                                      LeesEdwardsBox box, PhysicsParameters prm, double* out) {
   const std::size_t p = threadIndex();
   if (p >= n) return;
-  double block[36] = {0};
-  for (int c = 0; c < 3; ++c) {
-    block[c * 7] = dragTranslation(pt.radius[p]);
-    block[(c + 3) * 7] = dragRotation(pt.radius[p]);
-  }
+  double block[36];
+  setDragBlock(pt.radius[p], block);
   for (std::uint32_t e = hv.start[p]; e < hv.start[p + 1]; ++e) {
     const OperatorEntry h = hv.rows[e];
     lubrication::addSelfBlock(rows::rowBlock(hv, h, pt, pv, box, prm), h.first, block);
@@ -137,10 +134,10 @@ __global__ void directionKernel(std::size_t size, double b0, double b1, const do
   P[idx] = Z[idx] + (columnOf(idx) == 0 ? b0 : b1) * P[idx];
 }
 
-// ---- device-resident CG: the host loop's scalar logic (operator_rows.cuh), on one thread ----
+// ---- device-resident CG: the control's scalar steps (core/cg_control.hpp), on one thread ----
 
 __global__ void cgAlphaKernel(std::size_t, CgControl* ctl) {
-  if (threadIndex() == 0 && ctl->active != 0) rows::cgAlpha(*ctl);
+  if (threadIndex() == 0 && ctl->active != 0) cgAlpha(*ctl);
 }
 
 __global__ void cgAdvanceKernel(std::size_t size, const CgControl* ctl, const double* P,
@@ -153,7 +150,9 @@ __global__ void cgAdvanceKernel(std::size_t size, const CgControl* ctl, const do
 }
 
 __global__ void cgControlKernel(std::size_t, CgControl* ctl, double* history) {
-  if (threadIndex() == 0 && ctl->active != 0) rows::cgControl(*ctl, history);
+  if (threadIndex() != 0 || ctl->active == 0) return;
+  cgAdvance(*ctl);
+  recordResidual(*ctl, history);
 }
 
 // P = Z + beta P; beta is 0 for done columns, as on the host.

@@ -1,7 +1,8 @@
 #pragma once
-// Device pieces of the resistance operator and of the CG loop shared by the kernel-per-step path
-// (operator_kernels.cu) and the one-launch solve of small systems (cluster_cg.cu), so that each
-// row formula, its order of summation and the loop's scalar logic exist once.
+// Device pieces of the resistance operator shared by the kernel-per-step path (operator_kernels.cu)
+// and the one-launch solve of small systems (cluster_cg.cu): the row's schedule over lanes, its
+// loads and its order of summation (the terms come from src/physics, the CG's scalar logic from
+// core/cg_control.hpp).
 #include "launchers.cuh"
 
 namespace densus::cuda::rows {
@@ -80,10 +81,9 @@ __device__ inline RowResult resistanceRow(bool valid, std::size_t p, unsigned la
   RowResult out;
   if (!valid || lane != 0) return out;
   const double radius = __ldg(pt.radius + p);
-  const double at = dragTranslation(radius), ar = dragRotation(radius);
   const Vec6 x0 = loadVec6(x, p, 0), x1 = loadVec6(x, p, 1);
-  y0 = Vec6{at * x0.lin, ar * x0.ang} + y0;
-  y1 = Vec6{at * x1.lin, ar * x1.ang} + y1;
+  y0 = dragRow(radius, x0) + y0;
+  y1 = dragRow(radius, x1) + y1;
   if (hv.bondOf != nullptr && __ldg(hv.bondOf + p) >= 0) {  // the bond dashpot row (cpu bondRow)
     const int b = __ldg(hv.bondOf + p);
     const std::uint32_t i = __ldg(hv.bondI + b), j = __ldg(hv.bondJ + b);
@@ -117,74 +117,6 @@ __device__ inline double preconditionValue(std::size_t p, int a, bool blockJacob
   double s = 0;
   for (int b = 0; b < 6; ++b) s += __ldg(m + b) * r6[b];
   return s;
-}
-
-// ---- the scalar logic of conjugate_gradient.cpp's loop on a CgControl ----
-
-__device__ inline double relativeResidual(const CgControl& ctl, int c) {
-  return ctl.bb[c] > 0 ? sqrt(ctl.rr[c] / ctl.bb[c]) : 0.0;
-}
-
-// The state before the first iteration, from bb, rz and rr (tol2, maxIterations and
-// stallIterations already set); history[0, 1] the starting relative residuals.
-__device__ inline void cgStart(CgControl& ctl, const double bb[2], const double rz[2],
-                               const double rr[2], double* history) {
-  ctl.iterations = 0;
-  ctl.failure = kCgOk;
-  for (int c = 0; c < 2; ++c) {
-    ctl.bb[c] = bb[c];
-    ctl.rz[c] = rz[c];
-    ctl.rr[c] = rr[c];
-    ctl.windowBest[c] = rr[c];
-    ctl.windowStart[c] = 0;
-    ctl.alpha[c] = ctl.beta[c] = 0.0;
-    ctl.done[c] = bb[c] == 0 || rr[c] <= ctl.tol2 * bb[c];
-  }
-  if (!isfinite(bb[0] + bb[1] + rr[0] + rr[1])) ctl.failure = kCgNonFinite;
-  ctl.active = ctl.failure == kCgOk && !(ctl.done[0] && ctl.done[1]) && ctl.maxIterations > 0;
-  if (history != nullptr)
-    for (int c = 0; c < 2; ++c) history[c] = relativeResidual(ctl, c);
-}
-
-// alpha = rz / pq per column not done; a non-finite or non-positive pq stops the loop before the
-// iterate moves.
-__device__ inline void cgAlpha(CgControl& ctl) {
-  for (int c = 0; c < 2; ++c) {
-    ctl.alpha[c] = 0.0;
-    if (ctl.done[c]) continue;
-    if (!isfinite(ctl.pq[c])) ctl.failure = kCgNonFinite;
-    else if (ctl.pq[c] <= 0) ctl.failure = kCgNotPositive;
-    else ctl.alpha[c] = ctl.rz[c] / ctl.pq[c];
-  }
-  if (ctl.failure != kCgOk) ctl.active = 0;
-}
-
-// The bookkeeping after the iterate moved, from ctl.sums: convergence, beta, stall windows,
-// history (when not null).
-__device__ inline void cgControl(CgControl& ctl, double* history) {
-  ++ctl.iterations;
-  for (int c = 0; c < 2; ++c) {
-    ctl.beta[c] = 0.0;
-    if (ctl.done[c]) continue;
-    const double rzNew = ctl.sums[c];
-    ctl.rr[c] = ctl.sums[2 + c];
-    if (!isfinite(ctl.rr[c]) || !isfinite(rzNew)) ctl.failure = kCgNonFinite;
-    ctl.done[c] = ctl.rr[c] <= ctl.tol2 * ctl.bb[c];
-    ctl.beta[c] = ctl.done[c] ? 0.0 : rzNew / ctl.rz[c];
-    ctl.rz[c] = rzNew;
-    if (ctl.rr[c] < 0.81 * ctl.windowBest[c]) {
-      ctl.windowBest[c] = ctl.rr[c];
-      ctl.windowStart[c] = ctl.iterations;
-    } else if (!ctl.done[c] && ctl.stallIterations > 0 &&
-               ctl.iterations - ctl.windowStart[c] >= ctl.stallIterations) {
-      ctl.failure = kCgStalled;
-    }
-  }
-  if (history != nullptr)
-    for (int c = 0; c < 2; ++c) history[2 * ctl.iterations + c] = relativeResidual(ctl, c);
-  if (ctl.failure != kCgOk || (ctl.done[0] && ctl.done[1]) ||
-      ctl.iterations >= ctl.maxIterations)
-    ctl.active = 0;
 }
 
 }  // namespace densus::cuda::rows

@@ -1,6 +1,6 @@
 // Per-pair work of the CUDA backend: geometry, contact state and flags, the compact operator
-// rows, the right-hand-side gathers, stresslets, the velocity bound and the moves. Each kernel is
-// one loop of cpu_backend.cpp, with the same expressions in the same order.
+// rows, the right-hand-side gathers, stresslets, the velocity bound and the moves. Each kernel
+// schedules one loop of cpu_backend.cpp over threads and calls the same src/physics terms.
 #include <limits>
 
 #include "launchers.cuh"
@@ -20,39 +20,19 @@ __global__ void geometryKernel(std::size_t count, ParticleView pt, LeesEdwardsBo
   const std::uint32_t i = pairI[k], j = pairJ[k];
   const Vec3 d = box.minimumImage(pt.position[j] - pt.position[i]);
   separation[k] = d;
-  gap[k] = 2 * (norm(d) - pt.radius[i] - pt.radius[j]) / (pt.radius[i] + pt.radius[j]);
+  gap[k] = reducedGap(norm(d), pt.radius[i], pt.radius[j]);
 }
 
-// updateContacts: §5.1 creation at h <= 0 and destruction at h > 0, projection and Coulomb for
-// frictional contacts, then the lubrication and repulsion flags from h.
+// updateContacts: the contact state and effect flags of each pair (physics/pair_state.hpp).
 __global__ void contactStateKernel(std::size_t count, ParticleView pt, PairView pv,
                                    PhysicsParameters prm, bool friction, std::uint8_t* flags,
                                    Vec3* stretch) {
   const std::size_t k = threadIndex();
   if (k >= count) return;
-  const double h = pv.gap[k];
-  std::uint8_t f = flags[k] & (InContact | Sticking);
-  if (prm.contact) {
-    if ((f & InContact) && h > 0) {
-      f = 0;
-      if (friction) stretch[k] = Vec3{};
-    } else if (!(f & InContact) && h <= 0) {
-      f = InContact | Sticking;
-      if (friction) stretch[k] = Vec3{};
-    }
-    if ((f & InContact) && friction) {
-      const std::uint32_t i = pv.i[k], j = pv.j[k];
-      const Vec3 n = unitNormal(pv, k);
-      Vec3 xi = stretch[k];
-      const bool sticks =
-          contact::projectAndCoulomb(prm.contactLaw, pt.radius[i], pt.radius[j], h, n, xi);
-      stretch[k] = xi;
-      f = InContact | (sticks ? Sticking : 0);
-    }
-  }
-  if (prm.lubrication && !(f & InContact) && h > 0 && h <= prm.lubricationRange) f |= Lubricated;
-  if (prm.repulsion && h <= prm.repulsionLaw.cutoff) f |= Repulsive;
-  flags[k] = f;
+  Vec3 xi = friction ? stretch[k] : Vec3{};
+  flags[k] = updatePairState(prm, friction, pt.radius[pv.i[k]], pt.radius[pv.j[k]],
+                             pv.separation[k], pv.gap[k], flags[k], xi);
+  if (friction) stretch[k] = xi;
 }
 
 // 1 for pairs in the operator (lubricated or in contact), 0 past the end (for the scan's total).
@@ -60,7 +40,7 @@ __global__ void operatorMarkKernel(std::size_t count, std::size_t pairs, const s
                                 std::uint32_t* mark) {
   const std::size_t k = threadIndex();
   if (k >= count) return;
-  mark[k] = k < pairs && (flags[k] & (Lubricated | InContact)) ? 1u : 0u;
+  mark[k] = k < pairs && inOperator(flags[k]) ? 1u : 0u;
 }
 
 // operatorPairs[block] = pair, blocks in pair order.
@@ -78,7 +58,7 @@ __global__ void operatorRowCountKernel(std::size_t count, std::size_t n, PairVie
   std::uint32_t c = 0;
   if (p < n)
     for (std::uint32_t e = pv.rowStart[p]; e < pv.rowStart[p + 1]; ++e)
-      if (pv.flags[pv.rowPairs[e] >> 1] & (Lubricated | InContact)) ++c;
+      if (inOperator(pv.flags[pv.rowPairs[e] >> 1])) ++c;
   rowCount[p] = c;
 }
 
@@ -90,7 +70,7 @@ __global__ void operatorRowFillKernel(std::size_t n, PairView pv, const std::uin
   std::size_t out = operatorStart[p];
   for (std::uint32_t e = pv.rowStart[p]; e < pv.rowStart[p + 1]; ++e) {
     const std::uint32_t k = pv.rowPairs[e] >> 1;
-    if (pv.flags[k] & (Lubricated | InContact)) rows[out++] = {k, blockOf[k], (pv.rowPairs[e] & 1) == 0};
+    if (inOperator(pv.flags[k])) rows[out++] = {k, blockOf[k], (pv.rowPairs[e] & 1) == 0};
   }
 }
 
@@ -102,10 +82,9 @@ __device__ void gatherRow(const PairView& pv, std::size_t p, std::uint8_t flag, 
   for (std::uint32_t e = pv.rowStart[p]; e < pv.rowStart[p + 1]; ++e) {
     const std::uint32_t k = pv.rowPairs[e] >> 1;
     if (!(pv.flags[k] & flag)) continue;
-    Vec6 t0, t1;
-    term(k, (pv.rowPairs[e] & 1) == 0, t0, t1);
-    c0 += t0;
-    c1 += t1;
+    const ColumnTerms t = term(k, (pv.rowPairs[e] & 1) == 0);
+    c0 += t.rate;
+    c1 += t.indep;
   }
   storeVec6(B, p, 0, c0);
   storeVec6(B, p, 1, c1);
@@ -116,14 +95,9 @@ __global__ void rhsLubricationKernel(std::size_t n, ParticleView pt, PairView pv
                                      PhysicsParameters prm, double* B) {
   const std::size_t p = threadIndex();
   if (p >= n) return;
-  gatherRow(pv, p, Lubricated, B, [&](std::uint32_t k, bool first, Vec6& t0, Vec6& t1) {
-    const double ai = pt.radius[pv.i[k]], aj = pt.radius[pv.j[k]];
-    const auto c = lubrication::prefactors(ai, aj);
-    const auto f = lubrication::strainForce(c, unitNormal(pv, k),
-                                            lubrication::gapFactors(pv.gap[k], prm.delta),
-                                            unitStrain());
-    t0 = first ? Vec6{f.Fi, f.Ti} : Vec6{f.Fj, f.Tj};
-    t1 = Vec6{};
+  gatherRow(pv, p, Lubricated, B, [&](std::uint32_t k, bool first) {
+    return lubricationRhs(prm, pt.radius[pv.i[k]], pt.radius[pv.j[k]], pv.separation[k], pv.gap[k],
+                          first);
   });
 }
 
@@ -132,20 +106,9 @@ __global__ void rhsContactKernel(std::size_t n, ParticleView pt, PairView pv, Ph
                                  double* B) {
   const std::size_t p = threadIndex();
   if (p >= n) return;
-  gatherRow(pv, p, InContact, B, [&](std::uint32_t k, bool first, Vec6& t0, Vec6& t1) {
-    const double ai = pt.radius[pv.i[k]], aj = pt.radius[pv.j[k]];
-    const Vec3 n = unitNormal(pv, k);
-    // Dashpot on the affine motion, in the frame where i's affine velocity is 0.
-    const auto res = contact::dashpotResistance(prm.contactLaw, ai, aj, n);
-    const Vec6 Ui{{}, unitVorticity()}, Uj{affineRelative(pv, k, 1.0), unitVorticity()};
-    Vec6 dash = -1.0 * lubrication::applyRow(res, first, Ui, Uj);
-    if (prm.dashpotTorqueFromForce) {  // compat: the reference's a n x F torque (§5.4)
-      const Vec3 Fi = -1.0 * lubrication::applyRow(res, true, Ui, Uj).lin;
-      dash.ang = (first ? ai : aj) * cross(n, Fi);
-    }
-    const auto spring = contact::springForce(prm.contactLaw, ai, aj, pv.gap[k], n, stretchOf(pv, k));
-    t0 = dash;
-    t1 = first ? Vec6{spring.Fi, spring.Ti} : Vec6{-spring.Fi, spring.Tj};
+  gatherRow(pv, p, InContact, B, [&](std::uint32_t k, bool first) {
+    return contactRhs(prm, pt.radius[pv.i[k]], pt.radius[pv.j[k]], pv.separation[k], pv.gap[k],
+                      stretchOf(pv, k), first);
   });
 }
 
@@ -154,19 +117,15 @@ __global__ void rhsRepulsionKernel(std::size_t n, ParticleView pt, PairView pv,
                                    PhysicsParameters prm, double* B) {
   const std::size_t p = threadIndex();
   if (p >= n) return;
-  gatherRow(pv, p, Repulsive, B, [&](std::uint32_t k, bool first, Vec6& t0, Vec6& t1) {
-    const double ai = pt.radius[pv.i[k]], aj = pt.radius[pv.j[k]];
-    const Vec3 f = repulsion::forceOnI(prm.repulsionLaw, ai, aj, norm(pv.separation[k]),
-                                       unitNormal(pv, k));
-    t0 = Vec6{};
-    t1 = Vec6{first ? f : -f, {}};
+  gatherRow(pv, p, Repulsive, B, [&](std::uint32_t k, bool first) {
+    return repulsionRhs(prm, pt.radius[pv.i[k]], pt.radius[pv.j[k]], pv.separation[k], first);
   });
 }
 
 // V = gamma_dot X0 + X1.
 __global__ void currentVelocityKernel(std::size_t n, const double* X, double gammaDot, Vec6* V) {
   const std::size_t p = threadIndex();
-  if (p < n) V[p] = gammaDot * loadVec6(X, p, 0) + loadVec6(X, p, 1);
+  if (p < n) V[p] = velocityOf(gammaDot, loadVec6(X, p, 0), loadVec6(X, p, 1));
 }
 
 __global__ void slidingRateKernel(std::size_t count, ParticleView pt, PairView pv, const Vec6* V,
@@ -183,7 +142,7 @@ __global__ void predictorParticleKernel(std::size_t n, const Vec6* V, const Vec3
                                         Vec3* displacement, Vec3* position) {
   const std::size_t p = threadIndex();
   if (p >= n) return;
-  const Vec3 d = dt * (V[p].lin + Vec3{gammaDot * savedPosition[p].y, 0, 0});
+  const Vec3 d = predictorDisplacement(V[p], savedPosition[p], gammaDot, dt);
   displacement[p] = d;
   position[p] = box.wrap(savedPosition[p] + d);
 }
@@ -192,7 +151,7 @@ __global__ void predictorStretchKernel(std::size_t count, const std::uint8_t* fl
                                        const Vec3* savedStretch, const Vec3* rate, double dt,
                                        Vec3* stretch) {
   const std::size_t k = threadIndex();
-  if (k < count && (flags[k] & InContact)) stretch[k] = savedStretch[k] + dt * rate[k];
+  if (k < count && (flags[k] & InContact)) stretch[k] = densus::predictorStretch(savedStretch[k], rate[k], dt);
 }
 
 // Contacts that exist at the step's start are advanced with the mean rate (Heun); the rate at the
@@ -206,8 +165,8 @@ __global__ void correctorContactKernel(std::size_t count, std::uint8_t* flags,
   const bool atPredictor = flags[k] & InContact;
   flags[k] = savedFlags[k];
   if (!friction || !(savedFlags[k] & InContact)) return;
-  const Vec3 second = atPredictor ? rateCorrector[k] : ratePredictor[k];
-  stretch[k] = savedStretch[k] + (0.5 * dt) * (ratePredictor[k] + second);
+  stretch[k] = correctorContactStretch(savedStretch[k], ratePredictor[k], rateCorrector[k],
+                                       atPredictor, dt);
 }
 
 // The affine part of the corrector displacement uses the unwrapped predictor position.
@@ -218,43 +177,23 @@ __global__ void correctorParticleKernel(std::size_t n, const Vec6* V, const Vec6
                                         Vec3* displacementSinceBuild) {
   const std::size_t p = threadIndex();
   if (p >= n) return;
-  const Vec3 affine{gammaDot * (savedPosition[p].y + displacementPredictor[p].y), 0, 0};
-  const Vec3 second = dt * (V[p].lin + affine);
-  position[p] = box.wrap(savedPosition[p] + 0.5 * (displacementPredictor[p] + second));
-  displacementSinceBuild[p] += (0.5 * dt) * (velocityPredictor[p].lin + V[p].lin);
+  position[p] = box.wrap(savedPosition[p] + correctorDisplacement(V[p], savedPosition[p],
+                                                                 displacementPredictor[p], gammaDot, dt));
+  displacementSinceBuild[p] += nonAffineDisplacement(velocityPredictor[p], V[p], dt);
 }
 
 // ---- reduction items (evaluated inside CUB's reduction) ----
 
-struct PairCounts {
-  int pairs, lubricated, contacts, frictional, sliding, repulsive;
-  double minGap;
-};
 struct PairCountsOp {
   __host__ __device__ PairCounts operator()(const PairCounts& a, const PairCounts& b) const {
-    return {a.pairs + b.pairs,         a.lubricated + b.lubricated, a.contacts + b.contacts,
-            a.frictional + b.frictional, a.sliding + b.sliding,     a.repulsive + b.repulsive,
-            a.minGap < b.minGap ? a.minGap : b.minGap};
+    return combine(a, b);
   }
 };
 struct PairCountsItem {
   const std::uint8_t* flags;
   const double* gap;
   bool frictional;  // mu > 0
-  __device__ PairCounts operator()(std::size_t k) const {
-    const std::uint8_t f = flags[k];
-    PairCounts c{1, 0, 0, 0, 0, 0, gap[k]};
-    if (f & Lubricated) c.lubricated = 1;
-    if (f & Repulsive) c.repulsive = 1;
-    if (f & InContact) {
-      c.contacts = 1;
-      if (frictional) {
-        c.frictional = 1;
-        if (!(f & Sticking)) c.sliding = 1;
-      }
-    }
-    return c;
-  }
+  __device__ PairCounts operator()(std::size_t k) const { return countPair(flags[k], gap[k], frictional); }
 };
 
 struct ContactItem {
@@ -270,7 +209,7 @@ struct StressItem {
   const double* X;
   __device__ StressSums operator()(std::size_t k) const {
     const std::uint8_t f = pv.flags[k];
-    if (!(f & (Lubricated | InContact | Repulsive))) return StressSums{};
+    if (!interacts(f)) return StressSums{};
     const std::uint32_t i = pv.i[k], j = pv.j[k];
     return pairStress(prm, f & Lubricated, f & InContact, f & Repulsive, pt.radius[i], pt.radius[j],
                       pv.separation[k], pv.gap[k], loadVec6(X, i, 0), loadVec6(X, j, 0),
@@ -296,16 +235,9 @@ struct PairSpeedItem {
   double gammaDot, range;
   bool friction;
   __device__ double operator()(std::size_t k) const {
-    const bool touching = pv.flags[k] & InContact;
-    if (pv.gap[k] > range && !touching) return 0.0;
     const std::uint32_t i = pv.i[k], j = pv.j[k];
-    const Vec3 n = unitNormal(pv, k);
-    double v = fabs(dot(n, V[j].lin - V[i].lin + affineRelative(pv, k, gammaDot)));
-    if (touching && friction) {
-      const double s = norm(slidingVelocity(pt, pv, V, static_cast<std::uint32_t>(k), gammaDot));
-      v = v < s ? s : v;
-    }
-    return v;
+    return pairSpeedBound(range, friction, pv.flags[k], pv.gap[k], pv.separation[k], pt.radius[i],
+                          pt.radius[j], V[i], V[j], gammaDot);
   }
 };
 
@@ -355,7 +287,8 @@ OperatorCounts buildOperatorRows(const PairView& pv, std::size_t n, OperatorScra
 }
 
 PairStatistics pairStatistics(const PairView& pv, double mu, Workspace& ws) {
-  const PairCounts init{0, 0, 0, 0, 0, 0, std::numeric_limits<double>::infinity()};
+  PairCounts init;
+  init.minGap = std::numeric_limits<double>::infinity();
   const PairCounts c = detail::transformReduce(pv.count, PairCountsItem{pv.flags, pv.gap, mu > 0},
                                                PairCountsOp{}, init, ws);
   PairStatistics s;
