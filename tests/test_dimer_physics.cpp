@@ -11,6 +11,7 @@
 #include "physics/box.hpp"
 #include "core/order_parameter.hpp"
 #include "physics/dimer_bond.hpp"
+#include "physics/rigid_body.hpp"
 #include "test_support.hpp"
 
 using namespace densus;
@@ -456,4 +457,82 @@ TEST(Interlocking, AcrossTheLeesEdwardsBoundary) {
   const std::vector<std::uint32_t> I{static_cast<std::uint32_t>(A)}, J{static_cast<std::uint32_t>(B)};
   EXPECT_EQ(interlockingCosines(c.box, c.position, c.radius, c.partner, I, J).size(), 2u);
   EXPECT_TRUE(interlockingCosines(unshifted, c.position, c.radius, c.partner, I, J).empty());
+}
+
+// The rigid-body kinematics of physics/rigid_body.hpp (every backend's per-body terms).
+namespace {
+
+Vec3 randomVec3(std::mt19937_64& rng) {
+  std::normal_distribution<double> g(0, 1);
+  return {g(rng), g(rng), g(rng)};
+}
+Vec6 randomVec6(std::mt19937_64& rng) { return {randomVec3(rng), randomVec3(rng)}; }
+double inner(Vec6 a, Vec6 b) { return dot(a.lin, b.lin) + dot(a.ang, b.ang); }
+
+}  // namespace
+
+TEST(RigidBodyTerms, MemberVelocityAndWrenchAreAdjoint) {
+  // Pi^T is the adjoint of Pi: sum over members of f_p . (Pi X)_p = X . (Pi^T f), for any X, f.
+  std::mt19937_64 rng(7);
+  for (int trial = 0; trial < 20; ++trial) {
+    const Vec6 X = randomVec6(rng);
+    const Vec3 arms[2] = {randomVec3(rng), randomVec3(rng)};
+    Vec6 wrench{};
+    double work = 0;
+    for (const Vec3& arm : arms) {
+      const Vec6 f = randomVec6(rng);
+      work += inner(f, memberVelocity(X, arm, false));
+      addMemberWrench(wrench, f, arm);
+    }
+    EXPECT_NEAR(work, inner(X, wrench), 1e-12 * (1 + std::fabs(work)));
+  }
+  // The strain offset -E^.arm acts on the translation only.
+  const Vec6 still = memberVelocity(Vec6{}, {2, 4, 6}, true);
+  EXPECT_EQ(still.lin.x, -2.0);
+  EXPECT_EQ(still.lin.y, -1.0);
+  EXPECT_EQ(still.lin.z, 0.0);
+}
+
+TEST(RigidBodyTerms, ProjectedBlockIsTTransposeMTToRoundOff) {
+  // The shared loop against Eigen's T^T M T (the CPU backend's former product): the rigid
+  // trajectories moved by this round-off only (same CG iterations, gamma_dot to 2e-13 over 200
+  // steps of scenes/dimers_alpha15_phi050.toml with dimer.bond = "rigid").
+  using Matrix6 = Eigen::Matrix<double, 6, 6, Eigen::RowMajor>;
+  std::mt19937_64 rng(11);
+  for (int trial = 0; trial < 20; ++trial) {
+    Matrix6 A = Matrix6::Random();
+    const Matrix6 M = A * A.transpose() + 6 * Matrix6::Identity();
+    const Vec3 a = randomVec3(rng);
+    Matrix6 T = Matrix6::Identity();
+    T.block<3, 3>(0, 3) << 0, a.z, -a.y, -a.z, 0, a.x, a.y, -a.x, 0;
+    const Matrix6 want = T.transpose() * M * T;
+    double got[36] = {0};
+    addProjectedBlock(M.data(), a, got);
+    for (int k = 0; k < 36; ++k) EXPECT_NEAR(got[k], want.data()[k], 1e-13 * want.norm()) << k;
+    // T maps body velocities to member velocities as memberVelocity does.
+    const Vec6 X = randomVec6(rng);
+    Eigen::Matrix<double, 6, 1> x;
+    x << X.lin.x, X.lin.y, X.lin.z, X.ang.x, X.ang.y, X.ang.z;
+    const Eigen::Matrix<double, 6, 1> v = T * x;
+    const Vec6 m = memberVelocity(X, a, false);
+    EXPECT_NEAR(v[0], m.lin.x, 1e-13);
+    EXPECT_NEAR(v[1], m.lin.y, 1e-13);
+    EXPECT_NEAR(v[2], m.lin.z, 1e-13);
+  }
+}
+
+TEST(RigidBodyTerms, MovesKeepTheBondLength) {
+  std::mt19937_64 rng(3);
+  LeesEdwardsBox box;
+  box.L = 20;
+  box.shift = 3.1;
+  for (int trial = 0; trial < 20; ++trial) {
+    const Vec3 first{10, 19.6, 10}, bond = 1.0 * unit(randomVec3(rng));
+    const BodyFrame frame = bodyFrame(box, first, box.wrap(first + bond));
+    const BodyMotion motion{randomVec3(rng), 3.0 * randomVec3(rng)};
+    const MemberPositions moved = moveBody(box, frame, motion, 0.1);
+    EXPECT_NEAR(norm(box.minimumImage(moved.second - moved.first)), 1.0, 1e-13);
+    const Vec3 turned = rotate(bond, 3.0 * randomVec3(rng));
+    EXPECT_NEAR(norm(turned), 1.0, 1e-14);
+  }
 }

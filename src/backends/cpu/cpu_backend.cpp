@@ -8,6 +8,7 @@
 #include <limits>
 #include <stdexcept>
 
+#include "core/backend_accounting.hpp"
 #include "physics/dimer_bond_terms.hpp"
 #include "physics/pair_state.hpp"
 #include "physics/pair_stress.hpp"
@@ -41,6 +42,17 @@ struct Sums2 {
   }
 };
 
+// Per-column sums over the 12 values of each of n unknowns, in fixed blocks: add(idx, c, sums).
+template <class Add>
+Sums2 columnSums(std::size_t n, Add&& add) {
+  return deterministicSum<Sums2>(n, [&](std::size_t begin, std::size_t end) {
+    Sums2 t;
+    for (std::size_t p = begin; p < end; ++p)
+      for (int c = 0; c < 2; ++c)
+        for (int k = 0; k < 6; ++k) add(p * kStride + c * 6 + k, c, t);
+    return t;
+  });
+}
 
 void store(std::vector<double>& v, std::size_t p, int column, const Vec6& x) {
   double* d = v.data() + p * kStride + column * 6;
@@ -109,9 +121,8 @@ void CpuBackend::upload(const SimulationState& state) {
     bondOf_.assign(n_, -1);
     for (std::size_t b = 0; b < bonds_.size(); ++b)
       bondOf_[bonds_[b].i] = bondOf_[bonds_[b].j] = static_cast<int>(b);
-    counters_.storage_bytes["bond"] = static_cast<std::int64_t>(
-        bonds_.size() * (2 * sizeof(DimerBond) + 5 * sizeof(Vec3)) + n_ * sizeof(int));
   }
+  recordBondStorage(counters_, bonds_.size(), n_);
   buildBodies();
   for (auto& v : vectors_) v.assign(unknowns_ * kStride, 0.0);
   listValid_ = false;
@@ -275,14 +286,7 @@ PairStatistics CpuBackend::pairStatistics() {
   c.minGap = std::numeric_limits<double>::infinity();
   const bool friction = params_.contactLaw.mu > 0;
   for (std::size_t k = 0; k < pairs_.size(); ++k) c = combine(c, countPair(flags_[k], gap_[k], friction));
-  PairStatistics s;
-  s.pairs = c.pairs;
-  s.lubricated = c.lubricated;
-  s.contacts = c.contacts;
-  s.frictional = c.frictional;
-  s.sliding = c.sliding;
-  s.repulsive = c.repulsive;
-  s.minGap = c.minGap;
+  PairStatistics s = densus::pairStatistics(c);
   s.bonds = static_cast<int>(bonds_.size());
   for (std::size_t b = 0; b < bonds_.size(); ++b)
     s.maxBondStretch = std::max(s.maxBondStretch, bondStretchDeviation(bondVector_[b], bonds_[b].rest));
@@ -391,20 +395,14 @@ void CpuBackend::prepareOperator() {
   }
   if (rigid()) bodyPreconditioner();
   // Storage per effect (peak), for the summary.
-  std::int64_t lubricated = 0, contacts = 0;
-  for (std::uint32_t k : operatorPairs_) (flags_[k] & InContact ? contacts : lubricated)++;
-  const std::int64_t blockBytes = stored ? sizeof(lubrication::PairResistance) : 0;
-  auto peak = [&](const char* effect, std::int64_t bytes) {
-    std::int64_t& b = counters_.storage_bytes[effect];
-    b = std::max(b, bytes);
-  };
-  if (params_.lubrication) peak("lubrication", lubricated * blockBytes);
-  if (params_.contact)
-    peak("contact", contacts * blockBytes + static_cast<std::int64_t>(savedFlags_.capacity()));
-  if (frictional())
-    peak("friction", static_cast<std::int64_t>((stretch_.capacity() + savedStretch_.capacity() +
-                                                ratePredictor_.capacity() + rateCorrector_.capacity()) *
-                                               sizeof(Vec3)));
+  PairStorage storage;
+  for (std::uint32_t k : operatorPairs_) (flags_[k] & InContact ? storage.contactBlocks : storage.lubricatedBlocks)++;
+  storage.blockBytes = stored ? sizeof(lubrication::PairResistance) : 0;
+  storage.contactStateBytes = static_cast<std::int64_t>(savedFlags_.capacity());
+  storage.frictionBytes = static_cast<std::int64_t>(
+      (stretch_.capacity() + savedStretch_.capacity() + ratePredictor_.capacity() + rateCorrector_.capacity()) *
+      sizeof(Vec3));
+  recordPairStorage(counters_, params_, frictional(), storage);
   tally("prepare_operator", timer.seconds());
 }
 
@@ -480,17 +478,7 @@ void CpuBackend::applyPreconditioner(const std::vector<double>& r, std::vector<d
 PerColumn CpuBackend::dot(SolverVector a, SolverVector b) {
   const std::vector<double>& x = vectors_[static_cast<int>(a)];
   const std::vector<double>& y = vectors_[static_cast<int>(b)];
-  const Sums2 s = deterministicSum<Sums2>(unknowns_, [&](std::size_t begin, std::size_t end) {
-    Sums2 t;
-    for (std::size_t p = begin; p < end; ++p)
-      for (int c = 0; c < 2; ++c)
-        for (int k = 0; k < 6; ++k) {
-          const std::size_t idx = p * kStride + c * 6 + k;
-          t.a[c] += x[idx] * y[idx];
-        }
-    return t;
-  });
-  return s.a;
+  return columnSums(unknowns_, [&](std::size_t idx, int c, Sums2& t) { t.a[c] += x[idx] * y[idx]; }).a;
 }
 
 void CpuBackend::zero(SolverVector v) {
@@ -537,16 +525,9 @@ std::array<PerColumn, 2> CpuBackend::updateIterate(const PerColumn& alpha) {
         R[idx] -= alpha[c] * Q[idx];
       }
   applyPreconditioner(R, Z);
-  const Sums2 s = deterministicSum<Sums2>(unknowns_, [&](std::size_t begin, std::size_t end) {
-    Sums2 t;
-    for (std::size_t p = begin; p < end; ++p)
-      for (int c = 0; c < 2; ++c)
-        for (int k = 0; k < 6; ++k) {
-          const std::size_t idx = p * kStride + c * 6 + k;
-          t.a[c] += R[idx] * Z[idx];
-          t.b[c] += R[idx] * R[idx];
-        }
-    return t;
+  const Sums2 s = columnSums(unknowns_, [&](std::size_t idx, int c, Sums2& t) {
+    t.a[c] += R[idx] * Z[idx];
+    t.b[c] += R[idx] * R[idx];
   });
   tally("cg_vector", timer.seconds());
   return {s.a, s.b};
@@ -586,14 +567,7 @@ StressSplit CpuBackend::stresslets() {
     }
     return t;
   });
-  const double inverseVolume = 1.0 / (box_.L * box_.L * box_.L);
-  StressSplit split;
-  split.prop.solvent = Sym3{0, 0, 0, 2 * (1.0 / (6 * M_PI)) * 0.5, 0, 0};  // 2 eta_f E^
-  split.prop.hydrodynamic = inverseVolume * s.propHydro;
-  split.prop.contact = inverseVolume * s.propContact;
-  split.indep.hydrodynamic = inverseVolume * s.indepHydro;
-  split.indep.contact = inverseVolume * s.indepContact;
-  split.indep.repulsion = inverseVolume * s.indepRepulsion;
+  StressSplit split = pairStressSplit(s, box_.L);
   if (dimers() && !rigid()) bondStress(split);
   if (rigid()) bodyBondStress(split);
   tally("stresslets", timer.seconds());

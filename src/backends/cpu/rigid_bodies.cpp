@@ -2,25 +2,16 @@
 // the resistance problem is solved for the bodies' velocities (R_FU projected on rigid motions,
 // still matrix-free), the internal bond force follows from each sphere's force balance and
 // enters the stress once, and the bodies move by exact rotations, so the aspect ratio is exact.
-//
-// In non-affine variables a sphere of a body moves with v = V + W x arm - E.arm, w = W, where
-// arm = r_p - r_c: the rigid body does not follow the strain part of the flow. With
-// V_sphere = Pi X - gamma_dot e (e = E^.arm) the projected system is
-//   Pi^T R Pi X = Pi^T (B + R e gamma_dot),
-// the constraint forces dropping out of Pi^T (they sum to zero force and torque per body).
-#include <Eigen/Dense>
+// The kinematics per body are physics/rigid_body.hpp's; this file schedules and stores them.
 #include <cmath>
 
-#include "physics/dimer_bond.hpp"
 #include "cpu_backend.hpp"
+#include "physics/rigid_body.hpp"
 
 namespace densus::cpu {
 namespace {
 
 constexpr std::size_t kStride = 12;
-const Vec3 kUnitVorticity{0, 0, -0.5};
-
-Vec3 strainTimes(Vec3 arm) { return {0.5 * arm.y, 0.5 * arm.x, 0}; }  // E^ . arm
 
 Vec6 load(const std::vector<double>& v, std::size_t p, int c) {
   const double* d = v.data() + p * kStride + c * 6;
@@ -30,15 +21,6 @@ Vec6 load(const std::vector<double>& v, std::size_t p, int c) {
 void save(std::vector<double>& v, std::size_t p, int c, const Vec6& x) {
   double* d = v.data() + p * kStride + c * 6;
   d[0] = x.lin.x; d[1] = x.lin.y; d[2] = x.lin.z; d[3] = x.ang.x; d[4] = x.ang.y; d[5] = x.ang.z;
-}
-
-// Rotation of v by the angle |theta| about theta (Rodrigues).
-Vec3 rotate(Vec3 v, Vec3 theta) {
-  const double angle = norm(theta);
-  if (angle == 0) return v;
-  const Vec3 k = (1.0 / angle) * theta;
-  const double c = std::cos(angle), s = std::sin(angle);
-  return c * v + s * cross(k, v) + ((1 - c) * dot(k, v)) * k;
 }
 
 }  // namespace
@@ -75,12 +57,8 @@ void CpuBackend::expandBodies(const std::vector<double>& body, std::vector<doubl
   for (std::ptrdiff_t b = 0; b < count; ++b)
     for (int c = 0; c < 2; ++c) {
       const Vec6 X = load(body, b, c);
-      for (int p : bodyMembers_[b]) {
-        if (p < 0) continue;
-        Vec3 v = X.lin + cross(X.ang, arm_[p]);
-        if (strainOffset && c == 0) v -= strainTimes(arm_[p]);
-        save(sphere, p, c, {v, X.ang});
-      }
+      for (int p : bodyMembers_[b])
+        if (p >= 0) save(sphere, p, c, memberVelocity(X, arm_[p], strainOffset && c == 0));
     }
 }
 
@@ -90,12 +68,8 @@ void CpuBackend::reduceBodies(const std::vector<double>& sphere, std::vector<dou
   for (std::ptrdiff_t b = 0; b < count; ++b)
     for (int c = 0; c < 2; ++c) {
       Vec6 total{};
-      for (int p : bodyMembers_[b]) {
-        if (p < 0) continue;
-        const Vec6 f = load(sphere, p, c);
-        total.lin += f.lin;
-        total.ang += f.ang + cross(arm_[p], f.lin);
-      }
+      for (int p : bodyMembers_[b])
+        if (p >= 0) addMemberWrench(total, load(sphere, p, c), arm_[p]);
       save(body, b, c, total);
     }
 }
@@ -110,21 +84,14 @@ void CpuBackend::bodyRhs() {
 }
 
 void CpuBackend::bodyPreconditioner() {
-  using Matrix6 = Eigen::Matrix<double, 6, 6, Eigen::RowMajor>;
   const int per = params_.blockJacobi ? 36 : 6;
   const auto count = static_cast<std::ptrdiff_t>(bodyMembers_.size());
 #pragma omp parallel for schedule(static)
   for (std::ptrdiff_t b = 0; b < count; ++b) {
-    Matrix6 M = Matrix6::Zero();
-    for (int p : bodyMembers_[b]) {
-      if (p < 0) continue;
-      // Sphere velocities from body ones: v = U - [arm]x Omega, w = Omega.
-      Matrix6 T = Matrix6::Identity();
-      const Vec3 a = arm_[p];
-      T.block<3, 3>(0, 3) << 0, a.z, -a.y, -a.z, 0, a.x, a.y, -a.x, 0;
-      M += T.transpose() * Eigen::Map<const Matrix6>(sphereBlocks_.data() + p * 36) * T;
-    }
-    invertPreconditionerBlock(M.data(), preconditioner_.data() + b * per);
+    double block[36] = {0};
+    for (int p : bodyMembers_[b])
+      if (p >= 0) addProjectedBlock(sphereBlocks_.data() + p * 36, arm_[p], block);
+    invertPreconditionerBlock(block, preconditioner_.data() + b * per);
   }
 }
 
@@ -135,11 +102,9 @@ void CpuBackend::bodyBondStress(StressSplit& split) {
   Sym3 part[2];
   for (const auto& m : bodyMembers_) {
     if (m[1] < 0) continue;
-    const Vec3 r = arm_[m[1]] - arm_[m[0]];
-    for (int c = 0; c < 2; ++c) {
-      const Vec3 f = load(sphereQ_, m[0], c).lin - load(sphereRhs_, m[0], c).lin;
-      part[c] += dimer::bondVirial(r, f, twice);
-    }
+    for (int c = 0; c < 2; ++c)
+      part[c] += rigidBondVirial(arm_[m[0]], arm_[m[1]], load(sphereQ_, m[0], c).lin,
+                                 load(sphereRhs_, m[0], c).lin, twice);
   }
   const double inverseVolume = 1.0 / (box_.L * box_.L * box_.L);
   split.prop.bond = inverseVolume * part[0];
@@ -156,24 +121,20 @@ void CpuBackend::moveBodies(double gammaDot, double dt, bool predictor) {
     const auto& m = bodyMembers_[b];
     if (m[1] < 0) continue;
     // The saved positions go with the saved shift.
-    const Vec3 half = 0.5 * savedBox_.minimumImage(savedPosition_[m[1]] - savedPosition_[m[0]]);
-    const Vec3 centre = savedPosition_[m[0]] + half;  // unwrapped next to sphere m[0]
-    const Vec6 V = gammaDot * load(X, b, 0) + load(X, b, 1);
-    const Vec3 spin = V.ang + gammaDot * kUnitVorticity;
-    Vec3 velocity, rotation;
+    const BodyFrame frame = bodyFrame(savedBox_, savedPosition_[m[0]], savedPosition_[m[1]]);
+    const Vec6 V = velocityOf(gammaDot, load(X, b, 0), load(X, b, 1));
+    BodyMotion motion;
     if (predictor) {
-      velocity = V.lin + Vec3{gammaDot * centre.y, 0, 0};
-      rotation = spin;
-      bodyVelocityPredictor_[b] = velocity;
-      bodySpinPredictor_[b] = spin;
-    } else {  // Heun: average of the predictor and the corrector (at the predicted centre)
-      const double yPredicted = centre.y + dt * bodyVelocityPredictor_[b].y;
-      velocity = 0.5 * (bodyVelocityPredictor_[b] + V.lin + Vec3{gammaDot * yPredicted, 0, 0});
-      rotation = 0.5 * (bodySpinPredictor_[b] + spin);
+      motion = bodyPredictorMotion(frame.centre, V, gammaDot);
+      bodyVelocityPredictor_[b] = motion.velocity;
+      bodySpinPredictor_[b] = motion.spin;
+    } else {
+      motion = bodyCorrectorMotion(frame.centre, V, {bodyVelocityPredictor_[b], bodySpinPredictor_[b]},
+                                   gammaDot, dt);
     }
-    const Vec3 c = centre + dt * velocity, q = rotate(half, dt * rotation);
-    position_[m[0]] = box_.wrap(c - q);
-    position_[m[1]] = box_.wrap(c + q);
+    const MemberPositions moved = moveBody(box_, frame, motion, dt);
+    position_[m[0]] = moved.first;
+    position_[m[1]] = moved.second;
   }
 }
 

@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <stdexcept>
 
+#include "core/backend_accounting.hpp"
 #include "core/conjugate_gradient.hpp"
 #include "core/scene.hpp"
 #include "core/spatial_order.hpp"
@@ -49,7 +50,6 @@ class Timer {
   std::chrono::steady_clock::time_point start_;
 };
 
-constexpr double kPi = 3.14159265358979323846;
 
 }  // namespace
 
@@ -182,6 +182,17 @@ struct CudaBackend::Impl {
 
   bool frictional() const { return params.contact && params.contactLaw.mu > 0; }
   bool dimers() const { return !bondI.empty(); }
+  // The state a step saves and a failed step puts back: copy(saved, current) for each array.
+  template <class Copy>
+  void eachStepState(Copy&& copy) {
+    copy(savedPosition, position);
+    if (params.contact) copy(savedFlags, flags);
+    if (frictional()) copy(savedStretch, stretch);
+    if (dimers()) {
+      copy(savedXiT, bondXiT);
+      copy(savedXiA, bondXiA);
+    }
+  }
   bool bondDashpots() const {
     return dimers() && (params.bondLaw.gammaT > 0 || params.bondLaw.gammaA > 0);
   }
@@ -329,9 +340,7 @@ void CudaBackend::upload(const SimulationState& state) {
     d.bondRateT[k].assignZero(bi.size(), s);
     d.bondRateA[k].assignZero(bi.size(), s);
   }
-  if (!bi.empty())  // the CPU's accounting
-    d.counters.storage_bytes["bond"] = static_cast<std::int64_t>(
-        bi.size() * (2 * sizeof(DimerBond) + 5 * sizeof(Vec3)) + d.n * sizeof(int));
+  recordBondStorage(d.counters, bi.size(), d.n);
   d.listValid = false;
   d.sync();  // the host vectors above are temporaries
 }
@@ -518,22 +527,17 @@ void CudaBackend::prepareOperator() {
   computePreconditioner(d.particles(), d.pairView(), d.operatorView(), d.box, d.params,
                         d.preconditioner.data(), d.stream);
   // Storage per effect (peak), for the summary: the CPU's accounting.
-  const auto lubricated = static_cast<std::int64_t>(d.operatorCounts.lubricated);
-  const auto contacts = static_cast<std::int64_t>(d.operatorCounts.contacts);
-  const std::int64_t blockBytes =
+  PairStorage storage;
+  storage.lubricatedBlocks = static_cast<std::int64_t>(d.operatorCounts.lubricated);
+  storage.contactBlocks = static_cast<std::int64_t>(d.operatorCounts.contacts);
+  storage.blockBytes =
       !stored ? 0 : d.params.mixedPrecision ? sizeof(PairResistanceF) : sizeof(lubrication::PairResistance);
-  auto peak = [&](const char* effect, std::int64_t bytes) {
-    std::int64_t& b = d.counters.storage_bytes[effect];
-    b = std::max(b, bytes);
-  };
-  if (d.params.lubrication) peak("lubrication", lubricated * blockBytes);
-  if (d.params.contact)
-    peak("contact", contacts * blockBytes + static_cast<std::int64_t>(d.savedFlags.capacity()));
-  if (d.frictional())
-    peak("friction", static_cast<std::int64_t>((d.stretch.capacity() + d.savedStretch.capacity() +
-                                                d.ratePredictor.capacity() +
-                                                d.rateCorrector.capacity()) *
-                                               sizeof(Vec3)));
+  storage.contactStateBytes = static_cast<std::int64_t>(d.savedFlags.capacity());
+  storage.frictionBytes = static_cast<std::int64_t>(
+      (d.stretch.capacity() + d.savedStretch.capacity() + d.ratePredictor.capacity() +
+       d.rateCorrector.capacity()) *
+      sizeof(Vec3));
+  recordPairStorage(d.counters, d.params, d.frictional(), storage);
   d.tally("prepare_operator", d.stop(timer));
 }
 
@@ -704,14 +708,8 @@ StressSplit CudaBackend::stresslets() {
   Timer timer;
   const StressSums s = stressletSums(d.particles(), d.pairView(), d.params,
                                      d.vec(SolverVector::X).data(), d.ws);
+  StressSplit split = pairStressSplit(s, d.box.L);
   const double inverseVolume = 1.0 / (d.box.L * d.box.L * d.box.L);
-  StressSplit split;
-  split.prop.solvent = Sym3{0, 0, 0, 2 * (1.0 / (6 * kPi)) * 0.5, 0, 0};  // 2 eta_f E^
-  split.prop.hydrodynamic = inverseVolume * s.propHydro;
-  split.prop.contact = inverseVolume * s.propContact;
-  split.indep.hydrodynamic = inverseVolume * s.indepHydro;
-  split.indep.contact = inverseVolume * s.indepContact;
-  split.indep.repulsion = inverseVolume * s.indepRepulsion;
   if (d.dimers()) {
     const auto bond = bondVirials(d.bondView(), d.params, d.bondDashpots(),
                                   d.vec(SolverVector::X).data(), d.ws);
@@ -737,14 +735,8 @@ double CudaBackend::maxVelocity(double gammaDot) {
 
 void CudaBackend::beginStep() {
   Impl& d = *impl_;
-  d.savedPosition.copyFrom(d.position, d.stream);
+  d.eachStepState([&](auto& saved, auto& current) { saved.copyFrom(current, d.stream); });
   d.savedBox = d.box;
-  if (d.params.contact) d.savedFlags.copyFrom(d.flags, d.stream);
-  if (d.frictional()) d.savedStretch.copyFrom(d.stretch, d.stream);
-  if (d.dimers()) {
-    d.savedXiT.copyFrom(d.bondXiT, d.stream);
-    d.savedXiA.copyFrom(d.bondXiA, d.stream);
-  }
 }
 
 void CudaBackend::predictorMove(double gammaDot, double dt, double shiftDisplacement) {
@@ -834,14 +826,8 @@ bool CudaBackend::revertStep() {
   // No rebuild happens inside a step, so the saved per-pair arrays still match the list.
   if (d.savedPosition.size() != d.n || (d.params.contact && d.savedFlags.size() != d.pairI.size()))
     return false;
-  d.position.copyFrom(d.savedPosition, d.stream);
+  d.eachStepState([&](auto& saved, auto& current) { current.copyFrom(saved, d.stream); });
   d.box = d.savedBox;
-  if (d.params.contact) d.flags.copyFrom(d.savedFlags, d.stream);
-  if (d.frictional()) d.stretch.copyFrom(d.savedStretch, d.stream);
-  if (d.dimers()) {
-    d.bondXiT.copyFrom(d.savedXiT, d.stream);
-    d.bondXiA.copyFrom(d.savedXiA, d.stream);
-  }
   computeGeometry(d.particles(), d.box, d.pairI.data(), d.pairJ.data(), d.pairI.size(),
                   d.separation.data(), d.gap.data(), d.stream);
   if (!d.params.contact)  // only the lubrication and repulsion flags

@@ -3,6 +3,7 @@
 // schedules one loop of cpu_backend.cpp over threads and calls the same src/physics terms.
 #include <limits>
 
+#include "core/backend_accounting.hpp"
 #include "launchers.cuh"
 
 namespace densus::cuda {
@@ -291,15 +292,7 @@ PairStatistics pairStatistics(const PairView& pv, double mu, Workspace& ws) {
   init.minGap = std::numeric_limits<double>::infinity();
   const PairCounts c = detail::transformReduce(pv.count, PairCountsItem{pv.flags, pv.gap, mu > 0},
                                                PairCountsOp{}, init, ws);
-  PairStatistics s;
-  s.pairs = c.pairs;
-  s.lubricated = c.lubricated;
-  s.contacts = c.contacts;
-  s.frictional = c.frictional;
-  s.sliding = c.sliding;
-  s.repulsive = c.repulsive;
-  s.minGap = c.minGap;
-  return s;
+  return densus::pairStatistics(c);
 }
 
 void rhsLubrication(const ParticleView& pt, const PairView& pv, const PhysicsParameters& prm,
