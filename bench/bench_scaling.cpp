@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <ctime>
 
+#include "backends/registry.hpp"
 #include "core/initial_state.hpp"
 #include "core/simulation.hpp"
 #include "core/stepper.hpp"

@@ -18,6 +18,7 @@
 #include <sstream>
 
 #include "backends/cpu/cpu_backend.hpp"
+#include "backends/registry.hpp"
 #include "core/initial_state.hpp"
 #include "core/simulation.hpp"
 #include "core/stepper.hpp"

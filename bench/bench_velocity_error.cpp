@@ -20,6 +20,7 @@
 #include <memory>
 
 #include "backends/cpu/cpu_backend.hpp"
+#include "backends/registry.hpp"
 #ifdef DENSUS_HAVE_CUDA
 #include "backends/cuda/cuda_backend.hpp"
 #endif

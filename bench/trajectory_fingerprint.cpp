@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "backends/registry.hpp"
 #include "core/initial_state.hpp"
 #include "core/scene.hpp"
 #include "core/simulation.hpp"

@@ -3,7 +3,9 @@ include(GoogleTest)
 
 file(GLOB DENSUS_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 add_executable(densus_tests ${DENSUS_TEST_SOURCES})
-target_link_libraries(densus_tests PRIVATE densus_core GTest::gtest GTest::gtest_main)
+# The tests reach every layer: the core, the backends (directly and through the registry), and
+# the application's sweeps and messages.
+target_link_libraries(densus_tests PRIVATE densus_app densus_backends densus_core GTest::gtest GTest::gtest_main)
 target_compile_definitions(densus_tests PRIVATE
   DENSUS_REFERENCE_JSON="${CMAKE_CURRENT_SOURCE_DIR}/data/PHYSICS_REFERENCE_VALUES.json"
   DENSUS_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
@@ -12,8 +14,8 @@ add_dependencies(densus_tests densus)
 # Suites named *Long.* (minutes each) carry the label `long`: scripts/test.sh leaves them out
 # unless asked (scripts/test.sh -L long).
 # Each case runs OpenMP on 2 threads and claims 2 processors, so that `ctest -j 2` on a 2-core
-# machine never runs two of them at once: spinning OpenMP threads oversubscribed 2:1 made single
-# cases 30x slower (CI stop 10: 75 minutes).
+# machine never runs two of them at once: OpenMP threads spin while they wait, and oversubscribed
+# 2:1 they make single cases about 30 times slower.
 gtest_discover_tests(densus_tests TEST_FILTER "-*Long.*"
                      PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" PROCESSORS 2 DISCOVERY_TIMEOUT 60)
 gtest_discover_tests(densus_tests TEST_FILTER "*Long.*"

@@ -29,6 +29,7 @@
 
 #include "backends/cpu/cpu_backend.hpp"
 #include "backends/cuda/cuda_backend.hpp"
+#include "backends/registry.hpp"
 #include "core/conjugate_gradient.hpp"
 #include "core/initial_state.hpp"
 #include "core/scene.hpp"

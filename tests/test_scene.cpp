@@ -9,6 +9,7 @@
 
 #include <unistd.h>
 
+#include "backends/registry.hpp"
 #include "core/scene.hpp"
 
 namespace densus {
@@ -124,7 +125,7 @@ lees_edwards_predictor_rate = true
 )";
 
 Scene parse(const std::string& text, const std::vector<std::string>& overrides = {}) {
-  return parseScene(text, overrides, "scene.toml");
+  return parseScene(text, overrides, "scene.toml", "--set");  // overrides labelled as the CLI does
 }
 
 // The message of the InputError that parsing throws (fails the test if there is none).
@@ -426,15 +427,37 @@ TEST(SceneErrors, SolverOutOfRange) {
       {"[solver]\npreconditioner = \"ilu\"\n", "solver.preconditioner", "\"ilu\""},
       {"[solver]\nresistance = \"cached\"\n", "solver.resistance", "\"cached\""},
       {"[solver]\nprecision = \"single\"\n", "solver.precision", "\"single\""},
-      // Mixed precision is a CUDA option of the stored operator.
-      {"[solver]\nprecision = \"mixed\"\n", "solver.precision", "backend.name = \"cuda\""},
+      // Mixed precision is the precision of the stored operator.
       {"[backend]\nname = \"cuda\"\n[solver]\nprecision = \"mixed\"\nresistance = \"recompute\"\n",
        "solver.precision", "\"stored\""},
-      {"[backend]\nname = \"cuda\"\n[particles]\nshape = \"dimer\"\n[dimer]\nbond = \"rigid\"\n", "dimer.bond",
-       "backend.name = \"cuda\""},
   });
   EXPECT_EQ(parseScene("[backend]\nname = \"cuda\"\n[solver]\nprecision = \"mixed\"\n", {}, "t").solver.precision,
             "mixed");
+}
+
+// A valid scene that its backend cannot run is refused by the backend registry, naming the field,
+// the value, what that backend allows and which backend can run it.
+TEST(SceneErrors, WhatTheBackendCannotRunIsRefusedByTheRegistry) {
+  const auto refusal = [](const std::string& text) -> std::string {
+    const Scene scene = parse(text);
+    try {
+      checkSceneRunnable(scene, "scene.toml");
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    ADD_FAILURE() << "accepted:\n" << text;
+    return {};
+  };
+  EXPECT_EQ(refusal("[solver]\nprecision = \"mixed\"\n"),
+            "scene.toml: solver.precision = \"mixed\": not available with backend.name = \"cpu\" "
+            "(allowed there: \"double\"; or use backend.name = \"cuda\")");
+  EXPECT_EQ(refusal("[backend]\nname = \"cuda\"\n[particles]\nshape = \"dimer\"\n[dimer]\nbond = \"rigid\"\n"),
+            "scene.toml: dimer.bond = \"rigid\": not available with backend.name = \"cuda\" "
+            "(allowed there: \"spring\"; or use backend.name = \"cpu\")");
+  EXPECT_NO_THROW(checkSceneRunnable(parse("[backend]\nname = \"cuda\"\n[solver]\nprecision = \"mixed\"\n")));
+  EXPECT_NO_THROW(checkSceneRunnable(parse("[particles]\nshape = \"dimer\"\n[dimer]\nbond = \"rigid\"\n")));
+  // Spheres on cuda stay spheres: the bond is not looked at.
+  EXPECT_NO_THROW(checkSceneRunnable(parse("[backend]\nname = \"cuda\"\n[dimer]\nbond = \"rigid\"\n")));
 }
 
 TEST(SceneErrors, OutputBackendNeighboursRelaxationOutOfRange) {

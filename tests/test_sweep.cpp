@@ -13,8 +13,9 @@
 #include <string>
 #include <vector>
 
+#include "app/sweep.hpp"
+#include "backends/registry.hpp"
 #include "core/simulation.hpp"
-#include "core/sweep.hpp"
 
 namespace fs = std::filesystem;
 

@@ -2,15 +2,20 @@
 #include <CLI/CLI.hpp>
 #include <omp.h>
 
+#include <unistd.h>
+
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
 
+#include "app/messages.hpp"
+#include "app/progress.hpp"
+#include "app/sweep.hpp"
+#include "backends/registry.hpp"
 #include "core/scene.hpp"
 #include "core/simulation.hpp"
 #include "core/stepper.hpp"
-#include "core/sweep.hpp"
 
 namespace {
 
@@ -42,6 +47,17 @@ void installStopHandlers() {
 
 std::string defaultOutDir(const std::string& scenePath) {
   return (std::filesystem::path("runs") / std::filesystem::path(scenePath).stem()).string();
+}
+
+// What every run of this command gets: the registry's backends, the progress line on stderr,
+// the stop request of the signal handlers.
+densus::RunOptions runOptions(const std::string& outDir) {
+  densus::RunOptions options;
+  options.outDir = outDir;
+  options.makeBackend = densus::makeBackendFor;
+  options.onProgress = densus::progressLine(stderr, isatty(fileno(stderr)));
+  options.stopRequested = &stopRequested;
+  return options;
 }
 
 int report(const densus::RunOutcome& outcome, const std::string& outDir) {
@@ -122,11 +138,9 @@ int main(int argc, char** argv) {
         throw densus::InputError("--resume " + resumeDir +
                                  ": takes no scene, --set, --out or --force (the run continues with the "
                                  "scene of its checkpoint; only --threads and --backend may change)");
-      densus::RunOptions options;
-      options.outDir = resumeDir;
+      densus::RunOptions options = runOptions(resumeDir);
       options.threads = threads;
       options.backend = backend;
-      options.stopRequested = &stopRequested;
       installStopHandlers();
       const densus::RunOutcome outcome = densus::resumeSimulation(options);
       return report(outcome, options.outDir);
@@ -135,21 +149,20 @@ int main(int argc, char** argv) {
       throw densus::InputError("run: a scene file is required (or --resume DIR)");
     if (!backend.empty()) overrides.push_back("backend.name=\"" + backend + "\"");
     if (threads >= 0) overrides.push_back("backend.threads=" + std::to_string(threads));
-    const densus::Scene scene = densus::loadScene(scenePath, overrides);
+    const densus::Scene scene = densus::loadScene(scenePath, overrides, "--set");
+    densus::checkSceneRunnable(scene, scenePath);
     if (app.got_subcommand("check")) {
       std::cout << densus::sceneToToml(scene);
       return 0;
     }
-    densus::RunOptions options;
-    options.outDir = outDir.empty() ? defaultOutDir(scenePath) : outDir;
+    densus::RunOptions options = runOptions(outDir.empty() ? defaultOutDir(scenePath) : outDir);
     options.overwrite = force;
     options.scenePath = scenePath;
-    options.stopRequested = &stopRequested;
     installStopHandlers();
     const densus::RunOutcome outcome = densus::runSimulation(scene, options);
     return report(outcome, options.outDir);
   } catch (const densus::InputError& e) {
-    std::fprintf(stderr, "densus: error: %s\n", e.what());
+    std::fprintf(stderr, "densus: error: %s\n", densus::commandLineMessage(e).c_str());
     return kExitBadInput;
   } catch (const densus::NumericalError& e) {
     std::fprintf(stderr, "densus: numerical failure: %s\n", e.what());

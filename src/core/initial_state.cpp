@@ -5,9 +5,9 @@
 #include <random>
 #include <sstream>
 
-#include "backends/cpu/cell_list.hpp"
 #include "io/configuration_io.hpp"
 #include "order_parameter.hpp"
+#include "pair_search.hpp"
 #include "physics/dimer_bond.hpp"
 #include "units.hpp"
 
@@ -101,11 +101,11 @@ RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int ma
   const double skin = 0.5, maxMove = 0.05;
   RelaxationReport report;
   std::vector<Vec3> force(n), sinceBuild(n);
-  cpu::PairList pairs;
+  PairList pairs;
   bool rebuild = true;
   for (report.iterations = 0; report.iterations <= maxIterations; ++report.iterations) {
     if (rebuild) {
-      pairs = cpu::buildPairList(state.position, state.radius, state.partner, state.box, 0.0, skin);
+      pairs = buildPairList(state.position, state.radius, state.partner, state.box, 0.0, skin);
       std::fill(sinceBuild.begin(), sinceBuild.end(), Vec3{});
       rebuild = false;
     }

@@ -31,7 +31,7 @@ std::vector<double> histogram(const std::vector<double>& values, double lo, doub
 // reduced gap h(i,k) = 2(r - a_i - a_k)/(a_i + a_k) < maxGap,
 // cos(beta) = r_ij.r_ik / (|r_ij||r_ik|), j = partner of i, minimum images under the shift.
 // Candidates are the unordered pairs (pairI[n], pairJ[n]), each listed once (e.g. the i and j
-// arrays of cpu::PairList, built with a range of at least maxGap); both ends of a qualifying
+// arrays of PairList, built with a range of at least maxGap); both ends of a qualifying
 // pair contribute, in list order (i's value first). Free spheres (partner -1) and pairs of the
 // same dimer are skipped.
 std::vector<double> interlockingCosines(const LeesEdwardsBox& box, const std::vector<Vec3>& position,

@@ -254,7 +254,7 @@ bool isTable(const std::vector<Field>& fields, const std::string& name) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Errors. `origin` is the scene's source name, or "--set key=value" for an override.
+// Errors. `origin` is the scene's source name, or "<overrideOrigin> key=value" for an override.
 
 [[noreturn]] void fail(const std::string& origin, const std::string& what) {
   throw InputError(origin + ": " + what);
@@ -328,13 +328,13 @@ std::optional<toml::table> parseOverrideValue(const std::string& value) {
 }
 
 // Applies one `table.key=value` override to the document; records where the value came from.
-void applyOverride(toml::table& doc, const std::string& override, const std::vector<Field>& fields,
-                   std::map<std::string, std::string>& origins) {
-  const std::string origin = "--set " + override;
+void applyOverride(toml::table& doc, const std::string& override, const std::string& overrideOrigin,
+                   const std::vector<Field>& fields, std::map<std::string, std::string>& origins) {
+  const std::string origin = overrideOrigin + " " + override;
   const auto eq = override.find('=');
   const std::string name = trim(override.substr(0, eq));
   if (eq == std::string::npos || name.empty())
-    fail(origin, "expected table.key=value (e.g. --set particles.count=500)");
+    fail(origin, "expected table.key=value (e.g. particles.count=500)");
 
   const auto dot = name.find('.');
   const std::string table = name.substr(0, dot);
@@ -464,7 +464,7 @@ struct Parsed {
 };
 
 Parsed parse(const std::string& text, const std::vector<std::string>& overrides,
-             const std::string& sourceName) {
+             const std::string& sourceName, const std::string& overrideOrigin) {
   Parsed out;
   const auto fields = fieldsOf(out.scene);
   toml::table doc = parseToml(text, sourceName);
@@ -472,7 +472,7 @@ Parsed parse(const std::string& text, const std::vector<std::string>& overrides,
   checkStructure(doc, fields, sourceName);
 
   std::map<std::string, std::string> origins;  // "table.key" -> override that set it
-  for (const auto& o : overrides) applyOverride(doc, o, fields, origins);
+  for (const auto& o : overrides) applyOverride(doc, o, overrideOrigin, fields, origins);
   auto originOf = [&](const std::string& name) {
     const auto it = origins.find(name);
     return it == origins.end() ? sourceName : it->second;
@@ -482,14 +482,11 @@ Parsed parse(const std::string& text, const std::vector<std::string>& overrides,
     if (const toml::node* node = doc[f.table][f.key].node())
       std::visit(FieldReader(f, *node, originOf(f.name())), f.target);
   checkControl(out.scene, fields, originOf("control.value"));
-  if (out.scene.solver.precision == "mixed" &&
-      (out.scene.backend.name != "cuda" || out.scene.solver.resistance != "stored"))
-    fail(originOf("solver.precision"), "solver.precision = \"mixed\": only with backend.name = \"cuda\" and "
-                                       "solver.resistance = \"stored\" (allowed otherwise: \"double\")");
-  if (out.scene.backend.name == "cuda" && out.scene.particles.shape == "dimer" &&
-      out.scene.dimer.bond == "rigid")
-    fail(originOf("dimer.bond"), "dimer.bond = \"rigid\": not available with backend.name = "
-                                 "\"cuda\" (allowed there: \"spring\"; or use backend.name = \"cpu\")");
+  // Mixed precision is the precision of the stored pair blocks. Which backend can run it is the
+  // backend registry's check (checkSceneRunnable), as for rigid dimers.
+  if (out.scene.solver.precision == "mixed" && out.scene.solver.resistance != "stored")
+    fail(originOf("solver.precision"), "solver.precision = \"mixed\": only with solver.resistance = "
+                                       "\"stored\" (allowed otherwise: \"double\")");
   for (std::size_t k = 0; k < out.scene.stages.size(); ++k)
     if (out.scene.control.mode == "stress" && !(out.scene.stages[k].value > 0))
       fail(sourceName, "stages[" + std::to_string(k) + "].value = " +
@@ -513,13 +510,14 @@ std::string readFile(const std::string& path) {
 }  // namespace
 
 Scene parseScene(const std::string& tomlText, const std::vector<std::string>& overrides,
-                 const std::string& sourceName) {
-  return parse(tomlText, overrides, sourceName).scene;
+                 const std::string& sourceName, const std::string& overrideOrigin) {
+  return parse(tomlText, overrides, sourceName, overrideOrigin).scene;
 }
 
-Scene loadScene(const std::string& path, const std::vector<std::string>& overrides) {
-  Parsed parsed = parse(readFile(path), overrides, path);
-  // A relative configuration in the file is relative to the file; one given with --set was
+Scene loadScene(const std::string& path, const std::vector<std::string>& overrides,
+                const std::string& overrideOrigin) {
+  Parsed parsed = parse(readFile(path), overrides, path, overrideOrigin);
+  // A relative configuration in the file is relative to the file; one given as an override was
   // typed at the shell, so it stays relative to the working directory.
   auto& conf = parsed.scene.particles.configuration;
   const bool relative = !conf.empty() && std::filesystem::path(conf).is_relative();

@@ -110,10 +110,14 @@ struct Scene {
 };
 
 // Parses a TOML scene, applies `key=value` overrides (dotted keys, TOML values; a bare word is
-// a string), validates every field and fills defaults. Throws InputError.
-Scene loadScene(const std::string& path, const std::vector<std::string>& overrides = {});
+// a string), validates every field and fills defaults. Throws InputError. A message about an
+// override starts "<overrideOrigin> key=value: " (the command line says how it was given).
+// Whether a backend can run the scene is the backend registry's check (checkSceneRunnable).
+Scene loadScene(const std::string& path, const std::vector<std::string>& overrides = {},
+                const std::string& overrideOrigin = "override");
 Scene parseScene(const std::string& tomlText, const std::vector<std::string>& overrides = {},
-                 const std::string& sourceName = "<string>");
+                 const std::string& sourceName = "<string>",
+                 const std::string& overrideOrigin = "override");
 
 // The resolved scene as TOML text (every field, defaults included); parseScene of it is identity.
 std::string sceneToToml(const Scene& scene);

@@ -5,7 +5,6 @@
 
 #include <chrono>
 #include <cmath>
-#include <cstdio>
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
@@ -20,11 +19,8 @@
 #include "io/configuration_io.hpp"
 #include "io/h5md_writer.hpp"
 #include "io/summary.hpp"
+#include "pair_search.hpp"
 #include "units.hpp"
-#include "backends/cpu/cpu_backend.hpp"
-#ifdef DENSUS_HAVE_CUDA
-#include "backends/cuda/cuda_backend.hpp"
-#endif
 
 namespace densus {
 namespace fs = std::filesystem;
@@ -96,50 +92,10 @@ void writeDimerObservables(H5mdWriter& writer, const SimulationState& s) {
   writer.appendSeries("dimers/aspect_ratio_mean", step, t, {mean}, "1");
   writer.appendSeries("dimers/aspect_ratio_max_relative_deviation", step, t, {worst}, "1");
   writer.appendSeries("dimers/aspect_ratio_histogram", step, t, histogram(aspect, 1.0, 2.1, 110), "count");
-  const cpu::PairList close = cpu::buildPairList(s.position, s.radius, s.partner, s.box, 0.1, 0.0);
+  const PairList close = buildPairList(s.position, s.radius, s.partner, s.box, 0.1, 0.0);
   const auto cosines = interlockingCosines(s.box, s.position, s.radius, s.partner, close.i, close.j, 0.1);
   writer.appendSeries("dimers/cos_beta_histogram", step, t, histogram(cosines, -1.0, 1.0, 40), "count");
 }
-
-class Progress {
- public:
-  Progress(double endStrain, double logInterval, bool terminal, std::FILE* out)
-      : end_(endStrain), logInterval_(logInterval), terminal_(terminal), out_(out ? out : stderr),
-        start_(wallClock()) {}
-
-  // A resumed run: rates and the time left count from here.
-  void startAt(const SimulationState& s) {
-    startStep_ = s.step;
-    startStrain_ = s.strain;
-    while (nextLog_ <= s.strain) nextLog_ += logInterval_;
-  }
-  void update(const SimulationState& s, const ObservableRecord& r, bool force = false) {
-    const double now = wallClock();
-    const bool due = terminal_ ? now - lastPrint_ > 0.5 : s.strain >= nextLog_;
-    if (!due && !force) return;
-    lastPrint_ = now;
-    while (nextLog_ <= s.strain) nextLog_ += logInterval_;
-    const double elapsed = now - start_;
-    const double rate = elapsed > 0 ? (s.step - startStep_) / elapsed : 0;
-    const double done = s.strain - startStrain_;
-    const double left = done > 0 ? elapsed * (end_ - s.strain) / done : 0;
-    std::fprintf(out_, "%sstrain %.4f/%.4g  rate %.4g  eta_r %.4g  %.1f steps/s  left %.0f s%s",
-                 terminal_ ? "\r" : "", s.strain, end_, r.shear_rate, r.rheology.eta_r, rate,
-                 std::max(0.0, left), terminal_ ? "   " : "\n");
-    std::fflush(out_);
-  }
-  void finish() {
-    if (terminal_) std::fprintf(out_, "\n");
-  }
-
- private:
-  double end_, logInterval_;
-  bool terminal_;
-  std::FILE* out_;
-  double start_, lastPrint_ = 0, nextLog_ = 0;
-  std::int64_t startStep_ = 0;
-  double startStrain_ = 0;
-};
 
 }  // namespace
 
@@ -191,46 +147,30 @@ ControlSettings controlFromScene(const Scene& scene) {
   return c;
 }
 
-void checkBackendAvailable(const std::string& name) {
-  if (name == "cpu") return;
-#ifdef DENSUS_HAVE_CUDA
-  if (name == "cuda" && !cuda::deviceAvailable())
-    throw InputError("backend.name = \"cuda\": no CUDA device is available");
-  if (name == "cuda") return;
-#endif
-  if (name == "cuda")
-    throw InputError("backend.name = \"cuda\": this build has no CUDA backend "
-                     "(configure with -DDENSUS_CUDA=ON on a machine with nvcc); allowed here: cpu");
-  throw InputError("backend.name = \"" + name + "\": allowed values are cpu, cuda");
-}
-
-std::unique_ptr<Backend> makeBackend(const std::string& name) {
-  checkBackendAvailable(name);
-#ifdef DENSUS_HAVE_CUDA
-  if (name == "cuda") return std::make_unique<cuda::CudaBackend>();
-#endif
-  return std::make_unique<cpu::CpuBackend>();
-}
+RunDirectoryError::RunDirectoryError(Use use, std::string directory, std::string problem, Problem kind)
+    : InputError(std::string(use == Use::Resume ? "run directory" : "output directory") +
+                 (directory.empty() ? "" : " " + directory) + ": " + problem),
+      use_(use), kind_(kind), directory_(std::move(directory)), problem_(std::move(problem)) {}
 
 void checkOutputDirectory(const std::string& dir, bool overwrite) {
-  if (dir.empty()) throw InputError("--out: the output directory must not be empty");
+  auto refuse = [&](const std::string& problem) {
+    throw RunDirectoryError(RunDirectoryError::Use::NewRun, dir, problem);
+  };
+  if (dir.empty()) refuse("the output directory must not be empty");
   const fs::path d(dir);
-  if (fs::exists(d) && !fs::is_directory(d))
-    throw InputError("--out " + dir + ": exists and is not a directory");
+  if (fs::exists(d) && !fs::is_directory(d)) refuse("exists and is not a directory");
   for (const char* name : {kTrajectory, kSummary, kCheckpointFile})
     if (fs::exists(d / name) && !overwrite)
-      throw InputError("--out " + dir + ": already holds a run (" + name +
-                       "); choose another directory, pass --force to overwrite it, or --resume " +
-                       dir + " to continue it");
+      throw RunDirectoryError(RunDirectoryError::Use::NewRun, dir,
+                              std::string("already holds a run (") + name + ")",
+                              RunDirectoryError::Problem::HoldsARun);
   // Probe that the directory can be written before anything is computed.
   fs::path probe = d;
   while (!probe.empty() && !fs::exists(probe)) probe = probe.parent_path();
   if (probe.empty()) probe = ".";
-  if (!fs::is_directory(probe))
-    throw InputError("--out " + dir + ": " + probe.string() + " is not a directory");
+  if (!fs::is_directory(probe)) refuse(probe.string() + " is not a directory");
   if (::access(probe.c_str(), W_OK | X_OK) != 0)
-    throw InputError("--out " + dir + ": cannot write in " + probe.string() + " (" +
-                     std::strerror(errno) + ")");
+    refuse("cannot write in " + probe.string() + " (" + std::strerror(errno) + ")");
 }
 
 namespace {
@@ -336,7 +276,7 @@ std::string Run::diagnostics() {
       return out.str();
     }
   }
-  const cpu::PairList close = cpu::buildPairList(state_.position, state_.radius, state_.partner, state_.box, 0.0, 0.5);
+  const PairList close = buildPairList(state_.position, state_.radius, state_.partner, state_.box, 0.0, 0.5);
   double minGap = std::numeric_limits<double>::infinity();
   std::size_t worst = 0;
   for (std::size_t k = 0; k < close.size(); ++k) {
@@ -397,7 +337,8 @@ void Run::failure(const NumericalError& error) {
 
 RunOutcome Run::execute(Checkpoint* from) {
   segmentStart_ = wallClock();
-  backend_ = makeBackend(scene_.backend.name);
+  if (!options_.makeBackend) throw std::logic_error("RunOptions::makeBackend is not set");
+  backend_ = options_.makeBackend(scene_);
   if (scene_.backend.threads > 0) omp_set_num_threads(scene_.backend.threads);
   stages_ = stagesOf(scene_);
   auto target = [&](double value) {
@@ -449,7 +390,9 @@ RunOutcome Run::execute(Checkpoint* from) {
   } else {
     std::error_code ec;
     fs::create_directories(options_.outDir, ec);
-    if (ec) throw InputError("--out " + options_.outDir + ": cannot create the directory (" + ec.message() + ")");
+    if (ec)
+      throw RunDirectoryError(RunDirectoryError::Use::NewRun, options_.outDir,
+                              "cannot create the directory (" + ec.message() + ")");
     if (options_.overwrite)  // a stale checkpoint or summary must not outlive the run it belonged to
       for (const char* name : {kCheckpointFile, kSummary, "final.conf"}) fs::remove(file(name));
     H5mdStatic info;
@@ -463,9 +406,19 @@ RunOutcome Run::execute(Checkpoint* from) {
   }
 
   const double end = stages_.back().end_strain;
-  std::FILE* log = options_.log ? options_.log : stderr;
-  Progress progress(end, scene_.output.log_interval, options_.progressOnTerminal && isatty(fileno(log)), log);
-  progress.startAt(state_);
+  auto tell = [&](RunProgress::Event event, const ObservableRecord* record, bool completed) {
+    if (!options_.onProgress) return;
+    RunProgress p;
+    p.event = event;
+    p.step = state_.step;
+    p.strain = state_.strain;
+    p.endStrain = end;
+    p.logInterval = scene_.output.log_interval;
+    p.record = record;
+    p.completed = completed;
+    options_.onProgress(p);
+  };
+  tell(RunProgress::Event::Started, nullptr, false);
   StepResult last;
   last.corrector.gammaDot = totals_.lastGammaDot;
   ObservableRecord record;
@@ -526,7 +479,7 @@ RunOutcome Run::execute(Checkpoint* from) {
       outputSeconds += wallClock() - t0;
       PhaseCounter& c = backend_->counters().phases["output"];
       ++c.calls;
-      progress.update(state_, record);
+      tell(RunProgress::Event::Record, &record, false);
     }
     if (!finished && state_.strain >= nextCheckpoint_ * (1 - 1e-12)) {
       while (nextCheckpoint_ <= state_.strain * (1 + 1e-12)) nextCheckpoint_ += checkpointInterval;
@@ -542,7 +495,7 @@ RunOutcome Run::execute(Checkpoint* from) {
       writeCheckpoint(outcome.checkpointPath, c);
       writer_->flush();
       writeRunSummary("interrupted");
-      progress.finish();
+      tell(RunProgress::Event::Ended, nullptr, false);
       outcome.steps = state_.step;
       outcome.strain = state_.strain;
       outcome.wallSeconds = wallClock() - segmentStart_;
@@ -551,8 +504,7 @@ RunOutcome Run::execute(Checkpoint* from) {
     }
   }
   writeFrame(last.corrector.gammaDot);
-  progress.update(state_, record, true);
-  progress.finish();
+  tell(RunProgress::Event::Ended, &record, true);
   totals_.outputSeconds += outputSeconds;
 
   TextConfiguration final;
@@ -582,13 +534,15 @@ RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
 
 RunOutcome resumeSimulation(const RunOptions& options) {
   const fs::path dir(options.outDir);
-  if (!fs::is_directory(dir)) throw InputError("--resume " + options.outDir + ": not a directory");
+  if (!fs::is_directory(dir))
+    throw RunDirectoryError(RunDirectoryError::Use::Resume, options.outDir, "not a directory");
   const std::string summaryPath = (dir / kSummary).string();
   if (fs::exists(summaryPath)) {
     std::ifstream in(summaryPath);
     const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
     if (text.find("\"status\": \"completed\"") != std::string::npos)
-      throw InputError("--resume " + options.outDir + ": the run has completed (summary.json); nothing to continue");
+      throw RunDirectoryError(RunDirectoryError::Use::Resume, options.outDir,
+                              "the run has completed (summary.json); nothing to continue");
   }
   Checkpoint checkpoint = readCheckpoint((dir / kCheckpointFile).string());
   // Temporary files of a checkpoint write that was killed.

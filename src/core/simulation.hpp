@@ -1,8 +1,9 @@
 #pragma once
-// A whole run: initial state, the time loop, output, summary. Used by the CLI and the tests.
+// A whole run: initial state, the time loop, output, summary. The backend comes from the
+// factory in RunOptions, progress goes to its callback: the core knows no backend and no terminal.
 #include <cmath>
 #include <csignal>
-#include <cstdio>
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
@@ -14,18 +15,53 @@
 
 namespace densus {
 
+// Where a run stands, for a progress display: once when the loop starts (a resumed run: at its
+// checkpoint), after every record, and once when the loop ends.
+struct RunProgress {
+  enum class Event { Started, Record, Ended };
+  Event event = Event::Started;
+  std::int64_t step = 0;
+  double strain = 0;
+  double endStrain = 0;                    // the strain the run ends at
+  double logInterval = 0;                  // output.log_interval
+  const ObservableRecord* record = nullptr;  // the last record (Record; Ended when completed)
+  bool completed = false;                  // Ended: reached endStrain (else stopped by a request)
+};
+
+using BackendFactory = std::function<std::unique_ptr<Backend>(const Scene&)>;
+
 struct RunOptions {
   std::string outDir;          // created; must not hold a run unless overwrite
   bool overwrite = false;
-  bool progressOnTerminal = true;
   std::string scenePath;       // for the summary only
   int threads = -1;            // resume only: replaces backend.threads when >= 0
   std::string backend;         // resume only: replaces backend.name when not empty (a run
                                // continues on another backend; bitwise only on the same one)
-  // Progress lines go here (nullptr: stderr); runs in threads of one process each get their own.
-  std::FILE* log = nullptr;
+  // Makes the run's backend for its scene, before anything is written; it refuses a scene the
+  // backend cannot run (the application passes the backend registry's makeBackendFor).
+  BackendFactory makeBackend;
+  // Told where the run stands (the command line's progress line); may be empty.
+  std::function<void(const RunProgress&)> onProgress;
   // Set (by a signal handler) to ask the run to stop after the current step with a checkpoint.
   const volatile std::sig_atomic_t* stopRequested = nullptr;
+};
+
+// A run directory that cannot be used. The message names the directory, not how it was given:
+// the command line words it with the option that gave it.
+class RunDirectoryError : public InputError {
+ public:
+  enum class Use { NewRun, Resume };
+  enum class Problem { Unusable, HoldsARun };
+  RunDirectoryError(Use use, std::string directory, std::string problem, Problem kind = Problem::Unusable);
+  Use use() const { return use_; }
+  Problem kind() const { return kind_; }
+  const std::string& directory() const { return directory_; }
+  const std::string& problem() const { return problem_; }
+
+ private:
+  Use use_;
+  Problem kind_;
+  std::string directory_, problem_;
 };
 
 enum class RunStatus { Completed, Interrupted };
@@ -43,16 +79,11 @@ PhysicsParameters physicsFromScene(const Scene& scene, double controlValue = std
 // The stages of a run: scene.stages, or one stage (control.value up to integrator.end_strain).
 std::vector<Scene::Stage> stagesOf(const Scene& scene);
 ControlSettings controlFromScene(const Scene& scene);
-// "cpu" always; "cuda" when compiled in. Throws InputError naming backend.name otherwise.
-std::unique_ptr<Backend> makeBackend(const std::string& name);
-// The same check without making a backend (a device must be present for "cuda").
-void checkBackendAvailable(const std::string& name);
-
 // Checks that the output directory can be used (before anything is computed or written).
 void checkOutputDirectory(const std::string& dir, bool overwrite);
 
 RunOutcome runSimulation(const Scene& scene, const RunOptions& options);
-// Continues the run in options.outDir from its checkpoint (--resume): the scene is the one the
+// Continues the run in options.outDir from its checkpoint: the scene is the one the
 // checkpoint holds, and the continued run equals an uninterrupted one bit for bit when the
 // checkpoint was a periodic one (output.checkpoint_interval). Throws InputError if there is no
 // usable checkpoint or trajectory, or the run has completed.

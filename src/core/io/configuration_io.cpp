@@ -187,7 +187,7 @@ std::string errnoText() { return std::strerror(errno); }
 
 InputError alreadyExists(const std::string& path) {
   return InputError(path +
-                    ": file already exists; refusing to overwrite it (use --force to replace it)");
+                    ": file already exists; refusing to overwrite it");
 }
 
 // A temporary file next to the target, removed again unless it was published.

@@ -579,7 +579,7 @@ H5mdWriter::H5mdWriter(const std::string& path, const H5mdStatic& info, bool ove
   const std::filesystem::file_status existing = std::filesystem::symlink_status(path, ec);
   impl_->existedBefore = std::filesystem::exists(existing);
   if (impl_->existedBefore && !overwrite) {
-    throw InputError(path + ": output file already exists; use --force to overwrite it");
+    throw InputError(path + ": output file already exists; refusing to overwrite it");
   }
   if (impl_->existedBefore && !std::filesystem::is_regular_file(existing) &&
       !std::filesystem::is_symlink(existing)) {

@@ -25,7 +25,7 @@ class H5mdWriter {
  public:
   // Creates `path`; if it exists and overwrite is false, throws InputError (nothing is touched).
   H5mdWriter(const std::string& path, const H5mdStatic& info, bool overwrite);
-  // Reopens a trajectory written by this class, for a resumed run (--resume): every element
+  // Reopens a trajectory written by this class, for a resumed run: every element
   // keeps the records whose step is <= lastStep and drops any later ones, so that appending
   // continues as if the run had never stopped. Throws InputError if the file is missing,
   // unreadable, has another particle count, or lacks records up to lastStep.

@@ -1,10 +1,10 @@
-#include "cell_list.hpp"
+#include "pair_search.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
-namespace densus::cpu {
+namespace densus {
 namespace {
 
 bool withinRange(const std::vector<Vec3>& position, const std::vector<double>& radius,
@@ -109,4 +109,4 @@ PairList buildPairList(const std::vector<Vec3>& position, const std::vector<doub
   return list;
 }
 
-}  // namespace densus::cpu
+}  // namespace densus

@@ -30,8 +30,11 @@
 #include <toml++/toml.h>
 #include <utility>
 
-#include "simulation.hpp"
-#include "stepper.hpp"
+#include "backends/registry.hpp"
+#include "core/simulation.hpp"
+#include "core/stepper.hpp"
+#include "messages.hpp"
+#include "progress.hpp"
 
 extern char** environ;
 
@@ -150,10 +153,12 @@ std::vector<Leaf> leavesInFileOrder(const toml::table& table, const std::string&
   return leaves;
 }
 
-// The scene loader's messages for an override start "--set key=value: "; in a sweep the
-// override is the sweep's own entry, which the caller names instead.
-std::string withoutSetPrefix(const std::string& message) {
-  if (message.rfind("--set ", 0) != 0) return message;
+// How the sweep gives its entries to the scene loader: the loader's messages about them start
+// with it, and the sweep names its own entry instead.
+constexpr const char* kSweepEntry = "sweep entry";
+
+std::string withoutEntryPrefix(const std::string& message) {
+  if (message.rfind(std::string(kSweepEntry) + " ", 0) != 0) return message;
   const auto colon = message.find(": ");
   return colon == std::string::npos ? message : message.substr(colon + 2);
 }
@@ -316,11 +321,12 @@ std::vector<SweepPoint> expandSweep(const SweepSpec& spec) {
   if (!fs::is_regular_file(spec.basePath, ec))
     fail(spec.path, "sweep.base: scene file " + spec.basePath + " not found");
   // The base scene alone: its own errors name its own file.
-  loadScene(spec.basePath);
+  checkSceneRunnable(loadScene(spec.basePath), spec.basePath);
   const fs::path sweepDir = fs::path(spec.path).parent_path();
   auto load = [&](const std::vector<std::string>& overrides, const std::string& context) {
     try {
-      Scene scene = loadScene(spec.basePath, overrides);
+      Scene scene = loadScene(spec.basePath, overrides, kSweepEntry);
+      checkSceneRunnable(scene);
       // A configuration given in the sweep file is relative to the sweep file; make it absolute
       // so that scene.toml works from its own directory.
       auto& conf = scene.particles.configuration;
@@ -333,7 +339,7 @@ std::vector<SweepPoint> expandSweep(const SweepSpec& spec) {
       }
       return scene;
     } catch (const InputError& e) {
-      fail(spec.path, context + ": " + withoutSetPrefix(e.what()));
+      fail(spec.path, context + ": " + withoutEntryPrefix(e.what()));
     }
   };
   std::size_t count = 1;
@@ -551,8 +557,8 @@ int runPointInThread(const fs::path& dir, const Scene& scene, bool restart, bool
     omp_set_num_threads(pointThreads(scene));
     RunOptions options;
     options.outDir = dir.string();
-    options.log = log;
-    options.progressOnTerminal = false;
+    options.makeBackend = makeBackendFor;
+    options.onProgress = progressLine(log, false);
     options.stopRequested = stop;
     RunOutcome outcome;
     if (resume) {
@@ -567,7 +573,7 @@ int runPointInThread(const fs::path& dir, const Scene& scene, bool restart, bool
                  dir.c_str(), outcome.status == RunStatus::Interrupted ? " (stopped, checkpoint written)" : "");
     code = outcome.status == RunStatus::Completed ? 0 : kStoppedWithCheckpoint;
   } catch (const InputError& e) {
-    std::fprintf(log, "densus: error: %s\n", e.what());
+    std::fprintf(log, "densus: error: %s\n", commandLineMessage(e).c_str());
     code = 2;
   } catch (const NumericalError& e) {
     std::fprintf(log, "densus: numerical failure: %s\n%s\n", e.what(), e.detail().c_str());

@@ -14,7 +14,7 @@
 #include <string>
 #include <vector>
 
-#include "scene.hpp"
+#include "core/scene.hpp"
 
 namespace densus {
 

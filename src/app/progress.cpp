@@ -1,0 +1,73 @@
+#include "progress.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cstdint>
+#include <memory>
+
+namespace densus {
+namespace {
+
+double wallClock() {
+  using clock = std::chrono::steady_clock;
+  return std::chrono::duration<double>(clock::now().time_since_epoch()).count();
+}
+
+class ProgressLine {
+ public:
+  ProgressLine(std::FILE* out, bool terminal) : terminal_(terminal), out_(out ? out : stderr) {}
+
+  void operator()(const RunProgress& p) {
+    switch (p.event) {
+      case RunProgress::Event::Started: return start(p);
+      case RunProgress::Event::Record: return update(p, false);
+      case RunProgress::Event::Ended:
+        if (p.completed) update(p, true);
+        if (terminal_) std::fprintf(out_, "\n");
+        return;
+    }
+  }
+
+ private:
+  // Rates and the time left count from here (a resumed run: from its checkpoint).
+  void start(const RunProgress& p) {
+    start_ = wallClock();
+    end_ = p.endStrain;
+    logInterval_ = p.logInterval;
+    startStep_ = p.step;
+    startStrain_ = p.strain;
+    while (nextLog_ <= p.strain) nextLog_ += logInterval_;
+  }
+
+  void update(const RunProgress& p, bool force) {
+    const double now = wallClock();
+    const bool due = terminal_ ? now - lastPrint_ > 0.5 : p.strain >= nextLog_;
+    if ((!due && !force) || p.record == nullptr) return;
+    lastPrint_ = now;
+    while (nextLog_ <= p.strain) nextLog_ += logInterval_;
+    const double elapsed = now - start_;
+    const double rate = elapsed > 0 ? (p.step - startStep_) / elapsed : 0;
+    const double done = p.strain - startStrain_;
+    const double left = done > 0 ? elapsed * (end_ - p.strain) / done : 0;
+    std::fprintf(out_, "%sstrain %.4f/%.4g  rate %.4g  eta_r %.4g  %.1f steps/s  left %.0f s%s",
+                 terminal_ ? "\r" : "", p.strain, end_, p.record->shear_rate, p.record->rheology.eta_r, rate,
+                 std::max(0.0, left), terminal_ ? "   " : "\n");
+    std::fflush(out_);
+  }
+
+  bool terminal_;
+  std::FILE* out_;
+  double end_ = 0, logInterval_ = 0;
+  double start_ = 0, lastPrint_ = 0, nextLog_ = 0;
+  std::int64_t startStep_ = 0;
+  double startStrain_ = 0;
+};
+
+}  // namespace
+
+std::function<void(const RunProgress&)> progressLine(std::FILE* out, bool terminal) {
+  auto line = std::make_shared<ProgressLine>(out, terminal);
+  return [line](const RunProgress& p) { (*line)(p); };
+}
+
+}  // namespace densus

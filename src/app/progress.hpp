@@ -1,0 +1,15 @@
+#pragma once
+// The command line's progress line: strain, shear rate, eta_r, steps per second, time left.
+#include <cstdio>
+#include <functional>
+
+#include "core/simulation.hpp"
+
+namespace densus {
+
+// A RunOptions::onProgress that writes to `out` (nullptr: stderr). On a terminal one line is
+// rewritten at most twice a second; elsewhere (a log file) a line every output.log_interval of
+// strain.
+std::function<void(const RunProgress&)> progressLine(std::FILE* out, bool terminal);
+
+}  // namespace densus

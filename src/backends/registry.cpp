@@ -1,0 +1,120 @@
+#include "registry.hpp"
+
+#include "backends/cpu/cpu_backend.hpp"
+#ifdef DENSUS_HAVE_CUDA
+#include "backends/cuda/cuda_backend.hpp"
+#endif
+
+namespace densus {
+namespace {
+
+#ifdef DENSUS_HAVE_CUDA
+constexpr bool kCudaBuilt = true;
+#else
+constexpr bool kCudaBuilt = false;
+#endif
+
+// A scene setting that not every backend can run: the field, its value, whether the scene uses
+// it, and the capability it needs (nullptr: every backend). Rows of one field list its values.
+struct Setting {
+  const char* field;
+  const char* value;
+  bool (*used)(const Scene&);
+  bool BackendCapabilities::*needs;
+};
+
+bool isDimer(const Scene& s) { return s.particles.shape == "dimer"; }
+
+const Setting kSettings[] = {
+    {"particles.shape", "sphere", [](const Scene& s) { return s.particles.shape == "sphere"; },
+     &BackendCapabilities::spheres},
+    {"dimer.bond", "spring", [](const Scene& s) { return isDimer(s) && s.dimer.bond == "spring"; },
+     &BackendCapabilities::springDimers},
+    {"dimer.bond", "rigid", [](const Scene& s) { return isDimer(s) && s.dimer.bond == "rigid"; },
+     &BackendCapabilities::rigidDimers},
+    {"solver.precision", "double", [](const Scene& s) { return s.solver.precision == "double"; }, nullptr},
+    {"solver.precision", "mixed", [](const Scene& s) { return s.solver.precision == "mixed"; },
+     &BackendCapabilities::mixedPrecision},
+};
+
+bool canRun(const BackendInfo& backend, const Setting& setting) {
+  return setting.needs == nullptr || backend.can.*setting.needs;
+}
+
+std::string quoted(const std::string& s) { return "\"" + s + "\""; }
+
+const BackendInfo* find(const std::string& name) {
+  for (const BackendInfo& b : knownBackends())
+    if (b.name == name) return &b;
+  return nullptr;
+}
+
+std::string knownNames() {
+  std::string out;
+  for (const BackendInfo& b : knownBackends()) out += (out.empty() ? "" : ", ") + b.name;
+  return out;
+}
+
+// `dimer.bond = "rigid": not available with backend.name = "cuda" (allowed there: "spring"; or
+// use backend.name = "cpu")`.
+std::string refusal(const BackendInfo& backend, const Setting& setting) {
+  std::string allowed, others;
+  for (const Setting& s : kSettings)
+    if (std::string(s.field) == setting.field && canRun(backend, s))
+      allowed += (allowed.empty() ? "" : ", ") + quoted(s.value);
+  for (const BackendInfo& b : knownBackends())
+    if (canRun(b, setting)) others += (others.empty() ? "" : " or ") + quoted(b.name);
+  std::string out = std::string(setting.field) + " = " + quoted(setting.value) +
+                    ": not available with backend.name = " + quoted(backend.name) + " (allowed there: " +
+                    (allowed.empty() ? "none" : allowed);
+  if (!others.empty()) out += "; or use backend.name = " + others;
+  return out + ")";
+}
+
+}  // namespace
+
+const std::vector<BackendInfo>& knownBackends() {
+  static const std::vector<BackendInfo> backends = {
+      {"cpu", true, {true, true, true, false}},
+      {"cuda", kCudaBuilt, {true, true, false, true}},
+  };
+  return backends;
+}
+
+void checkSceneRunnable(const Scene& scene, const std::string& origin) {
+  const std::string prefix = origin.empty() ? "" : origin + ": ";
+  const BackendInfo* backend = find(scene.backend.name);
+  if (backend == nullptr)
+    throw InputError(prefix + "backend.name = " + quoted(scene.backend.name) + ": allowed values are " +
+                     knownNames());
+  for (const Setting& setting : kSettings)
+    if (setting.used(scene) && !canRun(*backend, setting)) throw InputError(prefix + refusal(*backend, setting));
+}
+
+void checkBackendAvailable(const std::string& name) {
+  const BackendInfo* backend = find(name);
+  if (backend == nullptr)
+    throw InputError("backend.name = " + quoted(name) + ": allowed values are " + knownNames());
+  if (!backend->built)
+    throw InputError("backend.name = " + quoted(name) + ": this build has no CUDA backend "
+                     "(configure with -DDENSUS_CUDA=ON on a machine with nvcc); allowed here: cpu");
+#ifdef DENSUS_HAVE_CUDA
+  if (name == "cuda" && !cuda::deviceAvailable())
+    throw InputError("backend.name = \"cuda\": no CUDA device is available");
+#endif
+}
+
+std::unique_ptr<Backend> makeBackend(const std::string& name) {
+  checkBackendAvailable(name);
+#ifdef DENSUS_HAVE_CUDA
+  if (name == "cuda") return std::make_unique<cuda::CudaBackend>();
+#endif
+  return std::make_unique<cpu::CpuBackend>();
+}
+
+std::unique_ptr<Backend> makeBackendFor(const Scene& scene) {
+  checkSceneRunnable(scene);
+  return makeBackend(scene.backend.name);
+}
+
+}  // namespace densus

@@ -1,0 +1,30 @@
+#pragma once
+// O(N) neighbour search on the host, exact under any Lees–Edwards shift (PHYSICS.md §2.5): the
+// initial state, the run's diagnostics and dimer observables, and the CPU backend use it.
+#include <cstdint>
+#include <vector>
+
+#include "physics/box.hpp"
+#include "physics/vec3.hpp"
+
+namespace densus {
+
+struct PairList {
+  std::vector<std::uint32_t> i, j;  // i < j, sorted by (i, j)
+  std::size_t size() const { return i.size(); }
+};
+
+// All pairs (i < j, not dimer partners) with |r_ij| < (a_i + a_j)(1 + hRange/2) + skin under the
+// minimum image. Cell list with cells at least as wide as the largest such distance; rows that
+// cross the y boundary are searched around the position shifted by the Lees–Edwards offset.
+// Falls back to the O(N^2) search when the box holds fewer than 3 cells in a direction.
+PairList buildPairList(const std::vector<Vec3>& position, const std::vector<double>& radius,
+                       const std::vector<int>& partner, const LeesEdwardsBox& box, double hRange,
+                       double skin);
+
+// The same set by brute force (tests and small boxes).
+PairList bruteForcePairList(const std::vector<Vec3>& position, const std::vector<double>& radius,
+                            const std::vector<int>& partner, const LeesEdwardsBox& box,
+                            double hRange, double skin);
+
+}  // namespace densus
