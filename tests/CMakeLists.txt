@@ -37,3 +37,12 @@ endif()
 add_test(NAME slurm_local_cluster
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/slurm/local_cluster_test.sh $<TARGET_FILE:densus>)
 set_tests_properties(slurm_local_cluster PROPERTIES LABELS slurm SKIP_RETURN_CODE 77 TIMEOUT 300 RUN_SERIAL TRUE)
+
+# The layers: the core includes no backend and no application header, and none of its messages
+# names a command-line option (the application words those).
+add_test(NAME core_includes_no_backend_or_app
+         COMMAND sh -c "! grep -rnE '#include \"(backends|app)/' src/core"
+         WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+add_test(NAME core_names_no_command_line_option
+         COMMAND sh -c "! grep -rnE -- '--(out|resume|force|set|threads|backend|jobs|slurm|in-process|dry-run)' src/core"
+         WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})

@@ -91,6 +91,12 @@ TEST_F(CliTest, RefusesToOverwriteWithoutForce) {
   const Result again = run("run " + smallScene() + " --out " + out.string());
   EXPECT_EQ(again.code, 2) << again.output;
   EXPECT_NE(again.output.find("--force"), std::string::npos) << again.output;
+  // The core names the directory; the command line names the options that gave it or fix it.
+  EXPECT_NE(again.output.find("densus: error: --out " + out.string() + ": already holds a run (trajectory.h5); "
+                              "choose another directory, pass --force to overwrite it, or --resume " +
+                              out.string() + " to continue it"),
+            std::string::npos)
+      << again.output;
   EXPECT_EQ(fs::file_size(out / "trajectory.h5"), size);
   EXPECT_EQ(fs::last_write_time(out / "trajectory.h5"), time);
   EXPECT_EQ(run("run " + smallScene() + " --out " + out.string() + " --force").code, 0);

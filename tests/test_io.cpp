@@ -565,7 +565,9 @@ TEST(H5mdWriter, RefusesExistingFileWithoutOverwrite) {
   writeText(path, "precious");
   const std::string message = inputErrorOf([&] { H5mdWriter writer(path, sampleStatic(), false); });
   EXPECT_NE(message.find(path), std::string::npos) << message;
-  EXPECT_NE(message.find("--force"), std::string::npos) << message;
+  // The writer names no command-line option (the run refuses such a directory first, and the
+  // command line names --force there).
+  EXPECT_NE(message.find("refusing to overwrite"), std::string::npos) << message;
   EXPECT_EQ(readText(path), "precious");
 
   { H5mdWriter writer(path, sampleStatic(), true); }  // with overwrite: truncated and rewritten

@@ -1,4 +1,4 @@
-// Parameter sweeps (src/core/sweep.hpp, `densus sweep`): expansion order, directory names,
+// Parameter sweeps (src/app/sweep.hpp, `densus sweep`): expansion order, directory names,
 // validation that writes nothing, point status, the Slurm script and its task mapping, and a
 // tiny local sweep end to end (run, then resume = skip).
 #include <gtest/gtest.h>
