@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# Device call 1 of issue 4: the CUDA tests, then N = 1000 (the paper's size, launch-latency bound)
-# from a sheared steady state: device CG loop against the host-driven loop and without phase
-# timing, 1/4/8 concurrent runs on the one GPU, and the CPU backend on 2 and 16 host cores with the
-# same configuration (so steps per strain are the same work).
-# Usage on the GPU host: bash bench/device/issue4_latency.sh OUT_DIR   (binaries in .device)
+# The device CG loop against the host-driven loop: the CUDA tests, then N = 1000 (the paper's
+# size, launch-latency bound) from a sheared steady state: device CG loop against the host-driven
+# loop, with and without phase timing; 1/4/8 concurrent runs as separate processes on the one GPU;
+# the CPU backend on 2 and 16 host cores with the same configuration (so steps per strain are the
+# same work); the per-step velocity error of double and mixed precision.
+# Usage on the GPU host: bash bench/device/cg_device_loop_against_host_loop.sh OUT_DIR   (binaries in .device)
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
@@ -22,7 +23,7 @@ for k in 1 4 8; do
   done
   wait
 done
-# Issue 5: per-step velocity error of double and mixed precision against a cold double solve at
+# Per-step velocity error of double and mixed precision against a cold double solve at
 # 1e-12 (bench_velocity_error), N = 1000 at phi = 0.56, tau/sigma_r = 10.
 for prec in double mixed; do
   echo "## velocity error, precision=$prec" >> "$out/velocity_error.log"

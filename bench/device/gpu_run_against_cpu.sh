@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Issue 4: densus run of the default scene (1000 spheres, phi = 0.5, tau/sigma_r = 10) on the GPU
+# densus run of the default scene (1000 spheres, phi = 0.5, tau/sigma_r = 10) on the GPU
 # (cluster CG) and on 16 CPU threads of the host, same seed, to strain 1; the trajectories come
 # back for a record-by-record comparison.
+# Usage on the GPU host: bash bench/device/gpu_run_against_cpu.sh OUT_DIR   (binaries in .device)
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"

@@ -1,9 +1,8 @@
 #!/usr/bin/env bash
-# Device call 2 of issue 4 (and issue 5's GPU scaling): time per step and per CG iteration
-# against N on the GPU (1e3..1e6) and the CPU backend on 2 and 16 host cores (1e3..1e5), double
-# against mixed precision, spring dimers GPU against CPU. Freshly relaxed random states,
-# phi = 0.5, tau/sigma_r = 10 (scenes/default.toml).
-# Usage on the GPU host: bash bench/device/issue4_scaling.sh OUT_DIR   (binaries in .device)
+# Time per step and per CG iteration against N on the GPU (1e3..1e6) and the CPU backend on 2 and
+# 16 host cores (1e3..1e5), double against mixed precision, spring dimers GPU against CPU.
+# Freshly relaxed random states, phi = 0.5, tau/sigma_r = 10 (scenes/default.toml).
+# Usage on the GPU host: bash bench/device/scaling_with_n.sh OUT_DIR   (binaries in .device)
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"

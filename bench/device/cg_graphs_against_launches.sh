@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Device call 3 of issue 4: the CUDA tests, then N = 1000 from the sheared steady state: the
-# device loop as CUDA graphs against separate launches and the host loop; concurrent runs as
-# threads of one process (own stream each) at 1..16 runs; the CPU backend on 2 host cores.
-# Usage on the GPU host: bash bench/device/issue4_graphs.sh OUT_DIR   (binaries in .device)
+# The device CG loop as CUDA graphs against separate launches: the CUDA tests, then N = 1000 from
+# the sheared steady state: graphs, separate launches and the host loop, each with and without
+# phase timing; concurrent runs as threads of one process (own stream each) at 1..16 runs, with
+# and without graphs; the CPU backend on 2 host cores; N = 1e5 and 1e6 with graphs.
+# Usage on the GPU host: bash bench/device/cg_graphs_against_launches.sh OUT_DIR   (binaries in .device)
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Issue 4: runs in threads of one process at N = 1000 (steady start, cluster CG) with
-# CUDA_DEVICE_MAX_CONNECTIONS unset (the backend then sets 32 at load), 8 and 32, in one call.
+# The GPU's work queues: 8 and 16 runs in threads of one process at N = 1000 (steady start,
+# cluster CG) with CUDA_DEVICE_MAX_CONNECTIONS unset (the backend then sets 32 at load), 8 and 32,
+# two rounds, in one call.
+# Usage on the GPU host: bash bench/device/concurrent_runs_work_queues.sh OUT_DIR   (binaries in .device)
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Issue 4: does the cluster CG pay for runs sharing the GPU past its single-run crossover?
+# Does the cluster CG pay for runs sharing the GPU past its single-run crossover?
 # N = 1500 and 2000 (random relaxed start, tau/sigma_r = 10), 1, 8 and 16 runs in threads of one
 # process, cluster CG (limit raised to N) against the kernel loop, one call.
+# Usage on the GPU host: bash bench/device/cluster_cg_concurrent_n1500_n2000.sh OUT_DIR   (binaries in .device)
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Last device call of 2026-12-16 (issue 4): the CUDA tests, N = 1000 from the steady state (device
-# loop with graphs, host loop), in-process concurrency, N = 1e5 and 1e6 with phase times.
+# The short GPU benchmark set, default backend settings only: the CUDA tests, N = 1000 from the
+# steady state with phase times, 1, 8 and 16 runs in threads of one process, N = 1e5 and 1e6 with
+# phase times (part.tgz holds everything before the 1e6 run).
+# Usage on the GPU host: bash bench/device/gpu_benchmarks_short.sh OUT_DIR   (binaries in .device)
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"

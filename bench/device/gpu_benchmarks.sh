@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Issue 4, final call of 2026-12-16 (session 2): CUDA tests; N = 1000 from the steady state: CPU
+# The GPU benchmark set (about 3 minutes): CUDA tests; N = 1000 from the steady state: CPU
 # backend on 2 of the host's cores, one GPU run (cluster CG, kernel loop), runs in threads of one
 # process (32 work queues, the backend's setting; 8, the driver's default, for comparison);
 # N = 1e5 and 1e6 with phases; a 16-point densus sweep of 1000 spheres on the GPU.
+# Usage on the GPU host: bash bench/device/gpu_benchmarks.sh OUT_DIR   (binaries in .device)
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
