@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""What accuracy costs in time (issue 5): one knob at a time against a tight reference.
+"""What accuracy costs in time: one knob at a time against a tight reference.
 
 For each state point (shape, phi, tau/sigma_r) the driver
 

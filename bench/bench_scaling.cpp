@@ -1,4 +1,4 @@
-// Throughput against N (issue 5, bench/accuracy.py --scaling): for each particle number, a
+// Throughput against N (bench/accuracy.py --scaling): for each particle number, a
 // freshly relaxed random state of the scene is stepped (warm-up, then timed steps) through the
 // same Stepper as a run, on any backend. Reports wall and process CPU time per step, CG
 // iterations per solve, steps and time per strain unit. On a shared machine the CPU time of a

@@ -1,4 +1,4 @@
-// Per-step velocity error of the solver settings (issue 5, bench/accuracy.py): for each CG
+// Per-step velocity error of the solver settings (bench/accuracy.py): for each CG
 // tolerance, a run of the scene as it is (warm start, operator storage, precision as the scene
 // says) is advanced; every `every` steps its production solve at the current configuration
 // (warm-started from the previous solution, as the next step's predictor would be) is compared

@@ -1,4 +1,4 @@
-// The CUDA backend against the CPU reference backend (issue 4): kernel by kernel on random dense
+// The CUDA backend against the CPU reference backend: kernel by kernel on random dense
 // bidisperse configurations (overlaps allowed, random Lees–Edwards shifts), then a whole
 // stress-controlled trajectory. Compiled only in builds with DENSUS_CUDA=ON; every test that needs
 // a GPU skips when none is present (CI has nvcc but no device).

@@ -1,5 +1,5 @@
 #pragma once
-// The CUDA backend (issue 4): the CPU reference backend's algorithms on the GPU, with the same
+// The CUDA backend: the CPU reference backend's algorithms on the GPU, with the same
 // pair formulas (src/core/physics, compiled for the device), the same pair list and flags, the
 // same row-by-row gathers and the same right-hand sides, operator, preconditioner, stresslets and
 // moves. The state stays on the device between steps; download() is the only way back.
