@@ -1,11 +1,16 @@
-// The CPU reference backend on small systems with known answers (PHYSICS.md §4-10, JSON keys
-// 3-6, 13), the operator's algebra, the neighbour search, and thread independence.
+// Known answers on small systems (PHYSICS.md §4-10, JSON keys 3-6, 13), the operator's algebra
+// and the neighbour list, written once and run on every built backend (backend_instances.hpp:
+// instances .../cpu and .../cuda; the CUDA ones skip without a GPU). The CUDA backend agrees with
+// the CPU to round-off, not bitwise: where the CPU is exact its assertion stays exact and the
+// GPU's tolerance is stated next to it. Last, what is about the CPU backend alone: its cell list
+// against the brute-force search, and thread independence of its OpenMP loops.
 #include <gtest/gtest.h>
 #include <omp.h>
 
 #include <Eigen/Dense>
 #include <set>
 
+#include "backend_instances.hpp"
 #include "backends/cpu/cpu_backend.hpp"
 #include "core/conjugate_gradient.hpp"
 #include "core/initial_state.hpp"
@@ -39,53 +44,74 @@ ControlSettings rateControl(double gammaDot, double tolerance = 1e-13) {
   return c;
 }
 
+// A backend with a state uploaded and its pairs up to date.
 struct Rig {
-  cpu::CpuBackend backend;
+  std::unique_ptr<Backend> owned;
+  Backend& backend;
   SimulationState state;
-  Rig(const SimulationState& s, const PhysicsParameters& p) : state(s) {
-    backend.configure(p);
-    backend.upload(state);
-    backend.updatePairs(true);
+  Rig(std::unique_ptr<Backend> b, const SimulationState& s, const PhysicsParameters& p)
+      : owned(std::move(b)), backend(*owned), state(s) {
+    densus::testing::startBackend(backend, p, state);
   }
-  Vec6 solution(int column, std::size_t p) {
-    const auto& X = backend.vector(SolverVector::X);
+  Vec6 solution(int column, std::size_t p) const {
+    const std::vector<double> X = backend.readVector(SolverVector::X);
     const double* d = X.data() + backend.slot(p) * 12 + column * 6;
     return {{d[0], d[1], d[2]}, {d[3], d[4], d[5]}};
   }
   double volume() const { return state.box.L * state.box.L * state.box.L; }
 };
 
+class KnownAnswers : public densus::testing::BackendTest {
+ protected:
+  Rig start(const SimulationState& s, const PhysicsParameters& p) const { return Rig(makeBackend(), s, p); }
+};
+class ResistanceOperator : public KnownAnswers {};
+class NeighbourList : public KnownAnswers {};
+class StressControl : public KnownAnswers {};
+
 }  // namespace
 
-TEST(SingleSphere, MovesWithTheFluidAndAddsNoStress) {
+INSTANTIATE_TEST_SUITE_P(Backends, KnownAnswers, ::testing::ValuesIn(densus::testing::builtBackends()),
+                         densus::testing::backendParamName);
+INSTANTIATE_TEST_SUITE_P(Backends, ResistanceOperator, ::testing::ValuesIn(densus::testing::builtBackends()),
+                         densus::testing::backendParamName);
+INSTANTIATE_TEST_SUITE_P(Backends, NeighbourList, ::testing::ValuesIn(densus::testing::builtBackends()),
+                         densus::testing::backendParamName);
+INSTANTIATE_TEST_SUITE_P(Backends, StressControl, ::testing::ValuesIn(densus::testing::builtBackends()),
+                         densus::testing::backendParamName);
+
+TEST_P(KnownAnswers, SingleSphereMovesWithTheFluidAndAddsNoStress) {
   const auto& ref = reference()["5_single_sphere_in_shear"];
   SimulationState s;
   s.box.L = 20;
   s.position = {{3, 7, 11}};
   s.radius = {1.4};
   s.partner = {-1};
-  Rig rig(s, PhysicsParameters{});
+  Rig rig = start(s, PhysicsParameters{});
   Stepper stepper(rig.backend, rateControl(1.0));
   const Evaluation e = stepper.evaluate();
   const Vec6 v = rig.solution(0, 0);
-  EXPECT_EQ(norm(v.lin), ref["u_minus_uinf"].get<double>());
-  EXPECT_EQ(norm(v.ang), 0.0);  // omega = Omega^inf = (0, 0, -1/2)
+  // Exactly zero on the CPU (no pairs: nothing drives a non-affine velocity); the GPU's
+  // solve may leave round-off of the unit-size right-hand side terms.
+  const double exact = tolerance(0.0, 1e-15);
+  EXPECT_NEAR(norm(v.lin), ref["u_minus_uinf"].get<double>(), exact);
+  EXPECT_NEAR(norm(v.ang), 0.0, exact);  // omega = Omega^inf = (0, 0, -1/2)
   const Rheology r = rheologyFromStress(e.stress, e.gammaDot);
   EXPECT_NEAR(r.eta_r, ref["eta_r"].get<double>(), 1e-14);
   EXPECT_NEAR(e.stress.xx, 0.0, 1e-16);
 }
 
-TEST(TwoSpheres, SqueezedTogether) {
+TEST_P(KnownAnswers, TwoSpheresSqueezedTogether) {
   const auto& ref = reference()["3_squeeze_two_spheres"];
   const std::tuple<const char*, double, double> cases[] = {
       {"lambda=1,h=0.01", 1.0, 0.01}, {"lambda=1.4,h=0.01", 1.4, 0.01}, {"lambda=1,h=0.1", 1.0, 0.1}};
   for (const auto& [key, lambda, h] : cases) {
-    Rig rig(densus::testing::twoSpheres(1.0, lambda, h, {1, 0, 0}), hydrodynamicsOnly());
+    Rig rig = start(densus::testing::twoSpheres(1.0, lambda, h, {1, 0, 0}), hydrodynamicsOnly());
     rig.backend.prepareOperator();
-    auto& B = rig.backend.vector(SolverVector::B);
-    std::fill(B.begin(), B.end(), 0.0);
+    std::vector<double> B(rig.backend.readVector(SolverVector::B).size(), 0.0);
     B[rig.backend.slot(0) * 12] = 1;   // +F n on i (column 0)
     B[rig.backend.slot(1) * 12] = -1;  // -F n on j
+    rig.backend.writeVector(SolverVector::B, B);
     CgOptions options;
     options.tolerance = 1e-14;
     ASSERT_TRUE(conjugateGradient(rig.backend, options).converged);
@@ -97,7 +123,7 @@ TEST(TwoSpheres, SqueezedTogether) {
   EXPECT_NEAR(ref["analytic_lambda1_h0.01"].get<double>(), 1.0 / 13.0, 1e-15);
 }
 
-TEST(TwoSpheres, FreePairInShear) {
+TEST_P(KnownAnswers, FreePairInShear) {
   const auto& ref = reference()["4_free_pair_in_shear"];
   struct Case { const char* key; double lambda; Vec3 n; bool ym; };
   const Case cases[] = {
@@ -109,7 +135,7 @@ TEST(TwoSpheres, FreePairInShear) {
   for (const Case& c : cases) {
     PhysicsParameters p = hydrodynamicsOnly();
     p.stressletRotationUsesYM = c.ym;
-    Rig rig(densus::testing::twoSpheres(1.0, c.lambda, 0.01, c.n), p);
+    Rig rig = start(densus::testing::twoSpheres(1.0, c.lambda, 0.01, c.n), p);
     Stepper stepper(rig.backend, rateControl(1.0));
     const Evaluation e = stepper.evaluate();
     const auto& want = ref[c.key];
@@ -126,7 +152,7 @@ TEST(TwoSpheres, FreePairInShear) {
   }
 }
 
-TEST(TwoSpheres, ContactPairInShear) {
+TEST_P(KnownAnswers, ContactPairInShear) {
   const auto& ref = reference()["6_contact_pair_in_shear"];
   for (double lambda : {1.0, 1.4}) {
     const char* key = lambda == 1.0 ? "lambda=1,h=-0.005,n=compressional,kn=5000"
@@ -136,7 +162,7 @@ TEST(TwoSpheres, ContactPairInShear) {
     p.contactLaw.kn = 5000;
     p.contactLaw.kt = 0;
     p.contactLaw.mu = 0;
-    Rig rig(densus::testing::twoSpheres(1.0, lambda, -0.005, {s2, -s2, 0}), p);
+    Rig rig = start(densus::testing::twoSpheres(1.0, lambda, -0.005, {s2, -s2, 0}), p);
     ASSERT_EQ(rig.backend.pairStatistics().contacts, 1);
     ASSERT_EQ(rig.backend.pairStatistics().lubricated, 0);
     Stepper stepper(rig.backend, rateControl(1.0));
@@ -157,7 +183,7 @@ TEST(TwoSpheres, ContactPairInShear) {
   }
 }
 
-TEST(TwoSpheres, ContactDashpotBackgroundTorque) {
+TEST_P(KnownAnswers, ContactDashpotBackgroundTorque) {
   const auto& ref = reference()["6b_contact_dashpot_background_torque"];
   const Vec3 n{0.6, -0.48, 0.64};
   for (double lambda : {1.0, 1.4})
@@ -169,9 +195,9 @@ TEST(TwoSpheres, ContactDashpotBackgroundTorque) {
       p.contactLaw.mu = 0;
       p.dashpotTorqueFromForce = compat;
       // h slightly negative: in contact; the dashpot does not depend on h.
-      Rig rig(densus::testing::twoSpheres(1.0, lambda, -1e-12, n), p);
+      Rig rig = start(densus::testing::twoSpheres(1.0, lambda, -1e-12, n), p);
       rig.backend.computeRhs();
-      const auto& B = rig.backend.vector(SolverVector::B);
+      const std::vector<double> B = rig.backend.readVector(SolverVector::B);
       const std::size_t i = rig.backend.slot(0) * 12, j = rig.backend.slot(1) * 12;
       const Vec3 Ti{B[i + 3], B[i + 4], B[i + 5]}, Tj{B[j + 3], B[j + 4], B[j + 5]};
       const auto& want = ref[lambda == 1.0 ? "lambda=1" : "lambda=1.4"];
@@ -180,7 +206,7 @@ TEST(TwoSpheres, ContactDashpotBackgroundTorque) {
     }
 }
 
-TEST(StressControl, ToySystemRateAndExactShearStress) {
+TEST_P(KnownAnswers, StressControlToySystemRateAndExactShearStress) {
   const auto& ref = reference()["13_stress_control_toy"];
   PhysicsParameters p;
   p.contact = false;
@@ -192,7 +218,7 @@ TEST(StressControl, ToySystemRateAndExactShearStress) {
   const double L = std::cbrt(100.0);
   for (const char* key : {"tau=0.1", "tau=0"}) {
     const double tau = key[4] == '0' && key[5] == '.' ? 0.1 : 0.0;
-    Rig rig(densus::testing::twoSpheres(1.0, 1.0, 0.01, {s2, -s2, 0}, L), p);
+    Rig rig = start(densus::testing::twoSpheres(1.0, 1.0, 0.01, {s2, -s2, 0}, L), p);
     ControlSettings c = rateControl(0);
     c.stressControl = true;
     c.target = tau;
@@ -206,11 +232,11 @@ TEST(StressControl, ToySystemRateAndExactShearStress) {
   EXPECT_LT(ref["tau=0"]["gdot"].get<double>(), 0);  // the negative rate is accepted
 }
 
-TEST(ResistanceOperator, SymmetricPositiveDefiniteAndCgEqualsDirectSolve) {
+TEST_P(ResistanceOperator, SymmetricPositiveDefiniteAndCgEqualsDirectSolve) {
   for (unsigned seed : {1u, 2u}) {
     SimulationState s = densus::testing::randomDense(40, 7.5, seed, 2.3);
     PhysicsParameters p;  // lubrication, contacts (dashpots) and repulsion
-    Rig rig(s, p);
+    Rig rig = start(s, p);
     const auto stats = rig.backend.pairStatistics();
     ASSERT_GT(stats.lubricated, 5);
     ASSERT_GT(stats.contacts, 5);
@@ -220,19 +246,39 @@ TEST(ResistanceOperator, SymmetricPositiveDefiniteAndCgEqualsDirectSolve) {
   }
 }
 
-TEST(ResistanceOperator, StoredRecomputedAndPreconditionersAgree) {
+namespace {
+
+// A solver vector in the state's particle order (12 values per particle), so that backends with
+// different storage orders compare value by value.
+std::vector<double> inStateOrder(const Backend& b, SolverVector v, std::size_t particles) {
+  const std::vector<double> stored = b.readVector(v);
+  std::vector<double> out(stored.size());
+  for (std::size_t p = 0; p < particles; ++p)
+    std::copy_n(stored.begin() + b.slot(p) * 12, 12, out.begin() + p * 12);
+  return out;
+}
+
+}  // namespace
+
+// Every variant of the operator (stored or recomputed pair blocks, block or diagonal Jacobi) on
+// this backend solves to the CPU reference's stored, block-Jacobi solution.
+TEST_P(ResistanceOperator, StoredRecomputedAndPreconditionersAgree) {
   SimulationState s = densus::testing::randomDense(60, 8.5, 5, 1.1);
-  std::vector<double> reference;
+  const std::vector<double> reference = [&] {
+    Rig cpu(std::make_unique<cpu::CpuBackend>(), s, PhysicsParameters{});
+    Stepper(cpu.backend, rateControl(1.0, 1e-12)).evaluate();
+    return inStateOrder(cpu.backend, SolverVector::X, s.size());
+  }();
   for (bool stored : {true, false})
     for (bool block : {true, false}) {
       PhysicsParameters p;
       p.storedResistance = stored;
       p.blockJacobi = block;
-      Rig rig(s, p);
+      Rig rig = start(s, p);
       Stepper stepper(rig.backend, rateControl(1.0, 1e-12));
       stepper.evaluate();
-      const auto& X = rig.backend.vector(SolverVector::X);
-      if (reference.empty()) { reference = X; continue; }
+      const std::vector<double> X = inStateOrder(rig.backend, SolverVector::X, s.size());
+      ASSERT_EQ(X.size(), reference.size());
       double diff = 0, size = 0;
       for (std::size_t k = 0; k < X.size(); ++k) {
         diff += (X[k] - reference[k]) * (X[k] - reference[k]);
@@ -242,7 +288,72 @@ TEST(ResistanceOperator, StoredRecomputedAndPreconditionersAgree) {
     }
 }
 
-TEST(NeighbourSearch, ExactlyTheBruteForcePairsUnderAnyShift) {
+// The backend's pair list after a rebuild is the brute-force set (the host search is the oracle),
+// each pair with its reduced gap and the flags the gap implies on a fresh start (PHYSICS.md §2.5,
+// §5.1): in contact at h <= 0, lubricated for 0 < h <= h_lub, repulsive for h <= the cutoff.
+TEST_P(NeighbourList, TheBruteForcePairsWithTheirGapsAndFlagsUnderAnyShift) {
+  const double L = 16;
+  PhysicsParameters p;
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> shift(0, L);
+  for (int trial = 0; trial < 4; ++trial) {
+    const double dx = trial == 0 ? 0.0 : (trial == 3 ? L - 1e-9 : shift(rng));
+    SimulationState s = densus::testing::randomDense(500, L, 30 + trial, dx);
+    for (int q = 0; q < 40; ++q) s.position[q].y = q % 2 ? 1e-9 : L - 1e-9;  // at the y boundaries
+    Rig rig = start(s, p);
+    const auto truth = cpu::bruteForcePairList(s.position, s.radius, s.partner, s.box, p.interactionRange(), p.skin);
+    const ListedPairs listed = rig.backend.listedPairs();
+    ASSERT_EQ(listed.size(), truth.size()) << "shift " << dx;
+    std::vector<std::uint32_t> stateOf(s.size());
+    for (std::size_t q = 0; q < s.size(); ++q) stateOf[rig.backend.slot(q)] = static_cast<std::uint32_t>(q);
+    std::set<std::pair<std::uint32_t, std::uint32_t>> expected, found;
+    for (std::size_t k = 0; k < truth.size(); ++k) expected.insert({truth.i[k], truth.j[k]});
+    int badGaps = 0, badFlags = 0;
+    for (std::size_t k = 0; k < listed.size(); ++k) {
+      ASSERT_LT(listed.i[k], listed.j[k]);
+      if (k > 0) ASSERT_LT(std::make_pair(listed.i[k - 1], listed.j[k - 1]), std::make_pair(listed.i[k], listed.j[k]));
+      const std::uint32_t i = stateOf[listed.i[k]], j = stateOf[listed.j[k]];
+      found.insert({std::min(i, j), std::max(i, j)});
+      const double sum = s.radius[i] + s.radius[j];
+      const double h = 2 * (norm(s.box.minimumImage(s.position[j] - s.position[i])) - sum) / sum;
+      if (std::fabs(listed.gap[k] - h) > 1e-12) ++badGaps;
+      const double g = listed.gap[k];
+      const std::uint8_t want = (g <= 0 ? 2 : 0) | (g > 0 && g <= p.lubricationRange ? 1 : 0) |
+                                (g <= p.repulsionLaw.cutoff ? 4 : 0);
+      if ((listed.flags[k] & 7) != want) ++badFlags;
+    }
+    EXPECT_EQ(found, expected) << "shift " << dx;
+    EXPECT_EQ(badGaps, 0) << "shift " << dx;
+    EXPECT_EQ(badFlags, 0) << "shift " << dx;
+  }
+}
+
+TEST_P(StressControl, ShearStressEqualsTargetAtEveryEvaluation) {
+  SimulationState s = randomSpheres(120, 0.52, 1.4, 21);
+  relaxOverlaps(s, 1e-3, 100000);
+  PhysicsParameters p;
+  const double tau = units::stressToCode(10.0);
+  p.contactLaw.kn = 5000 * tau;
+  p.contactLaw.kt = 2500 * tau;
+  Rig rig = start(s, p);
+  ControlSettings c;
+  c.target = tau;
+  c.epsilon = 2e-3;
+  c.cg.tolerance = 1e-8;
+  Stepper stepper(rig.backend, c);
+  for (int k = 0; k < 100; ++k) {
+    const StepResult r = stepper.step(100.0, "test");
+    ASSERT_NEAR(r.corrector.stress.xy, tau, 1e-13 * tau) << "step " << k;
+    ASSERT_NEAR(r.corrector.byEffect.total().xy, tau, 1e-13 * tau) << "step " << k;
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The CPU backend alone
+
+// The CPU backend's cell list (cpu::buildPairList) against the brute-force search; the backend
+// test above checks what every backend lists.
+TEST(CpuCellList, ExactlyTheBruteForcePairsUnderAnyShift) {
   for (unsigned seed : {3u, 4u, 5u}) {
     const double L = 16;
     std::mt19937_64 rng(seed);
@@ -266,28 +377,9 @@ TEST(NeighbourSearch, ExactlyTheBruteForcePairsUnderAnyShift) {
   }
 }
 
-TEST(StressControl, ShearStressEqualsTargetAtEveryEvaluation) {
-  SimulationState s = randomSpheres(120, 0.52, 1.4, 21);
-  relaxOverlaps(s, 1e-3, 100000);
-  PhysicsParameters p;
-  const double tau = units::stressToCode(10.0);
-  p.contactLaw.kn = 5000 * tau;
-  p.contactLaw.kt = 2500 * tau;
-  Rig rig(s, p);
-  ControlSettings c;
-  c.target = tau;
-  c.epsilon = 2e-3;
-  c.cg.tolerance = 1e-8;
-  Stepper stepper(rig.backend, c);
-  for (int k = 0; k < 100; ++k) {
-    const StepResult r = stepper.step(100.0, "test");
-    ASSERT_NEAR(r.corrector.stress.xy, tau, 1e-13 * tau) << "step " << k;
-    ASSERT_NEAR(r.corrector.byEffect.total().xy, tau, 1e-13 * tau) << "step " << k;
-  }
-}
-
 namespace {
 
+// OpenMP thread counts are a property of the CPU backend.
 std::vector<Vec3> trajectory(int threads, int steps) {
   omp_set_num_threads(threads);
   SimulationState s = randomSpheres(150, 0.5, 1.4, 11);
@@ -296,7 +388,7 @@ std::vector<Vec3> trajectory(int threads, int steps) {
   const double tau = units::stressToCode(1.0);
   p.contactLaw.kn = 5000 * tau;
   p.contactLaw.kt = 2500 * tau;
-  Rig rig(s, p);
+  Rig rig(std::make_unique<cpu::CpuBackend>(), s, p);
   ControlSettings c;
   c.stressControl = true;
   c.target = tau;

@@ -1,11 +1,14 @@
-// Dimer suspensions on the CPU backend (PHYSICS.md §2.2, §7, §8, §11.2): initial states, the
-// Jeffery orbit of an isolated bonded dimer, the bond stress, and the operator with dashpots.
+// Dimer suspensions (PHYSICS.md §2.2, §7, §8, §11.2): initial states, the Jeffery orbit of an
+// isolated bonded dimer, the bond stress, and the operator with dashpots. The backend tests are
+// written once and run on every built backend (backend_instances.hpp); rigid dimers skip where a
+// backend does not have them.
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
 #include <cmath>
 
-#include "backends/cpu/cpu_backend.hpp"
+#include "backend_instances.hpp"
+#include "backends/cpu/cell_list.hpp"
 #include "core/conjugate_gradient.hpp"
 #include "core/initial_state.hpp"
 #include "core/order_parameter.hpp"
@@ -16,6 +19,7 @@
 #include "test_support.hpp"
 
 using namespace densus;
+using densus::testing::startBackend;
 
 namespace {
 
@@ -32,12 +36,6 @@ SimulationState isolatedDimer(double a, double alpha, Vec3 n, double L = 30) {
   return s;
 }
 
-void start(cpu::CpuBackend& backend, const PhysicsParameters& p, const SimulationState& s) {
-  backend.configure(p);
-  backend.upload(s);
-  backend.updatePairs(true);
-}
-
 ControlSettings rateControl(double gammaDot) {
   ControlSettings c;
   c.stressControl = false;
@@ -47,15 +45,30 @@ ControlSettings rateControl(double gammaDot) {
 }
 
 // Angle of the bond in the x-y (shear) plane.
-double bondAngle(cpu::CpuBackend& backend) {
+double bondAngle(Backend& backend) {
   SimulationState scratch;
   backend.download(scratch);
   const Vec3 r = scratch.box.minimumImage(scratch.position[1] - scratch.position[0]);
   return std::atan2(r.y, r.x);
 }
 
+class DimerJeffery : public densus::testing::BackendTest {};
+class DimerStress : public densus::testing::BackendTest {};
+class DimerRigid : public densus::testing::BackendTest {};
+class DimerOperator : public densus::testing::BackendTest {};
+
 }  // namespace
 
+INSTANTIATE_TEST_SUITE_P(Backends, DimerJeffery, ::testing::ValuesIn(densus::testing::builtBackends()),
+                         densus::testing::backendParamName);
+INSTANTIATE_TEST_SUITE_P(Backends, DimerStress, ::testing::ValuesIn(densus::testing::builtBackends()),
+                         densus::testing::backendParamName);
+INSTANTIATE_TEST_SUITE_P(Backends, DimerRigid, ::testing::ValuesIn(densus::testing::builtBackends()),
+                         densus::testing::backendParamName);
+INSTANTIATE_TEST_SUITE_P(Backends, DimerOperator, ::testing::ValuesIn(densus::testing::builtBackends()),
+                         densus::testing::backendParamName);
+
+// The initial state and the brute-force overlap check touch no backend.
 TEST(DimerInitialState, NoOverlapsBondsAtRestAndTheUnionVolumeFraction) {
   for (double alpha : {1.05, 1.5, 2.0}) {
     SimulationState s = randomDimers(150, 0.5, alpha, 1.4, 9);
@@ -85,8 +98,10 @@ TEST(DimerInitialState, NoOverlapsBondsAtRestAndTheUnionVolumeFraction) {
 // with zeta_t = 6 pi eta a and zeta_r = 8 pi eta a^3 (code units a and 4/3 a^3). In the shear
 // plane d theta/dt = -1/2 + (B/2) cos 2 theta: the period is T = 4 pi / sqrt(1 - B^2) (= 2 pi
 // (r_e + 1/r_e) with r_e = sqrt((1+B)/(1-B))), and turning from theta = 0 to -pi/2 takes T/4.
-TEST(DimerJeffery, IsolatedDimerTumblesWithTheAnalyticPeriodSpringAndRigid) {
-  for (bool rigid : {false, true})
+namespace {
+
+// The time to turn by a quarter period, for alpha = 1.5 and 2, on the named backend.
+void expectJefferyQuarterPeriod(const std::string& backendName, bool rigid) {
   for (double alpha : {1.5, 2.0}) {
     const double a = 1.0, q = dimer::restSeparation(a, alpha) / 2;
     const double B = a * q * q / (a * q * q + 4.0 / 3.0 * a * a * a);
@@ -99,15 +114,15 @@ TEST(DimerJeffery, IsolatedDimerTumblesWithTheAnalyticPeriodSpringAndRigid) {
     // so they leave the orbit alone while letting the time step follow epsilon.
     p.bondLaw.gammaT = p.bondLaw.gammaA = 10;
     p.rigidDimers = rigid;
-    cpu::CpuBackend backend;
-    start(backend, p, isolatedDimer(a, alpha, {1, 0, 0}));
+    const auto backend = densus::testing::makeTestBackend(backendName);
+    startBackend(*backend, p, isolatedDimer(a, alpha, {1, 0, 0}));
     ControlSettings c = rateControl(1.0);
     c.epsilon = 1e-3;
-    Stepper stepper(backend, c);
-    double time = 0, previous = bondAngle(backend);
+    Stepper stepper(*backend, c);
+    double time = 0, previous = bondAngle(*backend);
     while (true) {  // until the bond reaches theta = -pi/2, interpolating the last step
       const StepResult r = stepper.step(1e9, "jeffery");
-      const double angle = bondAngle(backend);
+      const double angle = bondAngle(*backend);
       if (angle <= -units::pi / 2) {
         time += r.dt * (previous + units::pi / 2) / (previous - angle);
         break;
@@ -119,11 +134,22 @@ TEST(DimerJeffery, IsolatedDimerTumblesWithTheAnalyticPeriodSpringAndRigid) {
     EXPECT_NEAR(time, quarter, (rigid ? 5e-4 : 2e-3) * quarter) << "alpha " << alpha << " B " << B;
     // Springs: the lab-frame stretch (§7.1) is not rotated with the bond, so the length drifts at
     // a rate ~ |omega| |xi_t| (~1e-4 per unit time here). Rigid bodies rotate exactly.
-    EXPECT_LT(backend.pairStatistics().maxBondStretch, rigid ? 1e-13 : 2e-3);
+    EXPECT_LT(backend->pairStatistics().maxBondStretch, rigid ? 1e-13 : 2e-3);
   }
 }
 
-TEST(DimerStress, BondStressCountedOnceByDefaultTwiceWithTheSwitch) {
+}  // namespace
+
+TEST_P(DimerJeffery, IsolatedSpringDimerTumblesWithTheAnalyticPeriod) {
+  expectJefferyQuarterPeriod(backendName(), false);
+}
+
+TEST_P(DimerJeffery, IsolatedRigidDimerTumblesWithTheAnalyticPeriod) {
+  DENSUS_SKIP_WITHOUT_RIGID_DIMERS(backendName());
+  expectJefferyQuarterPeriod(backendName(), true);
+}
+
+TEST_P(DimerStress, BondStressCountedOnceByDefaultTwiceWithTheSwitch) {
   Sym3 once, twice;
   for (bool doubleCount : {false, true}) {
     PhysicsParameters p;
@@ -132,9 +158,9 @@ TEST(DimerStress, BondStressCountedOnceByDefaultTwiceWithTheSwitch) {
     p.dimerStressDoubleCount = doubleCount;
     SimulationState s = isolatedDimer(1.0, 1.5, densus::testing::unit({1, 1, 0}));
     s.bonds[0].xiT = Vec3{0.01, 0.01, 0};  // stretched along the bond
-    cpu::CpuBackend backend;
-    start(backend, p, s);
-    Stepper stepper(backend, rateControl(0.0));
+    const auto backend = makeBackend();
+    startBackend(*backend, p, s);
+    Stepper stepper(*backend, rateControl(0.0));
     const Evaluation e = stepper.evaluate();
     (doubleCount ? twice : once) = e.split.indep.bond;
   }
@@ -150,19 +176,21 @@ TEST(DimerStress, BondStressCountedOnceByDefaultTwiceWithTheSwitch) {
 
 // Rigid dimers: the projected operator Pi^T R Pi is symmetric positive definite and CG solves
 // it to a dense solve's answer, and stepping keeps every bond length.
-TEST(DimerRigid, ProjectedOperatorSolvedAndSpheresMoveRigidly) {
+TEST_P(DimerRigid, ProjectedOperatorSolvedAndSpheresMoveRigidly) {
+  DENSUS_SKIP_WITHOUT_RIGID_DIMERS(backendName());
   SimulationState s = randomDimers(20, 0.45, 1.5, 1.4, 6);
   relaxOverlaps(s, 1e-3, 100000);
   PhysicsParameters p;
   p.rigidDimers = true;
   p.contactLaw.kn = 100;
   p.contactLaw.kt = 50;
-  cpu::CpuBackend backend;
-  start(backend, p, s);
+  const auto owned = makeBackend();
+  Backend& backend = *owned;
+  startBackend(backend, p, s);
   Stepper stepper(backend, rateControl(1.0));
   const Evaluation e = stepper.evaluate();
   // Body-space vectors: 20 dimers, 12 values each; Pi^T R Pi is SPD and CG solves it.
-  EXPECT_EQ(backend.vector(SolverVector::X).size(), 20u * 12);
+  EXPECT_EQ(backend.readVector(SolverVector::X).size(), 20u * 12);
   backend.computeRhs();
   backend.prepareOperator();
   densus::testing::expectCgEqualsDenseSolve(backend, 20);
@@ -184,15 +212,15 @@ TEST(DimerRigid, ProjectedOperatorSolvedAndSpheresMoveRigidly) {
   EXPECT_GT(e.split.prop.total().xy, 0);
 }
 
-TEST(DimerOperator, WithDashpotsSymmetricPositiveDefiniteAndCgEqualsDirectSolve) {
+TEST_P(DimerOperator, WithDashpotsSymmetricPositiveDefiniteAndCgEqualsDirectSolve) {
   SimulationState s = randomDimers(20, 0.45, 1.5, 1.4, 4);
   PhysicsParameters p;
   p.bondLaw.kt = p.bondLaw.ka = 50;
   p.bondLaw.gammaT = p.bondLaw.gammaA = 0.7;
   for (DimerBond& b : s.bonds) b.xiT = Vec3{1e-3, -2e-3, 5e-4};
-  cpu::CpuBackend backend;
-  start(backend, p, s);
-  backend.computeRhs();
-  backend.prepareOperator();
-  densus::testing::expectCgEqualsDenseSolve(backend, s.size());
+  const auto backend = makeBackend();
+  startBackend(*backend, p, s);
+  backend->computeRhs();
+  backend->prepareOperator();
+  densus::testing::expectCgEqualsDenseSolve(*backend, s.size());
 }

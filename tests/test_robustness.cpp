@@ -1,12 +1,14 @@
 // Hard cases (docs/robustness.md): gaps at and below contact, volume fractions near jamming,
 // stress jumps of three decades, kissing and nearly spherical dimers, no and strong friction,
 // long runs with many Lees-Edwards wraps; and the engine's own guards (CG failures, time-step
-// collapse, the last good state after a failed step).
+// collapse, the last good state after a failed step). Written once and run on every built
+// backend (backend_instances.hpp: instances .../cpu and .../cuda); rigid dimers skip where a
+// backend does not have them.
 //
 // Every sheared case checks at every step: all stresses and the shear rate finite, Sigma_xy = tau
 // in stress control (the rate is solved for it, §9.3), the CG residual at its tolerance, the
 // minimum gap and the largest dimer bond stretch within the bounds stated per case; at the end
-// every position finite and inside the box. Suites named HardCasesLong carry the ctest label
+// every position finite and inside the box. Suites named RobustnessLong carry the ctest label
 // `long` (tests/CMakeLists.txt) and are not run by scripts/test.sh by default.
 #include <gtest/gtest.h>
 
@@ -17,7 +19,8 @@
 #include <set>
 #include <string>
 
-#include "backends/cpu/cpu_backend.hpp"
+#include "backend_instances.hpp"
+#include "backends/cpu/cell_list.hpp"
 #include "core/conjugate_gradient.hpp"
 #include "core/initial_state.hpp"
 #include "core/scene.hpp"
@@ -53,15 +56,16 @@ bool finite(const Sym3& s) {
          std::isfinite(s.xz) && std::isfinite(s.yz);
 }
 
-// Shears a scene on the CPU backend the way a run does (stages included) and records the
+// Shears a scene on the named backend the way a run does (stages included) and records the
 // checks of every step. `everyStep` may inspect the backend after each step.
-Outcome shear(const Scene& scene, SimulationState state,
-              const std::function<void(cpu::CpuBackend&, const Outcome&)>& everyStep = {}) {
+Outcome shear(const std::string& backendName, const Scene& scene, SimulationState state,
+              const std::function<void(Backend&, const Outcome&)>& everyStep = {}) {
   Outcome out;
   out.particles = static_cast<int>(state.size());
   const std::vector<Scene::Stage> stages = stagesOf(scene);
   auto target = [&](double v) { return scene.control.mode == "stress" ? units::stressToCode(v) : v; };
-  cpu::CpuBackend backend;
+  const std::unique_ptr<Backend> owned = densus::testing::makeTestBackend(backendName);
+  Backend& backend = *owned;
   std::size_t stage = 0;
   backend.configure(physicsFromScene(scene, stages[0].value));
   backend.upload(state);
@@ -142,9 +146,22 @@ std::string base(int count, double phi, double tau, double strain, const std::st
   return text;
 }
 
-Outcome shearScene(const Scene& scene) { return shear(scene, initialState(scene)); }
+Outcome shearScene(const std::string& backendName, const Scene& scene) {
+  return shear(backendName, scene, initialState(scene));
+}
+
+class Robustness : public densus::testing::BackendTest {};
+class RobustnessGuards : public densus::testing::BackendTest {};
+class RobustnessLong : public densus::testing::BackendTest {};
 
 }  // namespace
+
+INSTANTIATE_TEST_SUITE_P(Backends, Robustness, ::testing::ValuesIn(densus::testing::builtBackends()),
+                         densus::testing::backendParamName);
+INSTANTIATE_TEST_SUITE_P(Backends, RobustnessGuards, ::testing::ValuesIn(densus::testing::builtBackends()),
+                         densus::testing::backendParamName);
+INSTANTIATE_TEST_SUITE_P(Backends, RobustnessLong, ::testing::ValuesIn(densus::testing::builtBackends()),
+                         densus::testing::backendParamName);
 
 // ---------------------------------------------------------------------------------------------
 // Gaps at and below contact
@@ -152,36 +169,32 @@ Outcome shearScene(const Scene& scene) { return shear(scene, initialState(scene)
 // Pairs exactly at contact (h = 0) and overlapping (h = -0.02) with every effect on: the
 // operator (lubrication at the regularised gap, contact dashpots) is symmetric positive definite
 // and the CG solution equals a dense direct solve.
-TEST(HardCases, OperatorPositiveDefiniteAtAndBelowContact) {
+TEST_P(Robustness, OperatorPositiveDefiniteAtAndBelowContact) {
   for (double h : {0.0, -0.02}) {
     SimulationState s = densus::testing::twoSpheres(1.0, 1.4, h, densus::testing::unit({1, 0.5, 0.2}), 12);
     const Scene scene = sceneOf("[control]\nmode = \"rate\"\nvalue = 1.0\n");
-    cpu::CpuBackend backend;
-    backend.configure(physicsFromScene(scene));
-    backend.upload(s);
-    backend.updatePairs(true);
-    ASSERT_EQ(backend.pairStatistics().contacts, 1) << "h = " << h;
-    backend.computeRhs();
-    backend.prepareOperator();
-    densus::testing::expectCgEqualsDenseSolve(backend, s.size());
+    const auto backend = makeBackend();
+    densus::testing::startBackend(*backend, physicsFromScene(scene), s);
+    ASSERT_EQ(backend->pairStatistics().contacts, 1) << "h = " << h;
+    backend->computeRhs();
+    backend->prepareOperator();
+    densus::testing::expectCgEqualsDenseSolve(*backend, s.size());
   }
   // A dense random start with deep overlaps (no relaxation): phi ~ 0.55, pairs down to h ~ -1.
   SimulationState s = densus::testing::randomDense(40, 8.5, 5);
-  cpu::CpuBackend backend;
-  backend.configure(physicsFromScene(sceneOf("")));
-  backend.upload(s);
-  backend.updatePairs(true);
-  const PairStatistics p = backend.pairStatistics();
+  const auto backend = makeBackend();
+  densus::testing::startBackend(*backend, physicsFromScene(sceneOf("")), s);
+  const PairStatistics p = backend->pairStatistics();
   EXPECT_LT(p.minGap, -0.3) << "the start is meant to have deep overlaps";
   EXPECT_GT(p.contacts, 10);
-  backend.computeRhs();
-  backend.prepareOperator();
-  densus::testing::expectCgEqualsDenseSolve(backend, s.size());
+  backend->computeRhs();
+  backend->prepareOperator();
+  densus::testing::expectCgEqualsDenseSolve(*backend, s.size());
 }
 
 // From the same kind of deeply overlapping start, stress-controlled shear stays finite and the
 // springs push the overlaps open (the minimum gap at the end is above the one at the start).
-TEST(HardCases, DeepOverlapsFromADenseRandomStartRelaxUnderShear) {
+TEST_P(Robustness, DeepOverlapsFromADenseRandomStartRelaxUnderShear) {
   const Scene scene = sceneOf(base(60, 0.5, 10, 0.05));
   SimulationState s = randomSpheres(60, 0.5, 1.4, 9);  // not relaxed
   double startGap = kInf;
@@ -192,7 +205,8 @@ TEST(HardCases, DeepOverlapsFromADenseRandomStartRelaxUnderShear) {
     }
   ASSERT_LT(startGap, -0.5);
   double endGap = kInf;
-  const Outcome o = shear(scene, s, [&](cpu::CpuBackend& b, const Outcome&) { endGap = b.pairStatistics().minGap; });
+  const Outcome o = shear(backendName(), scene, s,
+                          [&](Backend& b, const Outcome&) { endGap = b.pairStatistics().minGap; });
   Bounds bounds;
   bounds.minGap = startGap - 0.01;  // never deeper than the start
   expectStable("deep overlaps, random start, tau/sigma_r = 10", scene, o, bounds);
@@ -207,24 +221,35 @@ struct JammingCase {
   const char* shape;
   double phi, tau;
 };
+void PrintTo(const JammingCase& c, std::ostream* os) { *os << c.name; }
 
-class NearJamming : public ::testing::TestWithParam<JammingCase> {};
+// Parameterised by backend and case: instance names read cpu_<case> and cuda_<case>.
+class NearJamming : public ::testing::TestWithParam<std::tuple<std::string, JammingCase>> {
+ protected:
+  void SetUp() override {
+    const std::string why = densus::testing::whyBackendCannotRun(std::get<0>(GetParam()));
+    if (!why.empty()) GTEST_SKIP() << why;
+  }
+};
 
 TEST_P(NearJamming, StaysStable) {
-  const JammingCase c = GetParam();
-  const bool dimer = std::string(c.shape) == "dimer";
+  const auto& [backendName, c] = GetParam();
+  const bool dimer = std::string(c.shape) == "dimer";  // spring bonds: on every backend
   const Scene scene = sceneOf(base(dimer ? 50 : 100, c.phi, c.tau, 0.01, c.shape));
-  expectStable(c.name, scene, shearScene(scene), Bounds{});
+  expectStable(c.name, scene, shearScene(backendName, scene), Bounds{});
 }
 
-INSTANTIATE_TEST_SUITE_P(HardCases, NearJamming,
-                         ::testing::Values(JammingCase{"spheres_phi058_tau0p1", "sphere", 0.58, 0.1},
-                                           JammingCase{"spheres_phi058_tau100", "sphere", 0.58, 100},
-                                           JammingCase{"spheres_phi060_tau0p1", "sphere", 0.60, 0.1},
-                                           JammingCase{"spheres_phi060_tau100", "sphere", 0.60, 100},
-                                           JammingCase{"dimers15_phi058_tau0p1", "dimer", 0.58, 0.1},
-                                           JammingCase{"dimers15_phi058_tau100", "dimer", 0.58, 100}),
-                         [](const auto& info) { return std::string(info.param.name); });
+INSTANTIATE_TEST_SUITE_P(Backends, NearJamming,
+                         ::testing::Combine(::testing::ValuesIn(densus::testing::builtBackends()),
+                                            ::testing::Values(JammingCase{"spheres_phi058_tau0p1", "sphere", 0.58, 0.1},
+                                                              JammingCase{"spheres_phi058_tau100", "sphere", 0.58, 100},
+                                                              JammingCase{"spheres_phi060_tau0p1", "sphere", 0.60, 0.1},
+                                                              JammingCase{"spheres_phi060_tau100", "sphere", 0.60, 100},
+                                                              JammingCase{"dimers15_phi058_tau0p1", "dimer", 0.58, 0.1},
+                                                              JammingCase{"dimers15_phi058_tau100", "dimer", 0.58, 100})),
+                         [](const auto& info) {
+                           return std::get<0>(info.param) + "_" + std::get<1>(info.param).name;
+                         });
 
 // ---------------------------------------------------------------------------------------------
 // Stress jumps
@@ -232,12 +257,12 @@ INSTANTIATE_TEST_SUITE_P(HardCases, NearJamming,
 // tau/sigma_r 0.1 -> 100 -> 0.1: three decades up, then down. Sigma_xy follows the target in the
 // very first step of each stage, and after the drop the stored elastic stress drives the flow
 // backwards for a while (negative shear rates), which the integrator must handle.
-TEST(HardCases, StressJumpsThreeDecadesAndNegativeRatesAfterTheDrop) {
+TEST_P(Robustness, StressJumpsThreeDecadesAndNegativeRatesAfterTheDrop) {
   const Scene scene = sceneOf(base(80, 0.55, 0.1, 1.0) +
                               "[[stages]]\nvalue = 0.1\nend_strain = 0.01\n"
                               "[[stages]]\nvalue = 100.0\nend_strain = 0.03\n"
                               "[[stages]]\nvalue = 0.1\nend_strain = 0.035\n");
-  const Outcome o = shearScene(scene);
+  const Outcome o = shearScene(backendName(), scene);
   expectStable("stress jump 0.1 -> 100 -> 0.1", scene, o, Bounds{});
   std::printf("shear rates between %.3g and %.3g\n", o.minRate, o.maxRate);
   EXPECT_LT(o.minRate, 0) << "the drop is meant to produce negative shear rates";
@@ -246,27 +271,37 @@ TEST(HardCases, StressJumpsThreeDecadesAndNegativeRatesAfterTheDrop) {
 // ---------------------------------------------------------------------------------------------
 // Dimers, friction
 
-TEST(HardCases, KissingAndNearlySphericalDimers) {
+namespace {
+
+// Kissing (alpha = 2) and nearly spherical (alpha = 1.05) dimers with `bond` springs or rigid.
+void expectDimersStable(const std::string& backendName, const std::string& bond) {
   for (double alpha : {2.0, 1.05}) {
-    for (const char* bond : {"spring", "rigid"}) {
-      const Scene scene = sceneOf(base(50, 0.5, 10, 0.01, "dimer", alpha) + "[dimer]\nbond = \"" + bond + "\"\n");
-      char name[64];
-      std::snprintf(name, sizeof name, "dimers alpha = %g, %s", alpha, bond);
-      const Outcome o = shearScene(scene);
-      // Rigid bodies keep the bond lengths of the relaxed start (within 1e-3 of rest, so up to
-      // 0.7 % of s at alpha = 1.05) to round-off; springs stay within 2 % of s.
-      Bounds bounds;
-      bounds.maxDeformation = std::string(bond) == "rigid" ? o.startDeformation + 1e-9 : 0.02;
-      expectStable(name, scene, o, bounds);
-    }
+    const Scene scene = sceneOf(base(50, 0.5, 10, 0.01, "dimer", alpha) + "[dimer]\nbond = \"" + bond + "\"\n");
+    char name[64];
+    std::snprintf(name, sizeof name, "dimers alpha = %g, %s", alpha, bond.c_str());
+    const Outcome o = shearScene(backendName, scene);
+    // Rigid bodies keep the bond lengths of the relaxed start (within 1e-3 of rest, so up to
+    // 0.7 % of s at alpha = 1.05) to round-off; springs stay within 2 % of s.
+    Bounds bounds;
+    bounds.maxDeformation = bond == "rigid" ? o.startDeformation + 1e-9 : 0.02;
+    expectStable(name, scene, o, bounds);
   }
 }
 
-TEST(HardCases, FrictionlessAndStrongFriction) {
+}  // namespace
+
+TEST_P(Robustness, KissingAndNearlySphericalSpringDimers) { expectDimersStable(backendName(), "spring"); }
+
+TEST_P(Robustness, KissingAndNearlySphericalRigidDimers) {
+  DENSUS_SKIP_WITHOUT_RIGID_DIMERS(backendName());
+  expectDimersStable(backendName(), "rigid");
+}
+
+TEST_P(Robustness, FrictionlessAndStrongFriction) {
   for (double mu : {0.0, 1.0}) {
     const Scene scene = sceneOf(base(100, 0.56, 10, 0.01) + "[contact]\nfriction = " + std::to_string(mu) + "\n");
     expectStable(mu == 0 ? "spheres phi = 0.56, mu_p = 0" : "spheres phi = 0.56, mu_p = 1", scene,
-                 shearScene(scene), Bounds{});
+                 shearScene(backendName(), scene), Bounds{});
   }
 }
 
@@ -277,7 +312,7 @@ TEST(HardCases, FrictionlessAndStrongFriction) {
 
 namespace {
 
-void expectNoLostPairs(const std::string& toml, const char* name) {
+void expectNoLostPairs(const std::string& backendName, const std::string& toml, const char* name) {
   const Scene scene = sceneOf(toml);
   SimulationState s = initialState(scene);
   const double phi0 = [&] {
@@ -290,7 +325,7 @@ void expectNoLostPairs(const std::string& toml, const char* name) {
   double lastShift = 0, wraps = 0;
   double finalL = 0;
   std::size_t finalCount = 0;
-  const Outcome o = shear(scene, s, [&](cpu::CpuBackend& b, const Outcome& now) {
+  const Outcome o = shear(backendName, scene, s, [&](Backend& b, const Outcome& now) {
     finalL = b.box().L;
     if (b.box().shift < lastShift) ++wraps;
     lastShift = b.box().shift;
@@ -300,7 +335,7 @@ void expectNoLostPairs(const std::string& toml, const char* name) {
     finalCount = at.position.size();
     const auto truth = cpu::bruteForcePairList(at.position, at.radius, at.partner, at.box, range, 0.0);
     std::set<std::pair<std::uint32_t, std::uint32_t>> listed;
-    const cpu::PairList& list = b.pairList();
+    const ListedPairs list = b.listedPairs();
     std::vector<std::uint32_t> stateOf(at.size());  // stored index -> state index
     for (std::size_t p = 0; p < at.size(); ++p) stateOf[b.slot(p)] = static_cast<std::uint32_t>(p);
     for (std::size_t k = 0; k < list.size(); ++k) {
@@ -325,8 +360,8 @@ void expectNoLostPairs(const std::string& toml, const char* name) {
 
 }  // namespace
 
-TEST(HardCases, LeesEdwardsWrapsLoseNoPairs) {
-  expectNoLostPairs(base(60, 0.5, 10, 2.0), "60 spheres, 2 strain units");
+TEST_P(Robustness, LeesEdwardsWrapsLoseNoPairs) {
+  expectNoLostPairs(backendName(), base(60, 0.5, 10, 2.0), "60 spheres, 2 strain units");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -404,7 +439,9 @@ class MatrixBackend final : public Backend {
 
 }  // namespace
 
-TEST(HardCasesGuards, ConjugateGradientReportsWhyItFailed) {
+// A fake backend (a dense matrix) drives the solver's failure detection: independent of the
+// physical backends, so it runs once.
+TEST(ConjugateGradientGuards, ReportWhyTheSolveFailed) {
   const int n = 6;
   Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(n, 1, 2);
   CgOptions options;
@@ -449,7 +486,7 @@ TEST(HardCasesGuards, ConjugateGradientReportsWhyItFailed) {
 
 namespace {
 
-SimulationState downloaded(cpu::CpuBackend& b) {
+SimulationState downloaded(Backend& b) {
   SimulationState s;
   b.download(s);
   return s;
@@ -475,10 +512,11 @@ void expectSameState(const SimulationState& a, const SimulationState& b) {
 
 // A failed step leaves the backend at the start of that step (the last good state), whether it
 // failed before the move (CG iteration limit) or after it (revertStep).
-TEST(HardCasesGuards, FailedStepsLeaveTheLastGoodState) {
+TEST_P(RobustnessGuards, FailedStepsLeaveTheLastGoodState) {
   const Scene scene = sceneOf(base(60, 0.52, 10, 1.0));
   SimulationState s = initialState(scene);
-  cpu::CpuBackend backend;
+  const auto owned = makeBackend();
+  Backend& backend = *owned;
   densus::testing::startBackend(backend, physicsFromScene(scene), s);
   ControlSettings c = controlFromScene(scene);
   Stepper stepper(backend, c);
@@ -518,10 +556,11 @@ TEST(HardCasesGuards, FailedStepsLeaveTheLastGoodState) {
 // The collapse guard: steps far below the typical one for collapseSteps steps stop the run with
 // a diagnostic; the state is the start of the step that tripped it. (The fraction is set above
 // 1 so that ordinary steps count as small.)
-TEST(HardCasesGuards, TimeStepCollapseStopsTheRun) {
+TEST_P(RobustnessGuards, TimeStepCollapseStopsTheRun) {
   const Scene scene = sceneOf(base(40, 0.45, 1, 1.0));
   SimulationState s = initialState(scene);
-  cpu::CpuBackend backend;
+  const auto owned = makeBackend();
+  Backend& backend = *owned;
   densus::testing::startBackend(backend, physicsFromScene(scene), s);
   ControlSettings c = controlFromScene(scene);
   c.collapseFraction = 100;
@@ -546,16 +585,16 @@ TEST(HardCasesGuards, TimeStepCollapseStopsTheRun) {
 // ---------------------------------------------------------------------------------------------
 // Long cases (ctest label `long`)
 
-TEST(HardCasesLong, NearJammingLarger) {
+TEST_P(RobustnessLong, NearJammingLarger) {
   for (const JammingCase& c : {JammingCase{"spheres_phi060_tau0.1_N500", "sphere", 0.60, 0.1},
                                JammingCase{"spheres_phi060_tau100_N500", "sphere", 0.60, 100},
                                JammingCase{"dimers15_phi058_tau100_ND250", "dimer", 0.58, 100}}) {
     const bool dimer = std::string(c.shape) == "dimer";
     const Scene scene = sceneOf(base(dimer ? 250 : 500, c.phi, c.tau, 0.02, c.shape));
-    expectStable(c.name, scene, shearScene(scene), Bounds{});
+    expectStable(c.name, scene, shearScene(backendName(), scene), Bounds{});
   }
 }
 
-TEST(HardCasesLong, FiftyStrainUnitsManyWrapsNoDriftNoLostPairs) {
-  expectNoLostPairs(base(100, 0.5, 10, 50.0), "100 spheres, 50 strain units");
+TEST_P(RobustnessLong, FiftyStrainUnitsManyWrapsNoDriftNoLostPairs) {
+  expectNoLostPairs(backendName(), base(100, 0.5, 10, 50.0), "100 spheres, 50 strain units");
 }
