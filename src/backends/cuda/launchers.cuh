@@ -24,7 +24,7 @@ struct NeighbourScratch {
   DeviceBuffer<std::uint32_t> order, members, count, jSorted, kIndex, kSorted, jStart;
 };
 
-// cell_list.cpp buildPairList (cell list, or brute force under 3 cells a side): all pairs i < j,
+// core/pair_search.cpp buildPairList (cell list, or brute force under 3 cells a side): all pairs i < j,
 // not partners, with |r_ij| < (a_i + a_j)(1 + hRange/2) + skin, sorted by (i, j). start has n + 1
 // entries: particle i's pairs (as the first index) are [start[i], start[i+1]). Throws like the CPU
 // when the box is too small for the range.

@@ -1,4 +1,4 @@
-// Neighbour search on the device, the same algorithm and the same list as cell_list.cpp: cells
+// Neighbour search on the device, the same algorithm and the same list as core/pair_search.cpp: cells
 // at least `reach` wide, particles sorted by cell, each particle searches the 27 cells around it
 // (the y-boundary rows around x -/+ shift), count pass, exclusive scan, fill pass, then each
 // particle's j's sorted. Under 3 cells a side, the O(N^2) search.
@@ -35,7 +35,7 @@ __device__ inline int cellOf(const Search& s, double c) {
   return min(s.m - 1, max(0, static_cast<int>(c / s.w)));
 }
 
-// cell_list.cpp `visit`: the candidates j > i of particle i, in cell order.
+// core/pair_search.cpp `visit`: the candidates j > i of particle i, in cell order.
 template <class Emit>
 __device__ void visitCandidates(const Search& s, std::uint32_t i, Emit&& emit) {
   const int m = s.m;
