@@ -9,7 +9,7 @@
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
-cuda_tests
+cuda_tests 'Cuda*:*/cuda:*/cuda_*'
 pack
 gpu=(--set backend.name=\"cuda\")
 for round in 1 2; do
