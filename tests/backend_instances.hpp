@@ -36,13 +36,6 @@ inline std::string whyBackendCannotRun(const std::string& name) {
   return "";
 }
 
-// Empty when the backend runs rigid dimers (PhysicsParameters::rigidDimers with bonds),
-// otherwise why not. The one place that knows: delete the cuda line when the GPU has them.
-inline std::string whyNoRigidDimers(const std::string& name) {
-  if (name == "cuda") return "rigid dimers are not yet on the CUDA backend";
-  return "";
-}
-
 inline std::unique_ptr<Backend> makeTestBackend(const std::string& name) {
   if (name == "cpu") return std::make_unique<cpu::CpuBackend>();
 #ifdef DENSUS_HAVE_CUDA
@@ -71,9 +64,3 @@ class BackendTest : public ::testing::TestWithParam<std::string> {
 
 }  // namespace densus::testing
 
-// Skips the running test (return from its body) on a backend without rigid dimers.
-#define DENSUS_SKIP_WITHOUT_RIGID_DIMERS(backendName)                                          \
-  do {                                                                                         \
-    const std::string densusWhyNoRigid = ::densus::testing::whyNoRigidDimers(backendName);     \
-    if (!densusWhyNoRigid.empty()) GTEST_SKIP() << densusWhyNoRigid;                           \
-  } while (false)

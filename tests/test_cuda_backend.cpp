@@ -1004,18 +1004,141 @@ TEST(CudaBackend, ClusterCgSolveIsTheKernelLoopToRoundOff) {
     }
 }
 
-TEST(CudaBackend, RigidDimersAreRefusedWithTheFieldNamed) {
+// Rigid dimers (dimer.bond = "rigid"): the unknowns are the bodies' (U, Omega). Kernel by kernel
+// against the CPU's rigid model: the projected right-hand side (with R e), the projected operator,
+// the projected block-Jacobi preconditioner, the stresslets with the internal bond force, the
+// velocity bound, the checkpointed solution and the body moves (exact rotations: the bond length
+// stays the rest separation).
+TEST(CudaBackend, RigidDimerKernelsMatch) {
   if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  for (int dimers : {300, 1500})
+    for (bool jacobi : {false, true})
+      for (bool stored : {true, false}) {
+        PhysicsParameters p = dimerEffects(false);
+        p.rigidDimers = true;
+        p.storedResistance = stored;
+        p.blockJacobi = !jacobi;
+        SimulationState s = randomDimers(dimers, 0.5, 1.5, 1.4, 41 * dimers + jacobi);
+        addContactHistory(s, p, 9);
+        // A few free spheres among the bodies (bodies of one member).
+        for (int k = 0; k < 7; ++k) {
+          s.position.push_back({0.37 * (k + 1), 0.5 * s.box.L, 0.11 * k + 1});
+          s.radius.push_back(1.0);
+          s.partner.push_back(-1);
+          s.velocity.push_back({});
+        }
+        const std::size_t n = s.size(), bodies = n - s.bonds.size();
+        Twin t(s, p);
+        const std::string where = std::to_string(dimers) + " rigid dimers, jacobi " + std::to_string(jacobi) +
+                                  ", stored " + std::to_string(stored);
+        ASSERT_TRUE(statisticsAgree(t.cpu.pairStatistics(), t.gpu.pairStatistics())) << where;
+        ASSERT_EQ(t.gpu.readVector(SolverVector::X).size(), bodies * 12) << where;
+        t.cpu.computeRhs();
+        t.gpu.computeRhs();
+        EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::B), t.gpu.readVector(SolverVector::B), kTight,
+                                 "B (rigid bodies)")) << where;
+        t.cpu.prepareOperator();
+        t.gpu.prepareOperator();
+        t.set(SolverVector::P, randomVector(bodies, 3));
+        t.cpu.applyResistance(SolverVector::P, SolverVector::Q);
+        t.gpu.applyResistance(SolverVector::P, SolverVector::Q);
+        EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::Q), t.gpu.readVector(SolverVector::Q), kTight,
+                                 "Q = Pi^T R Pi P")) << where;
+        t.set(SolverVector::B, randomVector(bodies, 4));
+        t.set(SolverVector::Q, randomVector(bodies, 5, 0.5));
+        const PerColumn rzCpu = t.cpu.startResidual(), rzGpu = t.gpu.startResidual();
+        EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::Z), t.gpu.readVector(SolverVector::Z), kTight,
+                                 "Z = M^-1 R (rigid bodies)")) << where;
+        for (int c = 0; c < 2; ++c) EXPECT_TRUE(pairsAgree(rzCpu[c], rzGpu[c], kTight, "R.Z (bodies)")) << where;
+        // A whole solve through the host-driven loop on both (the bodies' CG).
+        t.cpu.computeRhs();
+        t.gpu.computeRhs();
+        CgOptions options;
+        options.tolerance = 1e-10;
+        const CgResult a = conjugateGradient(t.cpu, options), b = conjugateGradient(t.gpu, options);
+        EXPECT_TRUE(a.converged && b.converged) << where;
+        EXPECT_LE(std::abs(a.iterations - b.iterations), 1) << where;
+        EXPECT_TRUE(vectorsAgree(t.cpu.vector(SolverVector::X), t.gpu.readVector(SolverVector::X), 1e-8,
+                                 "X (rigid solve)")) << where;
+        // Stresslets (the bond force from the first member's balance) and the velocity bound.
+        t.set(SolverVector::X, randomVector(bodies, 6, 0.3));
+        const StressSplit sa = t.cpu.stresslets(), sb = t.gpu.stresslets();
+        EXPECT_TRUE(tensorsAgree(sa.prop.total(), sb.prop.total(), kTight, "prop.total (rigid)")) << where;
+        EXPECT_TRUE(tensorsAgree(sa.indep.total(), sb.indep.total(), kTight, "indep.total (rigid)")) << where;
+        EXPECT_TRUE(tensorsAgree(sa.prop.bond, sb.prop.bond, kTight, "prop.bond (rigid)")) << where;
+        EXPECT_TRUE(tensorsAgree(sa.indep.bond, sb.indep.bond, kTight, "indep.bond (rigid)")) << where;
+        for (double gammaDot : {1.3, -0.4})
+          EXPECT_TRUE(pairsAgree(t.cpu.maxVelocity(gammaDot), t.gpu.maxVelocity(gammaDot), kTight,
+                                 "max velocity (rigid)")) << where << ", gamma_dot " << gammaDot;
+        // The checkpointed solution: the body's values on each member, in the state's order.
+        EXPECT_EQ(t.cpu.solution(), t.gpu.solution()) << where;
+        for (int round = 0; round < 2; ++round) {
+          const double g1 = 0.6 - 0.5 * round, g2 = g1 + 0.05, dt = 0.02, L = s.box.L;
+          t.cpu.beginStep();
+          t.gpu.beginStep();
+          t.set(SolverVector::X, randomVector(bodies, 51 + round, 0.5));
+          t.cpu.predictorMove(g1, dt, g1 * L * dt);
+          t.gpu.predictorMove(g1, dt, g1 * L * dt);
+          t.cpu.updatePairs(false);
+          t.gpu.updatePairs(false);
+          t.set(SolverVector::X, randomVector(bodies, 61 + round, 0.5));
+          t.cpu.correctorMove(g2, dt, 0.5 * (g1 + g2) * dt * L);
+          t.gpu.correctorMove(g2, dt, 0.5 * (g1 + g2) * dt * L);
+          t.cpu.updatePairs(true);
+          t.gpu.updatePairs(true);
+          SimulationState c, g;
+          t.cpu.download(c);
+          t.gpu.download(g);
+          ASSERT_TRUE(positionsAgree(c, g, kTight)) << where << ", round " << round;
+          ASSERT_TRUE(contactsAgree(c.contacts, g.contacts, kTight)) << where << ", round " << round;
+          for (const DimerBond& bond : g.bonds)
+            ASSERT_NEAR(norm(g.box.minimumImage(g.position[bond.j] - g.position[bond.i])), bond.rest, 1e-12)
+                << where << ", round " << round;
+        }
+        // A failed step puts the bodies back.
+        t.gpu.beginStep();
+        SimulationState before;
+        t.gpu.download(before);
+        t.set(SolverVector::X, randomVector(bodies, 71, 0.5));
+        t.gpu.predictorMove(0.5, 0.02, 0.5 * s.box.L * 0.02);
+        ASSERT_TRUE(t.gpu.revertStep()) << where;
+        SimulationState after;
+        t.gpu.download(after);
+        EXPECT_TRUE(positionsAgree(before, after, 0.0)) << where;
+        EXPECT_EQ(t.cpu.counters().storage_bytes, t.gpu.counters().storage_bytes) << where;
+      }
+}
+
+TEST(CudaBackend, RigidDimerTrajectoryFollowsTheCpu) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  SimulationState s = randomDimers(150, 0.5, 1.5, 1.4, 23);
+  relaxOverlaps(s, 1e-3, 100000);
   PhysicsParameters p = dimerEffects(false);
   p.rigidDimers = true;
-  cuda::CudaBackend gpu;
-  gpu.configure(p);
-  try {
-    gpu.upload(randomDimers(20, 0.3, 1.5, 1.4, 1));
-    ADD_FAILURE() << "rigid dimers were accepted";
-  } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("dimer.bond"), std::string::npos) << e.what();
+  Twin t(s, p);
+  ControlSettings c;
+  c.stressControl = true;
+  c.target = kTau;
+  c.epsilon = 1e-3;
+  c.cg.tolerance = 1e-10;
+  Stepper onCpu(t.cpu, c), onGpu(t.gpu, c);
+  // 1000 steps: round-off grows along a chaotic trajectory, the bound grows with it.
+  double worst = 0;
+  for (int k = 0; k < 1000; ++k) {
+    const StepResult a = onCpu.step(100.0, "cpu"), b = onGpu.step(100.0, "gpu");
+    auto rel = [](double x, double y) { return std::fabs(x - y) / std::max(std::fabs(x), 1e-300); };
+    const double d = std::max({rel(a.corrector.gammaDot, b.corrector.gammaDot), rel(a.dt, b.dt),
+                               rel(a.corrector.stress.yy, b.corrector.stress.yy)});
+    worst = std::max(worst, d);
+    ASSERT_LE(d, k < 50 ? 1e-9 : k < 300 ? 1e-7 : 1e-4)
+        << "step " << k << ": gamma_dot cpu " << a.corrector.gammaDot << " gpu " << b.corrector.gammaDot;
   }
+  SimulationState a, b;
+  t.cpu.download(a);
+  t.gpu.download(b);
+  for (const DimerBond& bond : b.bonds)
+    EXPECT_NEAR(norm(b.box.minimumImage(b.position[bond.j] - b.position[bond.i])), bond.rest, 1e-10);
+  std::printf("[ cuda     ] 150 rigid dimers, 1000 steps: worst relative difference %.3g\n", worst);
 }
 
 TEST(CudaBackend, EffectsThatAreOffAllocateNothing) {

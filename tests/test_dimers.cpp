@@ -145,7 +145,6 @@ TEST_P(DimerJeffery, IsolatedSpringDimerTumblesWithTheAnalyticPeriod) {
 }
 
 TEST_P(DimerJeffery, IsolatedRigidDimerTumblesWithTheAnalyticPeriod) {
-  DENSUS_SKIP_WITHOUT_RIGID_DIMERS(backendName());
   expectJefferyQuarterPeriod(backendName(), true);
 }
 
@@ -177,7 +176,6 @@ TEST_P(DimerStress, BondStressCountedOnceByDefaultTwiceWithTheSwitch) {
 // Rigid dimers: the projected operator Pi^T R Pi is symmetric positive definite and CG solves
 // it to a dense solve's answer, and stepping keeps every bond length.
 TEST_P(DimerRigid, ProjectedOperatorSolvedAndSpheresMoveRigidly) {
-  DENSUS_SKIP_WITHOUT_RIGID_DIMERS(backendName());
   SimulationState s = randomDimers(20, 0.45, 1.5, 1.4, 6);
   relaxOverlaps(s, 1e-3, 100000);
   PhysicsParameters p;

@@ -293,7 +293,6 @@ void expectDimersStable(const std::string& backendName, const std::string& bond)
 TEST_P(Robustness, KissingAndNearlySphericalSpringDimers) { expectDimersStable(backendName(), "spring"); }
 
 TEST_P(Robustness, KissingAndNearlySphericalRigidDimers) {
-  DENSUS_SKIP_WITHOUT_RIGID_DIMERS(backendName());
   expectDimersStable(backendName(), "rigid");
 }
 

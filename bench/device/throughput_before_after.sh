@@ -12,7 +12,7 @@ source "$(dirname "$0")/common.sh"
 cuda_tests 'Cuda*:*/cuda:*/cuda_*'
 pack
 gpu=(--set backend.name=\"cuda\")
-for round in 1 2; do
+for round in $(seq "${ROUNDS:-1}"); do
   for build in base new; do
     dir=$PWD/.device; [ "$build" = base ] && dir=$PWD/.device/base
     bt() { LD_LIBRARY_PATH=$PWD/.device/lib timeout "${TP_LIMIT:-150}" "$dir/bin/bench_throughput" "$@"; }

@@ -76,7 +76,7 @@ std::string refusal(const BackendInfo& backend, const Setting& setting) {
 const std::vector<BackendInfo>& knownBackends() {
   static const std::vector<BackendInfo> backends = {
       {"cpu", true, {true, true, true, false}},
-      {"cuda", kCudaBuilt, {true, true, false, true}},
+      {"cuda", kCudaBuilt, {true, true, true, true}},
   };
   return backends;
 }

@@ -118,6 +118,15 @@ struct CudaBackend::Impl {
   DeviceBuffer<Vec3> bondRateT[2], bondRateA[2];
   DeviceBuffer<int> bondOf;
 
+  // Rigid dimers (rigid_body_kernels.cu): the solver's unknowns are the bodies (members first,
+  // second or -1), with the members' arms and vectors in sphere space.
+  std::size_t unknowns = 0;  // n, or the bodies
+  std::vector<std::array<int, 2>> bodyMembers;  // host copy, for checkpoints
+  DeviceBuffer<int> bodyFirst, bodySecond;
+  DeviceBuffer<Vec3> arm, bodyVelocityPredictor, bodySpinPredictor;
+  DeviceBuffer<double> sphereX, sphereQ, sphereRhs, sphereBlocks;
+  bool blocksFresh = false;  // the stored blocks are of the current geometry
+
   NeighbourScratch neighbourScratch;
   OperatorScratch operatorScratch;
   RunSummary counters;
@@ -182,6 +191,21 @@ struct CudaBackend::Impl {
 
   bool frictional() const { return params.contact && params.contactLaw.mu > 0; }
   bool dimers() const { return !bondI.empty(); }
+  bool rigid() const { return params.rigidDimers && dimers(); }
+  BodyView bodyView() const { return {bodyFirst.size(), bodyFirst.data(), bodySecond.data(), arm.data()}; }
+  // The particles' solution columns: X itself, or with rigid bodies their members' Pi X - e
+  // (expanded into sphereX).
+  const double* particleSolution() {
+    if (!rigid()) return vec(SolverVector::X).data();
+    expandBodies(bodyView(), vec(SolverVector::X).data(), true, sphereX.data(), stream);
+    return sphereX.data();
+  }
+  void buildBodies(const std::vector<int>& partner);
+  void computeStoredBlocks();
+  // y = R_FU x over the particles (sphere space).
+  void applySpheres(const double* x, double* y) {
+    cuda::applyResistance(particles(), pairView(), operatorView(), box, params, x, y, stream);
+  }
   // The state a step saves and a failed step puts back: copy(saved, current) for each array.
   template <class Copy>
   void eachStepState(Copy&& copy) {
@@ -270,9 +294,6 @@ void CudaBackend::configure(const PhysicsParameters& parameters) { impl_->params
 void CudaBackend::upload(const SimulationState& state) {
   Impl& d = *impl_;
   cudaStream_t s = d.stream;
-  if (!state.bonds.empty() && d.params.rigidDimers)
-    throw InputError("dimer.bond = \"rigid\": not available with backend.name = \"cuda\" "
-                     "(allowed there: \"spring\"; or use backend.name = \"cpu\")");
   d.n = state.size();
   if (state.radius.size() != d.n)
     throw std::invalid_argument("CudaBackend::upload: " + std::to_string(state.radius.size()) +
@@ -298,7 +319,6 @@ void CudaBackend::upload(const SimulationState& state) {
   d.lastVelocity.upload(velocity, s);
   d.maxRadius = d.n ? *std::max_element(state.radius.begin(), state.radius.end()) : 1.0;
   d.box = state.box;
-  for (auto& v : d.vectors) v.assignZero(d.n * kStride, s);
   // The uploaded contacts become the "old" list that the first rebuild merges from. A pair whose
   // order flips gets the opposite stretch (n and u_t change sign with the order).
   std::vector<std::uint32_t> ci, cj;
@@ -341,8 +361,33 @@ void CudaBackend::upload(const SimulationState& state) {
     d.bondRateA[k].assignZero(bi.size(), s);
   }
   recordBondStorage(d.counters, bi.size(), d.n);
+  d.buildBodies(partner);
+  for (auto& v : d.vectors) v.assignZero(d.unknowns * kStride, s);
   d.listValid = false;
   d.sync();  // the host vectors above are temporaries
+}
+
+// Bodies as the CPU numbers them: in order of their first (lower) member.
+void CudaBackend::Impl::buildBodies(const std::vector<int>& partner) {
+  bodyMembers.clear();
+  std::vector<int> first, second;
+  if (rigid()) {
+    for (std::size_t p = 0; p < n; ++p) {
+      const int q = partner[p];
+      if (q < 0) bodyMembers.push_back({static_cast<int>(p), -1});
+      else if (q > static_cast<int>(p)) bodyMembers.push_back({static_cast<int>(p), q});
+    }
+    for (const auto& m : bodyMembers) first.push_back(m[0]), second.push_back(m[1]);
+  }
+  bodyFirst.upload(first, stream);
+  bodySecond.upload(second, stream);
+  unknowns = rigid() ? bodyMembers.size() : n;
+  if (!rigid()) return;
+  arm.assignZero(n, stream);
+  for (auto* v : {&sphereX, &sphereQ, &sphereRhs}) v->assignZero(n * kStride, stream);
+  sphereBlocks.resize(n * 36);
+  bodyVelocityPredictor.assignZero(unknowns, stream);
+  bodySpinPredictor.assignZero(unknowns, stream);
 }
 
 void CudaBackend::download(SimulationState& state) {
@@ -385,9 +430,9 @@ std::vector<double> CudaBackend::readVector(SolverVector v) const {
 
 void CudaBackend::writeVector(SolverVector v, const std::vector<double>& values) {
   Impl& d = *impl_;
-  if (values.size() != d.n * kStride)
+  if (values.size() != d.unknowns * kStride)
     throw std::invalid_argument("CudaBackend::writeVector: " + std::to_string(values.size()) +
-                                " values, expected " + std::to_string(d.n * kStride));
+                                " values, expected " + std::to_string(d.unknowns * kStride));
   d.vec(v).upload(values, d.stream);
   d.sync();
 }
@@ -458,6 +503,8 @@ void CudaBackend::Impl::updatePairs(bool allowRebuild) {
     if (frictional()) tallyEffect("friction", stop(contactTimer));
   }
   if (dimers()) bondGeometry(particles(), box, bondView(), bondVector.data(), stream);
+  if (rigid()) bodyArms(bodyView(), position.data(), box, arm.data(), stream);
+  blocksFresh = false;
   operatorCounts = buildOperatorRows(pairView(), n, operatorScratch, operatorPairs, operatorStart, operatorRows, ws);
   tally("pair_geometry", stop(timer));
 }
@@ -479,8 +526,10 @@ PairStatistics CudaBackend::pairStatistics() {
 void CudaBackend::computeRhs() {
   Impl& d = *impl_;
   Timer timer;
-  d.vec(SolverVector::B).assignZero(d.n * kStride, d.stream);
-  double* B = d.vec(SolverVector::B).data();
+  // Rigid dimers: the particles' right-hand sides first, then projected on the bodies.
+  DeviceBuffer<double>& target = d.rigid() ? d.sphereRhs : d.vec(SolverVector::B);
+  target.assignZero(d.n * kStride, d.stream);
+  double* B = target.data();
   const ParticleView pt = d.particles();
   const PairView pv = d.pairView();
   if (d.params.lubrication) {
@@ -498,10 +547,17 @@ void CudaBackend::computeRhs() {
     rhsRepulsion(pt, pv, d.params, B, d.stream);
     d.tallyEffect("repulsion", d.stop(t));
   }
-  if (d.dimers()) {
+  if (d.dimers() && !d.rigid()) {
     Timer t;
     bondRhs(d.bondView(), d.params, d.bondDashpots(), B, d.stream);
     d.tallyEffect("bond", d.stop(t));
+  }
+  if (d.rigid()) {  // Pi^T (B + R e): R e needs the operator of this configuration
+    d.computeStoredBlocks();
+    strainOffsets(d.n, d.arm.data(), d.sphereX.data(), d.stream);
+    d.applySpheres(d.sphereX.data(), d.sphereQ.data());
+    reduceBodies(d.bodyView(), d.sphereRhs.data(), d.sphereQ.data(), d.vec(SolverVector::B).data(),
+                 d.stream);
   }
   d.tally("rhs", d.stop(timer));
 }
@@ -513,19 +569,20 @@ void CudaBackend::prepareOperator() {
   Impl& d = *impl_;
   Timer timer;
   const bool stored = d.params.storedResistance;
-  if (stored && d.params.mixedPrecision) {
-    d.blocksF.resize(d.operatorCounts.blocks);
-    computeBlocks(d.particles(), d.pairView(), d.box, d.params, d.operatorPairs.data(),
-                  d.operatorCounts.blocks, nullptr, d.blocksF.data(), d.stream);
-  } else if (stored) {
-    d.blocks.resize(d.operatorCounts.blocks);
-    computeBlocks(d.particles(), d.pairView(), d.box, d.params, d.operatorPairs.data(),
-                  d.operatorCounts.blocks, d.blocks.data(), nullptr, d.stream);
-  }
+  d.computeStoredBlocks();
   const int per = d.params.blockJacobi ? 36 : 6;
-  d.preconditioner.resize(d.n * per);
-  computePreconditioner(d.particles(), d.pairView(), d.operatorView(), d.box, d.params,
-                        d.preconditioner.data(), d.stream);
+  d.preconditioner.resize(d.unknowns * per);
+  if (d.rigid()) {  // the members' blocks (without the bond dashpots, as the CPU), projected
+    OperatorView withoutBonds = d.operatorView();
+    withoutBonds.bondOf = nullptr;
+    computeDiagonalBlocks(d.particles(), d.pairView(), withoutBonds, d.box, d.params,
+                          d.sphereBlocks.data(), d.stream);
+    bodyPreconditioner(d.bodyView(), d.sphereBlocks.data(), d.params.blockJacobi,
+                       d.preconditioner.data(), d.stream);
+  } else {
+    computePreconditioner(d.particles(), d.pairView(), d.operatorView(), d.box, d.params,
+                          d.preconditioner.data(), d.stream);
+  }
   // Storage per effect (peak), for the summary: the CPU's accounting.
   PairStorage storage;
   storage.lubricatedBlocks = static_cast<std::int64_t>(d.operatorCounts.lubricated);
@@ -541,27 +598,47 @@ void CudaBackend::prepareOperator() {
   d.tally("prepare_operator", d.stop(timer));
 }
 
+// Stored mode: one block per operator pair, once per geometry.
+void CudaBackend::Impl::computeStoredBlocks() {
+  if (blocksFresh || !params.storedResistance) return;
+  if (params.mixedPrecision) {
+    blocksF.resize(operatorCounts.blocks);
+    computeBlocks(particles(), pairView(), box, params, operatorPairs.data(), operatorCounts.blocks,
+                  nullptr, blocksF.data(), stream);
+  } else {
+    blocks.resize(operatorCounts.blocks);
+    computeBlocks(particles(), pairView(), box, params, operatorPairs.data(), operatorCounts.blocks,
+                  blocks.data(), nullptr, stream);
+  }
+  blocksFresh = true;
+}
+
 void CudaBackend::applyResistance(SolverVector in, SolverVector out) {
   Impl& d = *impl_;
   Timer timer;
-  cuda::applyResistance(d.particles(), d.pairView(), d.operatorView(), d.box, d.params,
-                        d.vec(in).data(), d.vec(out).data(), d.stream);
+  if (d.rigid()) {  // R projected on rigid motions: expand, apply, sum forces and torques
+    expandBodies(d.bodyView(), d.vec(in).data(), false, d.sphereX.data(), d.stream);
+    d.applySpheres(d.sphereX.data(), d.sphereQ.data());
+    reduceBodies(d.bodyView(), d.sphereQ.data(), nullptr, d.vec(out).data(), d.stream);
+  } else {
+    d.applySpheres(d.vec(in).data(), d.vec(out).data());
+  }
   d.tally("resistance_apply", d.stop(timer));
 }
 
 PerColumn CudaBackend::dot(SolverVector a, SolverVector b) {
   Impl& d = *impl_;
-  return dotColumns(d.n, d.vec(a).data(), d.vec(b).data(), d.ws);
+  return dotColumns(d.unknowns, d.vec(a).data(), d.vec(b).data(), d.ws);
 }
 
 void CudaBackend::zero(SolverVector v) {
   Impl& d = *impl_;
-  d.vec(v).assignZero(d.n * kStride, d.stream);
+  d.vec(v).assignZero(d.unknowns * kStride, d.stream);
 }
 
 void CudaBackend::scale(SolverVector v, const PerColumn& factor) {
   Impl& d = *impl_;
-  scaleColumns(d.n, d.vec(v).data(), factor, d.stream);
+  scaleColumns(d.unknowns, d.vec(v).data(), factor, d.stream);
 }
 
 PerColumn CudaBackend::startResidual() {
@@ -569,10 +646,10 @@ PerColumn CudaBackend::startResidual() {
   Timer timer;
   double* R = d.vec(SolverVector::R).data();
   double* Z = d.vec(SolverVector::Z).data();
-  subtract(d.n, d.vec(SolverVector::B).data(), d.vec(SolverVector::Q).data(), R, d.stream);
-  applyPreconditioner(d.n, d.params.blockJacobi, d.preconditioner.data(), R, Z, d.stream);
+  subtract(d.unknowns, d.vec(SolverVector::B).data(), d.vec(SolverVector::Q).data(), R, d.stream);
+  applyPreconditioner(d.unknowns, d.params.blockJacobi, d.preconditioner.data(), R, Z, d.stream);
   d.vec(SolverVector::P).copyFrom(d.vec(SolverVector::Z), d.stream);
-  const PerColumn rz = dotColumns(d.n, R, Z, d.ws);
+  const PerColumn rz = dotColumns(d.unknowns, R, Z, d.ws);
   d.tally("cg_vector", d.stop(timer));
   return rz;
 }
@@ -582,10 +659,10 @@ std::array<PerColumn, 2> CudaBackend::updateIterate(const PerColumn& alpha) {
   Timer timer;
   double* R = d.vec(SolverVector::R).data();
   double* Z = d.vec(SolverVector::Z).data();
-  advanceIterate(d.n, alpha, d.vec(SolverVector::P).data(), d.vec(SolverVector::Q).data(),
+  advanceIterate(d.unknowns, alpha, d.vec(SolverVector::P).data(), d.vec(SolverVector::Q).data(),
                  d.vec(SolverVector::X).data(), R, d.stream);
-  applyPreconditioner(d.n, d.params.blockJacobi, d.preconditioner.data(), R, Z, d.stream);
-  const std::array<PerColumn, 2> sums = residualNorms(d.n, R, Z, d.ws);
+  applyPreconditioner(d.unknowns, d.params.blockJacobi, d.preconditioner.data(), R, Z, d.stream);
+  const std::array<PerColumn, 2> sums = residualNorms(d.unknowns, R, Z, d.ws);
   d.tally("cg_vector", d.stop(timer));
   return sums;
 }
@@ -593,7 +670,7 @@ std::array<PerColumn, 2> CudaBackend::updateIterate(const PerColumn& alpha) {
 void CudaBackend::updateDirection(const PerColumn& beta) {
   Impl& d = *impl_;
   Timer timer;
-  cuda::updateDirection(d.n, beta, d.vec(SolverVector::Z).data(), d.vec(SolverVector::P).data(),
+  cuda::updateDirection(d.unknowns, beta, d.vec(SolverVector::Z).data(), d.vec(SolverVector::P).data(),
                         d.stream);
   d.tally("cg_vector", d.stop(timer));
 }
@@ -616,7 +693,7 @@ void CudaBackend::setCgClusterShape(unsigned threads, unsigned maxBlocks, std::s
 
 bool CudaBackend::usesClusterCg() const {
   const Impl& d = *impl_;
-  return d.deviceLoop && d.clusterSupported && d.n > 0 && d.n <= d.cgClusterLimit &&
+  return d.deviceLoop && !d.rigid() && d.clusterSupported && d.n > 0 && d.n <= d.cgClusterLimit &&
          clusterCgFits(d.n, d.clusterShape);
 }
 
@@ -655,7 +732,9 @@ void CudaBackend::Impl::finishCg(CgResult& result) {
 
 bool CudaBackend::runConjugateGradient(const CgOptions& options, CgResult& result) {
   Impl& d = *impl_;
-  if (!d.deviceLoop) return false;
+  // Rigid bodies: the host-driven loop over this backend's vector operations (the device loop's
+  // kernels are per particle).
+  if (!d.deviceLoop || d.rigid()) return false;
   if (usesClusterCg()) {
     d.clusterSolve(options, result);
     return true;
@@ -706,11 +785,17 @@ bool CudaBackend::runConjugateGradient(const CgOptions& options, CgResult& resul
 StressSplit CudaBackend::stresslets() {
   Impl& d = *impl_;
   Timer timer;
-  const StressSums s = stressletSums(d.particles(), d.pairView(), d.params,
-                                     d.vec(SolverVector::X).data(), d.ws);
+  const double* X = d.particleSolution();
+  const StressSums s = stressletSums(d.particles(), d.pairView(), d.params, X, d.ws);
   StressSplit split = pairStressSplit(s, d.box.L);
   const double inverseVolume = 1.0 / (d.box.L * d.box.L * d.box.L);
-  if (d.dimers()) {
+  if (d.rigid()) {  // the internal bond force f = R V - B on each body's first member
+    d.applySpheres(X, d.sphereQ.data());
+    const auto bond = rigidBondVirials(d.bodyView(), d.sphereQ.data(), d.sphereRhs.data(),
+                                       d.params.dimerStressDoubleCount, d.ws);
+    split.prop.bond = inverseVolume * bond[0];
+    split.indep.bond = inverseVolume * bond[1];
+  } else if (d.dimers()) {
     const auto bond = bondVirials(d.bondView(), d.params, d.bondDashpots(),
                                   d.vec(SolverVector::X).data(), d.ws);
     split.prop.bond = inverseVolume * bond[0];
@@ -726,10 +811,10 @@ StressSplit CudaBackend::stresslets() {
 double CudaBackend::maxVelocity(double gammaDot) {
   Impl& d = *impl_;
   d.velocityWork.resize(d.n);
-  currentVelocity(d.n, d.vec(SolverVector::X).data(), gammaDot, d.velocityWork.data(), d.stream);
+  currentVelocity(d.n, d.particleSolution(), gammaDot, d.velocityWork.data(), d.stream);
   const double pairs = cuda::maxVelocity(d.particles(), d.pairView(), d.velocityWork.data(),
                                          gammaDot, d.params.interactionRange(), d.frictional(), d.ws);
-  if (!d.dimers()) return pairs;
+  if (!d.dimers() || d.rigid()) return pairs;
   return std::max(pairs, bondMaxVelocity(d.bondView(), d.velocityWork.data(), gammaDot, d.ws));
 }
 
@@ -743,7 +828,7 @@ void CudaBackend::predictorMove(double gammaDot, double dt, double shiftDisplace
   Impl& d = *impl_;
   Timer timer;
   d.velocityPredictor.resize(d.n);
-  currentVelocity(d.n, d.vec(SolverVector::X).data(), gammaDot, d.velocityPredictor.data(), d.stream);
+  currentVelocity(d.n, d.particleSolution(), gammaDot, d.velocityPredictor.data(), d.stream);
   d.displacementPredictor.resize(d.n);
   if (d.frictional()) {
     // Rates at the saved geometry (separation is that of the step's start).
@@ -752,7 +837,7 @@ void CudaBackend::predictorMove(double gammaDot, double dt, double shiftDisplace
     predictorStretch(d.pairI.size(), d.flags.data(), d.savedStretch.data(), d.ratePredictor.data(),
                      dt, d.stretch.data(), d.stream);
   }
-  if (d.dimers()) {  // rates at the saved bond geometry
+  if (d.dimers() && !d.rigid()) {  // rates at the saved bond geometry
     bondRates(d.bondView(), d.velocityPredictor.data(), gammaDot, d.bondRateT[0].data(),
               d.bondRateA[0].data(), d.stream);
     bondPredictorStretch(d.bondI.size(), d.savedXiT.data(), d.savedXiA.data(),
@@ -763,6 +848,10 @@ void CudaBackend::predictorMove(double gammaDot, double dt, double shiftDisplace
   d.box.advanceShift(shiftDisplacement);
   predictorParticles(d.n, d.velocityPredictor.data(), d.savedPosition.data(), gammaDot, dt, d.box,
                      d.displacementPredictor.data(), d.position.data(), d.stream);
+  if (d.rigid())
+    moveBodies(d.bodyView(), d.vec(SolverVector::X).data(), d.savedPosition.data(), d.savedBox,
+               d.box, gammaDot, dt, true, d.bodyVelocityPredictor.data(),
+               d.bodySpinPredictor.data(), d.position.data(), d.stream);
   d.tally("move", d.stop(timer));
 }
 
@@ -771,14 +860,14 @@ void CudaBackend::correctorMove(double gammaDot, double dt, double shiftDisplace
   Timer timer;
   d.velocityWork.resize(d.n);
   const Vec6* V = d.velocityWork.data();
-  currentVelocity(d.n, d.vec(SolverVector::X).data(), gammaDot, d.velocityWork.data(), d.stream);
+  currentVelocity(d.n, d.particleSolution(), gammaDot, d.velocityWork.data(), d.stream);
   if (d.frictional())  // rates at the predictor geometry
     slidingRates(d.particles(), d.pairView(), V, gammaDot, d.rateCorrector.data(), d.stream);
   if (d.params.contact)
     correctorContacts(d.pairI.size(), d.flags.data(), d.savedFlags.data(), d.frictional(),
                       d.savedStretch.data(), d.ratePredictor.data(), d.rateCorrector.data(), dt,
                       d.stretch.data(), d.stream);
-  if (d.dimers()) {  // Heun: the average of the predictor and corrector rates (§10.1)
+  if (d.dimers() && !d.rigid()) {  // Heun: the average of the predictor and corrector rates (§10.1)
     bondRates(d.bondView(), V, gammaDot, d.bondRateT[1].data(), d.bondRateA[1].data(), d.stream);
     bondCorrectorStretch(d.bondI.size(), d.savedXiT.data(), d.savedXiA.data(),
                          d.bondRateT[0].data(), d.bondRateA[0].data(), d.bondRateT[1].data(),
@@ -789,6 +878,10 @@ void CudaBackend::correctorMove(double gammaDot, double dt, double shiftDisplace
   correctorParticles(d.n, V, d.velocityPredictor.data(), d.savedPosition.data(),
                      d.displacementPredictor.data(), gammaDot, dt, d.box, d.position.data(),
                      d.displacementSinceBuild.data(), d.stream);
+  if (d.rigid())
+    moveBodies(d.bodyView(), d.vec(SolverVector::X).data(), d.savedPosition.data(), d.savedBox,
+               d.box, gammaDot, dt, false, d.bodyVelocityPredictor.data(),
+               d.bodySpinPredictor.data(), d.position.data(), d.stream);
   d.strainSinceBuild += std::fabs(shiftDisplacement) / d.box.L;
   d.lastVelocity.swap(d.velocityWork);  // lastVelocity = V
   d.lastGammaDot = gammaDot;
@@ -802,9 +895,17 @@ std::vector<double> CudaBackend::solution() {
   Impl& d = *impl_;
   const std::vector<double> X = d.vec(SolverVector::X).download(d.stream);
   std::vector<double> out(d.n * kStride, 0.0);
-  for (std::size_t p = 0; p < d.n; ++p)
-    std::copy(X.begin() + p * kStride, X.begin() + (p + 1) * kStride,
-              out.begin() + d.order[p] * kStride);
+  auto copyRow = [&](std::size_t from, std::size_t particle) {
+    std::copy(X.begin() + from * kStride, X.begin() + (from + 1) * kStride,
+              out.begin() + d.order[particle] * kStride);
+  };
+  if (d.rigid()) {  // the body's values on each member, as the CPU's checkpoints
+    for (std::size_t b = 0; b < d.bodyMembers.size(); ++b)
+      for (int p : d.bodyMembers[b])
+        if (p >= 0) copyRow(b, static_cast<std::size_t>(p));
+  } else {
+    for (std::size_t p = 0; p < d.n; ++p) copyRow(p, p);
+  }
   return out;
 }
 
@@ -813,10 +914,16 @@ void CudaBackend::setSolution(const std::vector<double>& x) {
   if (x.empty()) return;
   if (x.size() != d.n * kStride)
     throw std::invalid_argument("setSolution: expected " + std::to_string(d.n * kStride) + " values");
-  std::vector<double> X(d.n * kStride);
-  for (std::size_t p = 0; p < d.n; ++p) {
-    const auto from = x.begin() + d.order[p] * kStride;
-    std::copy(from, from + kStride, X.begin() + p * kStride);
+  std::vector<double> X(d.unknowns * kStride);
+  auto copyRow = [&](std::size_t particle, std::size_t to) {
+    const auto from = x.begin() + d.order[particle] * kStride;
+    std::copy(from, from + kStride, X.begin() + to * kStride);
+  };
+  if (d.rigid()) {
+    for (std::size_t b = 0; b < d.bodyMembers.size(); ++b)
+      copyRow(static_cast<std::size_t>(d.bodyMembers[b][0]), b);
+  } else {
+    for (std::size_t p = 0; p < d.n; ++p) copyRow(p, p);
   }
   writeVector(SolverVector::X, X);
 }
@@ -833,6 +940,8 @@ bool CudaBackend::revertStep() {
   if (!d.params.contact)  // only the lubrication and repulsion flags
     updateContacts(d.particles(), d.pairView(), d.params, false, d.flags.data(), nullptr, d.stream);
   if (d.dimers()) bondGeometry(d.particles(), d.box, d.bondView(), d.bondVector.data(), d.stream);
+  if (d.rigid()) bodyArms(d.bodyView(), d.position.data(), d.box, d.arm.data(), d.stream);
+  d.blocksFresh = false;
   d.operatorCounts =
       buildOperatorRows(d.pairView(), d.n, d.operatorScratch, d.operatorPairs, d.operatorStart, d.operatorRows, d.ws);
   d.sync();

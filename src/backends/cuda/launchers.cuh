@@ -135,6 +135,11 @@ void computeBlocks(const ParticleView& pt, const PairView& pv, const LeesEdwards
 void computePreconditioner(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                            const LeesEdwardsBox& box, const PhysicsParameters& prm, double* out,
                            cudaStream_t stream);
+// prepareOperator with rigid bodies: each particle's 6x6 diagonal block itself (36 values),
+// before the projection on its body.
+void computeDiagonalBlocks(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
+                           const LeesEdwardsBox& box, const PhysicsParameters& prm, double* blocks,
+                           cudaStream_t stream);
 // applyResistance: y = R_FU x, both columns.
 void applyResistance(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                      const LeesEdwardsBox& box, const PhysicsParameters& prm, const double* x,
@@ -189,6 +194,43 @@ void cgIteration(const ParticleView& pt, const PairView& pv, const OperatorView&
 // Grows the CUB scratch to what cgIteration's reductions need for n particles, so that the
 // iteration allocates nothing (a CUDA graph captures the scratch pointer).
 void reserveCgWorkspace(std::size_t n, Workspace& ws);
+
+// ---------------------------------------------------------------------------------------------
+// rigid_body_kernels.cu (cpu/rigid_bodies.cpp): one thread per body; a body's members are
+// first[b] and second[b] (-1 for a free sphere), arm[p] = r_p - r_c (0 for a free sphere).
+
+struct BodyView {
+  std::size_t count = 0;
+  const int* first = nullptr;
+  const int* second = nullptr;
+  const Vec3* arm = nullptr;
+};
+// bodyGeometry: the arms of the members from the current positions.
+void bodyArms(const BodyView& bv, const Vec3* position, const LeesEdwardsBox& box, Vec3* arm,
+              cudaStream_t stream);
+// Pi X: members' velocities from their bodies' (both columns), the strain offset -E^.arm in
+// column 0 when strainOffset.
+void expandBodies(const BodyView& bv, const double* body, bool strainOffset, double* sphere,
+                  cudaStream_t stream);
+// Pi^T (a + b): the bodies' forces and torques from their members' (b may be null).
+void reduceBodies(const BodyView& bv, const double* a, const double* b, double* body,
+                  cudaStream_t stream);
+// The members' e = E^.arm in column 0 (column 1 zero), for the right-hand side's R e.
+void strainOffsets(std::size_t n, const Vec3* arm, double* sphere, cudaStream_t stream);
+// The bodies' preconditioner: the projected sum of the members' 6x6 blocks, inverted (block
+// Jacobi) or its inverse diagonal (Jacobi).
+void bodyPreconditioner(const BodyView& bv, const double* sphereBlocks, bool blockJacobi,
+                        double* out, cudaStream_t stream);
+// (prop, indep) sums of the internal bond virials, from the first member's force balance
+// f = (R V)_first - B_first per column; not yet divided by the volume.
+std::array<Sym3, 2> rigidBondVirials(const BodyView& bv, const double* resistanceForce,
+                                     const double* rhs, bool twice, Workspace& ws);
+// The bodies' moves from the saved positions (saved box): predictor (stores the motion) or
+// corrector (Heun with the stored predictor motion), exact rotations.
+void moveBodies(const BodyView& bv, const double* X, const Vec3* savedPosition,
+                const LeesEdwardsBox& savedBox, const LeesEdwardsBox& box, double gammaDot,
+                double dt, bool predictor, Vec3* velocityPredictor, Vec3* spinPredictor,
+                Vec3* position, cudaStream_t stream);
 
 // ---------------------------------------------------------------------------------------------
 // cluster_cg.cu

@@ -24,41 +24,12 @@ __global__ void blockKernelF(std::size_t count, ParticleView pt, PairView pv, Le
   if (b < count) blocks[b] = narrow(resistanceOf(pt, pv, box, prm, operatorPairs[b]));
 }
 
-// Inverse of a symmetric positive definite 6x6 matrix (row-major, lower triangle read) by
-// Cholesky, L L^T X = I column by column: what the CPU's Eigen llt().solve(I) computes.
-__device__ void invertSpd6(const double* A, double* inverse) {
-  double L[6][6] = {};
-  for (int j = 0; j < 6; ++j) {
-    double s = A[j * 6 + j];
-    for (int k = 0; k < j; ++k) s -= L[j][k] * L[j][k];
-    const double d = sqrt(s);
-    L[j][j] = d;
-    for (int i = j + 1; i < 6; ++i) {
-      double t = A[i * 6 + j];
-      for (int k = 0; k < j; ++k) t -= L[i][k] * L[j][k];
-      L[i][j] = t / d;
-    }
-  }
-  for (int c = 0; c < 6; ++c) {
-    double y[6], x[6];
-    for (int i = 0; i < 6; ++i) {
-      double t = i == c ? 1.0 : 0.0;
-      for (int k = 0; k < i; ++k) t -= L[i][k] * y[k];
-      y[i] = t / L[i][i];
-    }
-    for (int i = 5; i >= 0; --i) {
-      double t = y[i];
-      for (int k = i + 1; k < 6; ++k) t -= L[k][i] * x[k];
-      x[i] = t / L[i][i];
-    }
-    for (int r = 0; r < 6; ++r) inverse[r * 6 + c] = x[r];
-  }
-}
-
 // Per particle: its 6x6 diagonal block (drag plus the self blocks of its pairs, in row order),
-// then its inverse (block Jacobi) or the inverse of its diagonal.
+// then its inverse (block Jacobi) or the inverse of its diagonal into `out`; or, with `raw` set,
+// the block itself into raw (rigid bodies project the members' blocks before inverting).
 __global__ void preconditionerKernel(std::size_t n, ParticleView pt, PairView pv, OperatorView hv,
-                                     LeesEdwardsBox box, PhysicsParameters prm, double* out) {
+                                     LeesEdwardsBox box, PhysicsParameters prm, double* out,
+                                     double* raw) {
   const std::size_t p = threadIndex();
   if (p >= n) return;
   double block[36];
@@ -71,10 +42,10 @@ __global__ void preconditionerKernel(std::size_t n, ParticleView pt, PairView pv
     const int b = hv.bondOf[p];
     dimer::addDashpotSelfBlock(prm.bondLaw, hv.bondVector[b], p == hv.bondI[b], block);
   }
-  if (prm.blockJacobi) {
-    invertSpd6(block, out + p * 36);
+  if (raw != nullptr) {
+    for (int c = 0; c < 36; ++c) raw[p * 36 + c] = block[c];
   } else {
-    for (int c = 0; c < 6; ++c) out[p * 6 + c] = 1.0 / block[c * 7];
+    rows::invertBlock(prm.blockJacobi, block, out + p * (prm.blockJacobi ? 36 : 6));
   }
 }
 
@@ -215,7 +186,15 @@ void computeBlocks(const ParticleView& pt, const PairView& pv, const LeesEdwards
 void computePreconditioner(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                            const LeesEdwardsBox& box, const PhysicsParameters& prm, double* out,
                            cudaStream_t stream) {
-  DENSUS_LAUNCH(preconditionerKernel, pt.n, stream, pt, pv, hv, box, prm, out);
+  DENSUS_LAUNCH(preconditionerKernel, pt.n, stream, pt, pv, hv, box, prm, out,
+                static_cast<double*>(nullptr));
+}
+
+void computeDiagonalBlocks(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
+                           const LeesEdwardsBox& box, const PhysicsParameters& prm, double* blocks,
+                           cudaStream_t stream) {
+  DENSUS_LAUNCH(preconditionerKernel, pt.n, stream, pt, pv, hv, box, prm,
+                static_cast<double*>(nullptr), blocks);
 }
 
 void applyResistance(const ParticleView& pt, const PairView& pv, const OperatorView& hv,

@@ -119,4 +119,45 @@ __device__ inline double preconditionValue(std::size_t p, int a, bool blockJacob
   return s;
 }
 
+// Inverse of a symmetric positive definite 6x6 matrix (row-major, lower triangle read) by
+// Cholesky, L L^T X = I column by column: what the CPU's Eigen llt().solve(I) computes.
+__device__ inline void invertSpd6(const double* A, double* inverse) {
+  double L[6][6] = {};
+  for (int j = 0; j < 6; ++j) {
+    double s = A[j * 6 + j];
+    for (int k = 0; k < j; ++k) s -= L[j][k] * L[j][k];
+    const double d = sqrt(s);
+    L[j][j] = d;
+    for (int i = j + 1; i < 6; ++i) {
+      double t = A[i * 6 + j];
+      for (int k = 0; k < j; ++k) t -= L[i][k] * L[j][k];
+      L[i][j] = t / d;
+    }
+  }
+  for (int c = 0; c < 6; ++c) {
+    double y[6], x[6];
+    for (int i = 0; i < 6; ++i) {
+      double t = i == c ? 1.0 : 0.0;
+      for (int k = 0; k < i; ++k) t -= L[i][k] * y[k];
+      y[i] = t / L[i][i];
+    }
+    for (int i = 5; i >= 0; --i) {
+      double t = y[i];
+      for (int k = i + 1; k < 6; ++k) t -= L[k][i] * x[k];
+      x[i] = t / L[i][i];
+    }
+    for (int r = 0; r < 6; ++r) inverse[r * 6 + c] = x[r];
+  }
+}
+
+// The preconditioner of one unknown from its 6x6 block: the inverse (block Jacobi, 36 values)
+// or the inverse diagonal (Jacobi, 6 values).
+__device__ inline void invertBlock(bool blockJacobi, const double* block, double* out) {
+  if (blockJacobi) {
+    invertSpd6(block, out);
+  } else {
+    for (int c = 0; c < 6; ++c) out[c] = 1.0 / block[c * 7];
+  }
+}
+
 }  // namespace densus::cuda::rows
