@@ -781,6 +781,25 @@ SimulationState dimerState(int dimers, unsigned seed) {
   return s;
 }
 
+// One predictor-corrector step on both backends from the same random solutions (`unknowns` x 12
+// values each), pairs updated as the stepper does, then both states downloaded.
+void stepBoth(Twin& t, std::size_t unknowns, int round, double L, SimulationState& c, SimulationState& g) {
+  const double g1 = 0.6 - 0.5 * round, g2 = g1 + 0.05, dt = 0.02;
+  for (Backend* b : {static_cast<Backend*>(&t.cpu), static_cast<Backend*>(&t.gpu)}) b->beginStep();
+  t.set(SolverVector::X, randomVector(unknowns, 51 + round, 0.5));
+  for (Backend* b : {static_cast<Backend*>(&t.cpu), static_cast<Backend*>(&t.gpu)}) {
+    b->predictorMove(g1, dt, g1 * L * dt);
+    b->updatePairs(false);
+  }
+  t.set(SolverVector::X, randomVector(unknowns, 61 + round, 0.5));
+  for (Backend* b : {static_cast<Backend*>(&t.cpu), static_cast<Backend*>(&t.gpu)}) {
+    b->correctorMove(g2, dt, 0.5 * (g1 + g2) * dt * L);
+    b->updatePairs(true);
+  }
+  t.cpu.download(c);
+  t.gpu.download(g);
+}
+
 ::testing::AssertionResult bondsAgree(const std::vector<DimerBond>& cpu, const std::vector<DimerBond>& gpu,
                                       double tolerance) {
   if (cpu.size() != gpu.size())
@@ -855,22 +874,8 @@ TEST(CudaBackend, SpringDimerKernelsMatch) {
                                  "max velocity (dimers)")) << where << ", gamma_dot " << gammaDot;
         // Predictor and corrector: positions and both stretches (Heun on the bond rates).
         for (int round = 0; round < 2; ++round) {
-          const double g1 = 0.6 - 0.5 * round, g2 = g1 + 0.05, dt = 0.02, L = s.box.L;
-          t.cpu.beginStep();
-          t.gpu.beginStep();
-          t.set(SolverVector::X, randomVector(n, 51 + round, 0.5));
-          t.cpu.predictorMove(g1, dt, g1 * L * dt);
-          t.gpu.predictorMove(g1, dt, g1 * L * dt);
-          t.cpu.updatePairs(false);
-          t.gpu.updatePairs(false);
-          t.set(SolverVector::X, randomVector(n, 61 + round, 0.5));
-          t.cpu.correctorMove(g2, dt, 0.5 * (g1 + g2) * dt * L);
-          t.gpu.correctorMove(g2, dt, 0.5 * (g1 + g2) * dt * L);
-          t.cpu.updatePairs(true);
-          t.gpu.updatePairs(true);
           SimulationState c, g;
-          t.cpu.download(c);
-          t.gpu.download(g);
+          stepBoth(t, n, round, s.box.L, c, g);
           ASSERT_TRUE(positionsAgree(c, g, kTight)) << where << ", round " << round;
           ASSERT_TRUE(bondsAgree(c.bonds, g.bonds, kTight)) << where << ", round " << round;
           ASSERT_TRUE(contactsAgree(c.contacts, g.contacts, kTight)) << where << ", round " << round;
@@ -1073,22 +1078,8 @@ TEST(CudaBackend, RigidDimerKernelsMatch) {
         // The checkpointed solution: the body's values on each member, in the state's order.
         EXPECT_EQ(t.cpu.solution(), t.gpu.solution()) << where;
         for (int round = 0; round < 2; ++round) {
-          const double g1 = 0.6 - 0.5 * round, g2 = g1 + 0.05, dt = 0.02, L = s.box.L;
-          t.cpu.beginStep();
-          t.gpu.beginStep();
-          t.set(SolverVector::X, randomVector(bodies, 51 + round, 0.5));
-          t.cpu.predictorMove(g1, dt, g1 * L * dt);
-          t.gpu.predictorMove(g1, dt, g1 * L * dt);
-          t.cpu.updatePairs(false);
-          t.gpu.updatePairs(false);
-          t.set(SolverVector::X, randomVector(bodies, 61 + round, 0.5));
-          t.cpu.correctorMove(g2, dt, 0.5 * (g1 + g2) * dt * L);
-          t.gpu.correctorMove(g2, dt, 0.5 * (g1 + g2) * dt * L);
-          t.cpu.updatePairs(true);
-          t.gpu.updatePairs(true);
           SimulationState c, g;
-          t.cpu.download(c);
-          t.gpu.download(g);
+          stepBoth(t, bodies, round, s.box.L, c, g);
           ASSERT_TRUE(positionsAgree(c, g, kTight)) << where << ", round " << round;
           ASSERT_TRUE(contactsAgree(c.contacts, g.contacts, kTight)) << where << ", round " << round;
           for (const DimerBond& bond : g.bonds)

@@ -98,6 +98,22 @@ DENSUS_HD MemberPositions moveBody(const LeesEdwardsBox& box, BodyFrame frame, B
   return {box.wrap(c - q), box.wrap(c + q)};
 }
 
+// One sub-step of a body (predictor: `stored` receives its motion; corrector: Heun with the
+// stored predictor motion) from its members' saved positions and its velocity V = gamma_dot X0 + X1.
+DENSUS_HD MemberPositions stepBody(const LeesEdwardsBox& savedBox, const LeesEdwardsBox& box,
+                                   Vec3 savedFirst, Vec3 savedSecond, Vec6 V, double gammaDot,
+                                   double dt, bool predictor, BodyMotion& stored) {
+  const BodyFrame frame = bodyFrame(savedBox, savedFirst, savedSecond);
+  BodyMotion motion;
+  if (predictor) {
+    motion = bodyPredictorMotion(frame.centre, V, gammaDot);
+    stored = motion;
+  } else {
+    motion = bodyCorrectorMotion(frame.centre, V, stored, gammaDot, dt);
+  }
+  return moveBody(box, frame, motion, dt);
+}
+
 // The internal bond force of a body from the first member's force balance, f = (R V - B) on it,
 // and its virial (§8), per column.
 DENSUS_HD Sym3 rigidBondVirial(Vec3 armFirst, Vec3 armSecond, Vec3 resistanceForce,

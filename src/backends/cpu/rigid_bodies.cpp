@@ -121,18 +121,12 @@ void CpuBackend::moveBodies(double gammaDot, double dt, bool predictor) {
     const auto& m = bodyMembers_[b];
     if (m[1] < 0) continue;
     // The saved positions go with the saved shift.
-    const BodyFrame frame = bodyFrame(savedBox_, savedPosition_[m[0]], savedPosition_[m[1]]);
-    const Vec6 V = velocityOf(gammaDot, load(X, b, 0), load(X, b, 1));
-    BodyMotion motion;
-    if (predictor) {
-      motion = bodyPredictorMotion(frame.centre, V, gammaDot);
-      bodyVelocityPredictor_[b] = motion.velocity;
-      bodySpinPredictor_[b] = motion.spin;
-    } else {
-      motion = bodyCorrectorMotion(frame.centre, V, {bodyVelocityPredictor_[b], bodySpinPredictor_[b]},
-                                   gammaDot, dt);
-    }
-    const MemberPositions moved = moveBody(box_, frame, motion, dt);
+    BodyMotion stored{bodyVelocityPredictor_[b], bodySpinPredictor_[b]};
+    const MemberPositions moved =
+        stepBody(savedBox_, box_, savedPosition_[m[0]], savedPosition_[m[1]],
+                 velocityOf(gammaDot, load(X, b, 0), load(X, b, 1)), gammaDot, dt, predictor, stored);
+    bodyVelocityPredictor_[b] = stored.velocity;
+    bodySpinPredictor_[b] = stored.spin;
     position_[m[0]] = moved.first;
     position_[m[1]] = moved.second;
   }

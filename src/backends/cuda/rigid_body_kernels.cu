@@ -99,18 +99,12 @@ __global__ void moveBodiesKernel(std::size_t count, BodyView bv, const double* X
   const std::size_t b = threadIndex();
   if (b >= count || bv.second[b] < 0) return;
   const int f = bv.first[b], s = bv.second[b];
-  const BodyFrame frame = bodyFrame(savedBox, savedPosition[f], savedPosition[s]);
-  const Vec6 V = velocityOf(gammaDot, loadVec6(X, b, 0), loadVec6(X, b, 1));
-  BodyMotion motion;
-  if (predictor) {
-    motion = bodyPredictorMotion(frame.centre, V, gammaDot);
-    velocityPredictor[b] = motion.velocity;
-    spinPredictor[b] = motion.spin;
-  } else {
-    motion = bodyCorrectorMotion(frame.centre, V, {velocityPredictor[b], spinPredictor[b]},
-                                 gammaDot, dt);
-  }
-  const MemberPositions moved = moveBody(box, frame, motion, dt);
+  BodyMotion stored{velocityPredictor[b], spinPredictor[b]};
+  const MemberPositions moved =
+      stepBody(savedBox, box, savedPosition[f], savedPosition[s],
+               velocityOf(gammaDot, loadVec6(X, b, 0), loadVec6(X, b, 1)), gammaDot, dt, predictor, stored);
+  velocityPredictor[b] = stored.velocity;
+  spinPredictor[b] = stored.spin;
   position[f] = moved.first;
   position[s] = moved.second;
 }
