@@ -18,6 +18,7 @@
 #include "io/checkpoint.hpp"
 #include "io/configuration_io.hpp"
 #include "io/h5md_writer.hpp"
+#include "io/run_lock.hpp"
 #include "io/summary.hpp"
 #include "pair_search.hpp"
 #include "units.hpp"
@@ -180,6 +181,10 @@ class Run {
  public:
   Run(const Scene& scene, const RunOptions& options) : scene_(scene), options_(options) {}
   RunOutcome execute(Checkpoint* from);
+  // Takes the run directory's lock (it must exist); held until the run object ends.
+  void lockDirectory(bool resume) {
+    if (!lock_) lock_ = std::make_unique<RunDirectoryLock>(options_.outDir, resume);
+  }
 
  private:
   fs::path file(const char* name) const { return fs::path(options_.outDir) / name; }
@@ -191,6 +196,7 @@ class Run {
 
   const Scene& scene_;
   const RunOptions& options_;
+  std::unique_ptr<RunDirectoryLock> lock_;  // first: released after every file is closed
   std::unique_ptr<Backend> backend_;
   std::unique_ptr<Stepper> stepper_;
   std::unique_ptr<H5mdWriter> writer_;
@@ -393,6 +399,10 @@ RunOutcome Run::execute(Checkpoint* from) {
     if (ec)
       throw RunDirectoryError(RunDirectoryError::Use::NewRun, options_.outDir,
                               "cannot create the directory (" + ec.message() + ")");
+    if (!lock_) {  // the directory did not exist before: lock it now, then look again
+      lockDirectory(false);
+      checkOutputDirectory(options_.outDir, options_.overwrite);
+    }
     if (options_.overwrite)  // a stale checkpoint or summary must not outlive the run it belonged to
       for (const char* name : {kCheckpointFile, kSummary, "final.conf"}) fs::remove(file(name));
     H5mdStatic info;
@@ -529,6 +539,11 @@ RunOutcome Run::execute(Checkpoint* from) {
 RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
   checkOutputDirectory(options.outDir, options.overwrite);
   Run run(scene, options);
+  if (fs::is_directory(options.outDir)) {
+    // Locked before anything is computed: a --force over a live run is refused at once.
+    run.lockDirectory(false);
+    checkOutputDirectory(options.outDir, options.overwrite);  // again, now that nobody writes
+  }
   return run.execute(nullptr);
 }
 
@@ -536,6 +551,8 @@ RunOutcome resumeSimulation(const RunOptions& options) {
   const fs::path dir(options.outDir);
   if (!fs::is_directory(dir))
     throw RunDirectoryError(RunDirectoryError::Use::Resume, options.outDir, "not a directory");
+  // Held from here to the end of the run: a resume of a run that is still going is refused.
+  RunDirectoryLock lock(options.outDir, true);
   const std::string summaryPath = (dir / kSummary).string();
   if (fs::exists(summaryPath)) {
     std::ifstream in(summaryPath);

@@ -51,7 +51,7 @@ struct RunOptions {
 class RunDirectoryError : public InputError {
  public:
   enum class Use { NewRun, Resume };
-  enum class Problem { Unusable, HoldsARun };
+  enum class Problem { Unusable, HoldsARun, InUse };  // InUse: another process holds its lock
   RunDirectoryError(Use use, std::string directory, std::string problem, Problem kind = Problem::Unusable);
   Use use() const { return use_; }
   Problem kind() const { return kind_; }

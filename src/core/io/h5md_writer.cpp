@@ -19,6 +19,16 @@ static_assert(sizeof(Vec3) == 3 * sizeof(double) && std::is_standard_layout_v<Ve
 constexpr hsize_t kRecordsPerChunk = 64;  // time series of scalars and small tensors
 constexpr hsize_t kFramesPerChunk = 1;    // per-particle data: one frame is already large
 
+// HDF5 closes every file still open when the process exits. A file whose flush failed (disk
+// full) cannot be closed: H5Fclose fails and leaves it half-closed, and HDF5 1.10's exit
+// handler then crashes on it (segmentation fault after the right message). Every writer closes
+// its file itself (RAII), so the exit handler has nothing to do for good files; it is switched
+// off before the library starts (static initialisation runs before any HDF5 call).
+const bool kNoHdf5ExitHandler = [] {
+  H5dont_atexit();
+  return true;
+}();
+
 // ---------------------------------------------------------------------------------------------
 // Errors: every HDF5 call is checked. The messages come from HDF5's error stack, whose automatic
 // printing is switched off; the innermost entry carries e.g. "errno = 28, error message = 'No
