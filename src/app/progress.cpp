@@ -1,5 +1,8 @@
 #include "progress.hpp"
 
+#include <cmath>
+#include <limits>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdint>
@@ -36,7 +39,15 @@ class ProgressLine {
     logInterval_ = p.logInterval;
     startStep_ = p.step;
     startStrain_ = p.strain;
-    while (nextLog_ <= p.strain) nextLog_ += logInterval_;
+    nextLog_ = nextMultipleAfter(p.strain);
+  }
+
+  // The first multiple of the log interval after `strain`, without a loop (a tiny interval far
+  // from zero would take forever).
+  double nextMultipleAfter(double strain) const {
+    if (!(logInterval_ > 0)) return std::numeric_limits<double>::infinity();
+    const double next = (std::floor(strain / logInterval_) + 1) * logInterval_;
+    return next > strain ? next : std::nextafter(strain, std::numeric_limits<double>::infinity());
   }
 
   void update(const RunProgress& p, bool force) {
@@ -44,7 +55,7 @@ class ProgressLine {
     const bool due = terminal_ ? now - lastPrint_ > 0.5 : p.strain >= nextLog_;
     if ((!due && !force) || p.record == nullptr) return;
     lastPrint_ = now;
-    while (nextLog_ <= p.strain) nextLog_ += logInterval_;
+    if (nextLog_ <= p.strain) nextLog_ = nextMultipleAfter(p.strain);
     const double elapsed = now - start_;
     const double rate = elapsed > 0 ? (p.step - startStep_) / elapsed : 0;
     const double done = p.strain - startStrain_;

@@ -14,6 +14,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <limits>
 #include <map>
@@ -207,10 +208,10 @@ std::vector<Field> fieldsOf(Scene& s) {
       text("solver", "precision", v.precision, {"double", "mixed"}),
       flag("solver", "warm_start", v.warm_start),
 
-      real("output", "interval", o.interval, greaterThan(0)),
-      real("output", "particles_interval", o.particles_interval, atLeast(0)),
-      real("output", "log_interval", o.log_interval, greaterThan(0)),
-      real("output", "checkpoint_interval", o.checkpoint_interval, atLeast(0)),
+      real("output", "interval", o.interval, atLeast(kSmallestInterval)),
+      real("output", "particles_interval", o.particles_interval, atLeast(0)),   // and checkOutput
+      real("output", "log_interval", o.log_interval, atLeast(kSmallestInterval)),
+      real("output", "checkpoint_interval", o.checkpoint_interval, atLeast(0)),  // and checkOutput
 
       text("backend", "name", s.backend.name, {"cpu", "cuda"}),
       integer("backend", "threads", s.backend.threads, intAtLeast(0)),
@@ -421,6 +422,30 @@ void checkControl(const Scene& s, const std::vector<Field>& fields, const std::s
   if (s.control.mode == "stress" && !(s.control.value > 0))
     failValue(origin, *findField(fields, "control", "value"), formatNumber(s.control.value),
               "must be > 0 in stress mode (it is tau/sigma_r); only rate mode allows any sign");
+  // A run's clock is the strain traversed: at rate 0 it never advances.
+  if (s.control.mode == "rate" && s.control.value == 0 && s.stages.empty())
+    failValue(origin, *findField(fields, "control", "value"), "0",
+              "must be nonzero in rate mode (the run ends after integrator.end_strain strain units; "
+              "at rate 0 it would never end); negative rates shear backwards");
+}
+
+// Intervals of 0 mean "never" where allowed; a positive one below kSmallestInterval would make
+// the output schedule a loop of ~1/interval steps per record.
+void checkOutput(const Scene& s, const std::vector<Field>& fields,
+                 const std::function<std::string(const std::string&)>& originOf) {
+  const Scene::Output& o = s.output;
+  for (const auto& [key, value] : {std::pair<const char*, double>{"particles_interval", o.particles_interval},
+                                   {"checkpoint_interval", o.checkpoint_interval}})
+    if (value > 0 && value < kSmallestInterval)
+      failValue(originOf(std::string("output.") + key), *findField(fields, "output", key), formatNumber(value),
+                "must be 0 (" + std::string(key[0] == 'p' ? "first and last frame only" : "no checkpoints") +
+                    ") or >= " + formatNumber(kSmallestInterval));
+  // Frames are written with records, so a shorter frame interval could not be honoured.
+  if (o.particles_interval > 0 && o.particles_interval < o.interval)
+    failValue(originOf("output.particles_interval"), *findField(fields, "output", "particles_interval"),
+              formatNumber(o.particles_interval),
+              "must be 0 or >= output.interval = " + formatNumber(o.interval) +
+                  " (frames are written at records; lower output.interval for more frames)");
 }
 
 // [[stages]]: an array of tables {value, end_strain}, end strains increasing.
@@ -482,15 +507,21 @@ Parsed parse(const std::string& text, const std::vector<std::string>& overrides,
     if (const toml::node* node = doc[f.table][f.key].node())
       std::visit(FieldReader(f, *node, originOf(f.name())), f.target);
   checkControl(out.scene, fields, originOf("control.value"));
+  checkOutput(out.scene, fields, originOf);
   // Mixed precision is the precision of the stored pair blocks. Which backend can run it is the
   // backend registry's check (checkSceneRunnable), as for rigid dimers.
   if (out.scene.solver.precision == "mixed" && out.scene.solver.resistance != "stored")
     fail(originOf("solver.precision"), "solver.precision = \"mixed\": only with solver.resistance = "
                                        "\"stored\" (allowed otherwise: \"double\")");
   for (std::size_t k = 0; k < out.scene.stages.size(); ++k)
+  {
     if (out.scene.control.mode == "stress" && !(out.scene.stages[k].value > 0))
       fail(sourceName, "stages[" + std::to_string(k) + "].value = " +
                            formatNumber(out.scene.stages[k].value) + ": must be > 0 in stress mode");
+    if (out.scene.control.mode == "rate" && out.scene.stages[k].value == 0)
+      fail(sourceName, "stages[" + std::to_string(k) + "].value = 0: must be nonzero in rate mode "
+                       "(a stage ends after a strain traversed; at rate 0 it would never end)");
+  }
   out.configurationFromOverride = origins.count("particles.configuration") > 0;
   return out;
 }

@@ -14,6 +14,10 @@ class InputError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// The smallest positive output interval (strain): records, frames, checkpoints and log lines are
+// scheduled by strain, and no step is shorter than this in any run worth recording.
+constexpr double kSmallestInterval = 1e-9;
+
 struct Scene {
   struct Particles {
     int count = 1000;

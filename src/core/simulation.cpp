@@ -98,6 +98,20 @@ void writeDimerObservables(H5mdWriter& writer, const SimulationState& s) {
   writer.appendSeries("dimers/cos_beta_histogram", step, t, histogram(cosines, -1.0, 1.0, 40), "count");
 }
 
+// Moves `next` past `clock` by whole intervals. A few additions per record as always (the
+// schedule of every run so far, bit for bit); after 1000 it jumps, so no interval, however small
+// against a step, can make this loop for long.
+void scheduleAfter(double& next, double interval, double clock) {
+  for (int k = 0; next <= clock * (1 + 1e-12); ++k) {
+    if (k == 1000) {
+      next = clock * (1 + 1e-12) + interval;
+      if (next <= clock * (1 + 1e-12)) next = std::nextafter(clock * (1 + 1e-12), clock + 1);
+      return;
+    }
+    next += interval;
+  }
+}
+
 }  // namespace
 
 std::vector<Scene::Stage> stagesOf(const Scene& scene) {
@@ -204,6 +218,13 @@ class Run {
   std::vector<Scene::Stage> stages_;
   std::size_t stage_ = 0;
   double nextRecord_ = 0, nextFrame_ = 0, nextCheckpoint_ = 0;
+  // The run's clock, which stage ends, records, frames and checkpoints are scheduled on: the
+  // strain in stress control (a transient backward flow is made up before the run goes on), the
+  // strain traversed, the sum of |strain increments|, in rate control, so that a negative rate
+  // (or a reversed stage) runs to -end_strain. Equal to the strain when the rate is positive.
+  bool clockIsTraversed_ = false;
+  double strainTraversed_ = 0;
+  double clock() const { return clockIsTraversed_ ? strainTraversed_ : state_.strain; }
   RunTotals totals_;
   double segmentStart_ = 0;      // wall clock at the start of this process's segment
   double lastCheckpointStrain_ = -1;
@@ -223,6 +244,7 @@ Checkpoint Run::snapshot(const char* reason) {
   c.totals.wallSeconds += wallClock() - segmentStart_;
   c.timeStep = stepper_->timeStepState();
   c.counters = backend_->counters();
+  c.strainTraversed = strainTraversed_;
   return c;
 }
 
@@ -258,8 +280,9 @@ void Run::writeRunSummary(const std::string& status, const std::string& failure)
       totals_.cgSolves ? double(totals_.cgIterations) / totals_.cgSolves : 0.0;
   summary.values["cg_worst_relative_residual"] = totals_.worstResidual;
   summary.values["cg_max_iterations_per_step"] = totals_.maxStepIterations;
-  summary.values["steps_per_strain"] = state_.strain > 0 ? state_.step / state_.strain : 0.0;
-  summary.values["seconds_per_strain"] = state_.strain > 0 ? wall / state_.strain : 0.0;
+  if (clockIsTraversed_) summary.values["strain_traversed"] = strainTraversed_;
+  summary.values["steps_per_strain"] = clock() > 0 ? state_.step / clock() : 0.0;
+  summary.values["seconds_per_strain"] = clock() > 0 ? wall / clock() : 0.0;
   summary.values["relaxation_iterations"] = totals_.relaxationIterations;
   summary.values["threads"] = omp_get_max_threads();
   summary.info["backend"] = backend_->name();
@@ -351,6 +374,7 @@ RunOutcome Run::execute(Checkpoint* from) {
     return scene_.control.mode == "stress" ? units::stressToCode(value) : value;
   };
   const double checkpointInterval = scene_.output.checkpoint_interval;
+  clockIsTraversed_ = scene_.control.mode == "rate";
   if (from) {
     state_ = std::move(from->state);
     stage_ = from->stage;
@@ -358,6 +382,7 @@ RunOutcome Run::execute(Checkpoint* from) {
     nextFrame_ = from->nextFrame;
     nextCheckpoint_ = from->nextCheckpoint;
     totals_ = from->totals;
+    strainTraversed_ = from->strainTraversed;
     lastCheckpointStrain_ = state_.strain;
     if (stage_ >= stages_.size())
       throw InputError(file(kCheckpointFile).string() + ": corrupted checkpoint: stage " +
@@ -421,7 +446,7 @@ RunOutcome Run::execute(Checkpoint* from) {
     RunProgress p;
     p.event = event;
     p.step = state_.step;
-    p.strain = state_.strain;
+    p.strain = clock();
     p.endStrain = end;
     p.logInterval = scene_.output.log_interval;
     p.record = record;
@@ -433,8 +458,8 @@ RunOutcome Run::execute(Checkpoint* from) {
   last.corrector.gammaDot = totals_.lastGammaDot;
   ObservableRecord record;
   double outputSeconds = 0;
-  while (state_.strain < end * (1 - 1e-12)) {
-    if (state_.strain >= stages_[stage_].end_strain * (1 - 1e-12) && stage_ + 1 < stages_.size()) {
+  while (clock() < end * (1 - 1e-12)) {
+    if (clock() >= stages_[stage_].end_strain * (1 - 1e-12) && stage_ + 1 < stages_.size()) {
       ++stage_;  // the springs follow the applied stress of the stage
       backend_->configure(physicsFromScene(scene_, stages_[stage_].value));
       stepper_->setTarget(target(stages_[stage_].value));
@@ -443,13 +468,14 @@ RunOutcome Run::execute(Checkpoint* from) {
     where << "step " << state_.step << " at strain " << state_.strain;
     const double timeBefore = state_.time;
     try {
-      last = stepper_->step(stages_[stage_].end_strain - state_.strain, where.str());
+      last = stepper_->step(stages_[stage_].end_strain - clock(), where.str());
     } catch (const NumericalError& e) {
       totals_.outputSeconds += outputSeconds;
       failure(e);
     }
     state_.step += 1;
     state_.strain += last.strainIncrement;
+    strainTraversed_ += std::fabs(last.strainIncrement);
     state_.time += last.dt;
     totals_.lastGammaDot = last.corrector.gammaDot;
     totals_.cgIterations += last.cgIterations;
@@ -465,8 +491,8 @@ RunOutcome Run::execute(Checkpoint* from) {
       totals_.outputSeconds += outputSeconds;
       failure(NumericalError(msg.str(), "", true));
     }
-    const bool finished = state_.strain >= end * (1 - 1e-12);
-    if (state_.strain >= nextRecord_ * (1 - 1e-12) || finished) {
+    const bool finished = clock() >= end * (1 - 1e-12);
+    if (clock() >= nextRecord_ * (1 - 1e-12) || finished) {
       const double t0 = wallClock();
       record = makeRecord(state_, last, backend_->pairStatistics());
       record.cg_iterations = static_cast<int>(totals_.recordIterations);
@@ -481,18 +507,18 @@ RunOutcome Run::execute(Checkpoint* from) {
                               {backend_->pairStatistics().maxBondStretch}, "1");
       }
       writer_->appendSeries("stage", state_.step, state_.time, {double(stage_)}, "1");
-      while (nextRecord_ <= state_.strain * (1 + 1e-12)) nextRecord_ += scene_.output.interval;
-      if (scene_.output.particles_interval > 0 && state_.strain >= nextFrame_ * (1 - 1e-12) && !finished) {
+      scheduleAfter(nextRecord_, scene_.output.interval, clock());
+      if (scene_.output.particles_interval > 0 && clock() >= nextFrame_ * (1 - 1e-12) && !finished) {
         writeFrame(last.corrector.gammaDot);
-        while (nextFrame_ <= state_.strain * (1 + 1e-12)) nextFrame_ += scene_.output.particles_interval;
+        scheduleAfter(nextFrame_, scene_.output.particles_interval, clock());
       }
       outputSeconds += wallClock() - t0;
       PhaseCounter& c = backend_->counters().phases["output"];
       ++c.calls;
       tell(RunProgress::Event::Record, &record, false);
     }
-    if (!finished && state_.strain >= nextCheckpoint_ * (1 - 1e-12)) {
-      while (nextCheckpoint_ <= state_.strain * (1 + 1e-12)) nextCheckpoint_ += checkpointInterval;
+    if (!finished && clock() >= nextCheckpoint_ * (1 - 1e-12)) {
+      scheduleAfter(nextCheckpoint_, checkpointInterval, clock());
       totals_.outputSeconds += outputSeconds;
       outputSeconds = 0;
       checkpointAndContinue();

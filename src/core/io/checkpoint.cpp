@@ -14,15 +14,20 @@
 namespace densus {
 namespace {
 
-// Layout (docs/output.md): magic, version, payload length, payload, FNV-1a 64 of the payload.
+// Layout (docs/output.md): magic, version, payload length, payload, a 64-bit hash of the payload:
+// FNV-1a 64 from version 2 on; version 1 used the FNV-1a steps with the offset basis missing its
+// last digit (1469598103934665603), which version-1 files are still checked with.
 // Numbers are raw little-endian IEEE 754 / two's complement, as the host (x86-64, aarch64) has
 // them; the reader checks a byte-order marker.
 constexpr char kMagic[8] = {'D', 'E', 'N', 'S', 'U', 'S', 'C', 'K'};
-constexpr std::uint32_t kVersion = 1;
+constexpr std::uint32_t kVersion = 2;  // 2: FNV-1a proper, strain traversed at the end
+constexpr std::uint32_t kOldestVersion = 1;
+constexpr std::uint64_t kFnvOffsetBasis = 14695981039346656037ull;
+constexpr std::uint64_t kVersion1OffsetBasis = 1469598103934665603ull;
 constexpr std::uint32_t kByteOrder = 0x01020304;
 
-std::uint64_t fnv1a(const char* data, std::size_t size) {
-  std::uint64_t h = 1469598103934665603ull;
+std::uint64_t fnv1a(const char* data, std::size_t size, std::uint64_t basis = kFnvOffsetBasis) {
+  std::uint64_t h = basis;
   for (std::size_t k = 0; k < size; ++k) {
     h ^= static_cast<unsigned char>(data[k]);
     h *= 1099511628211ull;
@@ -191,6 +196,7 @@ void writeCheckpoint(const std::string& path, const Checkpoint& c) {
   w.put<std::uint64_t>(c.solution.size());
   w.putDoubles(c.solution.data(), c.solution.size());
   w.putString(countersToText(c.counters));
+  w.put(c.strainTraversed);
 
   const std::string& payload = w.text();
   Writer file;
@@ -223,15 +229,16 @@ Checkpoint readCheckpoint(const std::string& path) {
   const auto order = head.get<std::uint32_t>();
   const auto length = head.get<std::uint64_t>();
   if (order != kByteOrder) throw InputError(path + ": checkpoint written on a machine of other byte order");
-  if (version != kVersion)
+  if (version < kOldestVersion || version > kVersion)
     throw InputError(path + ": checkpoint format version " + std::to_string(version) +
-                     ", this densus reads version " + std::to_string(kVersion));
+                     ", this densus reads versions " + std::to_string(kOldestVersion) + " to " +
+                     std::to_string(kVersion));
   if (text.size() != header + length + sizeof(std::uint64_t))
     throw InputError(path + ": truncated checkpoint (" + std::to_string(text.size()) + " bytes, the header announces " +
                      std::to_string(header + length + sizeof(std::uint64_t)) + ")");
   std::uint64_t stored;
   std::memcpy(&stored, text.data() + header + length, sizeof stored);
-  if (stored != fnv1a(text.data() + header, length))
+  if (stored != fnv1a(text.data() + header, length, version == 1 ? kVersion1OffsetBasis : kFnvOffsetBasis))
     throw InputError(path + ": corrupted checkpoint (checksum mismatch)");
 
   Reader r(path, text.data() + header, length);
@@ -318,6 +325,8 @@ Checkpoint readCheckpoint(const std::string& path) {
   if (!c.solution.empty() && c.solution.size() != 12 * n) r.bad("a solution of the wrong size");
   r.section("counters");
   c.counters = countersFromText(r.getString(), r);
+  // Version 1 had no strain traversed; its runs never reversed (a negative rate never ended).
+  c.strainTraversed = version >= 2 ? r.getFinite() : std::fabs(s.strain);
   if (!r.done()) r.bad("trailing data");
   return c;
 }

@@ -37,6 +37,7 @@ struct Checkpoint {
   RunTotals totals;
   TimeStepState timeStep;
   RunSummary counters;         // the backend's call counters so far
+  double strainTraversed = 0;  // rate control's clock: the sum of |strain increments| (version 2)
 };
 
 constexpr const char* kCheckpointFile = "checkpoint.bin";
