@@ -394,3 +394,206 @@ TEST_F(FaultInjection, CheckpointHashIsFnv1aAndVersionOneFilesStillLoad) {
   std::ofstream(oldPath, std::ios::binary | std::ios::trunc) << mixed;
   EXPECT_THROW(densus::readCheckpoint(oldPath.string()), densus::InputError);
 }
+
+// ---------------------------------------------------------------------------------------------
+// Errors that were not reported as input errors.
+
+// Too few particles for the interaction range: `densus check` and `densus run` refuse it naming
+// particles.count and the smallest count that fits (before: exit 1 deep in the pair search).
+TEST_F(FaultInjection, BoxTooSmallForTheInteractionRangeIsAnInputError) {
+  for (const char* count : {"2", "20"}) {
+    const fs::path out = dir_ / "out";
+    const Result check = runDensus({"check", smallScene(), "--set", std::string("particles.count=") + count}, log());
+    EXPECT_EQ(check.code, 2) << check.output;
+    EXPECT_NE(check.output.find(std::string("particles.count = ") + count + ": too few particles"), std::string::npos)
+        << check.output;
+    EXPECT_NE(check.output.find("particles.count >= 25"), std::string::npos) << check.output;
+    const Result run = runDensus({"run", smallScene(), "--set", std::string("particles.count=") + count, "--out", out.string()}, log());
+    EXPECT_EQ(run.code, 2) << run.output;
+    EXPECT_FALSE(fs::exists(out));
+  }
+  EXPECT_EQ(runDensus({"check", smallScene(), "--set", "particles.count=25"}, log()).code, 0);
+  // A configuration whose particles are too large for its box: the file is named, nothing written.
+  std::ofstream(dir_ / "huge.conf") << "2 50 50 50 0\n1 1 1 1000 -1\n20 20 20 1 -1\n";
+  const fs::path out = dir_ / "out";
+  const Result r = runDensus({"run", smallScene(), "--set", "particles.configuration=" + (dir_ / "huge.conf").string(),
+                              "--out", out.string()}, log());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("huge.conf: box side 50 a is too small for particles of radius up to 1000"), std::string::npos)
+      << r.output;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+// A sweep point too small for its range fails at validation: nothing of the sweep is written.
+TEST_F(FaultInjection, SweepPointWithTooSmallABoxFailsValidation) {
+  const std::string base = smallScene();
+  const fs::path sweep = dir_ / "sweep.toml";
+  std::ofstream(sweep) << "[sweep]\nname = \"tiny\"\nbase = \"" << base << "\"\n[sweep.vary]\n\"particles.count\" = [100, 10]\n";
+  const Result r = runDensus({"sweep", sweep.string(), "--out", (dir_ / "runs").string()}, log());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("particles.count = 10: too few particles"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir_ / "runs" / "tiny"));
+}
+
+// Files that are not scenes: a device (/dev/zero read for ever), a file too large, random bytes
+// (their message quotes no raw byte), a symbolic-link loop as --out, --threads -1.
+TEST_F(FaultInjection, NonRegularHugeAndRandomInputsGetClearMessages) {
+  const fs::path out = dir_ / "out";
+  auto expectRefused = [&](const std::vector<std::string>& args, const std::string& mention) {
+    const Result r = runDensus(args, log(), RLIM_INFINITY, 30);
+    EXPECT_EQ(r.code, 2) << mention << ": " << r.output;
+    EXPECT_NE(r.output.find(mention), std::string::npos) << r.output;
+    for (char c : r.output) {
+      const auto byte = static_cast<unsigned char>(c);
+      EXPECT_TRUE(byte == '\n' || (byte >= 0x20 && byte < 0x7f)) << "raw byte " << int(byte) << " in: " << mention;
+      if (!(byte == '\n' || (byte >= 0x20 && byte < 0x7f))) break;
+    }
+    EXPECT_LT(r.output.size(), 600u) << r.output;
+    EXPECT_FALSE(fs::exists(out));
+  };
+  expectRefused({"run", "/dev/zero", "--out", out.string()}, "/dev/zero: not a regular file");
+  expectRefused({"check", "/dev/zero"}, "/dev/zero: not a regular file");
+  const fs::path big = dir_ / "big.toml";
+  {
+    std::ofstream f(big);
+    f << "# a large file\n" << std::string(5u << 20, '#') << "\n";
+  }
+  expectRefused({"run", big.string(), "--out", out.string()}, "big.toml: 5242896 bytes; a scene file has at most");
+  std::mt19937 rng(7);
+  std::string bytes(3000, '\0');
+  for (char& c : bytes) c = static_cast<char>(rng() & 0xff);
+  std::ofstream(dir_ / "random.toml", std::ios::binary) << bytes;
+  expectRefused({"run", (dir_ / "random.toml").string(), "--out", out.string()}, "random.toml");
+  // A header whose fields are random bytes without spaces: the excerpt is short and escaped.
+  std::string token;
+  for (int k = 0; k < 500; ++k) token += static_cast<char>(0x80 + (rng() % 0x7f));
+  std::ofstream(dir_ / "random.conf", std::ios::binary) << token << " 10 10 10 0\n";
+  expectRefused({"run", smallScene(), "--set", "particles.configuration=" + (dir_ / "random.conf").string(), "--out",
+                 out.string()},
+                "random.conf:1: header: N = '\\x");
+  expectRefused({"run", "--resume", "/dev/zero"}, "--resume /dev/zero: not a directory");
+  fs::create_symlink(dir_ / "loopB", dir_ / "loopA");
+  fs::create_symlink(dir_ / "loopA", dir_ / "loopB");
+  const Result loop = runDensus({"run", smallScene(), "--out", (dir_ / "loopA" / "out").string()}, log());
+  EXPECT_EQ(loop.code, 2) << loop.output;
+  EXPECT_NE(loop.output.find("cannot use this path (Too many levels of symbolic links)"), std::string::npos) << loop.output;
+  expectRefused({"run", smallScene(), "--threads", "-1", "--out", out.string()}, "--threads: -1: must be an integer >= 0");
+}
+
+// Memory that runs out (an address-space limit of 1 GB, 2·10^7 particles): one line saying how
+// many particles need about how much, exit 1, not "std::bad_alloc".
+TEST_F(FaultInjection, OutOfMemorySaysHowMuchTheParticlesNeed) {
+  const fs::path out = dir_ / "out";
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    const rlimit limit{1u << 30, 1u << 30};
+    ::setrlimit(RLIMIT_AS, &limit);
+    ::setenv("OMP_NUM_THREADS", "1", 1);
+    std::FILE* f = std::freopen(log().c_str(), "w", stdout);
+    if (f) ::dup2(::fileno(stdout), 2);
+    ::execl(DENSUS_BINARY, DENSUS_BINARY, "run", smallScene().c_str(), "--set", "particles.count=20000000", "--out",
+            out.c_str(), static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  const std::string output = readText(log());
+  ASSERT_TRUE(WIFEXITED(status)) << output;
+  EXPECT_EQ(WEXITSTATUS(status), 1) << output;
+  EXPECT_NE(output.find("out of memory: 2e+07 particles need about 80 GB"), std::string::npos) << output;
+  EXPECT_EQ(output.find("bad_alloc"), std::string::npos) << output;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Metadata.
+
+std::string parametersToml(const fs::path& trajectory) {
+  const hid_t access = H5Pcreate(H5P_FILE_ACCESS);
+  H5Pset_file_locking(access, false, true);
+  const hid_t file = H5Fopen(trajectory.c_str(), H5F_ACC_RDONLY, access);
+  H5Pclose(access);
+  if (file < 0) return "";
+  std::string text;
+  const hid_t attr = H5Aopen_by_name(file, "/parameters", "scene_toml", H5P_DEFAULT, H5P_DEFAULT);
+  if (attr >= 0) {
+    const hid_t type = H5Aget_type(attr);
+    char* value = nullptr;
+    if (H5Tis_variable_str(type) > 0 && H5Aread(attr, type, &value) >= 0 && value) {
+      text = value;
+      H5free_memory(value);
+    }
+    H5Tclose(type);
+    H5Aclose(attr);
+  }
+  H5Fclose(file);
+  return text;
+}
+
+// A run from a configuration records the configuration's N and phi (not the scene's unused
+// particles.count and particles.phi) in /parameters and summary.json.
+TEST_F(FaultInjection, ConfigurationRunRecordsTheParticlesItUsed) {
+  const fs::path first = dir_ / "first";
+  ASSERT_EQ(runDensus({"run", smallScene(), "--out", first.string()}, log()).code, 0);
+  const fs::path out = dir_ / "out";
+  const Result r = runDensus({"run", smallScene(), "--set", "particles.configuration=" + (first / "final.conf").string(),
+                              "--set", "particles.count=5000", "--set", "particles.phi=0.3", "--out", out.string()},
+                             log());
+  ASSERT_EQ(r.code, 0) << r.output;
+  const densus::Scene recorded = densus::parseScene(parametersToml(out / "trajectory.h5"));
+  EXPECT_EQ(recorded.particles.count, 100);
+  EXPECT_NEAR(recorded.particles.phi, 0.45, 1e-9);
+  EXPECT_EQ(summaryValue(out, "particles"), 100);
+  EXPECT_NEAR(summaryValue(out, "phi"), 0.45, 1e-9);
+}
+
+// An effect that is off is absent from summary.json (as the README says), not listed with 0.
+TEST_F(FaultInjection, EffectThatIsOffIsAbsentFromTheSummary) {
+  const fs::path out = dir_ / "out";
+  ASSERT_EQ(runDensus({"run", smallScene(), "--set", "repulsion.enabled=false", "--out", out.string()}, log()).code, 0);
+  const std::string summary = readText(out / "summary.json");
+  EXPECT_EQ(summary.find("\"repulsion\""), std::string::npos) << summary;
+  EXPECT_NE(summary.find("\"lubrication\""), std::string::npos) << summary;
+  const std::string readme = readText(fs::path(DENSUS_SOURCE_DIR) / "README.md");
+  EXPECT_NE(readme.find("absent from `summary.json`"), std::string::npos);
+  EXPECT_EQ(readme.find("shows zero calls"), std::string::npos);
+}
+
+// Every default in docs/scenes.md is the default the code has (solver.tolerance said 1e-6).
+TEST(SceneDocs, DefaultsInTheReferenceAreTheCodes) {
+  const std::string doc = readText(fs::path(DENSUS_SOURCE_DIR) / "docs" / "scenes.md");
+  const std::string resolved = densus::sceneToToml(densus::parseScene(""));
+  std::istringstream lines(doc);
+  std::string line, table;
+  int compared = 0;
+  for (std::getline(lines, line); lines; std::getline(lines, line)) {
+    if (line.rfind("### `[", 0) == 0) {
+      table = line.substr(6, line.find(']') - 6);
+      continue;
+    }
+    if (table.empty() || table == "[stages" || line.rfind("| `", 0) != 0) continue;
+    // | `key` | type | `default` | ...
+    std::vector<std::string> cells;
+    for (std::size_t a = 1, b; (b = line.find('|', a)) != std::string::npos; a = b + 1) cells.push_back(line.substr(a, b - a));
+    if (cells.size() < 3) continue;
+    auto unquote = [](std::string s) {
+      const auto a = s.find('`'), b = s.rfind('`');
+      return a == std::string::npos || a == b ? std::string() : s.substr(a + 1, b - a - 1);
+    };
+    const std::string key = unquote(cells[0]);
+    const std::string documented = unquote(cells[2]);
+    if (key.empty() || documented.empty()) continue;
+    const std::string::size_type t = resolved.find("\n[" + table + "]\n");
+    ASSERT_NE(t, std::string::npos) << table;
+    const auto k = resolved.find("\n" + key + " = ", t);
+    ASSERT_NE(k, std::string::npos) << table << "." << key;
+    const std::string actual = resolved.substr(k + key.size() + 4, resolved.find('\n', k + 1) - (k + key.size() + 4));
+    char* end = nullptr;
+    const double d = std::strtod(documented.c_str(), &end);
+    if (end && *end == '\0' && !documented.empty())
+      EXPECT_DOUBLE_EQ(d, std::stod(actual)) << table << "." << key << ": docs " << documented << ", code " << actual;
+    else
+      EXPECT_EQ(documented, actual) << table << "." << key;
+    ++compared;
+  }
+  EXPECT_GT(compared, 40);
+}

@@ -90,7 +90,15 @@ int main(int argc, char** argv) {
   run->add_option("scene", scenePath, "scene file (TOML)");
   run->add_option("--resume", resumeDir, "continue the run in this output directory from its checkpoint");
   run->add_option("--backend", backend, "cpu or cuda (overrides backend.name)");
-  run->add_option("--threads", threads, "OpenMP threads (overrides backend.threads)");
+  run->add_option("--threads", threads, "OpenMP threads (overrides backend.threads); 0: the OpenMP default")
+      ->check(CLI::Validator(
+          [](std::string& value) {
+            int n = -1;
+            return CLI::detail::lexical_cast(value, n) && n >= 0
+                       ? std::string()
+                       : value + ": must be an integer >= 0 (0: the OpenMP default)";
+          },
+          "INT>=0"));
   run->add_option("--out", outDir, "output directory (default runs/<scene name>)");
   run->add_option("--set", overrides, "override a scene field: key=value (repeatable)");
   run->add_flag("--force", force, "overwrite an existing run in the output directory");
@@ -162,14 +170,17 @@ int main(int argc, char** argv) {
     const densus::RunOutcome outcome = densus::runSimulation(scene, options);
     return report(outcome, options.outDir);
   } catch (const densus::InputError& e) {
-    std::fprintf(stderr, "densus: error: %s\n", densus::commandLineMessage(e).c_str());
+    std::fprintf(stderr, "densus: error: %s\n", densus::printable(densus::commandLineMessage(e)).c_str());
     return kExitBadInput;
   } catch (const densus::NumericalError& e) {
-    std::fprintf(stderr, "densus: numerical failure: %s\n", e.what());
+    std::fprintf(stderr, "densus: numerical failure: %s\n", densus::printable(e.what()).c_str());
     if (!e.detail().empty()) std::fprintf(stderr, "%s\n", e.detail().c_str());
     return kExitNumerical;
+  } catch (const std::bad_alloc&) {
+    std::fprintf(stderr, "densus: error: %s\n", densus::outOfMemoryMessage(scenePath, overrides, resumeDir).c_str());
+    return 1;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "densus: error: %s\n", e.what());
+    std::fprintf(stderr, "densus: error: %s\n", densus::printable(e.what()).c_str());
     return 1;
   }
 }

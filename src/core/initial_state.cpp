@@ -189,6 +189,73 @@ void checkDimerPartners(const SimulationState& s, const TextConfiguration& c, co
 
 }  // namespace
 
+double smallestBoxSide(const Scene& scene, double largestRadius) {
+  double h = 0;
+  if (scene.lubrication.enabled) h = std::max(h, scene.lubrication.range);
+  if (scene.repulsion.enabled)
+    h = std::max(h, scene.repulsion.cutoff < 0 ? 7 * scene.repulsion.length : scene.repulsion.cutoff);
+  const double a = largestRadius;
+  double reach = 2 * a * (1 + 0.5 * h) + scene.neighbours.skin;  // the backends' Verlet list
+  reach = std::max(reach, 2 * a + 0.5);                           // relaxOverlaps' list
+  if (scene.particles.shape == "dimer") reach = std::max(reach, 2 * a * 1.05);  // writeDimerObservables
+  return 2 * reach;
+}
+
+double generatedBoxSide(const Scene& scene) {
+  const auto& p = scene.particles;
+  if (p.shape == "dimer") {
+    const DimerNumbers n = bidisperseDimerNumbers(p.count, p.large_radius);
+    return dimerBoxSide(n.small, n.large, p.aspect_ratio, p.large_radius, p.phi);
+  }
+  const SpeciesNumbers n = bidisperseNumbers(p.count, p.large_radius);
+  std::vector<double> radius(n.small, 1.0);
+  radius.insert(radius.end(), n.large, p.large_radius);
+  return boxSide(radius, p.phi);
+}
+
+double generatedLargestRadius(const Scene& scene) {
+  const auto& p = scene.particles;
+  const int large = p.shape == "dimer" ? bidisperseDimerNumbers(p.count, p.large_radius).large
+                                       : bidisperseNumbers(p.count, p.large_radius).large;
+  return large > 0 ? p.large_radius : 1.0;
+}
+
+void checkGeneratedBox(const Scene& scene, const std::string& origin) {
+  auto fits = [&](int count) {
+    Scene s = scene;
+    s.particles.count = count;
+    return generatedBoxSide(s) > smallestBoxSide(s, generatedLargestRadius(s));
+  };
+  const int count = scene.particles.count;
+  if (fits(count)) return;
+  // The box grows with the count: the smallest count that fits, by doubling and bisection.
+  int lo = count, hi = count;
+  while (!fits(hi) && hi < 100000000) lo = hi, hi = std::min(100000000, 2 * hi);
+  while (hi - lo > 1) {
+    const int mid = lo + (hi - lo) / 2;
+    (fits(mid) ? hi : lo) = mid;
+  }
+  std::ostringstream msg;
+  msg.precision(4);
+  msg << origin << ": particles.count = " << count << ": too few particles for the interaction range: at particles.phi = "
+      << scene.particles.phi << " the box side is " << generatedBoxSide(scene) << " a, and the pair search needs more than "
+      << smallestBoxSide(scene, generatedLargestRadius(scene))
+      << " a (twice 2 a_max (1 + h/2) + skin); allowed at this phi and these ranges: particles.count >= " << hi;
+  throw InputError(msg.str());
+}
+
+double volumeFraction(const SimulationState& state, double alpha) {
+  double volume = 0;
+  std::vector<bool> counted(state.size(), false);
+  for (const DimerBond& b : state.bonds) {
+    volume += dimer::unionVolume(state.radius[b.i], dimer::restSeparation(state.radius[b.i], alpha));
+    counted[b.i] = counted[b.j] = true;
+  }
+  for (std::size_t p = 0; p < state.size(); ++p)
+    if (!counted[p]) volume += 4.0 / 3.0 * units::pi * std::pow(state.radius[p], 3);
+  return volume / (state.box.L * state.box.L * state.box.L);
+}
+
 SimulationState initialState(const Scene& scene, RelaxationReport* report) {
   SimulationState s;
   if (!scene.particles.configuration.empty()) {
@@ -198,6 +265,15 @@ SimulationState initialState(const Scene& scene, RelaxationReport* report) {
     s.partner = c.partner;
     s.box.L = c.Lx;
     s.box.shift = c.shift;
+    const double amax = s.radius.empty() ? 1.0 : *std::max_element(s.radius.begin(), s.radius.end());
+    if (!(s.box.L > smallestBoxSide(scene, amax))) {
+      std::ostringstream msg;
+      msg.precision(4);
+      msg << scene.particles.configuration << ": box side " << s.box.L << " a is too small for particles of radius up to "
+          << amax << " a: the pair search needs more than " << smallestBoxSide(scene, amax)
+          << " a (twice 2 a_max (1 + h/2) + skin) (particles.configuration)";
+      throw InputError(msg.str());
+    }
     s.velocity.assign(s.size(), Vec6{});
     checkDimerPartners(s, c, scene.particles.configuration, scene.particles.aspect_ratio);
     bondPartners(s, scene.particles.aspect_ratio);

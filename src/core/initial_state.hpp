@@ -40,6 +40,21 @@ struct RelaxationReport {
 // harmonic bond term. Throws InputError if it cannot (phi too high).
 RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int maxIterations);
 
+// The smallest box side the pair searches accept (every backend's cell list, the relaxation's and
+// the dimer statistics'): twice the largest reach 2 a_max (1 + h/2) + skin, with h the interaction
+// range of the enabled effects and a_max the largest radius.
+double smallestBoxSide(const Scene& scene, double largestRadius);
+// The box side and largest radius of the configuration a scene generates (particles.count,
+// particles.phi, particles.shape), without generating it.
+double generatedBoxSide(const Scene& scene);
+double generatedLargestRadius(const Scene& scene);
+// Refuses (InputError naming `origin` and particles.count) a generated configuration whose box is
+// too small for its interaction range, with the smallest count that fits.
+void checkGeneratedBox(const Scene& scene, const std::string& origin);
+// The volume fraction of a state (dimers: the union volume of each bonded pair at the rest
+// separation of `alpha`, as particles.phi counts it).
+double volumeFraction(const SimulationState& state, double alpha);
+
 // The initial state a scene asks for: the configuration file, or random spheres relaxed.
 SimulationState initialState(const Scene& scene, RelaxationReport* report = nullptr);
 

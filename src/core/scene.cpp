@@ -6,6 +6,8 @@
 // new field needs one line there (plus docs/scenes.md).
 #include "scene.hpp"
 
+#include "initial_state.hpp"
+
 #include <toml++/toml.h>
 
 #include <algorithm>
@@ -523,14 +525,26 @@ Parsed parse(const std::string& text, const std::vector<std::string>& overrides,
                        "(a stage ends after a strain traversed; at rate 0 it would never end)");
   }
   out.configurationFromOverride = origins.count("particles.configuration") > 0;
+  // A generated configuration's box follows from count and phi: too small a box is bad input
+  // here, where `densus check` and sweeps see it (a configuration file's: when it is read).
+  if (out.scene.particles.configuration.empty()) checkGeneratedBox(out.scene, originOf("particles.count"));
   return out;
 }
 
 std::string readFile(const std::string& path) {
   std::error_code ec;
-  if (!std::filesystem::exists(path, ec)) throw InputError(path + ": scene file not found");
-  if (std::filesystem::is_directory(path, ec))
+  const auto status = std::filesystem::status(path, ec);
+  if (ec && ec != std::errc::no_such_file_or_directory)
+    throw InputError(path + ": cannot use the scene file (" + ec.message() + ")");
+  if (!std::filesystem::exists(status)) throw InputError(path + ": scene file not found");
+  if (std::filesystem::is_directory(status))
     throw InputError(path + ": is a directory, expected a scene file (.toml)");
+  if (!std::filesystem::is_regular_file(status))
+    throw InputError(path + ": not a regular file (a device, FIFO or socket); expected a scene file (.toml)");
+  const auto size = std::filesystem::file_size(path, ec);
+  if (!ec && size > kLargestSceneFile)
+    throw InputError(path + ": " + std::to_string(size) + " bytes; a scene file has at most " +
+                     std::to_string(kLargestSceneFile) + " (is this the scene?)");
   std::ifstream in(path, std::ios::binary);
   std::ostringstream text;
   text << in.rdbuf();
@@ -539,6 +553,22 @@ std::string readFile(const std::string& path) {
 }
 
 }  // namespace
+
+std::string quotedExcerpt(const std::string& text, std::size_t maxLength) {
+  std::string out;
+  for (std::size_t k = 0; k < text.size() && k < maxLength; ++k) {
+    const unsigned char c = static_cast<unsigned char>(text[k]);
+    if (c >= 0x20 && c < 0x7f) {
+      out += static_cast<char>(c);
+    } else {
+      char hex[8];
+      std::snprintf(hex, sizeof hex, "\\x%02x", c);
+      out += hex;
+    }
+  }
+  if (text.size() > maxLength) out += "...";
+  return out;
+}
 
 Scene parseScene(const std::string& tomlText, const std::vector<std::string>& overrides,
                  const std::string& sourceName, const std::string& overrideOrigin) {

@@ -18,6 +18,14 @@ class InputError : public std::runtime_error {
 // scheduled by strain, and no step is shorter than this in any run worth recording.
 constexpr double kSmallestInterval = 1e-9;
 
+// Text from an input file as an error message may quote it: at most `maxLength` bytes, bytes
+// that are not printable ASCII as \xNN, "..." when cut. Random bytes never reach the terminal.
+std::string quotedExcerpt(const std::string& text, std::size_t maxLength = 40);
+
+// Input files larger than this are refused before they are read (a scene is a few kB; a file
+// this big is the wrong file, or /dev/zero).
+constexpr std::size_t kLargestSceneFile = 4u << 20;
+
 struct Scene {
   struct Particles {
     int count = 1000;

@@ -167,10 +167,9 @@ RunDirectoryError::RunDirectoryError(Use use, std::string directory, std::string
                  (directory.empty() ? "" : " " + directory) + ": " + problem),
       use_(use), kind_(kind), directory_(std::move(directory)), problem_(std::move(problem)) {}
 
-void checkOutputDirectory(const std::string& dir, bool overwrite) {
-  auto refuse = [&](const std::string& problem) {
-    throw RunDirectoryError(RunDirectoryError::Use::NewRun, dir, problem);
-  };
+namespace {
+template <class Refuse>
+void checkOutputDirectoryPaths(const std::string& dir, bool overwrite, const Refuse& refuse) {
   if (dir.empty()) refuse("the output directory must not be empty");
   const fs::path d(dir);
   if (fs::exists(d) && !fs::is_directory(d)) refuse("exists and is not a directory");
@@ -186,6 +185,18 @@ void checkOutputDirectory(const std::string& dir, bool overwrite) {
   if (!fs::is_directory(probe)) refuse(probe.string() + " is not a directory");
   if (::access(probe.c_str(), W_OK | X_OK) != 0)
     refuse("cannot write in " + probe.string() + " (" + std::strerror(errno) + ")");
+}
+}  // namespace
+
+void checkOutputDirectory(const std::string& dir, bool overwrite) {
+  auto refuse = [&](const std::string& problem) {
+    throw RunDirectoryError(RunDirectoryError::Use::NewRun, dir, problem);
+  };
+  try {
+    checkOutputDirectoryPaths(dir, overwrite, refuse);
+  } catch (const fs::filesystem_error& e) {  // a symbolic-link loop, a name too long, ...
+    refuse("cannot use this path (" + e.code().message() + ")");
+  }
 }
 
 namespace {
@@ -204,11 +215,12 @@ class Run {
   fs::path file(const char* name) const { return fs::path(options_.outDir) / name; }
   Checkpoint snapshot(const char* reason);
   void checkpointAndContinue();
+  void recordConfigurationSize();
   [[noreturn]] void failure(const NumericalError& error);
   void writeRunSummary(const std::string& status, const std::string& failure = "");
   std::string diagnostics();
 
-  const Scene& scene_;
+  Scene scene_;  // a copy: a configuration file's N and phi replace particles.count and phi
   const RunOptions& options_;
   std::unique_ptr<RunDirectoryLock> lock_;  // first: released after every file is closed
   std::unique_ptr<Backend> backend_;
@@ -248,6 +260,16 @@ Checkpoint Run::snapshot(const char* reason) {
   return c;
 }
 
+// A run from a configuration file has the file's particles and box: the scene it records
+// (/parameters, checkpoints, summary) says so instead of the unused particles.count and phi.
+void Run::recordConfigurationSize() {
+  auto& p = scene_.particles;
+  const bool dimers = p.shape == "dimer" && 2 * state_.bonds.size() == state_.size();
+  p.count = static_cast<int>(dimers ? state_.bonds.size() : state_.size());
+  const double phi = volumeFraction(state_, p.aspect_ratio);
+  if (phi > 0 && phi < 0.74) p.phi = phi;  // the scene's range (a resumed run parses it again)
+}
+
 // A periodic checkpoint. The state after it must be a function of the checkpoint alone, so the
 // run starts over from it exactly as a resumed run does: upload (new particle order, new
 // neighbour list) and the saved warm start.
@@ -285,6 +307,8 @@ void Run::writeRunSummary(const std::string& status, const std::string& failure)
   summary.values["seconds_per_strain"] = clock() > 0 ? wall / clock() : 0.0;
   summary.values["relaxation_iterations"] = totals_.relaxationIterations;
   summary.values["threads"] = omp_get_max_threads();
+  summary.values["particles"] = static_cast<double>(state_.size());
+  summary.values["phi"] = volumeFraction(state_, scene_.particles.aspect_ratio);
   summary.info["backend"] = backend_->name();
   summary.info["scene"] = options_.scenePath;
   summary.info["version"] = DENSUS_VERSION;
@@ -391,6 +415,7 @@ RunOutcome Run::execute(Checkpoint* from) {
     RelaxationReport relaxation;
     state_ = initialState(scene_, &relaxation);
     totals_.relaxationIterations = relaxation.iterations;
+    if (!scene_.particles.configuration.empty()) recordConfigurationSize();
     nextRecord_ = scene_.output.interval;
     nextFrame_ = scene_.output.particles_interval;
     nextCheckpoint_ = checkpointInterval > 0 ? checkpointInterval : std::numeric_limits<double>::infinity();
@@ -575,8 +600,11 @@ RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
 
 RunOutcome resumeSimulation(const RunOptions& options) {
   const fs::path dir(options.outDir);
-  if (!fs::is_directory(dir))
-    throw RunDirectoryError(RunDirectoryError::Use::Resume, options.outDir, "not a directory");
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec))
+    throw RunDirectoryError(RunDirectoryError::Use::Resume, options.outDir,
+                            ec && ec != std::errc::no_such_file_or_directory ? "cannot use this path (" + ec.message() + ")"
+                                                                             : "not a directory");
   // Held from here to the end of the run: a resume of a run that is still going is refused.
   RunDirectoryLock lock(options.outDir, true);
   const std::string summaryPath = (dir / kSummary).string();

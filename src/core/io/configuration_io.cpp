@@ -82,7 +82,7 @@ struct Location {
 
   double real(const std::string& field, const std::string& token) const {
     const std::optional<double> value = parseReal(token);
-    if (!value) fail(field + " = '" + token + "' is not a number; expected a finite real number");
+    if (!value) fail(field + " = '" + quotedExcerpt(token) + "' is not a number; expected a finite real number");
     if (!std::isfinite(*value))
       fail(field + " = " + token + " is not finite; expected a finite real number");
     return *value;
@@ -91,7 +91,7 @@ struct Location {
   long long integer(const std::string& field, const std::string& token,
                     const std::string& allowed) const {
     const std::optional<long long> value = parseInteger(token);
-    if (!value) fail(field + " = '" + token + "' is not an integer; expected " + allowed);
+    if (!value) fail(field + " = '" + quotedExcerpt(token) + "' is not an integer; expected " + allowed);
     return *value;
   }
 };
@@ -260,6 +260,10 @@ void publishWithoutReplacing(TemporaryFile& tmp, const std::string& target) {
 }  // namespace
 
 TextConfiguration readConfiguration(const std::string& path) {
+  std::error_code ec;
+  const auto status = std::filesystem::status(path, ec);
+  if (std::filesystem::exists(status) && !std::filesystem::is_regular_file(status))
+    throw InputError(path + ": not a regular file (a directory, device, FIFO or socket); expected a text configuration");
   std::ifstream in(path);
   if (!in) {
     throw InputError(path + ": cannot open configuration file: " + errnoText());
