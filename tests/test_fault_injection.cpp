@@ -191,6 +191,8 @@ class FaultInjection : public ::testing::Test {
   fs::path log(const std::string& name = "densus.log") const { return dir_ / name; }
   fs::path dir_;
 };
+// Minutes: label `long` (tests/CMakeLists.txt).
+class FaultInjectionLong : public FaultInjection {};
 
 }  // namespace
 
@@ -597,3 +599,270 @@ TEST(SceneDocs, DefaultsInTheReferenceAreTheCodes) {
   }
   EXPECT_GT(compared, 40);
 }
+
+// ---------------------------------------------------------------------------------------------
+// Signals at random moments, twice (to the process and then to its group, as `timeout` and job
+// schedulers do), during checkpoints too: every time exit 4 with a readable checkpoint and an
+// "interrupted" summary, and the resumed run completes.
+
+namespace {
+// One stopped run: SIGTERM to the process, then to its group, `delay` seconds after the start.
+void stopTwiceAndResume(const fs::path& dir, const std::string& sceneFile, double delay, int index) {
+  const fs::path out = dir / ("run" + std::to_string(index));
+  Child child({"run", sceneFile, "--out", out.string()}, dir / ("run" + std::to_string(index) + ".log"));
+  ASSERT_TRUE(waitFor(out / "trajectory.h5", 60));
+  std::this_thread::sleep_for(std::chrono::duration<double>(delay));
+  child.signal(SIGTERM);
+  child.signalGroup(SIGTERM);
+  const Result r = child.wait(60);
+  if (r.code == 0) return;  // it had finished before the signal: nothing to check
+  ASSERT_EQ(r.signal, 0) << "killed by the repeated signal, delay " << delay << ": " << r.output;
+  ASSERT_EQ(r.code, 4) << "delay " << delay << ": " << r.output;
+  EXPECT_NO_THROW(densus::readCheckpoint((out / "checkpoint.bin").string())) << "delay " << delay;
+  EXPECT_NE(readText(out / "summary.json").find("\"status\": \"interrupted\""), std::string::npos);
+  EXPECT_GE(trajectoryRecords(out / "trajectory.h5"), 0);
+  const Result resumed = runDensus({"run", "--resume", out.string()}, dir / "resume.log", RLIM_INFINITY, 60);
+  EXPECT_EQ(resumed.code, 0) << "delay " << delay << ": " << resumed.output;
+}
+}  // namespace
+
+TEST_F(FaultInjection, RepeatedStopSignalToTheGroupStillWritesTheCheckpoint) {
+  // Checkpoints every 0.002 strain (about every step): the signals often land during one.
+  const std::string sceneFile = smallScene("checkpoint_interval = 0.002\n", 0.04);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> delay(0.0, 0.15);
+  for (int k = 0; k < 4; ++k) stopTwiceAndResume(dir_, sceneFile, delay(rng), k);
+}
+
+// The run under GNU timeout (--preserve-status: timeout exits with the run's own code).
+TEST_F(FaultInjection, RunUnderTimeoutStopsWithACheckpoint) {
+  if (std::system("timeout --version > /dev/null 2>&1") != 0) GTEST_SKIP() << "no GNU timeout";
+  const fs::path out = dir_ / "out";
+  const std::string cmd = "OMP_NUM_THREADS=1 timeout --preserve-status 0.3 " + std::string(DENSUS_BINARY) + " run " +
+                          smallScene("checkpoint_interval = 0.002\n", 5.0) + " --out " + out.string() + " > " +
+                          log().string() + " 2>&1";
+  const int status = std::system(cmd.c_str());
+  ASSERT_TRUE(WIFEXITED(status)) << readText(log());
+  EXPECT_EQ(WEXITSTATUS(status), 4) << readText(log());
+  EXPECT_NO_THROW(densus::readCheckpoint((out / "checkpoint.bin").string()));
+  EXPECT_NE(readText(out / "summary.json").find("\"status\": \"interrupted\""), std::string::npos);
+}
+
+TEST_F(FaultInjectionLong, RepeatedStopSignalsAtManyRandomMoments) {
+  const std::string sceneFile = smallScene("checkpoint_interval = 0.002\n", 0.1);
+  std::mt19937 rng(12);
+  std::uniform_real_distribution<double> delay(0.0, 0.6);
+  for (int k = 0; k < 30; ++k) stopTwiceAndResume(dir_, sceneFile, delay(rng), k);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Write failures at each kind of write besides the trajectory.
+
+// A checkpoint that cannot be written (a file-size limit below its size, in a child process):
+// an error naming the file, and the previous checkpoint intact.
+TEST_F(FaultInjection, CheckpointWriteFailureKeepsThePreviousCheckpoint) {
+  const fs::path path = dir_ / "checkpoint.bin";
+  densus::Checkpoint small = sampleCheckpoint();
+  densus::writeCheckpoint(path.string(), small);
+  const std::string before = readText(path);
+  densus::Checkpoint large = sampleCheckpoint();
+  large.solution.assign(24, 0.5);
+  large.sceneToml = std::string(64 * 1024, '#');
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    const rlimit limit{16 * 1024, 16 * 1024};
+    ::setrlimit(RLIMIT_FSIZE, &limit);
+    ::signal(SIGXFSZ, SIG_IGN);
+    try {
+      densus::writeCheckpoint(path.string(), large);
+      ::_exit(10);  // written: the limit did not work
+    } catch (const std::exception& e) {
+      ::_exit(std::string(e.what()).find("checkpoint.bin") != std::string::npos ? 0 : 11);
+    }
+  }
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0) << "10: written despite the limit; 11: the message names no file";
+  EXPECT_EQ(readText(path), before);
+  EXPECT_EQ(densus::readCheckpoint(path.string()).strainTraversed, 0.75);
+  int temporaries = 0;
+  for (const auto& e : fs::directory_iterator(dir_)) temporaries += e.path().filename() != "checkpoint.bin";
+  EXPECT_EQ(temporaries, 0) << "no temporary file left";
+}
+
+// summary.json and final.conf that cannot be written (a directory stands where they go, made
+// while the run is going): exit 1 naming the file, the checkpoint readable, and once the
+// obstacle is gone the run resumes and completes.
+TEST_F(FaultInjection, SummaryAndFinalConfigurationWriteFailuresLeaveAResumableRun) {
+  for (const char* name : {"summary.json", "final.conf"}) {
+    const fs::path out = dir_ / (std::string("out_") + name);
+    const bool stopIt = std::string(name) == "summary.json";  // written at a stop; final.conf at the end
+    Child child({"run", smallScene("checkpoint_interval = 0.002\n", stopIt ? 0.2 : 0.03), "--out", out.string()},
+                log(std::string(name) + ".log"));
+    ASSERT_TRUE(waitFor(out / "trajectory.h5"));
+    fs::create_directories(out / name / "obstacle");
+    ASSERT_TRUE(waitFor(out / "checkpoint.bin"));
+    if (stopIt) child.signal(SIGTERM);
+    const Result r = child.wait(60);
+    EXPECT_EQ(r.code, 1) << name << ": " << r.output;
+    EXPECT_NE(r.output.find(name), std::string::npos) << r.output;
+    EXPECT_NO_THROW(densus::readCheckpoint((out / "checkpoint.bin").string())) << name;
+    EXPECT_GE(trajectoryRecords(out / "trajectory.h5"), 0) << name;
+    fs::remove_all(out / name);
+    const Result resumed = runDensus({"run", "--resume", out.string()}, log("resume.log"), RLIM_INFINITY, 60);
+    EXPECT_EQ(resumed.code, 0) << name << ": " << resumed.output;
+    EXPECT_TRUE(fs::is_regular_file(out / "final.conf")) << name;
+    EXPECT_NE(readText(out / "summary.json").find("\"status\": \"completed\""), std::string::npos) << name;
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Malformed inputs generated at random (seeded) from valid ones: scenes from the resolved
+// default scene, configurations from a run's final.conf. Every one is refused with exit 2 and
+// one printable line, or accepted; never a crash, a hang or another exit code.
+
+namespace {
+const char* const kJunk[] = {"-1", "0", "1e308", "-1e308", "nan", "inf", "\"text\"", "true", "[1, 2]", "{a = 1}",
+                             "2147483648", "1e-300", "\"\"", "0.0", "-0", "99999999999999999999", "=", "\"\\u0000\""};
+
+std::string mutateScene(const std::string& scene, std::mt19937& rng) {
+  std::vector<std::string> lines;
+  std::istringstream in(scene);
+  for (std::string line; std::getline(in, line);) lines.push_back(line);
+  std::vector<std::size_t> values;
+  for (std::size_t k = 0; k < lines.size(); ++k)
+    if (lines[k].find(" = ") != std::string::npos) values.push_back(k);
+  const int edits = 1 + static_cast<int>(rng() % 3);
+  for (int e = 0; e < edits; ++e) {
+    std::string& line = lines[values[rng() % values.size()]];
+    switch (rng() % 4) {
+      case 0:
+      case 1:
+        line = line.substr(0, line.find(" = ") + 3) + kJunk[rng() % (sizeof kJunk / sizeof *kJunk)];
+        break;
+      case 2:
+        if (!line.empty()) line.erase(rng() % line.size(), 1);
+        break;
+      default:
+        line.insert(line.begin() + static_cast<long>(rng() % (line.size() + 1)), static_cast<char>(rng() % 256));
+    }
+  }
+  std::string out;
+  for (const std::string& line : lines) out += line + "\n";
+  return out;
+}
+
+std::string mutateConfiguration(const std::string& conf, std::mt19937& rng) {
+  std::string out = conf;
+  const int edits = 1 + static_cast<int>(rng() % 4);
+  for (int e = 0; e < edits && !out.empty(); ++e) {
+    const std::size_t at = rng() % out.size();
+    switch (rng() % 4) {
+      case 0: out.erase(at, 1 + rng() % 20); break;
+      case 1: out.insert(at, kJunk[rng() % (sizeof kJunk / sizeof *kJunk)]); break;
+      case 2: out[at] = static_cast<char>(rng() % 256); break;
+      default: out.resize(at); break;  // truncated
+    }
+  }
+  return out;
+}
+
+void expectRefusedOrAccepted(const Result& r, const std::string& what) {
+  ASSERT_EQ(r.signal, 0) << what << ": crashed: " << r.output;
+  ASSERT_TRUE(r.code == 0 || r.code == 2) << what << ": exit " << r.code << ": " << r.output;
+  if (r.code == 2) {
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << what << ": " << r.output;
+    for (char c : r.output)
+      if (!(c == '\n' || (static_cast<unsigned char>(c) >= 0x20 && static_cast<unsigned char>(c) < 0x7f))) {
+        ADD_FAILURE() << what << ": raw byte " << int(static_cast<unsigned char>(c)) << " in: " << r.output;
+        break;
+      }
+  }
+}
+
+void checkRandomScenes(const fs::path& dir, int count, unsigned seed) {
+  std::mt19937 rng(seed);
+  const std::string valid = densus::sceneToToml(densus::parseScene("[particles]\ncount = 100\n"));
+  int refused = 0;
+  for (int k = 0; k < count; ++k) {
+    const fs::path file = dir / "mutated.toml";
+    const std::string text = mutateScene(valid, rng);
+    std::ofstream(file, std::ios::binary | std::ios::trunc) << text;
+    const Result r = runDensus({"check", file.string()}, dir / "check.log", RLIM_INFINITY, 20);
+    expectRefusedOrAccepted(r, "scene " + std::to_string(k) + ":\n" + text);
+    refused += r.code == 2;
+  }
+  EXPECT_GT(refused, count / 4) << "the mutations must produce bad input";
+}
+
+void checkRandomConfigurations(const fs::path& dir, const std::string& sceneFile, int count, unsigned seed) {
+  const fs::path first = dir / "first";
+  ASSERT_EQ(runDensus({"run", sceneFile, "--out", first.string()}, dir / "first.log").code, 0);
+  const std::string valid = readText(first / "final.conf");
+  std::mt19937 rng(seed);
+  int refused = 0;
+  for (int k = 0; k < count; ++k) {
+    const fs::path conf = dir / "mutated.conf";
+    std::ofstream(conf, std::ios::binary | std::ios::trunc) << mutateConfiguration(valid, rng);
+    const fs::path out = dir / "out";
+    fs::remove_all(out);
+    const Result r = runDensus({"run", sceneFile, "--set", "particles.configuration=" + conf.string(), "--set",
+                                "integrator.end_strain=0.004", "--out", out.string()},
+                               dir / "run.log", RLIM_INFINITY, 60);
+    expectRefusedOrAccepted(r, "configuration " + std::to_string(k));
+    if (r.code == 2) EXPECT_FALSE(fs::exists(out)) << "configuration " << k << ": bad input wrote " << out;
+    refused += r.code == 2;
+  }
+  EXPECT_GT(refused, count / 4);
+}
+}  // namespace
+
+TEST_F(FaultInjection, RandomlyMalformedScenesAreRefusedCleanly) { checkRandomScenes(dir_, 40, 21); }
+TEST_F(FaultInjection, RandomlyMalformedConfigurationsAreRefusedCleanly) {
+  checkRandomConfigurations(dir_, smallScene(), 15, 22);
+}
+TEST_F(FaultInjectionLong, ManyRandomlyMalformedScenesAndConfigurations) {
+  checkRandomScenes(dir_, 600, 31);
+  checkRandomConfigurations(dir_, smallScene(), 150, 32);
+}
+
+// Concurrent commands at random: several runs and resumes started on one directory at once;
+// at most one of them writes at a time, and the directory holds a readable run at the end.
+namespace {
+void raceOnOneDirectory(const fs::path& dir, const std::string& sceneFile, int rounds, unsigned seed) {
+  std::mt19937 rng(seed);
+  const fs::path out = dir / "out";
+  for (int round = 0; round < rounds; ++round) {
+    fs::remove_all(out);
+    std::vector<std::unique_ptr<Child>> children;
+    const int n = 2 + static_cast<int>(rng() % 3);
+    for (int k = 0; k < n; ++k) {
+      std::vector<std::string> args = {"run", sceneFile, "--out", out.string()};
+      if (rng() % 2) args.push_back("--force");
+      children.push_back(std::make_unique<Child>(args, dir / ("race" + std::to_string(k) + ".log")));
+      std::this_thread::sleep_for(std::chrono::milliseconds(rng() % 30));
+    }
+    int completed = 0;
+    for (auto& c : children) {
+      const Result r = c->wait(60);
+      ASSERT_EQ(r.signal, 0) << r.output;
+      ASSERT_TRUE(r.code == 0 || r.code == 2) << r.output;
+      if (r.code == 2)
+        EXPECT_TRUE(r.output.find("is in use by densus pid") != std::string::npos ||
+                    r.output.find("already holds a run") != std::string::npos ||
+                    r.output.find("already exists") != std::string::npos)
+            << r.output;
+      completed += r.code == 0;
+    }
+    EXPECT_GE(completed, 1) << "round " << round;
+    EXPECT_GT(trajectoryRecords(out / "trajectory.h5"), 0) << "round " << round;
+    EXPECT_NE(readText(out / "summary.json").find("\"status\": \"completed\""), std::string::npos) << "round " << round;
+    EXPECT_TRUE(fs::is_regular_file(out / "final.conf")) << "round " << round;
+    EXPECT_FALSE(fs::exists(out / densus::kLockFile));
+  }
+}
+}  // namespace
+
+TEST_F(FaultInjection, ConcurrentRunsOnOneDirectoryNeverWriteTogether) { raceOnOneDirectory(dir_, smallScene(), 3, 41); }
+TEST_F(FaultInjectionLong, ManyConcurrentRunsOnOneDirectory) { raceOnOneDirectory(dir_, smallScene(), 30, 42); }

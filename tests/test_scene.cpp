@@ -218,7 +218,8 @@ TEST(Scene, AcceptsSentinelsAndBoundaryValues) {
   EXPECT_EQ(parse("[repulsion]\ncutoff = 0\n").repulsion.cutoff, 0.0);
   EXPECT_EQ(parse("[repulsion]\ncutoff = 2\n").repulsion.cutoff, 2.0);
   EXPECT_EQ(parse("[contact]\nnormal_relaxation_time = -3\n").contact.normal_relaxation_time, -3.0);
-  EXPECT_EQ(parse("[control]\nmode = \"rate\"\nvalue = 0\n").control.value, 0.0);
+  EXPECT_EQ(parse("[control]\nmode = \"rate\"\nvalue = -2\n").control.value, -2.0);  // shears backwards
+  EXPECT_THROW(parse("[control]\nmode = \"rate\"\nvalue = 0\n"), InputError);       // would never end
   EXPECT_EQ(parse("[particles]\ncount = 100000000\n").particles.count, 100000000);
   EXPECT_EQ(parse("[particles]\nlarge_radius = 1\n").particles.large_radius, 1.0);
 }
@@ -247,12 +248,12 @@ TEST(Scene, RoundTripsEveryFieldExactly) {
   s.contact.kn = 1.0 / 3.0;
   s.integrator.max_dt = 1e-300;
   s.integrator.end_strain = 1e20;
-  s.repulsion.cutoff = -1;
-  s.control.value = -0.0;
+  s.repulsion.cutoff = -0.0;                        // in [0, 2]; the sign must survive
+  s.control.value = -1e-300;                        // rate mode allows any sign but 0
   const std::string text = sceneToToml(s);
   const Scene back = parse(text);
   expectSameScene(back, s);
-  EXPECT_TRUE(std::signbit(back.control.value));
+  EXPECT_TRUE(std::signbit(back.repulsion.cutoff));
   EXPECT_EQ(sceneToToml(back), text);
 }
 

@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <csignal>
+#include <ctime>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -24,22 +25,40 @@ constexpr int kExitNumerical = 3;
 constexpr int kExitInterrupted = 4;  // SIGINT/SIGTERM: stopped cleanly with a checkpoint
 
 volatile std::sig_atomic_t stopRequested = 0;
+volatile std::sig_atomic_t stopInProgress = 0;  // set by the run while it writes its stop checkpoint
+volatile std::sig_atomic_t firstStopSignal = 0;
+timespec firstStopTime{};
 
-// The first SIGINT or SIGTERM asks the run to stop after the current step with a checkpoint;
-// a second one ends the process at once (checkpoints are atomic, so nothing is left half-made).
+// A signal identical to the first within this many seconds is the same request: `timeout` and
+// job schedulers signal the process and then its process group.
+constexpr double kRepeatWindowSeconds = 1.0;
+
+// The first SIGINT or SIGTERM asks the run to stop after the current step with a checkpoint.
+// The same signal again within kRepeatWindowSeconds, or any while the stop checkpoint is being
+// written, is absorbed (the run exits as soon as the checkpoint is on disk). Any later one ends
+// the process at once (checkpoints are atomic, so nothing is left half-made).
 extern "C" void onStopSignal(int signal) {
-  if (stopRequested) {
-    std::signal(signal, SIG_DFL);
-    std::raise(signal);
+  timespec now{};
+  clock_gettime(CLOCK_MONOTONIC, &now);  // async-signal-safe
+  if (!stopRequested) {
+    firstStopSignal = signal;
+    firstStopTime = now;
+    stopRequested = 1;
     return;
   }
-  stopRequested = 1;
+  const double since = double(now.tv_sec - firstStopTime.tv_sec) + 1e-9 * double(now.tv_nsec - firstStopTime.tv_nsec);
+  if (signal == firstStopSignal && since < kRepeatWindowSeconds) return;
+  if (stopInProgress) return;
+  std::signal(signal, SIG_DFL);
+  std::raise(signal);
 }
 
 void installStopHandlers() {
   struct sigaction action {};
   action.sa_handler = onStopSignal;
   sigemptyset(&action.sa_mask);
+  sigaddset(&action.sa_mask, SIGINT);  // one handler at a time: it reads and writes shared state
+  sigaddset(&action.sa_mask, SIGTERM);
   action.sa_flags = 0;
   sigaction(SIGINT, &action, nullptr);
   sigaction(SIGTERM, &action, nullptr);
@@ -57,6 +76,7 @@ densus::RunOptions runOptions(const std::string& outDir) {
   options.makeBackend = densus::makeBackendFor;
   options.onProgress = densus::progressLine(stderr, isatty(fileno(stderr)));
   options.stopRequested = &stopRequested;
+  options.stopInProgress = &stopInProgress;
   return options;
 }
 

@@ -207,10 +207,10 @@ double generatedBoxSide(const Scene& scene) {
     const DimerNumbers n = bidisperseDimerNumbers(p.count, p.large_radius);
     return dimerBoxSide(n.small, n.large, p.aspect_ratio, p.large_radius, p.phi);
   }
+  // boxSide's volume without its array of radii (validation must not allocate 10^8 of them).
   const SpeciesNumbers n = bidisperseNumbers(p.count, p.large_radius);
-  std::vector<double> radius(n.small, 1.0);
-  radius.insert(radius.end(), n.large, p.large_radius);
-  return boxSide(radius, p.phi);
+  const double r3 = p.large_radius * p.large_radius * p.large_radius;
+  return std::cbrt(4.0 / 3.0 * units::pi * (n.small + n.large * r3) / p.phi);
 }
 
 double generatedLargestRadius(const Scene& scene) {

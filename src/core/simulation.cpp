@@ -288,6 +288,17 @@ void Run::checkpointAndContinue() {
   backend_->updatePairs(true);
 }
 
+// The writers refuse to replace a directory or device with an InputError, which is right before
+// a run; at its end nothing is wrong with the input: such a failure is a system error (exit 1).
+template <class Write>
+void writeOutput(const Write& write) {
+  try {
+    write();
+  } catch (const InputError& e) {
+    throw std::runtime_error(e.what());
+  }
+}
+
 void Run::writeRunSummary(const std::string& status, const std::string& failure) {
   RunSummary summary = backend_->counters();
   const double wall = totals_.wallSeconds + (wallClock() - segmentStart_);
@@ -314,7 +325,7 @@ void Run::writeRunSummary(const std::string& status, const std::string& failure)
   summary.info["version"] = DENSUS_VERSION;
   summary.info["status"] = status;
   if (!failure.empty()) summary.info["failure"] = failure;
-  writeSummary(file(kSummary).string(), summary);
+  writeOutput([&] { writeSummary(file(kSummary).string(), summary); });
 }
 
 // Where the state is worst: the first non-finite particle, else the closest pair and the
@@ -549,6 +560,7 @@ RunOutcome Run::execute(Checkpoint* from) {
       checkpointAndContinue();
     }
     if (!finished && options_.stopRequested && *options_.stopRequested) {
+      if (options_.stopInProgress) *options_.stopInProgress = 1;
       totals_.outputSeconds += outputSeconds;
       backend_->download(state_);
       Checkpoint c = snapshot("signal");
@@ -574,8 +586,10 @@ RunOutcome Run::execute(Checkpoint* from) {
   final.position = state_.position;
   final.radius = state_.radius;
   final.partner = state_.partner;
-  writeConfiguration(file("final.conf").string(), final, true,
-                     "densus final configuration at strain " + std::to_string(state_.strain));
+  writeOutput([&] {
+    writeConfiguration(file("final.conf").string(), final, true,
+                       "densus final configuration at strain " + std::to_string(state_.strain));
+  });
   writeRunSummary("completed");
   fs::remove(file(kCheckpointFile));  // the run is complete: nothing left to resume
 
@@ -591,7 +605,7 @@ RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
   checkOutputDirectory(options.outDir, options.overwrite);
   Run run(scene, options);
   if (fs::is_directory(options.outDir)) {
-    // Locked before anything is computed: a --force over a live run is refused at once.
+    // Locked before anything is computed: an overwrite of a live run is refused at once.
     run.lockDirectory(false);
     checkOutputDirectory(options.outDir, options.overwrite);  // again, now that nobody writes
   }

@@ -44,6 +44,9 @@ struct RunOptions {
   std::function<void(const RunProgress&)> onProgress;
   // Set (by a signal handler) to ask the run to stop after the current step with a checkpoint.
   const volatile std::sig_atomic_t* stopRequested = nullptr;
+  // Set to 1 by the run while it writes the checkpoint of a stop request, so that the signal
+  // handler can keep a further signal from ending the process before the checkpoint is on disk.
+  volatile std::sig_atomic_t* stopInProgress = nullptr;
 };
 
 // A run directory that cannot be used. The message names the directory, not how it was given:

@@ -1,6 +1,6 @@
 #pragma once
 // An advisory lock on a run directory, so that two processes never write one run at once (a
-// resume or a --force over a live run). flock(2) on DIR/.densus.lock: the kernel drops the lock
+// resume or an overwrite of a live run). flock(2) on DIR/.densus.lock: the kernel drops the lock
 // when its holder ends, however it ends, so a stale lock (holder gone, file left) is taken over
 // without any check of pids. The file names the holder (pid, host, start time) for the message
 // of the process that is refused. docs/output.md ("Locks").
