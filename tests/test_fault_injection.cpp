@@ -211,19 +211,26 @@ TEST_F(FaultInjection, DiskFullAtTheFirstWriteExitsWithOneNotACrash) {
   EXPECT_FALSE(fs::exists(out / "trajectory.h5")) << "a half-made trajectory is removed";
 }
 
-// Limits at which the trajectory fails after some records: exit 1, no crash, and the file holds
-// the records flushed before the failure, readable.
-TEST_F(FaultInjection, TrajectoryWriteFailingMidRunExitsWithOneAndKeepsTheCheckpoint) {
-  const fs::path out = dir_ / "out";
-  const Result r = runDensus({"run", smallScene(), "--out", out.string(), "--set", "particles.count=300",
-                              "--set", "output.checkpoint_interval=0.005"},
-                             log(), 200 * 1024);
-  EXPECT_EQ(r.signal, 0) << r.output;
-  EXPECT_EQ(r.code, 1) << r.output;
-  EXPECT_NE(r.output.find("trajectory.h5"), std::string::npos) << r.output;
-  // The trajectory is not checked here: a failed HDF5 flush can leave an extent that points past
-  // the data written (docs/robustness.md, open cases). The checkpoint is the run's safe state.
-  EXPECT_NO_THROW(densus::readCheckpoint((out / "checkpoint.bin").string()));
+// Limits at which the trajectory fails after some records and frames: exit 1, no crash, and the
+// file holds every record flushed before the failure, readable (the writer never flushes or
+// closes a file after a failed write); without the limit the run resumes and completes.
+TEST_F(FaultInjection, TrajectoryWriteFailingMidRunLeavesAReadableResumableFile) {
+  for (const rlim_t limit : {425u * 1024, 650u * 1024}) {
+    const fs::path out = dir_ / ("out" + std::to_string(limit));
+    const Result r = runDensus({"run", smallScene(), "--out", out.string(), "--set", "particles.count=300", "--set",
+                                "output.checkpoint_interval=0.005", "--set", "output.interval=0.002", "--set",
+                                "output.particles_interval=0.01", "--set", "integrator.end_strain=0.2"},
+                               log(), limit);
+    EXPECT_EQ(r.signal, 0) << r.output;
+    EXPECT_EQ(r.code, 1) << r.output;
+    EXPECT_NE(r.output.find("trajectory.h5: cannot append"), std::string::npos) << r.output;
+    const long long records = trajectoryRecords(out / "trajectory.h5");
+    EXPECT_GT(records, 0) << "limit " << limit << ": the records before the failure must be readable";
+    EXPECT_NO_THROW(densus::readCheckpoint((out / "checkpoint.bin").string()));
+    const Result resumed = runDensus({"run", "--resume", out.string()}, log("resume.log"));
+    EXPECT_EQ(resumed.code, 0) << resumed.output;
+    EXPECT_EQ(trajectoryRecords(out / "trajectory.h5"), 100) << "0.2 strain at 0.002 per record";
+  }
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -332,6 +332,7 @@ struct H5mdWriter::Impl {
   std::string path;
   bool existedBefore = false;
   bool created = false;  // this writer made the file (so a failed constructor may remove it)
+  bool failed = false;   // an append or flush failed: the file must not be closed (see ~H5mdWriter)
   std::size_t particleCount = 0;
 
   Id file;  // declared first: closed last
@@ -421,11 +422,19 @@ void H5mdWriter::Impl::openSeries(const std::string& group, const std::string& p
   }
 }
 
+// No raw-data chunk cache: every H5Dwrite goes to the file at once, so a write that fails (disk
+// full) fails in the append, before the flush that would write the new extents. The writer then
+// never flushes or closes the file again, and the file keeps its last flushed, consistent state.
+static void uncachedChunks(hid_t access) {
+  check(H5Pset_cache(access, 0, 521, 0, 1.0), "switching the chunk cache off");
+}
+
 void H5mdWriter::Impl::reopen(std::int64_t lastStep) {
   const Id access(check(H5Pcreate(H5P_FILE_ACCESS), "creating file access properties"), H5Pclose);
 #if H5_VERSION_GE(1, 10, 7)
   check(H5Pset_file_locking(access.get(), false, true), "disabling file locking");
 #endif
+  uncachedChunks(access.get());
   file = Id(check(H5Fopen(path.c_str(), H5F_ACC_RDWR, access.get()), "opening the file"), H5Fclose);
   edges = openElement("/particles/all/box/edges", lastStep);
   position = openElement("/particles/all/position", lastStep);
@@ -450,6 +459,7 @@ void H5mdWriter::Impl::create(const H5mdStatic& info, bool overwrite) {
   // open the file to monitor it; the file is consistent after every (flushed) record.
   check(H5Pset_file_locking(access.get(), false, true), "disabling file locking");
 #endif
+  uncachedChunks(access.get());
   const unsigned mode = overwrite ? H5F_ACC_TRUNC : H5F_ACC_EXCL;
   file = Id(check(H5Fcreate(path.c_str(), mode, H5P_DEFAULT, access.get()), "creating the file"),
             H5Fclose);
@@ -624,7 +634,12 @@ H5mdWriter::H5mdWriter(const std::string& path, std::size_t particleCount, std::
   }
 }
 
-H5mdWriter::~H5mdWriter() = default;  // Impl's ids close themselves, the file last
+H5mdWriter::~H5mdWriter() {
+  // Closing a file after a failed write would flush metadata (new extents) that points at data
+  // never written, and leave the file unreadable: such a writer leaks its ids on purpose (the
+  // process ends soon; HDF5's exit handler, which would close them, is off).
+  if (impl_ && impl_->failed) (void)impl_.release();
+}  // otherwise Impl's ids close themselves, the file last
 
 void H5mdWriter::appendSeries(const std::string& name, std::int64_t step, double time,
                               const std::vector<double>& value, const std::string& unit) {
@@ -654,6 +669,7 @@ void H5mdWriter::appendSeries(const std::string& name, std::int64_t step, double
     }
     appendElement(it->second, step, time, value.data());
   } catch (...) {
+    impl_->failed = true;
     rethrowWithPath(impl_->path, "cannot append the series " + name);
   }
 }
@@ -662,6 +678,7 @@ void H5mdWriter::appendObservables(const ObservableRecord& record) {
   try {
     impl_->appendObservables(record);
   } catch (...) {
+    impl_->failed = true;
     rethrowWithPath(impl_->path, "cannot append an observables record");
   }
 }
@@ -673,6 +690,7 @@ void H5mdWriter::appendFrame(std::int64_t step, double time, double /*strain: se
   try {
     impl_->appendFrame(step, time, box, position, velocity, angular_velocity);
   } catch (...) {
+    impl_->failed = true;
     rethrowWithPath(impl_->path, "cannot append a frame");
   }
 }
@@ -681,6 +699,7 @@ void H5mdWriter::flush() {
   try {
     impl_->flush();
   } catch (...) {
+    impl_->failed = true;
     rethrowWithPath(impl_->path, "cannot flush");
   }
 }
