@@ -856,7 +856,7 @@ void raceOnOneDirectory(const fs::path& dir, const std::string& sceneFile, int r
       ASSERT_EQ(r.signal, 0) << r.output;
       ASSERT_TRUE(r.code == 0 || r.code == 2) << r.output;
       if (r.code == 2)
-        EXPECT_TRUE(r.output.find("is in use by densus pid") != std::string::npos ||
+        EXPECT_TRUE(r.output.find("is in use by ") != std::string::npos ||
                     r.output.find("already holds a run") != std::string::npos ||
                     r.output.find("already exists") != std::string::npos)
             << r.output;

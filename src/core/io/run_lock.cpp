@@ -61,7 +61,12 @@ RunDirectoryLock::RunDirectoryLock(const std::string& dir, bool resume)
                               "cannot create the lock file " + path_ + " (" + std::strerror(errno) + ")");
     if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
       const int error = errno;
-      const std::string holder = readAll(fd_);
+      // The holder writes its name just after it takes the lock: give it a moment.
+      std::string holder = readAll(fd_);
+      for (int wait = 0; holder.empty() && wait < 20; ++wait) {
+        ::usleep(5000);
+        holder = readAll(fd_);
+      }
       ::close(fd_);
       fd_ = -1;
       if (error == EWOULDBLOCK)
