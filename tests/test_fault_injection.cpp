@@ -873,3 +873,25 @@ void raceOnOneDirectory(const fs::path& dir, const std::string& sceneFile, int r
 
 TEST_F(FaultInjection, ConcurrentRunsOnOneDirectoryNeverWriteTogether) { raceOnOneDirectory(dir_, smallScene(), 3, 41); }
 TEST_F(FaultInjectionLong, ManyConcurrentRunsOnOneDirectory) { raceOnOneDirectory(dir_, smallScene(), 30, 42); }
+
+// A sweep whose point is being run by another process (here a `densus run` in the point's
+// directory): the run of the point is refused (only its run.log is rewritten); the point fails
+// naming the holder, and the live run is unharmed.
+TEST_F(FaultInjection, SweepPointInUseByAnotherProcessIsRefused) {
+  const std::string base = smallScene("checkpoint_interval = 0.005\n", 5.0);
+  const fs::path sweep = dir_ / "sweep.toml";
+  std::ofstream(sweep) << "[sweep]\nname = \"busy\"\nbase = \"" << base << "\"\n[sweep.vary]\n\"particles.seed\" = [1]\n";
+  ASSERT_EQ(runDensus({"sweep", sweep.string(), "--out", (dir_ / "runs").string(), "--slurm"}, log()).code, 0);
+  const fs::path point = dir_ / "runs" / "busy" / "000_seed=1";
+  ASSERT_TRUE(fs::exists(point / "scene.toml"));
+  Child live({"run", (point / "scene.toml").string(), "--out", point.string()}, log("live.log"));
+  ASSERT_TRUE(waitFor(point / "checkpoint.bin")) << readText(log("live.log"));
+  const Result r = runDensus({"sweep", sweep.string(), "--out", (dir_ / "runs").string()}, log("sweep.log"));
+  EXPECT_NE(r.code, 0) << r.output;
+  EXPECT_NE(readText(point / "run.log").find("is in use by densus pid " + std::to_string(live.pid())), std::string::npos)
+      << readText(point / "run.log") << r.output;
+  EXPECT_TRUE(live.running());
+  live.signal(SIGTERM);
+  EXPECT_EQ(live.wait().code, 4);
+  EXPECT_GE(trajectoryRecords(point / "trajectory.h5"), 0);
+}
