@@ -18,6 +18,7 @@
 #include "io/checkpoint.hpp"
 #include "io/configuration_io.hpp"
 #include "io/h5md_writer.hpp"
+#include "io/run_lock.hpp"
 #include "io/summary.hpp"
 #include "pair_search.hpp"
 #include "units.hpp"
@@ -97,6 +98,20 @@ void writeDimerObservables(H5mdWriter& writer, const SimulationState& s) {
   writer.appendSeries("dimers/cos_beta_histogram", step, t, histogram(cosines, -1.0, 1.0, 40), "count");
 }
 
+// Moves `next` past `clock` by whole intervals. A few additions per record as always (the
+// schedule of every run so far, bit for bit); after 1000 it jumps, so no interval, however small
+// against a step, can make this loop for long.
+void scheduleAfter(double& next, double interval, double clock) {
+  for (int k = 0; next <= clock * (1 + 1e-12); ++k) {
+    if (k == 1000) {
+      next = clock * (1 + 1e-12) + interval;
+      if (next <= clock * (1 + 1e-12)) next = std::nextafter(clock * (1 + 1e-12), clock + 1);
+      return;
+    }
+    next += interval;
+  }
+}
+
 }  // namespace
 
 std::vector<Scene::Stage> stagesOf(const Scene& scene) {
@@ -152,10 +167,9 @@ RunDirectoryError::RunDirectoryError(Use use, std::string directory, std::string
                  (directory.empty() ? "" : " " + directory) + ": " + problem),
       use_(use), kind_(kind), directory_(std::move(directory)), problem_(std::move(problem)) {}
 
-void checkOutputDirectory(const std::string& dir, bool overwrite) {
-  auto refuse = [&](const std::string& problem) {
-    throw RunDirectoryError(RunDirectoryError::Use::NewRun, dir, problem);
-  };
+namespace {
+template <class Refuse>
+void checkOutputDirectoryPaths(const std::string& dir, bool overwrite, const Refuse& refuse) {
   if (dir.empty()) refuse("the output directory must not be empty");
   const fs::path d(dir);
   if (fs::exists(d) && !fs::is_directory(d)) refuse("exists and is not a directory");
@@ -172,6 +186,18 @@ void checkOutputDirectory(const std::string& dir, bool overwrite) {
   if (::access(probe.c_str(), W_OK | X_OK) != 0)
     refuse("cannot write in " + probe.string() + " (" + std::strerror(errno) + ")");
 }
+}  // namespace
+
+void checkOutputDirectory(const std::string& dir, bool overwrite) {
+  auto refuse = [&](const std::string& problem) {
+    throw RunDirectoryError(RunDirectoryError::Use::NewRun, dir, problem);
+  };
+  try {
+    checkOutputDirectoryPaths(dir, overwrite, refuse);
+  } catch (const fs::filesystem_error& e) {  // a symbolic-link loop, a name too long, ...
+    refuse("cannot use this path (" + e.code().message() + ")");
+  }
+}
 
 namespace {
 
@@ -180,17 +206,23 @@ class Run {
  public:
   Run(const Scene& scene, const RunOptions& options) : scene_(scene), options_(options) {}
   RunOutcome execute(Checkpoint* from);
+  // Takes the run directory's lock (it must exist); held until the run object ends.
+  void lockDirectory(bool resume) {
+    if (!lock_) lock_ = std::make_unique<RunDirectoryLock>(options_.outDir, resume);
+  }
 
  private:
   fs::path file(const char* name) const { return fs::path(options_.outDir) / name; }
   Checkpoint snapshot(const char* reason);
   void checkpointAndContinue();
+  void recordConfigurationSize();
   [[noreturn]] void failure(const NumericalError& error);
   void writeRunSummary(const std::string& status, const std::string& failure = "");
   std::string diagnostics();
 
-  const Scene& scene_;
+  Scene scene_;  // a copy: a configuration file's N and phi replace particles.count and phi
   const RunOptions& options_;
+  std::unique_ptr<RunDirectoryLock> lock_;  // first: released after every file is closed
   std::unique_ptr<Backend> backend_;
   std::unique_ptr<Stepper> stepper_;
   std::unique_ptr<H5mdWriter> writer_;
@@ -198,6 +230,13 @@ class Run {
   std::vector<Scene::Stage> stages_;
   std::size_t stage_ = 0;
   double nextRecord_ = 0, nextFrame_ = 0, nextCheckpoint_ = 0;
+  // The run's clock, which stage ends, records, frames and checkpoints are scheduled on: the
+  // strain in stress control (a transient backward flow is made up before the run goes on), the
+  // strain traversed, the sum of |strain increments|, in rate control, so that a negative rate
+  // (or a reversed stage) runs to -end_strain. Equal to the strain when the rate is positive.
+  bool clockIsTraversed_ = false;
+  double strainTraversed_ = 0;
+  double clock() const { return clockIsTraversed_ ? strainTraversed_ : state_.strain; }
   RunTotals totals_;
   double segmentStart_ = 0;      // wall clock at the start of this process's segment
   double lastCheckpointStrain_ = -1;
@@ -217,7 +256,18 @@ Checkpoint Run::snapshot(const char* reason) {
   c.totals.wallSeconds += wallClock() - segmentStart_;
   c.timeStep = stepper_->timeStepState();
   c.counters = backend_->counters();
+  c.strainTraversed = strainTraversed_;
   return c;
+}
+
+// A run from a configuration file has the file's particles and box: the scene it records
+// (/parameters, checkpoints, summary) says so instead of the unused particles.count and phi.
+void Run::recordConfigurationSize() {
+  auto& p = scene_.particles;
+  const bool dimers = p.shape == "dimer" && 2 * state_.bonds.size() == state_.size();
+  p.count = static_cast<int>(dimers ? state_.bonds.size() : state_.size());
+  const double phi = volumeFraction(state_, p.aspect_ratio);
+  if (phi > 0 && phi < 0.74) p.phi = phi;  // the scene's range (a resumed run parses it again)
 }
 
 // A periodic checkpoint. The state after it must be a function of the checkpoint alone, so the
@@ -238,6 +288,17 @@ void Run::checkpointAndContinue() {
   backend_->updatePairs(true);
 }
 
+// The writers refuse to replace a directory or device with an InputError, which is right before
+// a run; at its end nothing is wrong with the input: such a failure is a system error (exit 1).
+template <class Write>
+void writeOutput(const Write& write) {
+  try {
+    write();
+  } catch (const InputError& e) {
+    throw std::runtime_error(e.what());
+  }
+}
+
 void Run::writeRunSummary(const std::string& status, const std::string& failure) {
   RunSummary summary = backend_->counters();
   const double wall = totals_.wallSeconds + (wallClock() - segmentStart_);
@@ -252,16 +313,19 @@ void Run::writeRunSummary(const std::string& status, const std::string& failure)
       totals_.cgSolves ? double(totals_.cgIterations) / totals_.cgSolves : 0.0;
   summary.values["cg_worst_relative_residual"] = totals_.worstResidual;
   summary.values["cg_max_iterations_per_step"] = totals_.maxStepIterations;
-  summary.values["steps_per_strain"] = state_.strain > 0 ? state_.step / state_.strain : 0.0;
-  summary.values["seconds_per_strain"] = state_.strain > 0 ? wall / state_.strain : 0.0;
+  if (clockIsTraversed_) summary.values["strain_traversed"] = strainTraversed_;
+  summary.values["steps_per_strain"] = clock() > 0 ? state_.step / clock() : 0.0;
+  summary.values["seconds_per_strain"] = clock() > 0 ? wall / clock() : 0.0;
   summary.values["relaxation_iterations"] = totals_.relaxationIterations;
   summary.values["threads"] = omp_get_max_threads();
+  summary.values["particles"] = static_cast<double>(state_.size());
+  summary.values["phi"] = volumeFraction(state_, scene_.particles.aspect_ratio);
   summary.info["backend"] = backend_->name();
   summary.info["scene"] = options_.scenePath;
   summary.info["version"] = DENSUS_VERSION;
   summary.info["status"] = status;
   if (!failure.empty()) summary.info["failure"] = failure;
-  writeSummary(file(kSummary).string(), summary);
+  writeOutput([&] { writeSummary(file(kSummary).string(), summary); });
 }
 
 // Where the state is worst: the first non-finite particle, else the closest pair and the
@@ -345,6 +409,7 @@ RunOutcome Run::execute(Checkpoint* from) {
     return scene_.control.mode == "stress" ? units::stressToCode(value) : value;
   };
   const double checkpointInterval = scene_.output.checkpoint_interval;
+  clockIsTraversed_ = scene_.control.mode == "rate";
   if (from) {
     state_ = std::move(from->state);
     stage_ = from->stage;
@@ -352,6 +417,7 @@ RunOutcome Run::execute(Checkpoint* from) {
     nextFrame_ = from->nextFrame;
     nextCheckpoint_ = from->nextCheckpoint;
     totals_ = from->totals;
+    strainTraversed_ = from->strainTraversed;
     lastCheckpointStrain_ = state_.strain;
     if (stage_ >= stages_.size())
       throw InputError(file(kCheckpointFile).string() + ": corrupted checkpoint: stage " +
@@ -360,6 +426,7 @@ RunOutcome Run::execute(Checkpoint* from) {
     RelaxationReport relaxation;
     state_ = initialState(scene_, &relaxation);
     totals_.relaxationIterations = relaxation.iterations;
+    if (!scene_.particles.configuration.empty()) recordConfigurationSize();
     nextRecord_ = scene_.output.interval;
     nextFrame_ = scene_.output.particles_interval;
     nextCheckpoint_ = checkpointInterval > 0 ? checkpointInterval : std::numeric_limits<double>::infinity();
@@ -393,6 +460,10 @@ RunOutcome Run::execute(Checkpoint* from) {
     if (ec)
       throw RunDirectoryError(RunDirectoryError::Use::NewRun, options_.outDir,
                               "cannot create the directory (" + ec.message() + ")");
+    if (!lock_) {  // the directory did not exist before: lock it now, then look again
+      lockDirectory(false);
+      checkOutputDirectory(options_.outDir, options_.overwrite);
+    }
     if (options_.overwrite)  // a stale checkpoint or summary must not outlive the run it belonged to
       for (const char* name : {kCheckpointFile, kSummary, "final.conf"}) fs::remove(file(name));
     H5mdStatic info;
@@ -411,7 +482,7 @@ RunOutcome Run::execute(Checkpoint* from) {
     RunProgress p;
     p.event = event;
     p.step = state_.step;
-    p.strain = state_.strain;
+    p.strain = clock();
     p.endStrain = end;
     p.logInterval = scene_.output.log_interval;
     p.record = record;
@@ -423,8 +494,8 @@ RunOutcome Run::execute(Checkpoint* from) {
   last.corrector.gammaDot = totals_.lastGammaDot;
   ObservableRecord record;
   double outputSeconds = 0;
-  while (state_.strain < end * (1 - 1e-12)) {
-    if (state_.strain >= stages_[stage_].end_strain * (1 - 1e-12) && stage_ + 1 < stages_.size()) {
+  while (clock() < end * (1 - 1e-12)) {
+    if (clock() >= stages_[stage_].end_strain * (1 - 1e-12) && stage_ + 1 < stages_.size()) {
       ++stage_;  // the springs follow the applied stress of the stage
       backend_->configure(physicsFromScene(scene_, stages_[stage_].value));
       stepper_->setTarget(target(stages_[stage_].value));
@@ -433,13 +504,14 @@ RunOutcome Run::execute(Checkpoint* from) {
     where << "step " << state_.step << " at strain " << state_.strain;
     const double timeBefore = state_.time;
     try {
-      last = stepper_->step(stages_[stage_].end_strain - state_.strain, where.str());
+      last = stepper_->step(stages_[stage_].end_strain - clock(), where.str());
     } catch (const NumericalError& e) {
       totals_.outputSeconds += outputSeconds;
       failure(e);
     }
     state_.step += 1;
     state_.strain += last.strainIncrement;
+    strainTraversed_ += std::fabs(last.strainIncrement);
     state_.time += last.dt;
     totals_.lastGammaDot = last.corrector.gammaDot;
     totals_.cgIterations += last.cgIterations;
@@ -455,8 +527,8 @@ RunOutcome Run::execute(Checkpoint* from) {
       totals_.outputSeconds += outputSeconds;
       failure(NumericalError(msg.str(), "", true));
     }
-    const bool finished = state_.strain >= end * (1 - 1e-12);
-    if (state_.strain >= nextRecord_ * (1 - 1e-12) || finished) {
+    const bool finished = clock() >= end * (1 - 1e-12);
+    if (clock() >= nextRecord_ * (1 - 1e-12) || finished) {
       const double t0 = wallClock();
       record = makeRecord(state_, last, backend_->pairStatistics());
       record.cg_iterations = static_cast<int>(totals_.recordIterations);
@@ -471,23 +543,24 @@ RunOutcome Run::execute(Checkpoint* from) {
                               {backend_->pairStatistics().maxBondStretch}, "1");
       }
       writer_->appendSeries("stage", state_.step, state_.time, {double(stage_)}, "1");
-      while (nextRecord_ <= state_.strain * (1 + 1e-12)) nextRecord_ += scene_.output.interval;
-      if (scene_.output.particles_interval > 0 && state_.strain >= nextFrame_ * (1 - 1e-12) && !finished) {
+      scheduleAfter(nextRecord_, scene_.output.interval, clock());
+      if (scene_.output.particles_interval > 0 && clock() >= nextFrame_ * (1 - 1e-12) && !finished) {
         writeFrame(last.corrector.gammaDot);
-        while (nextFrame_ <= state_.strain * (1 + 1e-12)) nextFrame_ += scene_.output.particles_interval;
+        scheduleAfter(nextFrame_, scene_.output.particles_interval, clock());
       }
       outputSeconds += wallClock() - t0;
       PhaseCounter& c = backend_->counters().phases["output"];
       ++c.calls;
       tell(RunProgress::Event::Record, &record, false);
     }
-    if (!finished && state_.strain >= nextCheckpoint_ * (1 - 1e-12)) {
-      while (nextCheckpoint_ <= state_.strain * (1 + 1e-12)) nextCheckpoint_ += checkpointInterval;
+    if (!finished && clock() >= nextCheckpoint_ * (1 - 1e-12)) {
+      scheduleAfter(nextCheckpoint_, checkpointInterval, clock());
       totals_.outputSeconds += outputSeconds;
       outputSeconds = 0;
       checkpointAndContinue();
     }
     if (!finished && options_.stopRequested && *options_.stopRequested) {
+      if (options_.stopInProgress) *options_.stopInProgress = 1;
       totals_.outputSeconds += outputSeconds;
       backend_->download(state_);
       Checkpoint c = snapshot("signal");
@@ -513,8 +586,10 @@ RunOutcome Run::execute(Checkpoint* from) {
   final.position = state_.position;
   final.radius = state_.radius;
   final.partner = state_.partner;
-  writeConfiguration(file("final.conf").string(), final, true,
-                     "densus final configuration at strain " + std::to_string(state_.strain));
+  writeOutput([&] {
+    writeConfiguration(file("final.conf").string(), final, true,
+                       "densus final configuration at strain " + std::to_string(state_.strain));
+  });
   writeRunSummary("completed");
   fs::remove(file(kCheckpointFile));  // the run is complete: nothing left to resume
 
@@ -529,13 +604,23 @@ RunOutcome Run::execute(Checkpoint* from) {
 RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
   checkOutputDirectory(options.outDir, options.overwrite);
   Run run(scene, options);
+  if (fs::is_directory(options.outDir)) {
+    // Locked before anything is computed: an overwrite of a live run is refused at once.
+    run.lockDirectory(false);
+    checkOutputDirectory(options.outDir, options.overwrite);  // again, now that nobody writes
+  }
   return run.execute(nullptr);
 }
 
 RunOutcome resumeSimulation(const RunOptions& options) {
   const fs::path dir(options.outDir);
-  if (!fs::is_directory(dir))
-    throw RunDirectoryError(RunDirectoryError::Use::Resume, options.outDir, "not a directory");
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec))
+    throw RunDirectoryError(RunDirectoryError::Use::Resume, options.outDir,
+                            ec && ec != std::errc::no_such_file_or_directory ? "cannot use this path (" + ec.message() + ")"
+                                                                             : "not a directory");
+  // Held from here to the end of the run: a resume of a run that is still going is refused.
+  RunDirectoryLock lock(options.outDir, true);
   const std::string summaryPath = (dir / kSummary).string();
   if (fs::exists(summaryPath)) {
     std::ifstream in(summaryPath);
