@@ -579,6 +579,10 @@ TEST(SceneDocs, DefaultsInTheReferenceAreTheCodes) {
       table = line.substr(6, line.find(']') - 6);
       continue;
     }
+    if (line.rfind("#", 0) == 0) {  // another heading: its tables are not a scene table's fields
+      table.clear();
+      continue;
+    }
     if (table.empty() || table == "[stages" || line.rfind("| `", 0) != 0) continue;
     // | `key` | type | `default` | ...
     std::vector<std::string> cells;

@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# A lean device call when device time is short: the CUDA tests (comparison oracle and the
+# parameterised instances), the GPU before/after throughput at N = 1000 (one run, 16 at once) and
+# N = 1e5, rigid against spring dimers on the GPU at tau/sigma_r = 1, and densus run of the rigid
+# scene on cuda and cpu to strain 0.5 (trajectories back for a record-by-record comparison).
+# Usage (device): bash bench/device/refactor_and_rigid_check.sh $OUT   (~6 minutes)
+set -u
+out=${1:?out dir}; mkdir -p "$out"
+source "$(dirname "$0")/common.sh"
+TEST_LIMIT=${TEST_LIMIT:-200} cuda_tests 'Cuda*:*/cuda:*/cuda_*'
+pack
+gpu=(--set backend.name=\"cuda\")
+for build in base new; do
+  dir=$PWD/.device; [ "$build" = base ] && dir=$PWD/.device/base
+  bt() { LD_LIBRARY_PATH=$PWD/.device/lib timeout 60 "$dir/bin/bench_throughput" "$@"; }
+  log="$out/throughput_$build.log"
+  echo "## cuda N=1000 one run" >> "$log"
+  bt "${conf[@]}" "${gpu[@]}" --threads 4 --warmup 30 --steps 300 --repeat 3 --no-phase-timing >> "$log" 2>&1
+  echo "## cuda N=1000 16 concurrent" >> "$log"
+  bt "${conf[@]}" "${gpu[@]}" --threads 1 --warmup 30 --steps 200 --no-phase-timing --concurrent 16 >> "$log" 2>&1
+  echo "## cuda N=100000" >> "$log"
+  bt scenes/default.toml "${gpu[@]}" --set particles.count=100000 --threads 16 --warmup 5 --steps 20 --repeat 3 --no-phase-timing >> "$log" 2>&1
+  pack
+done
+scene=scenes/dimers_alpha15_phi050.toml
+for bond in rigid spring; do
+  echo "## $bond tau=1 cuda 1 and 16 runs" >> "$out/dimers.log"
+  TP_LIMIT=60 tp $scene "${gpu[@]}" --set control.value=1 --set dimer.bond=\"$bond\" --threads 1 --warmup 20 \
+    --steps 150 --no-phase-timing --concurrent 1,16 >> "$out/dimers.log" 2>&1
+done
+echo "## rigid tau=1 cpu 2 threads" >> "$out/dimers.log"
+TP_LIMIT=40 tp $scene --set control.value=1 --set dimer.bond=\"rigid\" --threads 2 --warmup 10 --steps 40 --repeat 3 >> "$out/dimers.log" 2>&1
+pack
+for backend in cuda cpu; do
+  timeout 60 "$B/densus" run $scene --set 'dimer.bond="rigid"' --set integrator.end_strain=0.5 \
+    --set output.interval=0.02 --set output.particles_interval=0 --backend $backend --threads 16 \
+    --out "$out/run_$backend" > "$out/run_$backend.log" 2>&1
+  echo "rc=$?" >> "$out/run_$backend.log"
+done
+echo done > "$out/finished"
+pack
