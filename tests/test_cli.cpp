@@ -123,6 +123,7 @@ TEST_F(CliTest, BadInputExitsWithTwoNamesTheFieldAndWritesNothing) {
       {"dimer_wrong_rest_length", dimers + "configuration = \"stretched.conf\"\n", "", "stretched.conf:3"},
       {"dimer_unequal_spheres", dimers + "configuration = \"unequal.conf\"\n", "", "unequal.conf:3"},
       {"mixed_on_cpu", base + "[solver]\nprecision = \"mixed\"\n", "", "solver.precision"},
+      {"rigid_on_cuda", dimers + "[dimer]\nbond = \"rigid\"\n", " --backend cuda", "dimer.bond"},
       {"stages_negative", base + "[[stages]]\nvalue = -1.0\nend_strain = 1.0\n", "", "stages[0].value"},
       {"out_under_a_file", base, " --out-under-file", "not a directory"},
   };

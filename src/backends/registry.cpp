@@ -76,7 +76,9 @@ std::string refusal(const BackendInfo& backend, const Setting& setting) {
 const std::vector<BackendInfo>& knownBackends() {
   static const std::vector<BackendInfo> backends = {
       {"cpu", true, {true, true, true, false}},
-      {"cuda", kCudaBuilt, {true, true, true, true}},
+      // Rigid dimers: the CUDA code exists (rigid_body_kernels.cu) and is tested against the CPU
+      // in tests/test_cuda_backend.cpp, but has not yet run on a GPU: refused until it has.
+      {"cuda", kCudaBuilt, {true, true, false, true}},
   };
   return backends;
 }
