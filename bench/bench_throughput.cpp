@@ -19,6 +19,7 @@
 
 #include "backends/cpu/cpu_backend.hpp"
 #include "backends/registry.hpp"
+#include "core/host_threads.hpp"
 #include "core/initial_state.hpp"
 #include "core/simulation.hpp"
 #include "core/stepper.hpp"
@@ -124,6 +125,11 @@ std::unique_ptr<Backend> startedBackend(const Scene& scene, const SimulationStat
 
 Measurement measure(const Scene& scene, const SimulationState& start, int threads, int warmup, int steps,
                     const CudaModes& modes) {
+  if (threads == 0) {  // the runs' default: cores less the other running processes
+    const ThreadChoice choice = defaultThreadCount();
+    std::printf("# --threads 0: %d (%s)\n", choice.threads, choice.reason.c_str());
+    threads = choice.threads;
+  }
   omp_set_num_threads(threads);
   std::unique_ptr<Backend> backend = startedBackend(scene, start, modes);
   Stepper stepper(*backend, controlFromScene(scene));

@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include "backends/registry.hpp"
+#include "core/host_threads.hpp"
 #include "core/scene.hpp"
 
 namespace densus {
@@ -554,3 +555,32 @@ TEST_F(SceneFile, ErrorsNameTheFile) {
 
 }  // namespace
 }  // namespace densus
+
+using densus::defaultThreadCount;
+using densus::otherRunnableFromLoadavg;
+using densus::ThreadChoice;
+
+TEST(HostThreads, OtherRunnableProcessesFromLoadavg) {
+  // The 4th field is running/total; the reader itself is one of the running.
+  EXPECT_EQ(otherRunnableFromLoadavg("0.52 0.58 0.59 3/467 12345\n"), 2);
+  EXPECT_EQ(otherRunnableFromLoadavg("0.00 0.01 0.05 1/80 9"), 0);
+  EXPECT_EQ(otherRunnableFromLoadavg("0.00 0.01 0.05 0/80 9"), 0);
+  EXPECT_EQ(otherRunnableFromLoadavg("garbage"), -1);
+  EXPECT_EQ(otherRunnableFromLoadavg("1 2 3 x/5 1"), -1);
+  EXPECT_EQ(otherRunnableFromLoadavg("1 2 3 /5 1"), -1);
+}
+
+TEST(HostThreads, DefaultHonoursOmpNumThreadsElseLeavesBusyCores) {
+  const char* saved = std::getenv("OMP_NUM_THREADS");
+  const std::string keep = saved ? saved : "";
+  setenv("OMP_NUM_THREADS", "3", 1);
+  const ThreadChoice set = defaultThreadCount();
+  EXPECT_EQ(set.threads, 3);
+  EXPECT_NE(set.reason.find("OMP_NUM_THREADS"), std::string::npos);
+  unsetenv("OMP_NUM_THREADS");
+  const ThreadChoice chosen = defaultThreadCount();
+  EXPECT_GE(chosen.threads, 1);
+  EXPECT_LE(chosen.threads, chosen.cores);
+  EXPECT_EQ(chosen.threads, std::max(1, chosen.cores - chosen.otherRunnable));
+  if (saved) setenv("OMP_NUM_THREADS", keep.c_str(), 1);
+}

@@ -13,6 +13,7 @@
 #include <limits>
 #include <sstream>
 
+#include "host_threads.hpp"
 #include "initial_state.hpp"
 #include "order_parameter.hpp"
 #include "io/checkpoint.hpp"
@@ -224,6 +225,7 @@ class Run {
   const RunOptions& options_;
   std::unique_ptr<RunDirectoryLock> lock_;  // first: released after every file is closed
   std::unique_ptr<Backend> backend_;
+  std::string threadChoice_;  // how many OpenMP threads and why, for summary.json
   std::unique_ptr<Stepper> stepper_;
   std::unique_ptr<H5mdWriter> writer_;
   SimulationState state_;
@@ -318,6 +320,7 @@ void Run::writeRunSummary(const std::string& status, const std::string& failure)
   summary.values["seconds_per_strain"] = clock() > 0 ? wall / clock() : 0.0;
   summary.values["relaxation_iterations"] = totals_.relaxationIterations;
   summary.values["threads"] = omp_get_max_threads();
+  if (!threadChoice_.empty()) summary.info["threads_chosen"] = threadChoice_;
   summary.values["particles"] = static_cast<double>(state_.size());
   summary.values["phi"] = volumeFraction(state_, scene_.particles.aspect_ratio);
   summary.info["backend"] = backend_->name();
@@ -403,7 +406,14 @@ RunOutcome Run::execute(Checkpoint* from) {
   segmentStart_ = wallClock();
   if (!options_.makeBackend) throw std::logic_error("RunOptions::makeBackend is not set");
   backend_ = options_.makeBackend(scene_);
-  if (scene_.backend.threads > 0) omp_set_num_threads(scene_.backend.threads);
+  if (scene_.backend.threads > 0) {
+    omp_set_num_threads(scene_.backend.threads);
+    threadChoice_ = "backend.threads = " + std::to_string(scene_.backend.threads);
+  } else if (scene_.backend.name == "cpu") {  // the cores not taken by other running processes
+    const ThreadChoice choice = defaultThreadCount();
+    omp_set_num_threads(choice.threads);
+    threadChoice_ = std::to_string(choice.threads) + " (" + choice.reason + ")";
+  }
   stages_ = stagesOf(scene_);
   auto target = [&](double value) {
     return scene_.control.mode == "stress" ? units::stressToCode(value) : value;

@@ -1,0 +1,68 @@
+#include "host_threads.hpp"
+
+#include <sched.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+#include <thread>
+#include <vector>
+
+namespace densus {
+
+int otherRunnableFromLoadavg(const std::string& text) {
+  std::istringstream in(text);
+  std::string a, b, c, runnable;
+  if (!(in >> a >> b >> c >> runnable)) return -1;
+  const auto slash = runnable.find('/');
+  if (slash == std::string::npos || slash == 0) return -1;
+  try {
+    return std::max(0, std::stoi(runnable.substr(0, slash)) - 1);
+  } catch (const std::exception&) {
+    return -1;
+  }
+}
+
+namespace {
+
+int affinityCores() {
+  cpu_set_t set;
+  if (sched_getaffinity(0, sizeof(set), &set) == 0) return std::max(1, CPU_COUNT(&set));
+  return std::max(1u, std::thread::hardware_concurrency());
+}
+
+// Median of five samples 10 ms apart: one sample can catch a short-lived task.
+int sampleOtherRunnable() {
+  std::vector<int> seen;
+  for (int k = 0; k < 5; ++k) {
+    std::ifstream in("/proc/loadavg");
+    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const int others = otherRunnableFromLoadavg(text);
+    if (others >= 0) seen.push_back(others);
+    if (k < 4) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  if (seen.empty()) return 0;
+  std::sort(seen.begin(), seen.end());
+  return seen[seen.size() / 2];
+}
+
+}  // namespace
+
+ThreadChoice defaultThreadCount() {
+  ThreadChoice c;
+  c.cores = affinityCores();
+  if (const char* env = std::getenv("OMP_NUM_THREADS"); env != nullptr && *env != '\0') {
+    c.threads = std::max(1, std::atoi(env));
+    c.reason = "OMP_NUM_THREADS=" + std::string(env);
+    return c;
+  }
+  c.otherRunnable = sampleOtherRunnable();
+  c.threads = std::max(1, c.cores - c.otherRunnable);
+  c.reason = std::to_string(c.cores) + " cores, " + std::to_string(c.otherRunnable) +
+             " other running processes";
+  return c;
+}
+
+}  // namespace densus

@@ -1,0 +1,25 @@
+#pragma once
+// How many OpenMP threads a run takes when the scene leaves backend.threads at 0. The CPU
+// backend's CG synchronises its threads several times per iteration; on a core shared with
+// another busy process each barrier waits for a descheduled thread, and two threads on two cores
+// beside one other job ran 2.7x slower than one thread (bench/RESULTS.md). So the default takes
+// the cores this process may use, less the other processes that are running now.
+#include <string>
+
+namespace densus {
+
+struct ThreadChoice {
+  int threads = 1;
+  int cores = 1;          // the cores this process may run on (its affinity mask)
+  int otherRunnable = 0;  // other runnable tasks seen (median of a few samples of /proc/loadavg)
+  std::string reason;     // one line for the log and summary.json
+};
+
+// OMP_NUM_THREADS, when the user set it, wins (reason says so); otherwise max(1, cores - others).
+ThreadChoice defaultThreadCount();
+
+// Parses the 4th field of /proc/loadavg ("running/total") and returns running - 1 (this reader
+// counts itself), or -1 if the text is not in that form.
+int otherRunnableFromLoadavg(const std::string& loadavgText);
+
+}  // namespace densus
