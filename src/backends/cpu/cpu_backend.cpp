@@ -74,6 +74,7 @@ void CpuBackend::configure(const PhysicsParameters& parameters) {
   if (parameters.mixedPrecision)
     throw std::invalid_argument("CpuBackend: mixed precision is a CUDA option (solver.precision)");
   params_ = parameters;
+  blocksFresh_ = false;  // the blocks depend on the laws (contact dashpots)
 }
 
 void CpuBackend::computeSpatialOrder(const SimulationState& state) {

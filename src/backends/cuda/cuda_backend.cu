@@ -287,7 +287,10 @@ CudaBackend::~CudaBackend() = default;
 const LeesEdwardsBox& CudaBackend::box() const { return impl_->box; }
 RunSummary& CudaBackend::counters() { return impl_->counters; }
 
-void CudaBackend::configure(const PhysicsParameters& parameters) { impl_->params = parameters; }
+void CudaBackend::configure(const PhysicsParameters& parameters) {
+  impl_->params = parameters;
+  impl_->blocksFresh = false;  // the blocks depend on the laws (contact dashpots) and precision
+}
 
 // Particles are stored in the shared spatial order (core/spatial_order.hpp), as on the CPU, so
 // both backends have the same vector layout and the same pair indices.
