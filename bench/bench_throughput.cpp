@@ -40,6 +40,7 @@ struct Measurement {
   double blocksPerParticle = 0;  // operator pair blocks (lubricated pairs + contacts) per particle
   double secondsPerIteration = 0;  // CG loop time over CG iterations (needs phase timing)
   std::map<std::string, PhaseCounter> phases;  // timed steps only
+  int threads = 0;  // the threads it ran on (--threads 0: the runs' default choice)
 };
 
 // Phase counters accumulated between two snapshots.
@@ -149,6 +150,7 @@ Measurement measure(const Scene& scene, const SimulationState& start, int thread
   advance(steps);
   const double seconds = now() - t0;
   Measurement m;
+  m.threads = threads;
   m.phases = phaseDifference(phasesBefore, backend->counters().phases);
   m.secondsPerIteration = iterations > 0 ? cgLoopSeconds(m.phases) / iterations : 0.0;
   m.secondsPerStep = seconds / steps;
@@ -317,6 +319,7 @@ int main(int argc, char** argv) {
     for (int t : threads) {
       std::vector<double> perStep, iterations, stepsPerStrain, perStrain, perIteration;
       double blocks = 0;
+      int ran = t;
       std::map<std::string, PhaseCounter> phases;
       for (int r = 0; r < repeat; ++r) {
         const Measurement m = measure(scene, start, t, warmup, steps, modes);
@@ -327,8 +330,10 @@ int main(int argc, char** argv) {
         blocks = m.blocksPerParticle;
         perIteration.push_back(m.secondsPerIteration);
         phases = m.phases;
+        ran = m.threads;
       }
-      std::printf("| %d | %.2f | %.1f | %.0f | %.1f | %.2f | %.1f |\n", t, 1e3 * median(perStep), median(iterations),
+      std::printf("| %s | %.2f | %.1f | %.0f | %.1f | %.2f | %.1f |\n",
+                  t == 0 ? ("default: " + std::to_string(ran)).c_str() : std::to_string(t).c_str(), 1e3 * median(perStep), median(iterations),
                   median(stepsPerStrain), median(perStrain), blocks, 1e6 * median(perIteration));
       if (printPhases) {
         std::printf("\n| phase | calls per step | ms per step |\n|---|---|---|\n");
