@@ -11,6 +11,8 @@
 #include <sstream>
 #include <string>
 
+#include "scratch_directory.hpp"
+
 namespace fs = std::filesystem;
 
 namespace {
@@ -31,21 +33,9 @@ Result run(const std::string& args) {
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, text.str()};
 }
 
-class CliTest : public ::testing::Test {
+class CliTest : public densus::testing::ScratchDirectoryTest {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("densus_cli_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-
-  std::string scene(const std::string& name, const std::string& body) {
-    const fs::path p = dir_ / name;
-    std::ofstream(p) << body;
-    return p.string();
-  }
+  CliTest() : ScratchDirectoryTest("densus_cli_") {}
   // A small, quick scene: 100 spheres, a few dozen steps.
   std::string smallScene(const std::string& extra = "") {
     return scene("small.toml",
@@ -58,7 +48,6 @@ class CliTest : public ::testing::Test {
     std::ifstream in(out / "summary.json");
     return nlohmann::json::parse(in);
   }
-  fs::path dir_;
 };
 
 std::int64_t calls(const nlohmann::json& s, const char* effect) {

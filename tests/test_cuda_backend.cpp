@@ -800,6 +800,30 @@ void stepBoth(Twin& t, std::size_t unknowns, int round, double L, SimulationStat
   t.gpu.download(g);
 }
 
+// Stress-controlled steps on both backends from the same state: the worst relative difference of
+// gamma_dot, dt and Sigma_yy, each step's within bound(step).
+template <class Bound>
+double followTheCpu(Twin& t, int steps, Bound&& bound) {
+  ControlSettings c;
+  c.stressControl = true;
+  c.target = kTau;
+  c.epsilon = 1e-3;
+  c.cg.tolerance = 1e-10;
+  Stepper onCpu(t.cpu, c), onGpu(t.gpu, c);
+  double worst = 0;
+  for (int k = 0; k < steps; ++k) {
+    const StepResult a = onCpu.step(100.0, "cpu"), b = onGpu.step(100.0, "gpu");
+    auto rel = [](double x, double y) { return std::fabs(x - y) / std::max(std::fabs(x), 1e-300); };
+    const double d = std::max({rel(a.corrector.gammaDot, b.corrector.gammaDot), rel(a.dt, b.dt),
+                               rel(a.corrector.stress.yy, b.corrector.stress.yy)});
+    worst = std::max(worst, d);
+    EXPECT_LE(d, bound(k)) << "step " << k << ": gamma_dot cpu " << a.corrector.gammaDot << " gpu "
+                           << b.corrector.gammaDot;
+    if (d > bound(k)) break;
+  }
+  return worst;
+}
+
 ::testing::AssertionResult bondsAgree(const std::vector<DimerBond>& cpu, const std::vector<DimerBond>& gpu,
                                       double tolerance) {
   if (cpu.size() != gpu.size())
@@ -892,23 +916,8 @@ TEST(CudaBackend, SpringDimerTrajectoryFollowsTheCpu) {
   relaxOverlaps(s, 1e-3, 100000);
   const PhysicsParameters p = dimerEffects(true);
   Twin t(s, p);
-  ControlSettings c;
-  c.stressControl = true;
-  c.target = kTau;
-  c.epsilon = 1e-3;
-  c.cg.tolerance = 1e-10;
-  Stepper onCpu(t.cpu, c), onGpu(t.gpu, c);
   // As StressControlledTrajectoryFollowsTheCpu: round-off grows along a chaotic trajectory.
-  double worst = 0;
-  for (int k = 0; k < 150; ++k) {
-    const StepResult a = onCpu.step(100.0, "cpu"), b = onGpu.step(100.0, "gpu");
-    auto rel = [](double x, double y) { return std::fabs(x - y) / std::max(std::fabs(x), 1e-300); };
-    const double d = std::max({rel(a.corrector.gammaDot, b.corrector.gammaDot), rel(a.dt, b.dt),
-                               rel(a.corrector.stress.yy, b.corrector.stress.yy)});
-    worst = std::max(worst, d);
-    ASSERT_LE(d, k < 50 ? 1e-9 : 1e-7) << "step " << k << ": gamma_dot cpu " << a.corrector.gammaDot
-                                        << " gpu " << b.corrector.gammaDot;
-  }
+  const double worst = followTheCpu(t, 150, [](int k) { return k < 50 ? 1e-9 : 1e-7; });
   SimulationState a, b;
   t.cpu.download(a);
   t.gpu.download(b);
@@ -1107,23 +1116,8 @@ TEST(CudaBackend, RigidDimerTrajectoryFollowsTheCpu) {
   PhysicsParameters p = dimerEffects(false);
   p.rigidDimers = true;
   Twin t(s, p);
-  ControlSettings c;
-  c.stressControl = true;
-  c.target = kTau;
-  c.epsilon = 1e-3;
-  c.cg.tolerance = 1e-10;
-  Stepper onCpu(t.cpu, c), onGpu(t.gpu, c);
   // 1000 steps: round-off grows along a chaotic trajectory, the bound grows with it.
-  double worst = 0;
-  for (int k = 0; k < 1000; ++k) {
-    const StepResult a = onCpu.step(100.0, "cpu"), b = onGpu.step(100.0, "gpu");
-    auto rel = [](double x, double y) { return std::fabs(x - y) / std::max(std::fabs(x), 1e-300); };
-    const double d = std::max({rel(a.corrector.gammaDot, b.corrector.gammaDot), rel(a.dt, b.dt),
-                               rel(a.corrector.stress.yy, b.corrector.stress.yy)});
-    worst = std::max(worst, d);
-    ASSERT_LE(d, k < 50 ? 1e-9 : k < 300 ? 1e-7 : 1e-4)
-        << "step " << k << ": gamma_dot cpu " << a.corrector.gammaDot << " gpu " << b.corrector.gammaDot;
-  }
+  const double worst = followTheCpu(t, 1000, [](int k) { return k < 50 ? 1e-9 : k < 300 ? 1e-7 : 1e-4; });
   SimulationState a, b;
   t.cpu.download(a);
   t.gpu.download(b);

@@ -26,6 +26,7 @@
 #include "core/io/checkpoint.hpp"
 #include "core/io/run_lock.hpp"
 #include "core/scene.hpp"
+#include "scratch_directory.hpp"
 
 namespace fs = std::filesystem;
 
@@ -167,21 +168,9 @@ long long trajectoryRecords(const fs::path& path) {
   return records;
 }
 
-class FaultInjection : public ::testing::Test {
+class FaultInjection : public densus::testing::ScratchDirectoryTest {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("densus_faults_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-
-  std::string scene(const std::string& name, const std::string& body) {
-    const fs::path p = dir_ / name;
-    std::ofstream(p) << body;
-    return p.string();
-  }
+  FaultInjection() : ScratchDirectoryTest("densus_faults_") {}
   // 100 spheres, a few dozen quick steps; `extra` is appended (more tables).
   std::string smallScene(const std::string& extra = "", double endStrain = 0.02) {
     return scene("small.toml", "[particles]\ncount = 100\nphi = 0.45\nseed = 3\n"
@@ -189,7 +178,6 @@ class FaultInjection : public ::testing::Test {
                                "\n[output]\ninterval = 0.01\n" + extra);
   }
   fs::path log(const std::string& name = "densus.log") const { return dir_ / name; }
-  fs::path dir_;
 };
 // Minutes: label `long` (tests/CMakeLists.txt).
 class FaultInjectionLong : public FaultInjection {};
