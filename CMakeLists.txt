@@ -13,6 +13,7 @@ endif()
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 
 find_package(OpenMP REQUIRED COMPONENTS CXX)
+find_package(Threads REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(nlohmann_json 3 REQUIRED)
@@ -43,7 +44,7 @@ target_compile_definitions(densus_core PUBLIC DENSUS_VERSION="${PROJECT_VERSION}
 
 file(GLOB_RECURSE DENSUS_CPU_SOURCES CONFIGURE_DEPENDS src/backends/cpu/*.cpp)
 add_library(densus_cpu STATIC ${DENSUS_CPU_SOURCES})
-target_link_libraries(densus_cpu PUBLIC densus_core)
+target_link_libraries(densus_cpu PUBLIC densus_core Threads::Threads)
 target_compile_options(densus_cpu PRIVATE ${DENSUS_WARNINGS})
 
 add_library(densus_backends STATIC src/backends/registry.cpp)

@@ -1,9 +1,8 @@
 #pragma once
-// How many OpenMP threads a run takes when the scene leaves backend.threads at 0. The CPU
-// backend's CG synchronises its threads several times per iteration; on a core shared with
-// another busy process each barrier waits for a descheduled thread, and two threads on two cores
-// beside one other job ran 2.7x slower than one thread (bench/RESULTS.md). So the default takes
-// the cores this process may use, less the other processes that are running now.
+// How many threads a run takes when the scene leaves backend.threads at 0: the cores this process
+// may use, less the other processes that are running now. Threads beyond the free cores gain
+// nothing; the CPU backend's threads tolerate them (they fall back to one thread while one is
+// descheduled, bench/RESULTS.md "A busy machine"), host-side OpenMP work does not.
 #include <string>
 
 namespace densus {

@@ -35,7 +35,7 @@ PairList bruteForcePairList(const std::vector<Vec3>& position, const std::vector
 
 PairList buildPairList(const std::vector<Vec3>& position, const std::vector<double>& radius,
                        const std::vector<int>& partner, const LeesEdwardsBox& box, double hRange,
-                       double skin) {
+                       double skin, const ParallelRows& forEachRow) {
   const std::size_t n = position.size();
   const double amax = n ? *std::max_element(radius.begin(), radius.end()) : 1.0;
   const double reach = 2 * amax * (1 + 0.5 * hRange) + skin;
@@ -88,24 +88,26 @@ PairList buildPairList(const std::vector<Vec3>& position, const std::vector<doub
   };
 
   // Two passes (count, then fill) keep the list order independent of the thread count.
-  std::vector<std::size_t> start(n + 1, 0);
+  const ParallelRows rows = forEachRow ? forEachRow : [](std::size_t count, const std::function<void(std::size_t)>& row) {
 #pragma omp parallel for schedule(dynamic, 64)
-  for (std::size_t i = 0; i < n; ++i) {
+    for (std::size_t i = 0; i < count; ++i) row(i);
+  };
+  std::vector<std::size_t> start(n + 1, 0);
+  rows(n, [&](std::size_t i) {
     std::size_t count = 0;
     visit(static_cast<std::uint32_t>(i), [&](std::uint32_t) { ++count; });
     start[i + 1] = count;
-  }
+  });
   for (std::size_t i = 0; i < n; ++i) start[i + 1] += start[i];
   PairList list;
   list.i.resize(start[n]);
   list.j.resize(start[n]);
-#pragma omp parallel for schedule(dynamic, 64)
-  for (std::size_t i = 0; i < n; ++i) {
+  rows(n, [&](std::size_t i) {
     std::size_t k = start[i];
     visit(static_cast<std::uint32_t>(i), [&](std::uint32_t j) { list.j[k++] = j; });
     std::sort(list.j.begin() + start[i], list.j.begin() + k);
     std::fill(list.i.begin() + start[i], list.i.begin() + k, static_cast<std::uint32_t>(i));
-  }
+  });
   return list;
 }
 

@@ -2,6 +2,7 @@
 // O(N) neighbour search on the host, exact under any Lees–Edwards shift (PHYSICS.md §2.5): the
 // initial state, the run's diagnostics and dimer observables, and the CPU backend use it.
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "physics/box.hpp"
@@ -18,9 +19,12 @@ struct PairList {
 // minimum image. Cell list with cells at least as wide as the largest such distance; rows that
 // cross the y boundary are searched around the position shifted by the Lees–Edwards offset.
 // Falls back to the O(N^2) search when the box holds fewer than 3 cells in a direction.
+// forEachRow(n, row) runs row(i) for i in [0, n), in any order and on any threads; the default
+// is an OpenMP loop, a backend passes its own threads.
+using ParallelRows = std::function<void(std::size_t n, const std::function<void(std::size_t)>& row)>;
 PairList buildPairList(const std::vector<Vec3>& position, const std::vector<double>& radius,
                        const std::vector<int>& partner, const LeesEdwardsBox& box, double hRange,
-                       double skin);
+                       double skin, const ParallelRows& forEachRow = {});
 
 // The same set by brute force (tests and small boxes).
 PairList bruteForcePairList(const std::vector<Vec3>& position, const std::vector<double>& radius,

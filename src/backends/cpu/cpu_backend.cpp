@@ -23,12 +23,9 @@ constexpr std::size_t kStride = 12;  // two columns of six values per particle
 constexpr std::size_t kBlock = 256;  // fixed reduction blocks: sums independent of threads
 
 template <class T, class RangeSum>
-T deterministicSum(std::size_t n, RangeSum&& rangeSum) {
-  const std::size_t blocks = (n + kBlock - 1) / kBlock;
-  std::vector<T> partial(blocks);
-#pragma omp parallel for schedule(static)
-  for (std::size_t b = 0; b < blocks; ++b)
-    partial[b] = rangeSum(b * kBlock, std::min(n, (b + 1) * kBlock));
+T deterministicSum(WorkTeam& team, std::size_t n, RangeSum&& rangeSum) {
+  std::vector<T> partial((n + kBlock - 1) / kBlock);
+  team.forChunks(n, kBlock, [&](std::size_t begin, std::size_t end) { partial[begin / kBlock] = rangeSum(begin, end); });
   T total{};
   for (const T& t : partial) total += t;
   return total;
@@ -42,16 +39,20 @@ struct Sums2 {
   }
 };
 
-// Per-column sums over the 12 values of each of n unknowns, in fixed blocks: add(idx, c, sums).
+// Per-column sums over the 12 values of unknowns [begin, end): add(idx, c, sums).
 template <class Add>
-Sums2 columnSums(std::size_t n, Add&& add) {
-  return deterministicSum<Sums2>(n, [&](std::size_t begin, std::size_t end) {
-    Sums2 t;
-    for (std::size_t p = begin; p < end; ++p)
-      for (int c = 0; c < 2; ++c)
-        for (int k = 0; k < 6; ++k) add(p * kStride + c * 6 + k, c, t);
-    return t;
-  });
+Sums2 blockSums(std::size_t begin, std::size_t end, Add&& add) {
+  Sums2 t;
+  for (std::size_t p = begin; p < end; ++p)
+    for (int c = 0; c < 2; ++c)
+      for (int k = 0; k < 6; ++k) add(p * kStride + c * 6 + k, c, t);
+  return t;
+}
+
+// The same over n unknowns in fixed blocks.
+template <class Add>
+Sums2 columnSums(WorkTeam& team, std::size_t n, Add&& add) {
+  return deterministicSum<Sums2>(team, n, [&](std::size_t begin, std::size_t end) { return blockSums(begin, end, add); });
 }
 
 void store(std::vector<double>& v, std::size_t p, int column, const Vec6& x) {
@@ -75,6 +76,11 @@ void CpuBackend::configure(const PhysicsParameters& parameters) {
     throw std::invalid_argument("CpuBackend: mixed precision is a CUDA option (solver.precision)");
   params_ = parameters;
   blocksFresh_ = false;  // the blocks depend on the laws (contact dashpots)
+}
+
+WorkTeam& CpuBackend::team() const {
+  team_.setThreads(omp_get_max_threads());
+  return team_;
 }
 
 void CpuBackend::computeSpatialOrder(const SimulationState& state) {
@@ -171,8 +177,10 @@ void CpuBackend::tallyEffect(const char* effect, double seconds) {
 
 void CpuBackend::rebuildPairList() {
   Timer timer;
-  PairList fresh = buildPairList(position_, radius_, partner_, box_, params_.interactionRange(),
-                                 params_.skin);
+  PairList fresh = buildPairList(position_, radius_, partner_, box_, params_.interactionRange(), params_.skin,
+                                 [this](std::size_t n, const std::function<void(std::size_t)>& row) {
+                                   team().parallelFor(n, row);
+                                 });
   std::vector<std::uint8_t> flags(fresh.size(), 0);
   std::vector<Vec3> stretch(frictional() ? fresh.size() : 0);
   std::vector<Vec3> rollStretch(rolls() ? fresh.size() : 0);
@@ -227,13 +235,12 @@ void CpuBackend::rebuildPairList() {
 
 void CpuBackend::computeGeometry() {
   const auto count = static_cast<std::ptrdiff_t>(pairs_.size());
-#pragma omp parallel for schedule(static)
-  for (std::ptrdiff_t k = 0; k < count; ++k) {
+  team().parallelFor(count, [&](std::ptrdiff_t k) {
     const std::uint32_t i = pairs_.i[k], j = pairs_.j[k];
     const Vec3 d = box_.minimumImage(position_[j] - position_[i]);
     separation_[k] = d;
     gap_[k] = reducedGap(norm(d), radius_[i], radius_[j]);
-  }
+  });
 }
 
 void CpuBackend::updateContacts() {
@@ -241,14 +248,13 @@ void CpuBackend::updateContacts() {
   const auto count = static_cast<std::ptrdiff_t>(pairs_.size());
   const bool friction = frictional();
   const bool roll = rolls();
-#pragma omp parallel for schedule(static)
-  for (std::ptrdiff_t k = 0; k < count; ++k) {
+  team().parallelFor(count, [&](std::ptrdiff_t k) {
     Vec3 none;
     Vec3& stretch = friction ? stretch_[k] : none;
     flags_[k] = updatePairState(params_, friction, radius_[pairs_.i[k]], radius_[pairs_.j[k]],
                                 separation_[k], gap_[k], flags_[k], stretch,
                                 roll ? &rollStretch_[k] : nullptr);
-  }
+  });
   if (friction) tallyEffect("friction", timer.seconds());
 }
 
@@ -325,8 +331,7 @@ void CpuBackend::computeRhs() {
   // Each pass adds one effect's rows: `term(k, first)` returns both columns' terms on p.
   auto gather = [&](std::uint8_t flag, const char* effect, auto&& term) {
     Timer t;
-#pragma omp parallel for schedule(static)
-    for (std::ptrdiff_t p = 0; p < n; ++p) {
+    team().parallelFor(n, [&](std::ptrdiff_t p) {
       Vec6 c0 = particleVelocity(B, p, 0), c1 = particleVelocity(B, p, 1);
       for (std::size_t e = rowStart_[p]; e < rowStart_[p + 1]; ++e) {
         const std::uint32_t k = rowPairs_[e] >> 1;
@@ -337,7 +342,7 @@ void CpuBackend::computeRhs() {
       }
       store(B, p, 0, c0);
       store(B, p, 1, c1);
-    }
+    });
     tallyEffect(effect, t.seconds());
   };
   auto radii = [&](std::uint32_t k) { return std::pair{radius_[pairs_.i[k]], radius_[pairs_.j[k]]}; };
@@ -391,8 +396,7 @@ void CpuBackend::buildBlocks() {
   if (blocksFresh_ || !params_.storedResistance) return;
   blocks_.resize(operatorPairs_.size());
   const auto count = static_cast<std::ptrdiff_t>(operatorPairs_.size());
-#pragma omp parallel for schedule(static)
-  for (std::ptrdiff_t b = 0; b < count; ++b) blocks_[b] = resistanceOf(operatorPairs_[b]);
+  team().parallelFor(count, [&](std::ptrdiff_t b) { blocks_[b] = resistanceOf(operatorPairs_[b]); });
   blocksFresh_ = true;
 }
 
@@ -404,8 +408,7 @@ void CpuBackend::prepareOperator() {
   preconditioner_.resize(unknowns_ * per);
   if (rigid()) sphereBlocks_.resize(n_ * 36);
   const auto n = static_cast<std::ptrdiff_t>(n_);
-#pragma omp parallel for schedule(static)
-  for (std::ptrdiff_t p = 0; p < n; ++p) {
+  team().parallelFor(n, [&](std::ptrdiff_t p) {
     double local[36] = {0};
     double* block = rigid() ? sphereBlocks_.data() + p * 36 : local;
     setDragBlock(radius_[p], block);
@@ -415,7 +418,7 @@ void CpuBackend::prepareOperator() {
     }
     if (bondDashpots() && !rigid()) addBondSelfBlock(p, block);
     if (!rigid()) invertPreconditionerBlock(block, preconditioner_.data() + p * per);
-  }
+  });
   if (rigid()) bodyPreconditioner();
   // Storage per effect (peak), for the summary.
   PairStorage storage;
@@ -458,8 +461,7 @@ void CpuBackend::applySpheres(const std::vector<double>& x, std::vector<double>&
   y.resize(n_ * kStride);
   const bool stored = params_.storedResistance;
   const auto n = static_cast<std::ptrdiff_t>(n_);
-#pragma omp parallel for schedule(static)
-  for (std::ptrdiff_t p = 0; p < n; ++p) {
+  team().parallelFor(n, [&](std::ptrdiff_t p) {
     Vec6 y0 = dragRow(radius_[p], particleVelocity(x, p, 0));
     Vec6 y1 = dragRow(radius_[p], particleVelocity(x, p, 1));
     for (std::size_t e = operatorStart_[p]; e < operatorStart_[p + 1]; ++e) {
@@ -475,14 +477,13 @@ void CpuBackend::applySpheres(const std::vector<double>& x, std::vector<double>&
     }
     store(y, p, 0, y0);
     store(y, p, 1, y1);
-  }
+  });
 }
 
-void CpuBackend::applyPreconditioner(const std::vector<double>& r, std::vector<double>& z) const {
-  const auto n = static_cast<std::ptrdiff_t>(unknowns_);
+void CpuBackend::precondition(const std::vector<double>& r, std::vector<double>& z, std::size_t begin,
+                              std::size_t end) const {
   const bool block = params_.blockJacobi;
-#pragma omp parallel for schedule(static)
-  for (std::ptrdiff_t p = 0; p < n; ++p) {
+  for (std::size_t p = begin; p < end; ++p)
     for (int c = 0; c < 2; ++c) {
       const double* rp = r.data() + p * kStride + c * 6;
       double* zp = z.data() + p * kStride + c * 6;
@@ -498,13 +499,12 @@ void CpuBackend::applyPreconditioner(const std::vector<double>& r, std::vector<d
         for (int a = 0; a < 6; ++a) zp[a] = d[a] * rp[a];
       }
     }
-  }
 }
 
 PerColumn CpuBackend::dot(SolverVector a, SolverVector b) {
   const std::vector<double>& x = vectors_[static_cast<int>(a)];
   const std::vector<double>& y = vectors_[static_cast<int>(b)];
-  return columnSums(unknowns_, [&](std::size_t idx, int c, Sums2& t) { t.a[c] += x[idx] * y[idx]; }).a;
+  return columnSums(team(), unknowns_, [&](std::size_t idx, int c, Sums2& t) { t.a[c] += x[idx] * y[idx]; }).a;
 }
 
 void CpuBackend::zero(SolverVector v) {
@@ -517,21 +517,26 @@ void CpuBackend::scale(SolverVector v, const PerColumn& factor) {
   for (std::size_t idx = 0; idx < x.size(); ++idx) x[idx] *= factor[(idx % kStride) / 6];
 }
 
+// The vector updates of a CG step are one pass over fixed blocks of unknowns (each block's
+// update, preconditioning and partial sums together): one wait per step for the threads.
 PerColumn CpuBackend::startResidual() {
   Timer timer;
-  auto& B = vector(SolverVector::B);
-  auto& Q = vector(SolverVector::Q);
+  const auto& B = vector(SolverVector::B);
+  const auto& Q = vector(SolverVector::Q);
   auto& R = vector(SolverVector::R);
   auto& Z = vector(SolverVector::Z);
   auto& P = vector(SolverVector::P);
-  const auto size = static_cast<std::ptrdiff_t>(R.size());
-#pragma omp parallel for schedule(static)
-  for (std::ptrdiff_t k = 0; k < size; ++k) R[k] = B[k] - Q[k];
-  applyPreconditioner(R, Z);
-  P = Z;
-  const PerColumn rz = dot(SolverVector::R, SolverVector::Z);
+  R.resize(B.size());
+  Z.resize(B.size());
+  P.resize(B.size());
+  const Sums2 s = deterministicSum<Sums2>(team(), unknowns_, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t k = begin * kStride; k < end * kStride; ++k) R[k] = B[k] - Q[k];
+    precondition(R, Z, begin, end);
+    std::copy(Z.begin() + begin * kStride, Z.begin() + end * kStride, P.begin() + begin * kStride);
+    return blockSums(begin, end, [&](std::size_t idx, int c, Sums2& t) { t.a[c] += R[idx] * Z[idx]; });
+  });
   tally("cg_vector", timer.seconds());
-  return rz;
+  return s.a;
 }
 
 std::array<PerColumn, 2> CpuBackend::updateIterate(const PerColumn& alpha) {
@@ -541,19 +546,19 @@ std::array<PerColumn, 2> CpuBackend::updateIterate(const PerColumn& alpha) {
   auto& Z = vector(SolverVector::Z);
   const auto& P = vector(SolverVector::P);
   const auto& Q = vector(SolverVector::Q);
-  const auto n = static_cast<std::ptrdiff_t>(unknowns_);
-#pragma omp parallel for schedule(static)
-  for (std::ptrdiff_t p = 0; p < n; ++p)
-    for (int c = 0; c < 2; ++c)
-      for (int k = 0; k < 6; ++k) {
-        const std::size_t idx = p * kStride + c * 6 + k;
-        X[idx] += alpha[c] * P[idx];
-        R[idx] -= alpha[c] * Q[idx];
-      }
-  applyPreconditioner(R, Z);
-  const Sums2 s = columnSums(unknowns_, [&](std::size_t idx, int c, Sums2& t) {
-    t.a[c] += R[idx] * Z[idx];
-    t.b[c] += R[idx] * R[idx];
+  const Sums2 s = deterministicSum<Sums2>(team(), unknowns_, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t p = begin; p < end; ++p)
+      for (int c = 0; c < 2; ++c)
+        for (int k = 0; k < 6; ++k) {
+          const std::size_t idx = p * kStride + c * 6 + k;
+          X[idx] += alpha[c] * P[idx];
+          R[idx] -= alpha[c] * Q[idx];
+        }
+    precondition(R, Z, begin, end);
+    return blockSums(begin, end, [&](std::size_t idx, int c, Sums2& t) {
+      t.a[c] += R[idx] * Z[idx];
+      t.b[c] += R[idx] * R[idx];
+    });
   });
   tally("cg_vector", timer.seconds());
   return {s.a, s.b};
@@ -564,13 +569,13 @@ void CpuBackend::updateDirection(const PerColumn& beta) {
   auto& P = vector(SolverVector::P);
   const auto& Z = vector(SolverVector::Z);
   const auto n = static_cast<std::ptrdiff_t>(unknowns_);
-#pragma omp parallel for schedule(static)
-  for (std::ptrdiff_t p = 0; p < n; ++p)
+  team().parallelFor(n, [&](std::ptrdiff_t p) {
     for (int c = 0; c < 2; ++c)
       for (int k = 0; k < 6; ++k) {
         const std::size_t idx = p * kStride + c * 6 + k;
         P[idx] = Z[idx] + beta[c] * P[idx];
       }
+  });
   tally("cg_vector", timer.seconds());
 }
 
@@ -581,7 +586,7 @@ StressSplit CpuBackend::stresslets() {
   Timer timer;
   if (rigid()) expandBodies(vector(SolverVector::X), sphereX_, true);
   const auto& X = rigid() ? sphereX_ : vector(SolverVector::X);
-  const PairStress s = deterministicSum<PairStress>(pairs_.size(), [&](std::size_t b, std::size_t e) {
+  const PairStress s = deterministicSum<PairStress>(team(), pairs_.size(), [&](std::size_t b, std::size_t e) {
     PairStress t;
     for (std::size_t k = b; k < e; ++k) {
       const std::uint8_t f = flags_[k];

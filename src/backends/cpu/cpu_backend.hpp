@@ -1,11 +1,13 @@
 #pragma once
-// The reference backend: OpenMP loops over particles and pairs. Every per-particle sum is
+// The reference backend: loops over particles and pairs on its own threads (work_team.hpp, as
+// many as OpenMP's thread setting). Every per-particle sum is
 // gathered by the particle itself in a fixed order, and every global sum is reduced over fixed
 // blocks, so results do not depend on the number of threads.
 #include <cstdint>
 #include <vector>
 
 #include "cell_list.hpp"
+#include "work_team.hpp"
 #include "core/backend.hpp"
 #include "physics/lubrication.hpp"
 #include "physics/pair_state.hpp"
@@ -94,7 +96,8 @@ class CpuBackend final : public Backend {
   void bodyPreconditioner();
   void bodyBondStress(StressSplit& split);
   void moveBodies(double gammaDot, double dt, bool predictor);
-  void applyPreconditioner(const std::vector<double>& r, std::vector<double>& z) const;
+  // z = M^-1 r on unknowns [begin, end).
+  void precondition(const std::vector<double>& r, std::vector<double>& z, std::size_t begin, std::size_t end) const;
   // Dimer bonds (dimer_bonds.cpp): present only when the state has bonds.
   bool dimers() const { return !bonds_.empty(); }
   bool bondDashpots() const {
@@ -157,6 +160,9 @@ class CpuBackend final : public Backend {
   std::vector<double> sphereX_, sphereQ_, sphereRhs_, sphereBlocks_;
 
   std::vector<double> vectors_[6];
+  // The threads of every loop: as many as OpenMP's setting for the calling thread (team() syncs).
+  WorkTeam& team() const;
+  mutable WorkTeam team_;
   std::vector<Vec6> velocityPredictor_;
   std::vector<Vec3> displacementPredictor_;
   std::vector<Vec6> lastVelocity_;

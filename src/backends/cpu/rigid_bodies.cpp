@@ -53,25 +53,25 @@ void CpuBackend::expandBodies(const std::vector<double>& body, std::vector<doubl
                               bool strainOffset) const {
   sphere.resize(n_ * kStride);
   const auto count = static_cast<std::ptrdiff_t>(bodyMembers_.size());
-#pragma omp parallel for schedule(static)
-  for (std::ptrdiff_t b = 0; b < count; ++b)
+  team().parallelFor(count, [&](std::ptrdiff_t b) {
     for (int c = 0; c < 2; ++c) {
       const Vec6 X = load(body, b, c);
       for (int p : bodyMembers_[b])
         if (p >= 0) save(sphere, p, c, memberVelocity(X, arm_[p], strainOffset && c == 0));
     }
+  });
 }
 
 void CpuBackend::reduceBodies(const std::vector<double>& sphere, std::vector<double>& body) const {
   const auto count = static_cast<std::ptrdiff_t>(bodyMembers_.size());
-#pragma omp parallel for schedule(static)
-  for (std::ptrdiff_t b = 0; b < count; ++b)
+  team().parallelFor(count, [&](std::ptrdiff_t b) {
     for (int c = 0; c < 2; ++c) {
       Vec6 total{};
       for (int p : bodyMembers_[b])
         if (p >= 0) addMemberWrench(total, load(sphere, p, c), arm_[p]);
       save(body, b, c, total);
     }
+  });
 }
 
 void CpuBackend::bodyRhs() {
@@ -86,13 +86,12 @@ void CpuBackend::bodyRhs() {
 void CpuBackend::bodyPreconditioner() {
   const int per = params_.blockJacobi ? 36 : 6;
   const auto count = static_cast<std::ptrdiff_t>(bodyMembers_.size());
-#pragma omp parallel for schedule(static)
-  for (std::ptrdiff_t b = 0; b < count; ++b) {
+  team().parallelFor(count, [&](std::ptrdiff_t b) {
     double block[36] = {0};
     for (int p : bodyMembers_[b])
       if (p >= 0) addProjectedBlock(sphereBlocks_.data() + p * 36, arm_[p], block);
     invertPreconditionerBlock(block, preconditioner_.data() + b * per);
-  }
+  });
 }
 
 void CpuBackend::bodyBondStress(StressSplit& split) {
