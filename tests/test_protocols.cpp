@@ -337,6 +337,12 @@ TEST(OscillationScene, ValidationNamesFieldValueAndAllowed) {
                                                                       "with [[stages]]"),
             std::string::npos);
   EXPECT_EQ(error("[oscillation]\nperiod = 3\n").find("unknown key 'oscillation.period'") != std::string::npos, true);
+  // control.value is not used with an oscillation, so 0 (refused without one) is accepted.
+  for (const char* mode : {"rate", "stress"}) {
+    const std::string control = std::string("[control]\nmode = \"") + mode + "\"\nvalue = 0\n";
+    EXPECT_EQ(error(control + on), "no error") << mode;
+    EXPECT_NE(error(control).find("control.value = 0: must be nonzero"), std::string::npos) << mode;
+  }
   // Off by default; the amplitude's units follow the control mode.
   EXPECT_FALSE(parseScene("").oscillation.enabled);
   Scene s = parseScene("[control]\nmode = \"rate\"\n[oscillation]\nenabled = true\namplitude = 0.2\nangular_frequency = 3\n");

@@ -18,12 +18,14 @@ double wallClock() {
 
 class ProgressLine {
  public:
-  ProgressLine(std::FILE* out, bool terminal) : terminal_(terminal), out_(out ? out : stderr) {}
+  ProgressLine(std::FILE* out, bool terminal, double quietSeconds)
+      : terminal_(terminal), quietSeconds_(quietSeconds), out_(out ? out : stderr) {}
 
   void operator()(const RunProgress& p) {
     switch (p.event) {
       case RunProgress::Event::Started: return start(p);
       case RunProgress::Event::Record: return update(p, false);
+      case RunProgress::Event::Step: return heartbeat(p);
       case RunProgress::Event::Ended:
         if (p.completed) update(p, true);
         if (terminal_) std::fprintf(out_, "\n");
@@ -54,6 +56,17 @@ class ProgressLine {
     const double now = wallClock();
     const bool due = terminal_ ? now - lastPrint_ > 0.5 : p.strain >= nextLog_;
     if ((!due && !force) || p.record == nullptr) return;
+    print(p, now, p.record->shear_rate);
+  }
+
+  // A step without a record: a line only if none came for a while (twice a second on a terminal).
+  void heartbeat(const RunProgress& p) {
+    const double now = wallClock();
+    if (now - std::max(lastPrint_, start_) < (terminal_ ? 0.5 : quietSeconds_)) return;
+    print(p, now, p.shearRate);
+  }
+
+  void print(const RunProgress& p, double now, double shearRate) {
     lastPrint_ = now;
     if (nextLog_ <= p.strain) nextLog_ = nextMultipleAfter(p.strain);
     end_ = p.endStrain;  // an oscillation in stress control only knows it as the run goes
@@ -61,13 +74,16 @@ class ProgressLine {
     const double rate = elapsed > 0 ? (p.step - startStep_) / elapsed : 0;
     const double done = p.strain - startStrain_;
     const double left = done > 0 ? elapsed * (end_ - p.strain) / done : 0;
-    std::fprintf(out_, "%sstrain %.4f/%.4g  rate %.4g  eta_r %.4g  %.1f steps/s  left %.0f s%s",
-                 terminal_ ? "\r" : "", p.strain, end_, p.record->shear_rate, p.record->rheology.eta_r, rate,
-                 std::max(0.0, left), terminal_ ? "   " : "\n");
+    char eta[32] = "-";  // eta_r of the last record (none yet: -)
+    if (p.record) std::snprintf(eta, sizeof eta, "%.4g", p.record->rheology.eta_r);
+    std::fprintf(out_, "%sstrain %.4f/%.4g  rate %.4g  eta_r %s  %.1f steps/s  left %.0f s%s",
+                 terminal_ ? "\r" : "", p.strain, end_, shearRate, eta, rate, std::max(0.0, left),
+                 terminal_ ? "   " : "\n");
     std::fflush(out_);
   }
 
   bool terminal_;
+  double quietSeconds_;
   std::FILE* out_;
   double end_ = 0, logInterval_ = 0;
   double start_ = 0, lastPrint_ = 0, nextLog_ = 0;
@@ -77,8 +93,8 @@ class ProgressLine {
 
 }  // namespace
 
-std::function<void(const RunProgress&)> progressLine(std::FILE* out, bool terminal) {
-  auto line = std::make_shared<ProgressLine>(out, terminal);
+std::function<void(const RunProgress&)> progressLine(std::FILE* out, bool terminal, double quietSeconds) {
+  auto line = std::make_shared<ProgressLine>(out, terminal, quietSeconds);
   return [line](const RunProgress& p) { (*line)(p); };
 }
 

@@ -446,6 +446,7 @@ class FieldReader {
 
 // Checks that involve more than one field.
 void checkControl(const Scene& s, const std::vector<Field>& fields, const std::string& origin) {
+  if (s.oscillation.enabled) return;  // the oscillation sets the control at every step
   // The sign is the direction of shear in both modes (docs/physics/shear_reversal.md).
   if (s.control.mode == "stress" && s.control.value == 0)
     failValue(origin, *findField(fields, "control", "value"), "0",

@@ -561,6 +561,8 @@ RunOutcome Run::execute(Checkpoint* from) {
   const double end = stages_.back().end_strain;
   // The run ends at the last stage's end, or after the oscillation's last cycle.
   auto runDone = [&] { return oscillation_ ? oscillation_->done() : clock() >= end * (1 - 1e-12); };
+  StepResult last;
+  last.corrector.gammaDot = totals_.lastGammaDot;
   auto tell = [&](RunProgress::Event event, const ObservableRecord* record, bool completed) {
     if (!options_.onProgress) return;
     RunProgress p;
@@ -570,14 +572,14 @@ RunOutcome Run::execute(Checkpoint* from) {
     p.endStrain = end;
     if (oscillation_) p.endStrain = oscillation_->clockAtEnd(state_.time, clock());
     p.logInterval = scene_.output.log_interval;
+    p.shearRate = last.corrector.gammaDot;
     p.record = record;
     p.completed = completed;
     options_.onProgress(p);
   };
   tell(RunProgress::Event::Started, nullptr, false);
-  StepResult last;
-  last.corrector.gammaDot = totals_.lastGammaDot;
   ObservableRecord record;
+  bool recorded = false;  // record holds a record of this segment
   double outputSeconds = 0;
   while (!runDone()) {
     if (clock() >= stages_[stage_].end_strain * (1 - 1e-12) && stage_ + 1 < stages_.size()) {
@@ -652,7 +654,10 @@ RunOutcome Run::execute(Checkpoint* from) {
       outputSeconds += wallClock() - t0;
       PhaseCounter& c = backend_->counters().phases["output"];
       ++c.calls;
+      recorded = true;
       tell(RunProgress::Event::Record, &record, false);
+    } else {
+      tell(RunProgress::Event::Step, recorded ? &record : nullptr, false);
     }
     if (jammed) {  // the flow has stopped: the jammed state is the result
       totals_.outputSeconds += outputSeconds;

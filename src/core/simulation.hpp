@@ -19,13 +19,15 @@ namespace densus {
 // Where a run stands, for a progress display: once when the loop starts (a resumed run: at its
 // checkpoint), after every record, and once when the loop ends.
 struct RunProgress {
-  enum class Event { Started, Record, Ended };
+  // Step: after a step that wrote no record (a crawling run writes records rarely).
+  enum class Event { Started, Record, Step, Ended };
   Event event = Event::Started;
   std::int64_t step = 0;
   double strain = 0;
+  double shearRate = 0;                    // this step's shear rate (1/t0)
   double endStrain = 0;                    // the strain the run ends at
   double logInterval = 0;                  // output.log_interval
-  const ObservableRecord* record = nullptr;  // the last record (Record; Ended when completed)
+  const ObservableRecord* record = nullptr;  // the last record (Record; Step and Ended if any)
   bool completed = false;                  // Ended: reached endStrain (else stopped by a request)
 };
 
