@@ -898,11 +898,24 @@ def figure_oscillation(run: Run, osc, cycle: int = -1):
 
 def figure_oscillation_amplitude(points: list, run: Run):
     """Cycle-averaged G' and G'' against the strain amplitude (log-log), error bars: the
-    standard deviation over cycles. data: the points (protocols.amplitude_sweep)."""
+    standard deviation over cycles; in rate control beside it the third-harmonic Chebyshev
+    ratios e3/e1 (intracycle stiffening > 0) and v3/v1 (intracycle thickening > 0).
+    data: the points (protocols.amplitude_sweep)."""
     if not points:
         raise ValueError("no oscillatory run to plot")
     x = np.array([p["strain_amplitude"] for p in points])
-    fig, ax = plt.subplots(figsize=(5.6, 4.2))
+    nonlinear = all(np.isfinite(p.get("v3_v1", np.nan)) for p in points)
+    if nonlinear:
+        fig, (ax, ax3) = plt.subplots(1, 2, figsize=(10.4, 4.2))
+        for key, marker, label in (("e3_e1", "o", "$e_3/e_1$ (elastic)"), ("v3_v1", "s", "$v_3/v_1$ (viscous)")):
+            ax3.plot(x, [p[key] for p in points], marker=marker, ls="-", label=label)
+        ax3.axhline(0, lw=0.6, color="0.6")
+        ax3.set_xscale("log")
+        ax3.set_xlabel(r"strain amplitude $\gamma_0$")
+        ax3.set_ylabel("third-harmonic Chebyshev ratio")
+        ax3.legend()
+    else:
+        fig, ax = plt.subplots(figsize=(5.6, 4.2))
     for key, marker, label in (("G_storage", "o", "G′"), ("G_loss", "s", "G″")):
         y = np.array([p[key] for p in points])
         e = np.array([p[key + "_std"] for p in points])

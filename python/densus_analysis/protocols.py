@@ -1,7 +1,9 @@
 """Flow protocols: oscillatory shear (/oscillation, docs/output.md) and shear reversal.
 
 Oscillatory shear: one record per cycle of the first-harmonic moduli G', G'' and M Lissajous
-samples (phase, strain, shear rate, Sigma_xy, N1); docs/physics/oscillatory_shear.md.
+samples (phase, strain, shear rate, Sigma_xy, N1); docs/physics/oscillatory_shear.md. In rate
+control the higher odd harmonics of each cycle, their intensities and the Chebyshev measures of
+intracycle nonlinearity (Ewoldt, Hosoi & McKinley 2008) come from the Lissajous samples.
 Shear reversal: eta_r against /observables/strain_since_reversal; docs/physics/shear_reversal.md.
 """
 
@@ -58,8 +60,62 @@ def read_oscillation(run: Run) -> Oscillation | None:
     return osc
 
 
+def default_max_order(samples: int) -> int:
+    """The highest odd harmonic used: 9, or the highest odd order below the Nyquist order M/2
+    of M samples per cycle (higher ones alias)."""
+    nyquist_below = (samples - 1) // 2
+    top = min(9, nyquist_below)
+    return top if top % 2 == 1 else top - 1
+
+
+def cycle_harmonics(osc: Oscillation, cycle: int, max_order: int | None = None) -> dict:
+    """Odd harmonics n = 1, 3, .. max_order of the shear stress over one cycle of a
+    rate-controlled run (gamma = gamma_0 sin(theta)), by the discrete Fourier transform of its M
+    Lissajous samples at the phases theta_j = 2 pi j / M (docs/physics/oscillatory_shear.md,
+    "Higher harmonics"): G'_n, G''_n with Sigma_xy = gamma_0 sum_n [G'_n sin n theta + G''_n cos
+    n theta] (the cycle mean dropped), I_n/I_1, the Chebyshev coefficients e_n = G'_n
+    (-1)^((n-1)/2) and v_n = G''_n / omega, the moduli G'_M, G'_L, viscosities eta'_M, eta'_L and
+    the stiffening and thickening ratios S, T."""
+    if osc.mode != "rate":
+        raise ValueError(f"{osc.path}: higher harmonics need rate control (a stress-controlled "
+                         "oscillation imposes the stress; its response is the strain)")
+    sample = osc.lissajous[cycle]
+    m = sample.shape[0]
+    top = default_max_order(m) if max_order is None else max_order
+    if top < 1 or top % 2 == 0 or 2 * top >= m:
+        raise ValueError(f"max_order = {top}: must be odd, >= 1 and below M/2 = {m / 2:g} "
+                         f"({m} Lissajous samples per cycle)")
+    theta, stress = sample[:, 0], sample[:, 3]
+    gamma0 = float(osc["strain_amplitude"][cycle])
+    orders = np.arange(1, top + 1, 2)
+    g1 = np.array([2.0 / m * np.sum(stress * np.sin(n * theta)) for n in orders]) / gamma0
+    g2 = np.array([2.0 / m * np.sum(stress * np.cos(n * theta)) for n in orders]) / gamma0
+    sign = (-1.0) ** ((orders - 1) // 2)
+    e, v = g1 * sign, g2 / osc.omega
+    result = {"orders": orders, "G_storage_n": g1, "G_loss_n": g2, "e_n": e, "v_n": v,
+              "intensity_ratio": np.hypot(g1, g2) / np.hypot(g1[0], g2[0]),
+              "G_M": float(np.sum(orders * g1)), "G_L": float(np.sum(e)),
+              "eta_M": float(np.sum(orders * sign * v)), "eta_L": float(np.sum(v))}
+    result["e3_e1"] = e[1] / e[0] if top >= 3 else float("nan")
+    result["v3_v1"] = v[1] / v[0] if top >= 3 else float("nan")
+    result["S"] = (result["G_L"] - result["G_M"]) / result["G_L"] if result["G_L"] != 0 else float("nan")
+    result["T"] = (result["eta_L"] - result["eta_M"]) / result["eta_L"] if result["eta_L"] != 0 else float("nan")
+    return result
+
+
+def _harmonic_columns(osc: Oscillation, cycle: int) -> dict:
+    nan = float("nan")
+    if osc.mode != "rate" or osc.lissajous.shape[1] < 7:  # I_3 needs M > 6
+        return {"I3_I1": nan, "I5_I1": nan, "e3_e1": nan, "v3_v1": nan, "S_stiffening": nan, "T_thickening": nan}
+    h = cycle_harmonics(osc, cycle)
+    ratio = h["intensity_ratio"]
+    return {"I3_I1": ratio[1], "I5_I1": ratio[2] if len(ratio) > 2 else nan, "e3_e1": h["e3_e1"],
+            "v3_v1": h["v3_v1"], "S_stiffening": h["S"], "T_thickening": h["T"]}
+
+
 def cycle_rows(run: Run, osc: Oscillation) -> list:
-    """One row per cycle: the state point, the amplitudes and the moduli."""
+    """One row per cycle: the state point, the amplitudes, the moduli and (rate control) the
+    measures of the higher harmonics."""
     rows = []
     for c in range(osc.n_cycles):
         loss, storage = osc["loss_modulus"][c], osc["storage_modulus"][c]
@@ -78,13 +134,15 @@ def cycle_rows(run: Run, osc: Oscillation) -> list:
             "eta_prime_r": loss / (ETA_F * osc.omega),
             "tan_delta": loss / storage if storage != 0 else float("nan"),
             "mean_pressure": osc["mean_pressure"][c],
+            **_harmonic_columns(osc, c),
         })
     return rows
 
 
 CYCLE_COLUMNS = ("run", "control.mode", "particles.phi", "oscillation.amplitude", "angular_frequency",
                  "cycle", "time", "strain_amplitude", "stress_amplitude", "G_storage", "G_loss",
-                 "eta_prime_r", "tan_delta", "mean_pressure")
+                 "eta_prime_r", "tan_delta", "mean_pressure", "I3_I1", "I5_I1", "e3_e1", "v3_v1",
+                 "S_stiffening", "T_thickening")
 
 
 def amplitude_sweep(runs_and_oscillations, skip_cycles: int = 1) -> list:
@@ -94,7 +152,11 @@ def amplitude_sweep(runs_and_oscillations, skip_cycles: int = 1) -> list:
     for run, osc in runs_and_oscillations:
         keep = slice(skip_cycles, None) if osc.n_cycles > skip_cycles else slice(None)
         g1, g2 = osc["storage_modulus"][keep], osc["loss_modulus"][keep]
+        kept = range(osc.n_cycles)[keep]
+        nonlinear = [_harmonic_columns(osc, c) for c in kept]
+        mean_of = {k: float(np.mean([row[k] for row in nonlinear])) for k in ("I3_I1", "e3_e1", "v3_v1")}
         points.append({
+            **mean_of,
             "run": str(run.path),
             "strain_amplitude": float(np.mean(osc["strain_amplitude"][keep])),
             "stress_amplitude": float(np.mean(osc["stress_amplitude"][keep])),

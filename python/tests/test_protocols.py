@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from densus_analysis import cli
-from densus_analysis.protocols import amplitude_sweep, cycle_rows, read_oscillation, reversal_transient
+from densus_analysis.protocols import (Oscillation, amplitude_sweep, cycle_harmonics, cycle_rows,
+                                      read_oscillation, reversal_transient)
 from densus_analysis.reader import load_run
 
 from synthetic import ETA_F, _element, h5py, write_run
@@ -153,6 +154,95 @@ class OscillationTest(unittest.TestCase):
         code, _, err = run_cli("plot-oscillation", a, "--cycle", "5", "--out", self.dir / "x.png")
         self.assertEqual(code, 2)
         self.assertIn("cycle 5", err)
+
+
+def one_cycle(stress_of, gamma0: float, omega: float = OMEGA, samples: int = 64, mode: str = "rate"):
+    """An Oscillation of one rate-controlled cycle, gamma = gamma0 sin(theta), whose Lissajous
+    stress is stress_of(gamma, gamma_dot) at the M sampling phases."""
+    theta = 2 * np.pi * np.arange(1, samples + 1) / samples
+    gamma, rate = gamma0 * np.sin(theta), gamma0 * omega * np.cos(theta)
+    sample = np.stack([theta, gamma, rate, stress_of(gamma, rate), 0 * theta], axis=1)
+    osc = Oscillation(Path("synthetic"), mode, omega)
+    osc.time = np.array([2 * np.pi / omega])
+    osc.values["strain_amplitude"] = np.array([gamma0])
+    osc.lissajous = sample[None, :, :]
+    return osc
+
+
+class HigherHarmonicsTest(unittest.TestCase):
+    """Analytic responses (docs/physics/oscillatory_shear.md, "Higher harmonics")."""
+
+    def test_given_harmonics_come_back(self):
+        g0 = 0.3
+        gp, gpp = {1: 2.0, 3: -0.4, 5: 0.1}, {1: 5.0, 3: 0.7, 5: -0.2}
+
+        def stress(gamma, rate):
+            theta = np.arctan2(gamma / g0, rate / (g0 * OMEGA))
+            return 1.5 + g0 * sum(gp[n] * np.sin(n * theta) + gpp[n] * np.cos(n * theta) for n in (1, 3, 5))
+
+        h = cycle_harmonics(one_cycle(stress, g0), 0, max_order=7)
+        np.testing.assert_array_equal(h["orders"], [1, 3, 5, 7])
+        np.testing.assert_allclose(h["G_storage_n"], [2.0, -0.4, 0.1, 0.0], atol=1e-12)
+        np.testing.assert_allclose(h["G_loss_n"], [5.0, 0.7, -0.2, 0.0], atol=1e-12)
+        np.testing.assert_allclose(h["intensity_ratio"][1], np.hypot(0.4, 0.7) / np.hypot(2.0, 5.0), rtol=1e-12)
+        # e_n = G'_n (-1)^((n-1)/2), v_n = G''_n / omega
+        np.testing.assert_allclose(h["e_n"][:3], [2.0, 0.4, 0.1], atol=1e-12)
+        np.testing.assert_allclose(h["v_n"][:3], np.array([5.0, 0.7, -0.2]) / OMEGA, atol=1e-12)
+
+    def test_viscous_thickening_law(self):
+        # Sigma = eta gdot + c gdot^3: cos^3 = (3 cos + cos 3)/4, so eta'_M = eta (slope at gdot = 0),
+        # eta'_L = eta + c gdot0^2 (secant at the largest rate), v3/v1 = (c gdot0^2/4)/(eta + 3 c gdot0^2/4).
+        eta, c, g0 = 2.0, 0.5, 0.4
+        gdot0 = g0 * OMEGA
+        h = cycle_harmonics(one_cycle(lambda g, r: eta * r + c * r ** 3, g0), 0)
+        self.assertAlmostEqual(h["eta_M"], eta, places=12)
+        self.assertAlmostEqual(h["eta_L"], eta + c * gdot0 ** 2, places=12)
+        self.assertAlmostEqual(h["v3_v1"], (c * gdot0 ** 2 / 4) / (eta + 0.75 * c * gdot0 ** 2), places=12)
+        self.assertAlmostEqual(h["T"], c * gdot0 ** 2 / (eta + c * gdot0 ** 2), places=12)
+        self.assertGreater(h["T"], 0)  # intracycle shear thickening
+        np.testing.assert_allclose(h["G_storage_n"], 0, atol=1e-12)
+
+    def test_elastic_stiffening_law(self):
+        # Sigma = G gamma + k gamma^3: sin^3 = (3 sin - sin 3)/4, so G'_M = G, G'_L = G + k gamma0^2,
+        # e3/e1 = (k gamma0^2/4)/(G + 3 k gamma0^2/4).
+        g, k, g0 = 3.0, 2.0, 0.5
+        h = cycle_harmonics(one_cycle(lambda gamma, r: g * gamma + k * gamma ** 3, g0), 0)
+        self.assertAlmostEqual(h["G_M"], g, places=12)
+        self.assertAlmostEqual(h["G_L"], g + k * g0 ** 2, places=12)
+        self.assertAlmostEqual(h["e3_e1"], (k * g0 ** 2 / 4) / (g + 0.75 * k * g0 ** 2), places=12)
+        self.assertAlmostEqual(h["S"], k * g0 ** 2 / (g + k * g0 ** 2), places=12)
+        np.testing.assert_allclose(h["G_loss_n"], 0, atol=1e-12)
+
+    def test_linear_response_has_no_higher_harmonics(self):
+        h = cycle_harmonics(one_cycle(lambda g, r: 4.0 * g + 0.5 * r, 0.01), 0)
+        np.testing.assert_allclose(h["intensity_ratio"][1:], 0, atol=1e-12)
+        self.assertAlmostEqual(h["S"], 0, places=10)
+        self.assertAlmostEqual(h["T"], 0, places=10)
+
+    def test_refusals(self):
+        with self.assertRaisesRegex(ValueError, "rate control"):
+            cycle_harmonics(one_cycle(lambda g, r: r, 0.1, mode="stress"), 0)
+        with self.assertRaisesRegex(ValueError, "max_order = 4"):
+            cycle_harmonics(one_cycle(lambda g, r: r, 0.1), 0, max_order=4)
+        with self.assertRaisesRegex(ValueError, "below M/2 = 4"):
+            cycle_harmonics(one_cycle(lambda g, r: r, 0.1, samples=8), 0, max_order=5)
+
+    def test_table_columns(self):
+        osc = one_cycle(lambda g, r: 2.0 * g + 0.5 * r + 0.1 * r ** 3, 0.4)  # linear elastic part
+        osc.values.update({k: np.zeros(1) for k in ("cycle", "storage_modulus", "loss_modulus",
+                                                    "stress_amplitude", "mean_pressure")})
+
+        class FakeRun:
+            path = "synthetic"
+
+            @staticmethod
+            def scene_value(name, default=None):
+                return default
+
+        row = cycle_rows(FakeRun(), osc)[0]
+        self.assertGreater(row["v3_v1"], 0)
+        self.assertAlmostEqual(row["e3_e1"], 0, places=12)
+        self.assertGreater(row["T_thickening"], 0)
 
 
 class ReversalTest(unittest.TestCase):
