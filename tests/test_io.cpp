@@ -559,6 +559,45 @@ TEST(H5mdWriter, FileIsReadableWhileTheWriterIsAlive) {
   EXPECT_EQ(h5.shape("/observables/eta_r/value"), std::vector<hsize_t>{4});
 }
 
+TEST(H5mdWriter, ContinuesAFileBegunByAVersionWithoutSomeObservables) {
+  // A file written before the cohesion stress and the CG residual existed: those elements are
+  // absent. Continuing it adds them, zero for the records before, with as many records as the
+  // rest, and says so in an attribute.
+  TempDir dir;
+  const std::string path = dir.file("old.h5");
+  {
+    H5mdWriter writer(path, sampleStatic(), false);
+    writeSampleRun(writer);
+  }
+  {
+    const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(file, 0);
+    ASSERT_GE(H5Ldelete(file, "/observables/stress/cohesion", H5P_DEFAULT), 0);
+    ASSERT_GE(H5Ldelete(file, "/observables/cg_residual", H5P_DEFAULT), 0);
+    H5Fclose(file);
+  }
+  {
+    H5mdWriter writer(path, kParticles, 200);
+    ObservableRecord next = sampleRecord(3);
+    next.stress.cohesion = {0, 0, 0, 0.25, 0, 0};
+    next.cg_residual = 1e-8;
+    writer.appendObservables(next);
+  }
+  H5Reader h5(path);
+  ASSERT_TRUE(h5.ok());
+  EXPECT_EQ(h5.shape("/observables/stress/cohesion/value"), (std::vector<hsize_t>{4, 6}));
+  EXPECT_EQ(h5.shape("/observables/stress/cohesion/step"), (std::vector<hsize_t>{4}));
+  const std::vector<double> cohesion = h5.reals("/observables/stress/cohesion/value");
+  for (std::size_t k = 0; k < 18; ++k) EXPECT_EQ(cohesion[k], 0.0) << k;
+  EXPECT_EQ(cohesion[18 + 3], 0.25);
+  EXPECT_EQ(h5.reals("/observables/stress/cohesion/time"), h5.reals("/observables/strain/time"));
+  EXPECT_EQ(h5.reals("/observables/cg_residual/value"), (std::vector<double>{0, 0, 0, 1e-8}));
+  EXPECT_NE(h5.string("/observables/stress/cohesion/value", "backfilled").find("first 3 records are 0"),
+            std::string::npos);
+  EXPECT_EQ(h5.string("/observables/stress/cohesion/value", "components"), "xx yy zz xy xz yz");
+  EXPECT_EQ(h5.shape("/observables/eta_r/value"), std::vector<hsize_t>{4});
+}
+
 TEST(H5mdWriter, RefusesExistingFileWithoutOverwrite) {
   TempDir dir;
   const std::string path = dir.file("run.h5");

@@ -354,6 +354,9 @@ struct H5mdWriter::Impl {
   void flush() { check(H5Fflush(file.get(), H5F_SCOPE_GLOBAL), "flushing the file"); }
   void reopen(std::int64_t lastStep);
   Element openElement(const std::string& name, std::int64_t lastStep);
+  Element openOrBackfill(const std::string& group, const std::string& name, Type type,
+                         const std::vector<hsize_t>& recordShape, const std::string& unit,
+                         const char* components, const Element& reference, std::int64_t lastStep);
   void openSeries(const std::string& group, const std::string& prefix, std::int64_t lastStep);
 };
 
@@ -394,6 +397,36 @@ Element H5mdWriter::Impl::openElement(const std::string& name, std::int64_t last
     check(H5Dset_extent(d->get(), size.data()), what);
   }
   e.count = keep;
+  return e;
+}
+
+// An observable that a file written by an earlier version lacks (that version had no such
+// quantity, e.g. the cohesion stress): created with the reference element's steps and times and
+// zero values for the records before the resume, so that every observable keeps one record per
+// step written; an attribute says so.
+Element H5mdWriter::Impl::openOrBackfill(const std::string& group, const std::string& name, Type type,
+                                         const std::vector<hsize_t>& recordShape, const std::string& unit,
+                                         const char* components, const Element& reference,
+                                         std::int64_t lastStep) {
+  const std::string path = group + "/" + name;
+  if (H5Lexists(file.get(), path.c_str(), H5P_DEFAULT) > 0) return openElement(path, lastStep);
+  const std::string what = "adding " + path;
+  const Id parent(check(H5Gopen2(file.get(), group.c_str(), H5P_DEFAULT), what), H5Gclose);
+  Element e = createElement(parent.get(), name, type, recordShape, kRecordsPerChunk, unit);
+  if (components) setStringAttribute(e.value.get(), "components", components);
+  setStringAttribute(e.value.get(), "backfilled",
+                     "the first " + std::to_string(reference.count) +
+                         " records are 0: the file was begun by a version without this quantity");
+  std::vector<std::int64_t> steps(reference.count);
+  std::vector<double> times(reference.count);
+  if (reference.count > 0) {
+    check(H5Dread(reference.step.get(), H5T_NATIVE_INT64, H5S_ALL, H5S_ALL, H5P_DEFAULT, steps.data()), what);
+    check(H5Dread(reference.time.get(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, times.data()), what);
+  }
+  hsize_t values = 1;
+  for (hsize_t d : recordShape) values *= d;
+  const std::vector<double> zero(values, 0.0);  // all-zero bytes: 0 as an int or a double
+  for (hsize_t k = 0; k < reference.count; ++k) appendElement(e, steps[k], times[k], zero.data());
   return e;
 }
 
@@ -444,12 +477,15 @@ void H5mdWriter::Impl::reopen(std::int64_t lastStep) {
   angularVelocity = openElement("/particles/all/angular_velocity", lastStep);
   if (position.recordShape != std::vector<hsize_t>{particleCount, 3})
     throw Hdf5Error("the file holds frames of another number of particles");
+  // Every version wrote the strain; observables added since are backfilled after it.
+  const Element strain = openElement("/observables/strain", lastStep);
   for (const RealObservable& o : kRealObservables)
-    reals.push_back(openElement(std::string("/observables/") + o.name, lastStep));
+    reals.push_back(openOrBackfill("/observables", o.name, realType(), {}, o.unit, nullptr, strain, lastStep));
   for (const CountObservable& o : kCountObservables)
-    counts.push_back(openElement(std::string("/observables/") + o.name, lastStep));
+    counts.push_back(openOrBackfill("/observables", o.name, intType(), {}, "1", nullptr, strain, lastStep));
   for (const StressObservable& o : kStressObservables)
-    stresses.push_back(openElement(std::string("/observables/stress/") + o.name, lastStep));
+    stresses.push_back(openOrBackfill("/observables/stress", o.name, realType(), {6}, "F0/a^2",
+                                      kStressComponents, strain, lastStep));
   openSeries("/observables", "", lastStep);
   if (H5Lexists(file.get(), "oscillation", H5P_DEFAULT) > 0) openSeries("/oscillation", "/oscillation", lastStep);
   flush();
