@@ -1,11 +1,13 @@
 // The CPU backend's threads: every index of a loop runs exactly once for any thread count and
 // any number of chunks (more than one claim word holds included), results written to fixed
-// slots do not depend on the threads, and a straggling helper sends the loops to the caller.
+// slots do not depend on the threads, and a straggling helper halves the team for a while.
 #include <gtest/gtest.h>
 
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <mutex>
+#include <set>
 #include <thread>
 #include <vector>
 
@@ -85,33 +87,39 @@ TEST(WorkTeam, ThreadCountCanChangeBetweenLoops) {
   }
 }
 
-TEST(WorkTeam, AStragglingHelperSendsTheNextLoopsToTheCaller) {
+TEST(WorkTeam, AStragglingHelperHalvesTheTeamForTheNextLoops) {
   // A helper stalled inside a chunk (as when the kernel deschedules it) holds the caller far
-  // longer than the caller's own share took: the team then runs loops on the caller alone.
-  WorkTeam team;
-  team.setThreads(2);
-  const auto caller = std::this_thread::get_id();
-  std::atomic<bool> stalled{false};
-  // Items of a few microseconds each, so that a loop lasts long enough for a sleeping helper to
-  // wake and join it.
-  auto busy = [] {
-    const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(3);
-    while (std::chrono::steady_clock::now() < until) {
-    }
-  };
-  for (int attempt = 0; attempt < 2000 && !stalled; ++attempt)
+  // longer than the caller's own share took: the team then runs loops on half its threads (two
+  // threads: the caller alone).
+  for (int threads : {2, 4}) {
+    WorkTeam team;
+    team.setThreads(threads);
+    const auto caller = std::this_thread::get_id();
+    std::atomic<bool> stalled{false};
+    // Items of a few microseconds each, so that a loop lasts long enough for a sleeping helper
+    // to wake and join it.
+    auto busy = [] {
+      const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(3);
+      while (std::chrono::steady_clock::now() < until) {
+      }
+    };
+    for (int attempt = 0; attempt < 2000 && !stalled; ++attempt)
+      team.parallelFor(64, [&](std::size_t) {
+        busy();
+        if (std::this_thread::get_id() != caller && !stalled.exchange(true))
+          std::this_thread::sleep_for(std::chrono::milliseconds(5));
+      });
+    ASSERT_TRUE(stalled.load()) << "no helper ever took a chunk, " << threads << " threads";
+    EXPECT_GE(team.stragglers(), 1);
+    std::mutex mutex;
+    std::set<std::thread::id> used;
     team.parallelFor(64, [&](std::size_t) {
       busy();
-      if (std::this_thread::get_id() != caller && !stalled.exchange(true))
-        std::this_thread::sleep_for(std::chrono::milliseconds(5));
+      std::lock_guard<std::mutex> lock(mutex);
+      used.insert(std::this_thread::get_id());
     });
-  ASSERT_TRUE(stalled.load()) << "no helper ever took a chunk";
-  EXPECT_GE(team.stragglers(), 1);
-  std::atomic<int> onHelpers{0};
-  team.parallelFor(64, [&](std::size_t) {
-    if (std::this_thread::get_id() != caller) onHelpers.fetch_add(1);
-  });
-  EXPECT_EQ(onHelpers.load(), 0) << "the loop after a straggler still used a helper";
+    EXPECT_LE(static_cast<int>(used.size()), threads / 2) << "the loop after a straggler used too many threads";
+  }
 }
 
 }  // namespace

@@ -16,8 +16,9 @@ constexpr auto kCallerSpin = std::chrono::microseconds(20);   // the caller wait
 // A wait for the last chunks longer than this and than twice the caller's own share marks a
 // straggler: far beyond any imbalance of equal chunks, well below a scheduler time slice (ms).
 constexpr auto kStragglerWait = std::chrono::microseconds(200);
-// Run alone for this long after a straggler, doubling while they recur, back to the shortest
-// once the team has run this long without one.
+// Run on half the threads (halving again while stragglers recur) for this long after a
+// straggler, doubling while they recur, back to the shortest once the team has run this long
+// without one.
 constexpr auto kShortestBackoff = std::chrono::milliseconds(20);
 constexpr auto kLongestBackoff = std::chrono::milliseconds(640);
 constexpr auto kCalm = std::chrono::milliseconds(1000);
@@ -71,7 +72,8 @@ std::size_t WorkTeam::chunkFor(std::size_t n) const {
 }
 
 void WorkTeam::run(std::uint32_t chunks, Task task, const void* context) {
-  const auto threads = static_cast<std::uint32_t>(segments_.size());
+  const auto threads = static_cast<std::uint32_t>(activeThreads());
+  active_.store(static_cast<int>(threads));
   // Jobs of more chunks than a claim word holds run as several jobs (chunk indices continue).
   for (std::uint32_t first = 0; first < chunks; first += kMaxChunks) {
     const std::uint32_t count = std::min(chunks - first, kMaxChunks);
@@ -105,7 +107,11 @@ void WorkTeam::run(std::uint32_t chunks, Task task, const void* context) {
   }
 }
 
-bool WorkTeam::alone() { return aloneUntil_ > std::chrono::steady_clock::now(); }
+int WorkTeam::activeThreads() {
+  const int all = threads();
+  if (all == 1 || reducedUntil_ <= std::chrono::steady_clock::now()) return all;
+  return std::max(1, all >> halvings_);
+}
 
 void WorkTeam::noteWait(std::chrono::steady_clock::duration own, std::chrono::steady_clock::duration tail) {
   if (tail < kStragglerWait || tail < 2 * own) return;
@@ -113,13 +119,16 @@ void WorkTeam::noteWait(std::chrono::steady_clock::duration own, std::chrono::st
   const bool recurring = now - lastStraggler_ < kCalm;
   backoff_ = recurring ? std::min<std::chrono::steady_clock::duration>(2 * backoff_, kLongestBackoff)
                        : std::chrono::steady_clock::duration(kShortestBackoff);
+  halvings_ = recurring ? std::min(halvings_ + 1, 30) : 1;
   lastStraggler_ = now;
-  aloneUntil_ = now + backoff_;
+  reducedUntil_ = now + backoff_;
   ++stragglers_;
 }
 
 void WorkTeam::work(std::uint32_t job, int self) {
-  const int threads = static_cast<int>(segments_.size());
+  // A late helper may read the active count of a later job: segments beyond this job's hold
+  // another job number and are skipped, segments missed are taken by the others.
+  const int threads = active_.load();
   for (int k = 0; k < threads; ++k) {
     std::atomic<std::uint64_t>& word = segments_[(self + k) % threads].word;
     std::uint64_t c = word.load(std::memory_order_acquire);
@@ -154,7 +163,7 @@ void WorkTeam::helperLoop(int self) {
     }
     if (stop_.load()) return;
     seen = job;
-    work(job, self);
+    if (self < active_.load()) work(job, self);
   }
 }
 

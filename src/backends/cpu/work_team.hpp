@@ -9,9 +9,10 @@
 //
 // A chunk that a descheduled helper holds still stalls the caller for the rest of a time slice.
 // The caller notices such a straggler (its wait for the last chunks much longer than its own
-// share of the work took) and then runs the loops alone for a while, backing off longer each
-// time it happens again: beside other busy processes the team falls back to one thread instead
-// of losing a time slice at every loop, and alone it keeps every thread.
+// share of the work took) and then runs the loops on half the threads for a while, halving again
+// and backing off longer each time it recurs: beside other busy processes two threads fall back
+// to one instead of losing a time slice at every loop, a large team loses at most half its
+// threads to one stall, and alone the team keeps every thread.
 //
 // Results never depend on which thread ran a chunk: callers write per-chunk results to fixed
 // slots (fixed-order reductions stay bitwise reproducible for any thread count).
@@ -43,7 +44,7 @@ class WorkTeam {
   void forChunks(std::size_t n, std::size_t chunk, Body&& body) {
     if (n == 0) return;
     const std::size_t chunks = (n + chunk - 1) / chunk;
-    if (helpers_.empty() || chunks == 1 || alone()) {  // the same chunks, on this thread
+    if (helpers_.empty() || chunks == 1 || activeThreads() == 1) {  // the same chunks, on this thread
       for (std::size_t begin = 0; begin < n; begin += chunk) body(begin, begin + chunk < n ? begin + chunk : n);
       return;
     }
@@ -81,7 +82,7 @@ class WorkTeam {
   struct alignas(64) Counter { std::atomic<std::uint32_t> value{0}; };
 
   void run(std::uint32_t chunks, Task task, const void* context);
-  bool alone();  // in a back-off period after a straggler
+  int activeThreads();  // all, or fewer during a back-off after a straggler
   void noteWait(std::chrono::steady_clock::duration own, std::chrono::steady_clock::duration tail);
   // Claims and runs chunks of `job`, from thread `self`'s segment first, until none is left.
   void work(std::uint32_t job, int self);
@@ -97,15 +98,17 @@ class WorkTeam {
   const void* context_ = nullptr;
   std::uint32_t offset_ = 0;  // index of the job's first chunk in the caller's loop
   std::uint32_t count_ = 0;   // chunks in the current job
+  std::atomic<int> active_{1};  // threads taking part in the current job (helpers 1..active-1)
   std::uint32_t job_ = 0;
 
   // Straggler back-off (used by the caller only).
-  std::chrono::steady_clock::time_point aloneUntil_{}, lastStraggler_{};
+  std::chrono::steady_clock::time_point reducedUntil_{}, lastStraggler_{};
   std::chrono::steady_clock::duration backoff_{};
+  int halvings_ = 0;  // of the team during the back-off
   std::int64_t stragglers_ = 0;
 
  public:
-  // Loops the caller ran alone because of a straggler, for the bench and the tests.
+  // Stragglers seen (each started a back-off), for the bench and the tests.
   std::int64_t stragglers() const { return stragglers_; }
 
  private:
