@@ -135,10 +135,11 @@ void WorkTeam::work(std::uint32_t job, int self) {
     for (;;) {
       if ((c >> 32) != job || (c & kFieldMask) >= (c >> 16 & kFieldMask)) break;
       if (!word.compare_exchange_weak(c, c + 1, std::memory_order_acq_rel, std::memory_order_acquire)) continue;
-      // The claim succeeded, so the job is still this one: its task and context stay valid until
-      // its last chunk is counted done.
+      // The claim succeeded, so the job is still this one: its task, context and count stay
+      // valid until its last chunk is counted done (read them before counting this one).
+      const std::uint32_t count = count_;
       task_(context_, offset_ + static_cast<std::uint32_t>(c & kFieldMask));
-      if (done_.value.fetch_add(1) + 1 == count_ && callerSleeping_.load()) {
+      if (done_.value.fetch_add(1) + 1 == count && callerSleeping_.load()) {
         std::lock_guard<std::mutex> lock(mutex_);
         jobFinished_.notify_one();
       }
