@@ -116,13 +116,13 @@ int main(int argc, char** argv) {
   run->add_option("scene", scenePath, "scene file (TOML)");
   run->add_option("--resume", resumeDir, "continue the run in this output directory from its checkpoint");
   run->add_option("--backend", backend, "cpu or cuda (overrides backend.name)");
-  run->add_option("--threads", threads, "OpenMP threads (overrides backend.threads); 0: the OpenMP default")
+  run->add_option("--threads", threads, "threads of the CPU backend (overrides backend.threads); 0: OMP_NUM_THREADS when set, else the cores no other process is using")
       ->check(CLI::Validator(
           [](std::string& value) {
             int n = -1;
             return CLI::detail::lexical_cast(value, n) && n >= 0
                        ? std::string()
-                       : value + ": must be an integer >= 0 (0: the OpenMP default)";
+                       : value + ": must be an integer >= 0 (0: OMP_NUM_THREADS when set, else the free cores)";
           },
           "INT>=0"));
   run->add_option("--out", outDir, "output directory (default runs/<scene name>)");

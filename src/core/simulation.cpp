@@ -244,7 +244,7 @@ class Run {
   const RunOptions& options_;
   std::unique_ptr<RunDirectoryLock> lock_;  // first: released after every file is closed
   std::unique_ptr<Backend> backend_;
-  std::string threadChoice_;  // how many OpenMP threads and why, for summary.json
+  std::string threadChoice_;  // how many threads and why, for summary.json
   std::unique_ptr<Stepper> stepper_;
   std::unique_ptr<H5mdWriter> writer_;
   std::unique_ptr<JammingMonitor> jamming_;  // stress control with jamming.enabled
