@@ -2,9 +2,9 @@
 // The CPU backend's threads. A solve runs a few short loops per CG iteration; with OpenMP each
 // loop ends at a barrier, and on a core shared with another busy process a barrier waits a whole
 // time slice for a thread the kernel has descheduled (two threads beside one busy job ran 2.7x
-// slower than one). Here the calling thread and its helpers claim chunks of a loop from a shared
-// counter: a helper that is descheduled before it claims leaves its share to the others, and the
-// caller waits only for chunks already being worked on. Waiting threads spin briefly and then
+// slower than one). Here the calling thread and its helpers claim the chunks of a loop, each from
+// its own segment first and then from the others': a helper that is descheduled before it claims
+// leaves its share to the others, and the caller waits only for chunks already being worked on. Waiting threads spin briefly and then
 // sleep, which frees their core for the thread being waited on.
 //
 // A chunk that a descheduled helper holds still stalls the caller for the rest of a time slice.
