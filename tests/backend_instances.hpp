@@ -12,6 +12,7 @@
 
 #include "backends/cpu/cpu_backend.hpp"
 #include "core/backend.hpp"
+#include "test_support.hpp"
 #ifdef DENSUS_HAVE_CUDA
 #include "backends/cuda/cuda_backend.hpp"
 #endif
@@ -43,6 +44,25 @@ inline std::unique_ptr<Backend> makeTestBackend(const std::string& name) {
 #endif
   throw std::invalid_argument("no backend named \"" + name + "\" in this build");
 }
+
+// A backend with a state uploaded and its pairs up to date, and readers of its solver vectors.
+struct BackendRig {
+  std::unique_ptr<Backend> owned;
+  Backend& backend;
+  SimulationState state;
+  BackendRig(std::unique_ptr<Backend> b, const SimulationState& s, const PhysicsParameters& p)
+      : owned(std::move(b)), backend(*owned), state(s) {
+    startBackend(backend, p, state);
+  }
+  // Column `column` of vector v for the state's particle p.
+  Vec6 read(SolverVector v, int column, std::size_t p) const {
+    const std::vector<double> x = backend.readVector(v);
+    const double* d = x.data() + backend.slot(p) * 12 + column * 6;
+    return {{d[0], d[1], d[2]}, {d[3], d[4], d[5]}};
+  }
+  Vec6 solution(int column, std::size_t p) const { return read(SolverVector::X, column, p); }
+  double volume() const { return state.box.L * state.box.L * state.box.L; }
+};
 
 // Instance names: the backend's name.
 inline std::string backendParamName(const ::testing::TestParamInfo<std::string>& info) { return info.param; }

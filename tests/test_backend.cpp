@@ -44,22 +44,7 @@ ControlSettings rateControl(double gammaDot, double tolerance = 1e-13) {
   return c;
 }
 
-// A backend with a state uploaded and its pairs up to date.
-struct Rig {
-  std::unique_ptr<Backend> owned;
-  Backend& backend;
-  SimulationState state;
-  Rig(std::unique_ptr<Backend> b, const SimulationState& s, const PhysicsParameters& p)
-      : owned(std::move(b)), backend(*owned), state(s) {
-    densus::testing::startBackend(backend, p, state);
-  }
-  Vec6 solution(int column, std::size_t p) const {
-    const std::vector<double> X = backend.readVector(SolverVector::X);
-    const double* d = X.data() + backend.slot(p) * 12 + column * 6;
-    return {{d[0], d[1], d[2]}, {d[3], d[4], d[5]}};
-  }
-  double volume() const { return state.box.L * state.box.L * state.box.L; }
-};
+using Rig = densus::testing::BackendRig;
 
 class KnownAnswers : public densus::testing::BackendTest {
  protected:

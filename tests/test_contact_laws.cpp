@@ -256,21 +256,7 @@ TEST(RollingPair, TheCoupleDoesMinusTheSpringsPower) {
 
 namespace {
 
-struct Rig {
-  std::unique_ptr<Backend> owned;
-  Backend& backend;
-  SimulationState state;
-  Rig(std::unique_ptr<Backend> b, const SimulationState& s, const PhysicsParameters& p)
-      : owned(std::move(b)), backend(*owned), state(s) {
-    densus::testing::startBackend(backend, p, state);
-  }
-  // Column `column` of B or X for the state's particle p.
-  Vec6 read(SolverVector v, int column, std::size_t p) const {
-    const std::vector<double> x = backend.readVector(v);
-    const double* d = x.data() + backend.slot(p) * 12 + column * 6;
-    return {{d[0], d[1], d[2]}, {d[3], d[4], d[5]}};
-  }
-};
+using Rig = densus::testing::BackendRig;
 
 class ContactLawPairs : public densus::testing::BackendTest {
  protected:
