@@ -2,6 +2,7 @@
 
     python3 -m densus_analysis summarize RUN_DIR|SWEEP_DIR ... [--transient 5] [--csv out.csv]
     python3 -m densus_analysis ensemble RUN_DIR ... [--transient 5]   (mean over seeds)
+    python3 -m densus_analysis findings runs.csv ... [--out findings.md]   (the paper's claims)
     python3 -m densus_analysis plot-series RUN_DIR --out series.png [--transient 5]
     python3 -m densus_analysis plot-flow-curve runs.csv --out flow.png
     python3 -m densus_analysis oscillation RUN_DIR ... [--csv cycles.csv]   (G', G'' per cycle)
@@ -67,12 +68,17 @@ STAT_FIELDS = ("mean", "std", "err", "n_eff", "converged")
 # gamma_dot eta_f/tau (= 1/eta_r, below the run's jamming.rate_floor). Empty for other runs.
 JAMMING_COLUMNS = ("jammed_at_strain", "jamming_shear_rate", "jamming_window_rate")
 JAMMED = "jammed"
+# Spring dimers: the largest relative deviation of any dimer's aspect ratio from its nominal
+# value over the steady records (the paper's check that its springs keep dimers rigid, within
+# 3 % at tau/sigma_r = 100). Empty for spheres and rigid dimers, which do not record it.
+DEFORMATION_COLUMNS = ("aspect_deviation_max",)
+ASPECT_DEVIATION_SERIES = "dimers/aspect_ratio_max_relative_deviation"
 
 
 def summary_columns() -> list:
     """Column names of the summary CSV, in order."""
     columns = ["run", "status", "n_records", "strain_end", "n_steady", *JAMMING_COLUMNS,
-               *STATE_COLUMNS, *DERIVED_COLUMNS]
+               *STATE_COLUMNS, *DERIVED_COLUMNS, *DEFORMATION_COLUMNS]
     for name in SUMMARY_OBSERVABLES:
         columns += [f"{name}_{field}" for field in STAT_FIELDS]
     return columns
@@ -108,6 +114,7 @@ def summarize_run(run: Run, transient: float = DEFAULT_TRANSIENT, method: str = 
     for column in STATE_COLUMNS:
         row[column] = run.scene_value(column, "")
     row["alpha"] = run_alpha(run)
+    row["aspect_deviation_max"] = aspect_deviation_max(run, steady)
     for name in SUMMARY_OBSERVABLES:
         values = steady_values(run, name, steady)
         stats = describe(values, method=method)
@@ -124,6 +131,16 @@ def run_alpha(run: Run) -> float:
     if run.scene_value("particles.shape", "sphere") != "dimer":
         return 1.0
     return float(run.scene_value("particles.aspect_ratio", float("nan")))
+
+
+def aspect_deviation_max(run: Run, steady: np.ndarray):
+    """Largest recorded max |alpha_meas/alpha - 1| over the steady records; "" without the series."""
+    series = run.series.get(ASPECT_DEVIATION_SERIES)
+    if series is None or run.n_records == 0:
+        return ""
+    values = np.asarray(series.value, dtype=float)[np.isin(series.step, run.step[steady])]
+    values = values[np.isfinite(values)]
+    return float(values.max()) if values.size else ""
 
 
 def steady_values(run: Run, name: str, steady: np.ndarray) -> np.ndarray:
@@ -230,6 +247,27 @@ def _ensemble(args) -> int:
     single = [r["runs"] for r in groups if r["n_runs"] < 2]
     if single:
         print(f"note: one run only (no seed error bar) for: {', '.join(single)}", file=sys.stderr)
+    return 0
+
+
+def _findings(args) -> int:
+    from . import findings, tables
+
+    rows = []
+    for path in args.csv:
+        rows += tables.read_rows(path)
+    if not rows:
+        raise ValueError("no rows in " + ", ".join(args.csv))
+    text = findings.markdown(findings.evaluate(rows, args.friction))
+    if args.out:
+        path = Path(args.out)
+        if path.exists() and not args.force:
+            raise ValueError(f"{path}: exists (pass --force to overwrite)")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8")
+        print(f"wrote {path}", file=sys.stderr)
+    else:
+        sys.stdout.write(text)
     return 0
 
 
@@ -461,6 +499,16 @@ def build_parser() -> argparse.ArgumentParser:
     ensemble.add_argument("--method", choices=("blocking", "tau"), default="blocking",
                           help="per-run error-bar estimator (default %(default)s)")
     ensemble.set_defaults(handler=_ensemble)
+
+    found = commands.add_parser(
+        "findings", help="the paper's findings checked against summary CSVs: a Markdown table "
+                         "of what was measured and a verdict for each (docs/paper.md)")
+    found.add_argument("csv", nargs="+", metavar="CSV", help="CSVs written by `summarize --csv`")
+    found.add_argument("--friction", type=float, default=0.5,
+                       help="contact.friction of the rows to use (default %(default)s, the paper's)")
+    found.add_argument("--out", metavar="FILE", help="write the table here instead of stdout")
+    found.add_argument("--force", action="store_true", help="overwrite --out if it exists")
+    found.set_defaults(handler=_findings)
 
     series = commands.add_parser("plot-series", help="eta_r, N1, N2 against strain")
     series.add_argument("run_dir", metavar="RUN_DIR")
