@@ -1,0 +1,61 @@
+#!/usr/bin/env bash
+# docs/paper.md from the paper-size sweeps: each sweep folder under RUNS (default runs/paper_size,
+# or unpacked from bench/data/paper_size/NAME.tar.xz where RUNS lacks it) is summarized (averages
+# after strain 3) into bench/data/paper_size/NAME.csv; the findings table of docs/paper.md is
+# rewritten from all those CSVs (`densus_analysis findings`), and the figures that the points
+# allow are drawn into docs/figures/paper_size_*.png.
+# Usage: scripts/paper_size_report.sh [--pack]   (--pack: also write NAME.tar.xz of each sweep,
+#        finished points without their checkpoint, for committing)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+RUNS=${RUNS:-runs/paper_size}
+DATA=bench/data/paper_size
+FIG=docs/figures
+TRANSIENT=3
+A="/usr/bin/python3 -m densus_analysis"
+export PYTHONPATH=$PWD/python MPLBACKEND=Agg
+mkdir -p "$RUNS" "$DATA"
+for saved in "$DATA"/*.tar.xz; do
+  [ -e "$saved" ] || continue
+  name=$(basename "$saved" .tar.xz)
+  [ -d "$RUNS/$name" ] || tar xJf "$saved" -C "$RUNS"
+done
+csvs=()
+for sweep in "$RUNS"/*/; do
+  sweep=${sweep%/}; name=$(basename "$sweep")
+  [ -f "$sweep/sweep.json" ] || continue
+  ls "$sweep"/*/trajectory.h5 > /dev/null 2>&1 || continue
+  $A summarize "$sweep" --transient $TRANSIENT --csv "$DATA/$name.csv"
+  csvs+=("$DATA/$name.csv")
+  if [ "${1:-}" = --pack ]; then
+    tar cJf "$DATA/$name.tar.xz" --exclude=checkpoint.bin --exclude=checkpoint.bin.tmp \
+      -C "$RUNS" "$name"
+  fi
+done
+[ ${#csvs[@]} -gt 0 ] || { echo "no paper-size sweep with runs under $RUNS" >&2; exit 2; }
+
+# The findings table replaces the block between the two markers of docs/paper.md.
+table=$(mktemp); trap 'rm -f "$table"' EXIT
+$A findings "${csvs[@]}" > "$table"
+/usr/bin/python3 - "$table" "${csvs[@]}" <<'EOF'
+import sys
+from pathlib import Path
+doc = Path("docs/paper.md")
+text = doc.read_text(encoding="utf-8")
+begin, end = "<!-- findings: begin -->", "<!-- findings: end -->"
+head, rest = text.split(begin, 1)
+_, tail = rest.split(end, 1)
+sources = ", ".join(f"`{c}`" for c in sys.argv[2:])
+block = (f"{begin}\n_Written by `scripts/paper_size_report.sh` from {sources}._\n\n"
+         + Path(sys.argv[1]).read_text(encoding="utf-8") + end)
+doc.write_text(head + block + tail, encoding="utf-8")
+EOF
+
+# Figures, each where its points exist (a figure that lacks its points says so and is skipped).
+draw() { "$@" 2> /dev/null || echo "skipped (points missing): ${*: -1}" >&2; }
+draw $A plot-flow-curve "${csvs[@]}" --out $FIG/paper_size_fig1_flow_curves.png
+draw $A plot-normal-stress-alpha "${csvs[@]}" --phi 0.5 --tau 0.2 --tau 100 --out $FIG/paper_size_fig4_N_alpha.png
+draw $A plot-mu-stress "${csvs[@]}" --out $FIG/paper_size_fig6_mu_stress.png
+draw $A plot-order "${csvs[@]}" --out $FIG/paper_size_fig8_lambda1.png
+draw $A plot-director "${csvs[@]}" --phi 0.5 --theta axial --out $FIG/paper_size_fig9_director.png
+echo "docs/paper.md: findings rewritten from ${csvs[*]}" >&2
