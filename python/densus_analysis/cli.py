@@ -258,7 +258,11 @@ def _findings(args) -> int:
         rows += tables.read_rows(path)
     if not rows:
         raise ValueError("no rows in " + ", ".join(args.csv))
-    text = findings.markdown(findings.evaluate(rows, args.friction))
+    table = findings.Table(rows, args.friction)
+    text = findings.markdown(findings.evaluate_table(table))
+    if table.unfinished:
+        print(f"note: {len(table.unfinished)} run(s) not finished, left out: "
+              f"{', '.join(table.unfinished)}", file=sys.stderr)
     if args.out:
         path = Path(args.out)
         if path.exists() and not args.force:

@@ -11,7 +11,8 @@ than `SIGNIFICANCE` combined standard errors; otherwise it cannot decide. Verdic
 - not decidable: the points exist but the differences are within the error bars;
 - not run: the state points the finding needs are not in the CSVs.
 
-Rows are filtered to stress-controlled runs at one friction coefficient (the paper's
+Only finished runs count (status completed, or jammed: docs/physics/jamming_detection.md); a
+run still going or stopped part-way is left out. Rows are filtered to stress-controlled runs at one friction coefficient (the paper's
 μ_p = 0.5 unless `friction` is given); several runs of one state point (seeds) are averaged,
 with the larger of the spread over seeds and the propagated single-run errors.
 """
@@ -100,7 +101,11 @@ class Table:
     def __init__(self, rows, friction: float = PAPER_FRICTION):
         self.points: dict = {}
         self.ignored = 0
+        self.unfinished = []  # runs still going or stopped part-way: their averages are not final
         for row in rows:
+            if row.get("status") not in ("completed", "jammed"):
+                self.unfinished.append(row.get("run", "?"))
+                continue
             if row.get("control.mode", "stress") != "stress" or not math.isclose(
                     number(row.get("contact.friction")), friction, abs_tol=1e-9):
                 self.ignored += 1
@@ -155,6 +160,7 @@ class Checks:
     passed: list = field(default_factory=list)
     failed: list = field(default_factory=list)
     undecided: list = field(default_factory=list)
+    missing: list = field(default_factory=list)  # parts of the statement whose points are not run
 
     def compare(self, label: str, z: float, expect_positive: bool = True) -> None:
         """A difference (as its z score) that the paper says is positive (or negative)."""
@@ -181,8 +187,10 @@ class Checks:
             if not self.undecided:
                 return NOT_RUN, "no comparison possible"
             return UNDECIDED, "; ".join(self.undecided)
-        if self.undecided:
-            return PARTLY, "undecided: " + "; ".join(self.undecided)
+        if self.undecided or self.missing:
+            return PARTLY, "; ".join(
+                ([f"undecided: {'; '.join(self.undecided)}"] if self.undecided else [])
+                + ([f"not run: {'; '.join(self.missing)}"] if self.missing else []))
         return REPRODUCED, f"{len(self.passed)} comparison(s), each beyond {SIGNIFICANCE:g}σ"
 
 
@@ -217,6 +225,10 @@ def thickening(t: Table) -> Outcome:
         measured.append(f"{_a(a)}: η_r {lo} (τ/σ_r = {lo_tau:g}) → {hi} ({hi_tau:g})"
                         + (f", minimum {low[1]} at {low[0]:g}" if low[0] not in (lo_tau, hi_tau) else ""))
         checks.compare(f"{_a(a)} thickening", z_score(hi, lo))
+        if lo_tau > TAU_LOW or hi_tau < TAU_HIGH:
+            checks.missing.append(f"{_a(a)} at τ/σ_r = "
+                                  + " and ".join(f"{x:g}" for x in (TAU_LOW, TAU_HIGH)
+                                                 if x not in (lo_tau, hi_tau)))
     return _outcome(measured, checks, f"needs two stresses at φ = {PHI_REF}")
 
 
@@ -224,7 +236,7 @@ def discontinuous(t: Table) -> Outcome:
     """S-shaped (γ̇ falls as τ rises, or the flow jams) above φ_c(α): ≈ 0.58 for α ≤ 1.5, between
     0.50 and 0.54 for α = 2; continuous below."""
     checks, measured = Checks(), []
-    for a in t.alphas():
+    for a in (a for a in t.alphas() if a > 1.0):  # the statement is about dimers
         for phi in t.phis(a):
             taus = sorted({k[2] for k in t.points if k[0] == a and k[1] == phi})
             if len(taus) < 2:
@@ -262,6 +274,9 @@ def viscosity_alpha(t: Table) -> Outcome:
             checks.compare(f"τ/σ_r = {tau:g}: spheres > α = 1.5", z_score(eta[1.0], eta[1.5]))
         if eta[2.0] is not None:
             checks.compare(f"τ/σ_r = {tau:g}: α = 2 > α = 1.5", z_score(eta[2.0], eta[1.5]))
+        for a in (1.0, 2.0):
+            if eta[a] is None:
+                checks.missing.append(f"{_a(a)} at τ/σ_r = {tau:g}")
     return _outcome(measured, checks, f"needs α = 1.5 and α = 1 or 2 at φ = {PHI_REF}")
 
 
@@ -360,6 +375,8 @@ def second_normal_difference(t: Table) -> Outcome:
         if lo is not None and hi is not None:
             checks.compare(f"{_a(a)}: N2/τ more negative when thickened", z_score(hi, lo),
                            expect_positive=False)
+        else:
+            checks.missing.append(f"{_a(a)} at τ/σ_r = {TAU_HIGH if hi is None else TAU_LOW:g}")
     return _outcome(measured, checks, f"needs τ/σ_r = {TAU_LOW:g} or {TAU_HIGH:g} at φ = {PHI_REF}")
 
 
@@ -419,6 +436,8 @@ def order_parameter(t: Table) -> Outcome:
             f"{e} ({tau:g})" for tau, e in ((TAU_LOW, lo), (TAU_HIGH, hi)) if e is not None))
         if lo is not None and hi is not None and a != 1.5:
             checks.compare(f"{_a(a)}: λ1 higher below thickening", z_score(lo, hi))
+        elif a != 1.5:
+            checks.missing.append(f"{_a(a)} at τ/σ_r = {TAU_HIGH if hi is None else TAU_LOW:g}")
     for tau in (TAU_LOW, TAU_HIGH):
         small, large = t.get(1.1, PHI_REF, tau, "lambda1"), t.get(2.0, PHI_REF, tau, "lambda1")
         if small is not None and large is not None:
@@ -449,6 +468,8 @@ def director(t: Table) -> Outcome:
                                expect_positive=False)
             elif a > 1.7 or tau == TAU_HIGH:
                 checks.compare(f"{_a(a)}, τ/σ_r = {tau:g}: in the shear plane", z_score(e, limit))
+        if a >= 1.5 and TAU_HIGH not in [tau for tau, _ in curve]:
+            checks.missing.append(f"{_a(a)} at τ/σ_r = {TAU_HIGH:g}")
         if theta is not None and a >= 1.5:
             checks.compare(f"{_a(a)}: θ > 0 at τ/σ_r = {TAU_HIGH:g}", z_score(theta, Estimate(0, 0)))
     return _outcome(measured, checks, f"needs dimers at φ = {PHI_REF}")
@@ -536,7 +557,10 @@ FINDINGS = (
 
 def evaluate(rows, friction: float = PAPER_FRICTION) -> list:
     """[(Finding, Outcome)] for every finding, from summary rows (dicts of strings)."""
-    table = Table(rows, friction)
+    return evaluate_table(Table(rows, friction))
+
+
+def evaluate_table(table: Table) -> list:
     return [(f, f.evaluate(table)) for f in FINDINGS]
 
 

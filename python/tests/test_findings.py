@@ -15,7 +15,7 @@ from pathlib import Path
 
 from densus_analysis import findings
 from densus_analysis.cli import main, summary_columns, write_csv
-from densus_analysis.findings import (NOT_REPRODUCED, NOT_RUN, REPRODUCED, UNDECIDED, Estimate,
+from densus_analysis.findings import (NOT_REPRODUCED, NOT_RUN, PARTLY, REPRODUCED, UNDECIDED, Estimate,
                                       Table, evaluate)
 
 ALPHAS = (1.0, 1.1, 1.2, 1.5, 2.0)
@@ -138,6 +138,22 @@ class TestWhatTheDataCannotSay(unittest.TestCase):
         self.assertTrue(all(v == NOT_RUN for v in verdicts(rows).values()))
         self.assertEqual(Table(rows).ignored, len(rows))
         self.assertTrue(all(v != NOT_RUN for v in verdicts(paper_world()).values()))
+
+
+    def test_a_statement_with_parts_not_run_is_partly_reproduced(self):
+        rows = [r for r in paper_world() if r["control.value"] in ("0.2", "1.0")]
+        found = verdicts(rows)
+        self.assertEqual(found["thickening"], PARTLY)  # only up to tau/sigma_r = 1
+        self.assertEqual(found["N2"], PARTLY)  # sign at 0.2, no thickened state to compare
+
+    def test_unfinished_runs_are_left_out(self):
+        rows = paper_world()
+        for row in rows:
+            if row["alpha"] == "2.0":
+                row["status"] = "unknown"  # still running: no summary.json yet
+        table = Table(rows)
+        self.assertEqual(len(table.unfinished), len(PHIS) * len(TAUS))
+        self.assertNotIn(2.0, table.alphas())
 
 
 class TestSeeds(unittest.TestCase):
