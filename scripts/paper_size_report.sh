@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # docs/paper.md from the paper-size sweeps: each sweep folder under RUNS (default runs/paper_size,
 # or unpacked from bench/data/paper_size/NAME.tar.xz where RUNS lacks it) is summarized (averages
-# after strain 3) into bench/data/paper_size/NAME.csv; the findings table of docs/paper.md is
+# after strain 3) into bench/data/paper_size/NAME.csv, and so are the committed spring seeds of
+# bench/data/spring_tau100_seeds; the findings table of docs/paper.md is
 # rewritten from all those CSVs (`densus_analysis findings`), and the figures that the points
 # allow are drawn into docs/figures/paper_size_*.png.
 # Usage: scripts/paper_size_report.sh [--pack]   (--pack: also write NAME.tar.xz of each sweep,
@@ -31,6 +32,12 @@ for sweep in "$RUNS"/*/; do
     tar cJf "$DATA/$name.tar.xz" --exclude=checkpoint.bin --exclude=checkpoint.bin.tmp \
       -C "$RUNS" "$name"
   fi
+done
+# Committed paper-size runs made for other questions: the spring seeds at alpha = 1.5,
+# tau/sigma_r = 100 (bench/RESULTS.md, the two bond models).
+for sweep in bench/data/spring_tau100_seeds; do
+  $A summarize "$sweep" --transient $TRANSIENT --csv "$DATA/$(basename "$sweep").csv"
+  csvs+=("$DATA/$(basename "$sweep").csv")
 done
 [ ${#csvs[@]} -gt 0 ] || { echo "no paper-size sweep with runs under $RUNS" >&2; exit 2; }
 
