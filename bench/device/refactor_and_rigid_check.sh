@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # A lean device call when device time is short: the CUDA tests (comparison oracle and the
 # parameterised instances), the GPU before/after throughput at N = 1000 (one run, 16 at once) and
-# N = 1e5, rigid against spring dimers on the GPU at tau/sigma_r = 1, and densus run of the rigid
+# N = 1e5, rigid against spring dimers on the GPU at tau/sigma_r = 1 and 100, and densus run of the rigid
 # scene on cuda and cpu to strain 0.5 (trajectories back for a record-by-record comparison).
 # Usage (device): bash bench/device/refactor_and_rigid_check.sh $OUT   (~6 minutes; LARGE=0: no N = 1e5)
 set -u
@@ -25,13 +25,16 @@ for build in base new; do
   pack
 done
 scene=scenes/dimers_alpha15_phi050.toml
-for bond in rigid spring; do
-  echo "## $bond tau=1 cuda 1 and 16 runs" >> "$out/dimers.log"
-  TP_LIMIT=60 tp $scene "${gpu[@]}" --set control.value=1 --set dimer.bond=\"$bond\" --threads 1 --warmup 20 \
-    --steps 150 --no-phase-timing --concurrent 1,16 >> "$out/dimers.log" 2>&1
+for tau in 1 100; do
+  for bond in rigid spring; do
+    echo "## $bond tau=$tau cuda 1 and 16 runs" >> "$out/dimers.log"
+    TP_LIMIT=60 tp $scene "${gpu[@]}" --set control.value=$tau --set dimer.bond=\"$bond\" --threads 1 \
+      --warmup 20 --steps 150 --no-phase-timing --concurrent 1,16 >> "$out/dimers.log" 2>&1
+  done
+  echo "## rigid tau=$tau cpu 2 threads" >> "$out/dimers.log"
+  TP_LIMIT=40 tp $scene --set control.value=$tau --set dimer.bond=\"rigid\" --threads 2 --warmup 10 \
+    --steps 40 --repeat 3 >> "$out/dimers.log" 2>&1
 done
-echo "## rigid tau=1 cpu 2 threads" >> "$out/dimers.log"
-TP_LIMIT=40 tp $scene --set control.value=1 --set dimer.bond=\"rigid\" --threads 2 --warmup 10 --steps 40 --repeat 3 >> "$out/dimers.log" 2>&1
 pack
 # The registry refuses rigid dimers on cuda until they have run on a GPU; a build with that
 # refusal lifted (.device/rigid/densus, when carried) runs the cuda side of this check.
