@@ -21,12 +21,21 @@ for saved in "$DATA"/*.tar.xz; do
   name=$(basename "$saved" .tar.xz)
   [ -d "$RUNS/$name" ] || tar xJf "$saved" -C "$RUNS"
 done
+# The points of a sweep that have finished (completed, or jammed): a running or stopped point's
+# averages are not final, and it is left out of the CSV.
+finished() {
+  for d in "$1"/*/; do
+    grep -qsE '"status": *"(completed|jammed)"' "$d/summary.json" && echo "${d%/}"
+  done
+  return 0
+}
 csvs=()
 for sweep in "$RUNS"/*/; do
   sweep=${sweep%/}; name=$(basename "$sweep")
   [ -f "$sweep/sweep.json" ] || continue
-  ls "$sweep"/*/trajectory.h5 > /dev/null 2>&1 || continue
-  $A summarize "$sweep" --transient $TRANSIENT --csv "$DATA/$name.csv"
+  mapfile -t dirs < <(finished "$sweep")
+  [ ${#dirs[@]} -gt 0 ] || { rm -f "$DATA/$name.csv"; continue; }
+  $A summarize "${dirs[@]}" --transient $TRANSIENT --csv "$DATA/$name.csv"
   csvs+=("$DATA/$name.csv")
   if [ "${1:-}" = --pack ]; then
     tar cJf "$DATA/$name.tar.xz" --exclude=checkpoint.bin --exclude=checkpoint.bin.tmp \

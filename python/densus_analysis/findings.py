@@ -229,6 +229,11 @@ def thickening(t: Table) -> Outcome:
             checks.missing.append(f"{_a(a)} at τ/σ_r = "
                                   + " and ".join(f"{x:g}" for x in (TAU_LOW, TAU_HIGH)
                                                  if x not in (lo_tau, hi_tau)))
+    seen = [a for a in t.alphas() if len(t.curve(a, PHI_REF, "eta_r")) >= 2]
+    if 1.0 not in seen:
+        checks.missing.append("spheres")
+    if not any(a > 1.0 for a in seen):
+        checks.missing.append("dimers")
     return _outcome(measured, checks, f"needs two stresses at φ = {PHI_REF}")
 
 
@@ -347,6 +352,7 @@ def first_normal_difference(t: Table) -> Outcome:
     for a in (1.1, 1.2, 1.5):
         curve = t.curve(a, PHI_REF, "N1_tau")
         if not curve:
+            checks.missing.append(_a(a))
             continue
         measured.append(f"{_a(a)}: N1/τ " + ", ".join(f"{e} ({tau:g})" for tau, e in curve))
         for tau, e in curve:
@@ -356,6 +362,8 @@ def first_normal_difference(t: Table) -> Outcome:
     if e is not None:
         measured.append(f"α = 2, τ/σ_r = {TAU_HIGH:g}: N1/τ {e}")
         checks.compare("α = 2 thickened: N1 > 0", z_score(e, Estimate(0.0, 0.0)))
+    else:
+        checks.missing.append(f"α = 2 at τ/σ_r = {TAU_HIGH:g}")
     return _outcome(measured, checks, f"needs dimers at φ = {PHI_REF}")
 
 
@@ -431,6 +439,7 @@ def order_parameter(t: Table) -> Outcome:
     for a in DIMER_ALPHAS:
         lo, hi = t.get(a, PHI_REF, TAU_LOW, "lambda1"), t.get(a, PHI_REF, TAU_HIGH, "lambda1")
         if lo is None and hi is None:
+            checks.missing.append(_a(a))
             continue
         measured.append(f"{_a(a)}: λ1 " + ", ".join(
             f"{e} ({tau:g})" for tau, e in ((TAU_LOW, lo), (TAU_HIGH, hi)) if e is not None))
@@ -457,6 +466,7 @@ def director(t: Table) -> Outcome:
     for a in DIMER_ALPHAS:
         curve = t.curve(a, PHI_REF, "varphi")
         if not curve:
+            checks.missing.append(_a(a))
             continue
         text = ", ".join(f"{e} ({tau:g})" for tau, e in curve)
         theta = t.get(a, PHI_REF, TAU_HIGH, "theta_axial")
@@ -468,8 +478,9 @@ def director(t: Table) -> Outcome:
                                expect_positive=False)
             elif a > 1.7 or tau == TAU_HIGH:
                 checks.compare(f"{_a(a)}, τ/σ_r = {tau:g}: in the shear plane", z_score(e, limit))
-        if a >= 1.5 and TAU_HIGH not in [tau for tau, _ in curve]:
-            checks.missing.append(f"{_a(a)} at τ/σ_r = {TAU_HIGH:g}")
+        for tau in (TAU_LOW, TAU_HIGH):
+            if a >= 1.5 and tau not in [x for x, _ in curve]:
+                checks.missing.append(f"{_a(a)} at τ/σ_r = {tau:g}")
         if theta is not None and a >= 1.5:
             checks.compare(f"{_a(a)}: θ > 0 at τ/σ_r = {TAU_HIGH:g}", z_score(theta, Estimate(0, 0)))
     return _outcome(measured, checks, f"needs dimers at φ = {PHI_REF}")

@@ -129,7 +129,7 @@ class TestWhatTheDataCannotSay(unittest.TestCase):
         found = verdicts(rows)
         for name in ("viscosity_alpha", "N1", "lambda1", "director", "rigidity", "mu_c1"):
             self.assertEqual(found[name], NOT_RUN, name)
-        self.assertEqual(found["thickening"], REPRODUCED)
+        self.assertEqual(found["thickening"], PARTLY)  # spheres thicken; dimers not run
 
     def test_other_friction_and_rate_control_are_left_out(self):
         rows = paper_world()
