@@ -11,6 +11,10 @@ than `SIGNIFICANCE` combined standard errors; otherwise it cannot decide. Verdic
 - not decidable: the points exist but the differences are within the error bars;
 - not run: the state points the finding needs are not in the CSVs.
 
+A verdict that rests on a point with one run whose blocking error bar has not converged (the
+series is short for its correlation time, so the error bar may be too small) is marked
+"(provisional)": more seeds or longer runs settle it.
+
 Only finished runs count (status completed, or jammed: docs/physics/jamming_detection.md); a
 run still going or stopped part-way is left out. Rows are filtered to stress-controlled runs at one friction coefficient (the paper's
 μ_p = 0.5 unless `friction` is given); several runs of one state point (seeds) are averaged,
@@ -37,10 +41,13 @@ REPRODUCED, NOT_REPRODUCED, PARTLY, UNDECIDED, NOT_RUN = (
 
 @dataclass(frozen=True)
 class Estimate:
-    """A steady-state mean and its standard error."""
+    """A steady-state mean and its standard error. settled: the error comes from several seeds
+    or from single-run error bars whose blocking analysis converged; otherwise it may be too
+    small (a series short for its correlation time) and a verdict resting on it is provisional."""
 
     value: float
     err: float
+    settled: bool = True
 
     def __str__(self) -> str:
         return _fmt(self.value, self.err)
@@ -83,7 +90,8 @@ class Point:
         if not np.isfinite(errs).all():
             propagated = math.nan
         spread = float(np.std(means, ddof=1) / math.sqrt(n)) if n > 1 else 0.0
-        return Estimate(float(means.mean()), max(propagated, spread))
+        converged = all(r.get(f"{name}_converged") in ("1", 1, True) for r in self.rows)
+        return Estimate(float(means.mean()), max(propagated, spread), settled=n > 1 or converged)
 
     def largest(self, column: str) -> Optional[float]:
         values = [number(r.get(column)) for r in self.rows]
@@ -102,6 +110,7 @@ class Table:
         self.points: dict = {}
         self.ignored = 0
         self.unfinished = []  # runs still going or stopped part-way: their averages are not final
+        self.unsettled: set = set()  # points read with an unconverged single-run error bar
         for row in rows:
             if row.get("status") not in ("completed", "jammed"):
                 self.unfinished.append(row.get("run", "?"))
@@ -120,7 +129,10 @@ class Table:
 
     def get(self, alpha: float, phi: float, tau: float, name: str) -> Optional[Estimate]:
         point = self.points.get((_key(alpha), _key(phi), _key(tau)))
-        return point.estimate(name) if point else None
+        estimate = point.estimate(name) if point else None
+        if estimate is not None and not estimate.settled:
+            self.unsettled.add((alpha, phi, tau))
+        return estimate
 
     def is_jammed(self, alpha: float, phi: float, tau: float) -> bool:
         point = self.points.get((_key(alpha), _key(phi), _key(tau)))
@@ -572,7 +584,18 @@ def evaluate(rows, friction: float = PAPER_FRICTION) -> list:
 
 
 def evaluate_table(table: Table) -> list:
-    return [(f, f.evaluate(table)) for f in FINDINGS]
+    """Each finding's outcome; one that read points whose only error bars are unconverged
+    single-run ones says so: its verdict is provisional (seeds or longer runs settle it)."""
+    results = []
+    for finding in FINDINGS:
+        table.unsettled = set()
+        outcome = finding.evaluate(table)
+        if table.unsettled and outcome.verdict in (REPRODUCED, NOT_REPRODUCED, PARTLY):
+            outcome.verdict += " (provisional)"
+            outcome.reason += (f"; provisional: {len(table.unsettled)} point(s) from one run whose "
+                               "error bar has not converged (it may be too small)")
+        results.append((finding, outcome))
+    return results
 
 
 def markdown(results) -> str:

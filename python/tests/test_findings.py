@@ -57,6 +57,7 @@ def paper_row(a: float, phi: float, tau: float, relative_err: float = 0.01) -> d
     for name, value in values.items():
         err = abs(value) * relative_err if name in ("eta_r", "shear_rate") else 0.005 * relative_err / 0.01
         row[f"{name}_mean"], row[f"{name}_err"] = str(value), str(err)
+        row[f"{name}_converged"] = "1"
     return row
 
 
@@ -154,6 +155,18 @@ class TestWhatTheDataCannotSay(unittest.TestCase):
         table = Table(rows)
         self.assertEqual(len(table.unfinished), len(PHIS) * len(TAUS))
         self.assertNotIn(2.0, table.alphas())
+
+
+    def test_unconverged_single_runs_make_a_verdict_provisional(self):
+        rows = paper_world()
+        for row in rows:
+            row["eta_r_converged"] = "0"
+        found = verdicts(rows)
+        self.assertEqual(found["viscosity_alpha"], REPRODUCED + " (provisional)")
+        self.assertEqual(found["N2"], REPRODUCED)  # reads no eta_r
+        # two seeds of every point: the spread settles the error bar
+        found = verdicts(rows + [dict(r) for r in rows])
+        self.assertEqual(found["viscosity_alpha"], REPRODUCED)
 
 
 class TestSeeds(unittest.TestCase):
