@@ -36,6 +36,7 @@ STATE_COLUMNS = (
     "particles.shape",
     "particles.aspect_ratio",
     "dimer.bond",
+    "compat.dimer_stress_double_count",
 )
 # Derived state column: the aspect ratio, 1 for spheres (whose resolved scene still carries
 # the default particles.aspect_ratio).

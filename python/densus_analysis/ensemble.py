@@ -21,6 +21,7 @@ GROUP_COLUMNS = (
     "particles.shape",
     "alpha",
     "dimer.bond",
+    "compat.dimer_stress_double_count",
 )
 
 

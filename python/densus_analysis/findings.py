@@ -16,9 +16,11 @@ series is short for its correlation time, so the error bar may be too small) is 
 "(provisional)": more seeds or longer runs settle it.
 
 Only finished runs count (status completed, or jammed: docs/physics/jamming_detection.md); a
-run still going or stopped part-way is left out. Rows are filtered to stress-controlled runs at one friction coefficient (the paper's
-μ_p = 0.5 unless `friction` is given); several runs of one state point (seeds) are averaged,
-with the larger of the spread over seeds and the propagated single-run errors.
+run still going or stopped part-way is left out. Rows are filtered to stress-controlled runs at
+one friction coefficient (the paper's μ_p = 0.5 unless `friction` is given) with each dimer
+bond's stress counted once (runs with the reference code's compat.dimer_stress_double_count
+are another model and are left out); several runs of one state point (seeds) are averaged, with
+the larger of the spread over seeds and the propagated single-run errors.
 """
 
 from __future__ import annotations
@@ -115,7 +117,8 @@ class Table:
             if row.get("status") not in ("completed", "jammed"):
                 self.unfinished.append(row.get("run", "?"))
                 continue
-            if row.get("control.mode", "stress") != "stress" or not math.isclose(
+            if str(row.get("compat.dimer_stress_double_count", "")).lower() in ("true", "1") \
+                    or row.get("control.mode", "stress") != "stress" or not math.isclose(
                     number(row.get("contact.friction")), friction, abs_tol=1e-9):
                 self.ignored += 1
                 continue

@@ -140,6 +140,12 @@ class TestWhatTheDataCannotSay(unittest.TestCase):
         self.assertEqual(Table(rows).ignored, len(rows))
         self.assertTrue(all(v != NOT_RUN for v in verdicts(paper_world()).values()))
 
+    def test_the_reference_codes_double_counted_bond_stress_is_another_model(self):
+        rows = paper_world()
+        for row in rows:
+            row["compat.dimer_stress_double_count"] = "True"
+        self.assertEqual(Table(rows).ignored, len(rows))
+
 
     def test_a_statement_with_parts_not_run_is_partly_reproduced(self):
         rows = [r for r in paper_world() if r["control.value"] in ("0.2", "1.0")]
