@@ -5,8 +5,8 @@
 # bench/data/spring_tau100_seeds; the findings table of docs/paper.md is
 # rewritten from all those CSVs (`densus_analysis findings`), and the figures that the points
 # allow are drawn into docs/figures/paper_size_*.png.
-# Usage: scripts/paper_size_report.sh [--pack]   (--pack: also write NAME.tar.xz of each sweep,
-#        finished points without their checkpoint, for committing)
+# Usage: scripts/paper_size_report.sh [--pack]   (--pack: also write NAME.tar.xz of each sweep
+#        for committing: finished points without their checkpoint, stopped ones with it)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 RUNS=${RUNS:-runs/paper_size}
@@ -38,8 +38,11 @@ for sweep in "$RUNS"/*/; do
   $A summarize "${dirs[@]}" --transient $TRANSIENT --csv "$DATA/$name.csv"
   csvs+=("$DATA/$name.csv")
   if [ "${1:-}" = --pack ]; then
-    tar cJf "$DATA/$name.tar.xz" --exclude=checkpoint.bin --exclude=checkpoint.bin.tmp \
-      -C "$RUNS" "$name"
+    # A finished point needs no checkpoint; a stopped one keeps its own, to continue from.
+    excludes=$(mktemp)
+    for d in "${dirs[@]}"; do echo "$name/$(basename "$d")/checkpoint.bin"; done > "$excludes"
+    tar cJf "$DATA/$name.tar.xz" --exclude-from="$excludes" --exclude='*.tmp' -C "$RUNS" "$name"
+    rm -f "$excludes"
   fi
 done
 # Committed paper-size runs made for other questions: the spring seeds at alpha = 1.5,
