@@ -200,7 +200,8 @@ class Checks:
             return NOT_REPRODUCED, "against the paper: " + "; ".join(self.failed)
         if not self.passed:
             if not self.undecided:
-                return NOT_RUN, "no comparison possible"
+                return NOT_RUN, ("not run: " + "; ".join(self.missing)) if self.missing \
+                    else "no comparison possible"
             return UNDECIDED, "; ".join(self.undecided)
         if self.undecided or self.missing:
             return PARTLY, "; ".join(
@@ -329,6 +330,10 @@ def phi_j0(t: Table) -> Outcome:
         checks.compare("φ_J^0(1.2) > φ_J^0(spheres)", z_score(fits[1.2], fits[1.0]))
     if 1.5 in fits and 2.0 in fits:
         checks.compare("φ_J^0(2) < φ_J^0(1.5)", z_score(fits[2.0], fits[1.5]), expect_positive=False)
+    if 1.0 in fits and 1.5 in fits:  # the broad maximum: α = 1.5 above spheres too
+        checks.compare("φ_J^0(1.5) > φ_J^0(spheres)", z_score(fits[1.5], fits[1.0]))
+    checks.missing += [f"φ_J^0 of {_a(a)} (three φ at τ/σ_r = {TAU_LOW:g})"
+                       for a in (1.0, 1.2, 1.5, 2.0) if a not in fits]
     return _outcome(measured, checks, f"needs three φ per α at τ/σ_r = {TAU_LOW:g}")
 
 
