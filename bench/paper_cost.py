@@ -8,7 +8,7 @@ run of a data set, steps per strain = the measured value at the nearest measured
 of the same bond model, interpolated linearly in log τ between measured stresses (constant
 beyond them), times a volume-fraction factor measured at the lowest measured stress (φ ratio
 to φ = 0.5, interpolated linearly in φ, extrapolated from the last two measured fractions,
-at least 1).
+at least 1; that of spheres for a bond model measured at one φ only).
 
     /usr/bin/python3 bench/paper_cost.py RUN_DIR_OR_SWEEP_DIR ... \\
         [--gpu-ms-spheres 0.384] [--gpu-ms-dimers 0.62] [--strain 20]
@@ -96,8 +96,15 @@ class StepModel:
         steps = [self._mean([p for p in rows if p["tau"] == t]) for t in taus]
         return _interp(math.log(tau), [math.log(t) for t in taus], steps)
 
-    def phi_factor(self, bond: str, phi: float) -> float:
+    def phi_source(self, bond: str) -> str:
+        """The bond model whose φ dependence is used: its own where two fractions are measured
+        at its lowest stress, else that of spheres."""
         rows = [p for p in self.points if p["bond"] == bond]
+        low = min((p["tau"] for p in rows), default=None)
+        return bond if len({p["phi"] for p in rows if p["tau"] == low}) >= 2 else "sphere"
+
+    def phi_factor(self, bond: str, phi: float) -> float:
+        rows = [p for p in self.points if p["bond"] == self.phi_source(bond)]
         low = min((p["tau"] for p in rows), default=None)
         rows = [p for p in rows if p["tau"] == low]
         ref = [p for p in rows if math.isclose(p["phi"], 0.5)]
@@ -147,8 +154,8 @@ def main(argv=None) -> int:
               f"| `{p['run']}` |")
     model = StepModel([p for p in points if p["friction"] > 0])
     print()
-    print("| data set (examples/paper) | bond | runs | mean steps per strain | steps in all | H100 hours |")
-    print("|---|---|---|---|---|---|")
+    print("| data set (examples/paper) | bond | runs | mean steps per strain | steps in all | H100 hours | φ dependence from |")
+    print("|---|---|---|---|---|---|---|")
     hours_of = {}
     for name in DATA_SETS:
         runs = data_set_runs(name)
@@ -157,13 +164,13 @@ def main(argv=None) -> int:
             try:
                 steps = [model.steps(bond, a, phi, tau) for a, phi, tau in runs]
             except ValueError as error:
-                print(f"| {name}.toml | {bond} | {len(runs)} | — | — | — ({error}) |")
+                print(f"| {name}.toml | {bond} | {len(runs)} | — | — | — ({error}) | |")
                 continue
             ms = args.gpu_ms_spheres if bond == "sphere" else args.gpu_ms_dimers
             all_steps = sum(steps) * args.strain
             hours_of[name, bond] = all_steps * ms / 1e3 / 3600
             print(f"| {name}.toml | {bond} | {len(runs)} | {sum(steps) / len(steps):.0f} "
-                  f"| {all_steps / 1e6:.1f} M | {hours_of[name, bond]:.1f} |")
+                  f"| {all_steps / 1e6:.1f} M | {hours_of[name, bond]:.1f} | {model.phi_source(bond)} |")
     rest = hours_of.get(("spheres", "sphere"), 0.0) + hours_of.get(("frictionless", "spring"), 0.0)
     for bond in ("spring", "rigid"):
         if ("dimers", bond) in hours_of:
