@@ -197,7 +197,8 @@ class Checks:
 
     def verdict(self) -> tuple:
         if self.failed:
-            return NOT_REPRODUCED, "against the paper: " + "; ".join(self.failed)
+            return NOT_REPRODUCED, "against the paper: " + "; ".join(self.failed) + (
+                f"; with the paper: {'; '.join(self.passed)}" if self.passed else "")
         if not self.passed:
             if not self.undecided:
                 return NOT_RUN, ("not run: " + "; ".join(self.missing)) if self.missing \
@@ -467,10 +468,12 @@ def order_parameter(t: Table) -> Outcome:
             checks.compare(f"{_a(a)}: λ1 higher below thickening", z_score(lo, hi))
         elif a != 1.5:
             checks.missing.append(f"{_a(a)} at τ/σ_r = {TAU_HIGH if hi is None else TAU_LOW:g}")
-    for tau in (TAU_LOW, TAU_HIGH):
-        small, large = t.get(1.1, PHI_REF, tau, "lambda1"), t.get(2.0, PHI_REF, tau, "lambda1")
-        if small is not None and large is not None:
-            checks.compare(f"τ/σ_r = {tau:g}: λ1(2) > λ1(1.1)", z_score(large, small))
+    for tau in (TAU_LOW, TAU_HIGH):  # more order at larger α: the extreme α measured
+        have = [a for a in DIMER_ALPHAS if t.get(a, PHI_REF, tau, "lambda1") is not None]
+        if len(have) >= 2:
+            lo_a, hi_a = have[0], have[-1]
+            checks.compare(f"τ/σ_r = {tau:g}: λ1({hi_a:g}) > λ1({lo_a:g})",
+                           z_score(t.get(hi_a, PHI_REF, tau, "lambda1"), t.get(lo_a, PHI_REF, tau, "lambda1")))
     return _outcome(measured, checks, f"needs dimers at τ/σ_r = {TAU_LOW:g} and {TAU_HIGH:g}")
 
 
