@@ -22,8 +22,9 @@ ALPHAS = (1.0, 1.1, 1.2, 1.5, 2.0)
 PHIS = (0.45, 0.50, 0.54)
 TAUS = (0.2, 1.0, 10.0, 100.0)
 # Frictionless and frictional jamming fractions with the paper's shape in alpha.
-PHI_J0 = {1.0: 0.58, 1.1: 0.60, 1.2: 0.62, 1.5: 0.62, 2.0: 0.60}
-PHI_J1 = {1.0: 0.56, 1.1: 0.565, 1.2: 0.57, 1.5: 0.565, 2.0: 0.55}
+# Frictional: a weaker maximum, at alpha = 1.5, so that eta_r falls from 1 to 1.5 at every stress.
+PHI_J0 = {1.0: 0.58, 1.1: 0.60, 1.2: 0.62, 1.5: 0.63, 2.0: 0.60}
+PHI_J1 = {1.0: 0.56, 1.1: 0.562, 1.2: 0.565, 1.5: 0.57, 2.0: 0.55}
 
 
 def frictional_share(tau: float) -> float:
