@@ -6,7 +6,8 @@ not of the hardware, so the finished points of any backend measure them; the GPU
 comes from the GPU throughput measurements of bench/RESULTS.md (given as arguments). For each
 run of a data set, steps per strain = the measured value at the nearest measured aspect ratio
 of the same bond model, interpolated linearly in log τ between measured stresses (constant
-beyond them), times a volume-fraction factor measured at the lowest measured stress (φ ratio
+beyond them; an α measured at one stress takes the stress dependence of the nearest α measured
+at several, scaled to its own value), times a volume-fraction factor measured at the lowest measured stress (φ ratio
 to φ = 0.5, interpolated linearly in φ, extrapolated from the last two measured fractions,
 at least 1; that of spheres for a bond model measured at one φ only).
 
@@ -86,15 +87,25 @@ class StepModel:
     def _mean(self, rows) -> float:
         return sum(r["steps_per_strain"] for r in rows) / len(rows)
 
+    def _curve(self, rows) -> tuple:
+        taus = sorted({p["tau"] for p in rows})
+        return [math.log(t) for t in taus], [self._mean([p for p in rows if p["tau"] == t]) for t in taus]
+
     def at_phi_ref(self, bond: str, alpha: float, tau: float) -> float:
+        """At φ = 0.5: the nearest measured α's own value at its lowest stress, carried to τ by
+        the stress dependence of the nearest α measured at several stresses."""
         rows = [p for p in self.points if p["bond"] == bond and math.isclose(p["phi"], 0.5)]
         if not rows:
             raise ValueError(f"no measured {bond} point at phi = 0.5")
-        nearest = min({p["alpha"] for p in rows}, key=lambda a: (abs(a - alpha), -a))
-        rows = [p for p in rows if p["alpha"] == nearest]
-        taus = sorted({p["tau"] for p in rows})
-        steps = [self._mean([p for p in rows if p["tau"] == t]) for t in taus]
-        return _interp(math.log(tau), [math.log(t) for t in taus], steps)
+        def nearest(alphas):
+            return min(alphas, key=lambda a: (abs(a - alpha), -a))
+        own = [p for p in rows if p["alpha"] == nearest({p["alpha"] for p in rows})]
+        shaped = {p["alpha"] for p in rows if len({q["tau"] for q in rows if q["alpha"] == p["alpha"]}) >= 2}
+        xs, ys = self._curve(own)
+        if not shaped or len(xs) >= 2:
+            return _interp(math.log(tau), xs, ys)
+        rx, ry = self._curve([p for p in rows if p["alpha"] == nearest(shaped)])
+        return ys[0] * _interp(math.log(tau), rx, ry) / _interp(xs[0], rx, ry)
 
     def phi_source(self, bond: str) -> str:
         """The bond model whose φ dependence is used: its own where two fractions are measured
@@ -124,12 +135,18 @@ class StepModel:
 
 def data_set_runs(name: str) -> list:
     """[(alpha, phi, tau)] of one examples/paper sweep file."""
-    spec = tomllib.loads((REPO / "examples" / "paper" / f"{name}.toml").read_text())
-    vary = spec["sweep"]["vary"]
-    base = spec["sweep"].get("set", {})
-    alphas = vary.get("particles.aspect_ratio", [base.get("particles.aspect_ratio", 1.0 if name == "spheres" else 1.5)])
-    phis = vary.get("particles.phi", [base.get("particles.phi", 0.5)])
-    taus = vary.get("control.value", [base.get("control.value", 1.0)])
+    path = REPO / "examples" / "paper" / f"{name}.toml"
+    spec = tomllib.loads(path.read_text())
+    vary, fixed = spec["sweep"]["vary"], spec["sweep"].get("set", {})
+    base = tomllib.loads((path.parent / spec["sweep"]["base"]).read_text())
+
+    def values(key: str, default):
+        table, field_ = key.split(".")
+        return vary.get(key, [fixed.get(key, base.get(table, {}).get(field_, default))])
+
+    dimer = base.get("particles", {}).get("shape", "sphere") == "dimer"
+    alphas = values("particles.aspect_ratio", 1.5) if dimer else [1.0]
+    phis, taus = values("particles.phi", 0.5), values("control.value", 1.0)
     return list(product(alphas, phis, taus))
 
 
