@@ -4,7 +4,8 @@
 # after strain 3) into bench/data/paper_size/NAME.csv, and so are the committed spring seeds of
 # bench/data/spring_tau100_seeds; the findings table of docs/paper.md is
 # rewritten from all those CSVs (`densus_analysis findings`), and the figures that the points
-# allow are drawn into docs/figures/paper_size_*.png.
+# allow are drawn into docs/figures/paper_size_*.png; bench/RESULTS.md gets the measured steps per
+# strain of every finished point and the projected GPU cost of the paper (bench/paper_cost.py).
 # Usage: scripts/paper_size_report.sh [--pack]   (--pack: also write NAME.tar.xz of each sweep
 #        for committing: finished points without their checkpoint, stopped ones with it)
 set -euo pipefail
@@ -53,22 +54,29 @@ for sweep in bench/data/spring_tau100_seeds; do
 done
 [ ${#csvs[@]} -gt 0 ] || { echo "no paper-size sweep with runs under $RUNS" >&2; exit 2; }
 
-# The findings table replaces the block between the two markers of docs/paper.md.
-table=$(mktemp); trap 'rm -f "$table"' EXIT
-$A findings "${csvs[@]}" > "$table"
-/usr/bin/python3 - "$table" "${csvs[@]}" <<'EOF'
+# The findings table replaces the block between the two markers of docs/paper.md, the measured
+# steps and the projected cost of the paper the block of bench/RESULTS.md.
+splice() {  # FILE MARKER CONTENT_FILE SOURCE...: replace what lies between "<!-- MARKER: begin/end -->"
+  /usr/bin/python3 - "$@" <<'EOF'
 import sys
 from pathlib import Path
-doc = Path("docs/paper.md")
+doc, marker, content = Path(sys.argv[1]), sys.argv[2], Path(sys.argv[3])
 text = doc.read_text(encoding="utf-8")
-begin, end = "<!-- findings: begin -->", "<!-- findings: end -->"
+begin, end = f"<!-- {marker}: begin -->", f"<!-- {marker}: end -->"
 head, rest = text.split(begin, 1)
 _, tail = rest.split(end, 1)
-sources = ", ".join(f"`{c}`" for c in sys.argv[2:])
+sources = ", ".join(f"`{c}`" for c in sys.argv[4:])
 block = (f"{begin}\n_Written by `scripts/paper_size_report.sh` from {sources}._\n\n"
-         + Path(sys.argv[1]).read_text(encoding="utf-8") + end)
+         + content.read_text(encoding="utf-8") + end)
 doc.write_text(head + block + tail, encoding="utf-8")
 EOF
+}
+table=$(mktemp); trap 'rm -f "$table"' EXIT
+$A findings "${csvs[@]}" > "$table"
+splice docs/paper.md findings "$table" "${csvs[@]}"
+/usr/bin/python3 bench/paper_cost.py "$RUNS" bench/data/spring_tau100_seeds > "$table"
+splice bench/RESULTS.md "paper cost" "$table" "the summary.json of the finished points under $RUNS" \
+  bench/data/spring_tau100_seeds
 
 # Figures, each where its points exist (a figure that lacks its points says so and is skipped).
 draw() { "$@" 2> /dev/null || echo "skipped (points missing): ${*: -1}" >&2; }
