@@ -47,6 +47,8 @@ def measured_points(paths) -> list:
             if info.get("info", {}).get("status") != "completed":
                 continue
             scene = (summary.parent / "scene.toml").read_text(encoding="utf-8")
+            if scene_value(scene, "compat", "dimer_stress_double_count", False):
+                continue  # the reference's bond stress: another model, not one of the paper's sets
             dimer = scene_value(scene, "particles", "shape", "sphere") == "dimer"
             values = info["values"]
             out.append({
