@@ -7,9 +7,10 @@ comes from the GPU throughput measurements of bench/RESULTS.md (given as argumen
 run of a data set, steps per strain = the measured value at the nearest measured aspect ratio
 of the same bond model, interpolated linearly in log τ between measured stresses (constant
 beyond them; an α measured at one stress takes the stress dependence of the nearest α measured
-at several, scaled to its own value), times a volume-fraction factor measured at the lowest measured stress (φ ratio
-to φ = 0.5, interpolated linearly in φ, extrapolated from the last two measured fractions,
-at least 1; that of spheres for a bond model measured at one φ only).
+at several, scaled to its own value), times a volume-fraction factor measured at the lowest
+measured stress (φ ratio to φ = 0.5, interpolated linearly in φ, extrapolated from the last two
+measured fractions, at least 1; that of spheres for a bond model measured at one φ only). Give
+it runs at the paper's sizes (1000 spheres, 500 dimers): the size is not looked at.
 
     /usr/bin/python3 bench/paper_cost.py RUN_DIR_OR_SWEEP_DIR ... \\
         [--gpu-ms-spheres 0.384] [--gpu-ms-dimers 0.62] [--strain 20]

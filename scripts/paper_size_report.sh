@@ -78,11 +78,16 @@ splice docs/paper.md findings "$table" "${csvs[@]}"
 splice bench/RESULTS.md "paper cost" "$table" "the summary.json of the finished points under $RUNS" \
   bench/data/spring_tau100_seeds
 
-# Figures, each where its points exist (a figure that lacks its points says so and is skipped).
-draw() { "$@" 2> /dev/null || echo "skipped (points missing): ${*: -1}" >&2; }
-draw $A plot-flow-curve "${csvs[@]}" --out $FIG/paper_size_fig1_flow_curves.png
-draw $A plot-normal-stress-alpha "${csvs[@]}" --phi 0.5 --tau 0.2 --tau 100 --out $FIG/paper_size_fig4_N_alpha.png
-draw $A plot-mu-stress "${csvs[@]}" --out $FIG/paper_size_fig6_mu_stress.png
-draw $A plot-order "${csvs[@]}" --out $FIG/paper_size_fig8_lambda1.png
-draw $A plot-director "${csvs[@]}" --phi 0.5 --theta axial --out $FIG/paper_size_fig9_director.png
+# Figures, each where its points exist (one that cannot be drawn says why and is skipped), of the
+# paper's model only: the reference's double-counted bond stress is left out, as in the findings.
+draw() {
+  local why
+  why=$("$@" 2>&1 > /dev/null) || echo "skipped ${*: -1}: ${why##*$'\n'}" >&2
+}
+paper=(--where compat.dimer_stress_double_count=0 --where dimer.bond=spring)
+draw $A plot-flow-curve "${csvs[@]}" "${paper[@]}" --out $FIG/paper_size_fig1_flow_curves.png
+draw $A plot-normal-stress-alpha "${csvs[@]}" "${paper[@]}" --phi 0.5 --tau 0.2 --tau 100 --out $FIG/paper_size_fig4_N_alpha.png
+draw $A plot-mu-stress "${csvs[@]}" "${paper[@]}" --out $FIG/paper_size_fig6_mu_stress.png
+draw $A plot-order "${csvs[@]}" "${paper[@]}" --out $FIG/paper_size_fig8_lambda1.png
+draw $A plot-director "${csvs[@]}" "${paper[@]}" --phi 0.5 --theta axial --out $FIG/paper_size_fig9_director.png
 echo "docs/paper.md: findings rewritten from ${csvs[*]}" >&2

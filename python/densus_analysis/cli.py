@@ -259,7 +259,7 @@ def _findings(args) -> int:
         rows += tables.read_rows(path)
     if not rows:
         raise ValueError("no rows in " + ", ".join(args.csv))
-    table = findings.Table(rows, args.friction)
+    table = findings.Table(rows, args.friction, args.bond)
     text = findings.markdown(findings.evaluate_table(table))
     if table.unfinished:
         print(f"note: {len(table.unfinished)} run(s) not finished, left out: "
@@ -511,6 +511,8 @@ def build_parser() -> argparse.ArgumentParser:
     found.add_argument("csv", nargs="+", metavar="CSV", help="CSVs written by `summarize --csv`")
     found.add_argument("--friction", type=float, default=0.5,
                        help="contact.friction of the rows to use (default %(default)s, the paper's)")
+    found.add_argument("--bond", choices=("spring", "rigid"), default="spring",
+                       help="dimer.bond of the dimer rows to use (default %(default)s, the paper's)")
     found.add_argument("--out", metavar="FILE", help="write the table here instead of stdout")
     found.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     found.set_defaults(handler=_findings)

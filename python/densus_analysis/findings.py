@@ -17,8 +17,8 @@ series is short for its correlation time, so the error bar may be too small) is 
 
 Only finished runs count (status completed, or jammed: docs/physics/jamming_detection.md); a
 run still going or stopped part-way is left out. Rows are filtered to stress-controlled runs at
-one friction coefficient (the paper's μ_p = 0.5 unless `friction` is given) with each dimer
-bond's stress counted once (runs with the reference code's compat.dimer_stress_double_count
+one friction coefficient (the paper's μ_p = 0.5 unless `friction` is given), dimers of one bond
+model (the paper's springs unless `bond` is given), with each dimer bond's stress counted once (runs with the reference code's compat.dimer_stress_double_count
 are another model and are left out); several runs of one state point (seeds) are averaged, with
 the larger of the spread over seeds and the propagated single-run errors.
 """
@@ -37,6 +37,7 @@ from .tables import jammed, number
 
 SIGNIFICANCE = 2.0  # combined standard errors a difference must exceed to decide
 PAPER_FRICTION = 0.5
+PAPER_BOND = "spring"
 REPRODUCED, NOT_REPRODUCED, PARTLY, UNDECIDED, NOT_RUN = (
     "reproduced", "not reproduced", "partly", "not decidable", "not run")
 
@@ -87,12 +88,13 @@ class Point:
         if not ok.any():
             return None
         means, errs = means[ok], errs[ok]
+        rows = [r for r, keep in zip(self.rows, ok) if keep]
         n = means.size
         propagated = math.sqrt(float(np.sum(np.where(np.isfinite(errs), errs, 0.0) ** 2))) / n
         if not np.isfinite(errs).all():
             propagated = math.nan
         spread = float(np.std(means, ddof=1) / math.sqrt(n)) if n > 1 else 0.0
-        converged = all(r.get(f"{name}_converged") in ("1", 1, True) for r in self.rows)
+        converged = all(r.get(f"{name}_converged") in ("1", 1, True) for r in rows)
         return Estimate(float(means.mean()), max(propagated, spread), settled=n > 1 or converged)
 
     def largest(self, column: str) -> Optional[float]:
@@ -108,7 +110,7 @@ def _key(value: float) -> float:
 class Table:
     """Summary rows indexed by state point: (α, φ, τ/σ_r) -> Point."""
 
-    def __init__(self, rows, friction: float = PAPER_FRICTION):
+    def __init__(self, rows, friction: float = PAPER_FRICTION, bond: str = PAPER_BOND):
         self.points: dict = {}
         self.ignored = 0
         self.unfinished = []  # runs still going or stopped part-way: their averages are not final
@@ -117,7 +119,8 @@ class Table:
             if row.get("status") not in ("completed", "jammed"):
                 self.unfinished.append(row.get("run", "?"))
                 continue
-            if str(row.get("compat.dimer_stress_double_count", "")).lower() in ("true", "1") \
+            other_bond = row.get("particles.shape") == "dimer" and (row.get("dimer.bond") or bond) != bond
+            if other_bond or str(row.get("compat.dimer_stress_double_count", "")).lower() in ("true", "1") \
                     or row.get("control.mode", "stress") != "stress" or not math.isclose(
                     number(row.get("contact.friction")), friction, abs_tol=1e-9):
                 self.ignored += 1
@@ -363,7 +366,10 @@ def phi_j1(t: Table) -> Outcome:
     return _outcome(measured, checks, f"needs three φ per α at τ/σ_r = {TAU_LOW:g} and {TAU_HIGH:g}")
 
 
-N1_SMALL = 0.05  # |N1/τ| below this counts as "small" (spheres reach ≈ +0.1 thickened; Mari 2014)
+# |N1/τ| below this counts as "small": the paper gives no number; chosen here five times the
+# effect of the contact stiffness on N1/τ that it quotes (of order 0.01; its §3.2, citing
+# seto_normal_2018).
+N1_SMALL = 0.05
 
 
 def first_normal_difference(t: Table) -> Outcome:
@@ -563,15 +569,16 @@ FINDINGS = (
             thickening),
     Finding("discontinuous", "§3.1, Fig. 1", "thickening is discontinuous (S-shaped) above φ_c(α): "
             "φ_c ≈ 0.58 for α = 1.1–1.5, between 0.50 and 0.54 for α = 2", discontinuous),
-    Finding("viscosity_alpha", "§3.1", "at given φ and τ, η_r falls from α = 1 to 1.5 and rises "
-            "from 1.5 to 2", viscosity_alpha),
+    Finding("viscosity_alpha", "§3.1", "at given φ and τ, η_r falls from α = 1 to 1.5 (so α = 1, "
+            "1.1, 1.2 lie above 1.5) and rises from 1.5 to 2", viscosity_alpha),
     Finding("phi_J0", "§3.1, Fig. 2", "φ_J^0 rises from α = 1 to ≈ 1.2, has a broad maximum to "
             "≈ 1.5, then falls", phi_j0),
     Finding("phi_J1", "§3.1, Fig. 2", "φ_J^1 has a much weaker maximum; φ_J^0 − φ_J^1 is largest "
             "at α = 1.5–2", phi_j1),
     Finding("N1", "§3.2, Figs. 3–4", "N1 negative or small at all stresses for α = 1.1, 1.2, 1.5; "
             "positive for α = 2 thickened at φ = 0.5", first_normal_difference),
-    Finding("N2", "§3.2, Figs. 4–5", "N2 negative; N2/τ from ≈ −0.2 to ≈ −0.4 across thickening",
+    Finding("N2", "§3.2, Figs. 4–5", "N2 negative; N2/τ from ≈ −0.2 to ≈ −0.4 across thickening "
+            "(checked: the sign and the direction; the values are shown)",
             second_normal_difference),
     Finding("mu_tau", "§3.3, Fig. 6", "μ_M first rises with τ, then falls to a plateau "
             "(non-monotonic)", friction_nonmonotonic),
@@ -589,9 +596,9 @@ FINDINGS = (
 )
 
 
-def evaluate(rows, friction: float = PAPER_FRICTION) -> list:
+def evaluate(rows, friction: float = PAPER_FRICTION, bond: str = PAPER_BOND) -> list:
     """[(Finding, Outcome)] for every finding, from summary rows (dicts of strings)."""
-    return evaluate_table(Table(rows, friction))
+    return evaluate_table(Table(rows, friction, bond))
 
 
 def evaluate_table(table: Table) -> list:

@@ -14,8 +14,31 @@ from .reader import Run, normal_stress_ratio  # noqa: E402
 from .statistics import DEFAULT_TRANSIENT, describe, steady_mask  # noqa: E402
 
 
+MIN_LOG_DECADES = 1.5  # a log axis spans at least this much, so a power of ten is labelled
+
+
+def readable_log_axes(fig) -> None:
+    """A log axis whose data span less than MIN_LOG_DECADES (a panel of one or two points) gets
+    matplotlib's labels on its minor ticks, which overlap into an unreadable row: widen it about
+    the data's geometric centre and label the major ticks only."""
+    from matplotlib.ticker import NullFormatter
+
+    for ax in fig.axes:
+        for axis, get, set_ in ((ax.xaxis, ax.get_xlim, ax.set_xlim),
+                                (ax.yaxis, ax.get_ylim, ax.set_ylim)):
+            if axis.get_scale() != "log":
+                continue
+            lo, hi = get()
+            if not (0 < lo < hi) or np.log10(hi / lo) >= MIN_LOG_DECADES:
+                continue
+            centre, half = np.sqrt(lo * hi), 10 ** (MIN_LOG_DECADES / 2)
+            set_(centre / half, centre * half)
+            axis.set_minor_formatter(NullFormatter())
+
+
 def save_figure(fig, out) -> list:
-    """Save as PNG; a name ending in .pdf gives the PDF and a PNG beside it. Returns the paths."""
+    """Save as PNG; a name ending in .pdf gives the PDF and a PNG beside it. Returns the paths.
+    Narrow log axes are widened first (readable_log_axes)."""
     out = Path(out)
     suffix = out.suffix.lower()
     if suffix == ".png":
@@ -25,6 +48,7 @@ def save_figure(fig, out) -> list:
     else:
         raise ValueError(f"{out}: the output name must end in .png or .pdf")
     out.parent.mkdir(parents=True, exist_ok=True)
+    readable_log_axes(fig)
     for path in paths:
         fig.savefig(path, dpi=150, bbox_inches="tight")
     plt.close(fig)

@@ -546,3 +546,30 @@ class TestFigureCommands(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class TestReadableLogAxes(unittest.TestCase):
+    """A panel of one point on log axes: widened to 1.5 decades about the point, no minor labels;
+    an axis that already spans more is left alone."""
+
+    def test_narrow_log_axes_are_widened(self):
+        import matplotlib.pyplot as plt
+        from matplotlib.ticker import NullFormatter
+
+        from densus_analysis.plotting import readable_log_axes
+
+        fig, (one, wide) = plt.subplots(1, 2)
+        one.set_xscale("log")
+        one.set_yscale("log")
+        one.errorbar([0.0137], [14.2], yerr=[0.9], marker="o")
+        wide.set_xscale("log")
+        wide.plot([1e-3, 1.0], [1.0, 2.0])
+        wide_limits = wide.get_xlim()
+        readable_log_axes(fig)
+        for lo, hi in (one.get_xlim(), one.get_ylim()):
+            self.assertAlmostEqual(math.log10(hi / lo), 1.5, places=9)
+        self.assertTrue(one.get_xlim()[0] < 0.0137 < one.get_xlim()[1])
+        self.assertIsInstance(one.xaxis.get_minor_formatter(), NullFormatter)
+        self.assertEqual(wide.get_xlim(), wide_limits)
+        self.assertNotIsInstance(wide.xaxis.get_minor_formatter(), NullFormatter)
+        plt.close(fig)

@@ -141,6 +141,17 @@ class TestWhatTheDataCannotSay(unittest.TestCase):
         self.assertEqual(Table(rows).ignored, len(rows))
         self.assertTrue(all(v != NOT_RUN for v in verdicts(paper_world()).values()))
 
+    def test_one_bond_model_at_a_time(self):
+        rows = paper_world()
+        for row in rows:
+            row["dimer.bond"] = "spring"
+        rigid = [dict(r, **{"dimer.bond": "rigid", "eta_r_mean": "1e6"}) for r in rows
+                 if r["particles.shape"] == "dimer"]
+        table = Table(rows + rigid)  # the paper's springs: the rigid rows are not averaged in
+        self.assertEqual(table.ignored, len(rigid))
+        self.assertEqual(verdicts(rows + rigid)["viscosity_alpha"], REPRODUCED)
+        self.assertEqual(Table(rows + rigid, bond="rigid").get(1.5, 0.5, 1.0, "eta_r").value, 1e6)
+
     def test_the_reference_codes_double_counted_bond_stress_is_another_model(self):
         rows = paper_world()
         for row in rows:

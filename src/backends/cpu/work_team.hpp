@@ -4,8 +4,9 @@
 // time slice for a thread the kernel has descheduled (two threads beside one busy job ran 2.7x
 // slower than one). Here the calling thread and its helpers claim the chunks of a loop, each from
 // its own segment first and then from the others': a helper that is descheduled before it claims
-// leaves its share to the others, and the caller waits only for chunks already being worked on. Waiting threads spin briefly and then
-// sleep, which frees their core for the thread being waited on.
+// leaves its share to the others, and the caller waits only for chunks already being worked on.
+// Waiting threads spin briefly and then sleep, which frees their core for the thread being
+// waited on.
 //
 // A chunk that a descheduled helper holds still stalls the caller for the rest of a time slice.
 // The caller notices such a straggler (its wait for the last chunks much longer than its own
