@@ -1186,8 +1186,9 @@ TEST(CudaBackend, RigidDimerKernelsMatch) {
         SimulationState s = randomDimers(dimers, 0.5, 1.5, 1.4, 41 * dimers + jacobi);
         addContactHistory(s, p, 9);
         // A few free spheres among the bodies (bodies of one member).
+        // Spaced beyond contact from each other (they may still touch a dimer).
         for (int k = 0; k < 7; ++k) {
-          s.position.push_back({0.37 * (k + 1), 0.5 * s.box.L, 0.11 * k + 1});
+          s.position.push_back({2.3 * k + 1, 0.5 * s.box.L, 0.11 * k + 1});
           s.radius.push_back(1.0);
           s.partner.push_back(-1);
           s.velocity.push_back({});
@@ -1241,6 +1242,11 @@ TEST(CudaBackend, RigidDimerTrajectoryFollowsTheCpu) {
   if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
   SimulationState s = randomDimers(150, 0.5, 1.5, 1.4, 23);
   relaxOverlaps(s, 1e-3, 100000);
+  // The relaxation leaves bonds within its tolerance of the rest length; a rigid body keeps the
+  // length it starts with.
+  std::vector<double> length;
+  for (const DimerBond& bond : s.bonds)
+    length.push_back(norm(s.box.minimumImage(s.position[bond.j] - s.position[bond.i])));
   PhysicsParameters p = dimerEffects(false);
   p.rigidDimers = true;
   Twin t(s, p);
@@ -1249,8 +1255,10 @@ TEST(CudaBackend, RigidDimerTrajectoryFollowsTheCpu) {
   SimulationState a, b;
   t.cpu.download(a);
   t.gpu.download(b);
-  for (const DimerBond& bond : b.bonds)
-    EXPECT_NEAR(norm(b.box.minimumImage(b.position[bond.j] - b.position[bond.i])), bond.rest, 1e-10);
+  for (std::size_t k = 0; k < b.bonds.size(); ++k) {
+    const DimerBond& bond = b.bonds[k];
+    EXPECT_NEAR(norm(b.box.minimumImage(b.position[bond.j] - b.position[bond.i])), length[k], 1e-10) << "bond " << k;
+  }
   std::printf("[ cuda     ] 150 rigid dimers, 1000 steps: worst relative difference %.3g\n", worst);
 }
 
