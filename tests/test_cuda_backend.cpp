@@ -1262,6 +1262,51 @@ TEST(CudaBackend, RigidDimerTrajectoryFollowsTheCpu) {
   std::printf("[ cuda     ] 150 rigid dimers, 1000 steps: worst relative difference %.3g\n", worst);
 }
 
+// Mixed precision with rigid bodies: the right-hand side's R e and the bond force R V - B use
+// the float blocks, so the bond stress carries float round-off; the trajectory must still follow
+// the double CPU run to the same bound as spheres, and the bodies keep their lengths.
+TEST(CudaBackend, RigidDimersInMixedPrecisionFollowTheDoubleCpu) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  SimulationState s = randomDimers(150, 0.5, 1.5, 1.4, 29);
+  relaxOverlaps(s, 1e-3, 100000);
+  std::vector<double> length;
+  for (const DimerBond& bond : s.bonds)
+    length.push_back(norm(s.box.minimumImage(s.position[bond.j] - s.position[bond.i])));
+  PhysicsParameters p = dimerEffects(false);
+  p.rigidDimers = true;
+  cpu::CpuBackend cpu;
+  densus::testing::startBackend(cpu, p, s);
+  p.mixedPrecision = true;
+  cuda::CudaBackend gpu;
+  densus::testing::startBackend(gpu, p, s);
+  ControlSettings c;
+  c.stressControl = true;
+  c.target = kTau;
+  c.epsilon = 1e-3;
+  c.cg.tolerance = 1e-10;
+  Stepper onCpu(cpu, c), onGpu(gpu, c);
+  double worstRate = 0, worstNormal = 0;
+  for (int k = 0; k < 50; ++k) {
+    const StepResult a = onCpu.step(100.0, "cpu"), b = onGpu.step(100.0, "gpu");
+    worstRate = std::max(worstRate, std::fabs(a.corrector.gammaDot - b.corrector.gammaDot) / std::fabs(a.corrector.gammaDot));
+    // The shear stress is the target; the normal stresses carry the bond stress's round-off.
+    const double scale = std::fabs(a.corrector.stress.xy);
+    for (double d : {a.corrector.stress.xx - b.corrector.stress.xx, a.corrector.stress.yy - b.corrector.stress.yy,
+                     a.corrector.stress.zz - b.corrector.stress.zz})
+      worstNormal = std::max(worstNormal, std::fabs(d) / scale);
+  }
+  EXPECT_LT(worstRate, 1e-5);
+  EXPECT_LT(worstNormal, 1e-4);
+  SimulationState g;
+  gpu.download(g);
+  for (std::size_t k = 0; k < g.bonds.size(); ++k) {
+    const DimerBond& bond = g.bonds[k];
+    EXPECT_NEAR(norm(g.box.minimumImage(g.position[bond.j] - g.position[bond.i])), length[k], 1e-10) << "bond " << k;
+  }
+  std::printf("[ cuda     ] mixed precision, 150 rigid dimers, 50 steps: worst relative shear-rate difference %.3g, "
+              "normal stresses %.3g of the shear stress\n", worstRate, worstNormal);
+}
+
 TEST(CudaBackend, EffectsThatAreOffAllocateNothing) {
   if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
   SimulationState s = randomSpheres(120, 0.5, 1.4, 3);
