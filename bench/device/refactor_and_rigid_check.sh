@@ -1,15 +1,40 @@
 #!/usr/bin/env bash
-# A lean device call when device time is short: the CUDA tests (comparison oracle and the
-# parameterised instances), the GPU before/after throughput at N = 1000 (one run, 16 at once) and
-# N = 1e5, rigid against spring dimers on the GPU at tau/sigma_r = 1 and 100, and densus run of the rigid
-# scene on cuda and cpu to strain 0.5 (trajectories back for a record-by-record comparison).
-# Usage (device): bash bench/device/refactor_and_rigid_check.sh $OUT   (~6 minutes; LARGE=0: no N = 1e5)
+# A lean device call when device time is short, most needed first (a call cut short still brings
+# back what it finished, packed in OUT/all.tgz): the CUDA tests (comparison oracle and the
+# parameterised instances); densus run of the rigid scene on cuda and cpu to strain 0.5
+# (trajectories back for a record-by-record comparison); rigid against spring dimers on the GPU at
+# tau/sigma_r = 1 and 100 (1 and 16 runs) and rigid on 2 CPU threads; the GPU before/after
+# throughput at N = 1000 (one run, 16 at once) and N = 1e5.
+# Usage (device): bash bench/device/refactor_and_rigid_check.sh $OUT   (~7 minutes; LARGE=0: no N = 1e5)
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
 TEST_LIMIT=${TEST_LIMIT:-200} cuda_tests "${CUDA_FILTER:-Cuda*:*/cuda:*/cuda_*}"
 pack
 gpu=(--set backend.name=\"cuda\")
+scene=scenes/dimers_alpha15_phi050.toml
+# The registry refuses rigid dimers on cuda until they have run on a GPU; a build with that
+# refusal lifted (.device/rigid/densus, when carried) runs the cuda side of this check.
+for backend in cuda cpu; do
+  exe=$B/densus
+  [ "$backend" = cuda ] && [ -x .device/rigid/densus ] && exe=$PWD/.device/rigid/densus
+  timeout 60 "$exe" run $scene --set 'dimer.bond="rigid"' --set integrator.end_strain=0.5 \
+    --set output.interval=0.02 --set output.particles_interval=0 --backend $backend --threads 16 \
+    --out "$out/run_$backend" > "$out/run_$backend.log" 2>&1
+  echo "rc=$?" >> "$out/run_$backend.log"
+done
+pack
+for tau in 1 100; do
+  for bond in rigid spring; do
+    echo "## $bond tau=$tau cuda 1 and 16 runs" >> "$out/dimers.log"
+    TP_LIMIT=60 tp $scene "${gpu[@]}" --set control.value=$tau --set dimer.bond=\"$bond\" --threads 1 \
+      --warmup 20 --steps 150 --no-phase-timing --concurrent 1,16 >> "$out/dimers.log" 2>&1
+  done
+  echo "## rigid tau=$tau cpu 2 threads" >> "$out/dimers.log"
+  TP_LIMIT=40 tp $scene --set control.value=$tau --set dimer.bond=\"rigid\" --threads 2 --warmup 10 \
+    --steps 40 --repeat 3 >> "$out/dimers.log" 2>&1
+done
+pack
 for build in base new; do
   dir=$PWD/.device; [ "$build" = base ] && dir=$PWD/.device/base
   bt() { LD_LIBRARY_PATH=$PWD/.device/lib timeout 60 "$dir/bin/bench_throughput" "$@"; }
@@ -23,28 +48,6 @@ for build in base new; do
     bt scenes/default.toml "${gpu[@]}" --set particles.count=100000 --threads 16 --warmup 5 --steps 20 --repeat 3 --no-phase-timing >> "$log" 2>&1
   fi
   pack
-done
-scene=scenes/dimers_alpha15_phi050.toml
-for tau in 1 100; do
-  for bond in rigid spring; do
-    echo "## $bond tau=$tau cuda 1 and 16 runs" >> "$out/dimers.log"
-    TP_LIMIT=60 tp $scene "${gpu[@]}" --set control.value=$tau --set dimer.bond=\"$bond\" --threads 1 \
-      --warmup 20 --steps 150 --no-phase-timing --concurrent 1,16 >> "$out/dimers.log" 2>&1
-  done
-  echo "## rigid tau=$tau cpu 2 threads" >> "$out/dimers.log"
-  TP_LIMIT=40 tp $scene --set control.value=$tau --set dimer.bond=\"rigid\" --threads 2 --warmup 10 \
-    --steps 40 --repeat 3 >> "$out/dimers.log" 2>&1
-done
-pack
-# The registry refuses rigid dimers on cuda until they have run on a GPU; a build with that
-# refusal lifted (.device/rigid/densus, when carried) runs the cuda side of this check.
-for backend in cuda cpu; do
-  exe=$B/densus
-  [ "$backend" = cuda ] && [ -x .device/rigid/densus ] && exe=$PWD/.device/rigid/densus
-  timeout 60 "$exe" run $scene --set 'dimer.bond="rigid"' --set integrator.end_strain=0.5 \
-    --set output.interval=0.02 --set output.particles_interval=0 --backend $backend --threads 16 \
-    --out "$out/run_$backend" > "$out/run_$backend.log" 2>&1
-  echo "rc=$?" >> "$out/run_$backend.log"
 done
 echo done > "$out/finished"
 pack
