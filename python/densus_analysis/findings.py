@@ -288,21 +288,23 @@ def discontinuous(t: Table) -> Outcome:
 
 def viscosity_alpha(t: Table) -> Outcome:
     """At fixed φ and τ, η_r falls from α = 1 to 1.5 (so spheres, α = 1.1 and 1.2 all lie above
-    α = 1.5) and rises from 1.5 to 2."""
+    α = 1.5) and rises from 1.5 to 2: checked at every (φ, τ) where α = 1.5 and another α ran
+    (the paper states it for every φ; φ = 0.5 is where its comparisons are drawn)."""
     checks, measured = Checks(), []
-    for tau in sorted({k[2] for k in t.points if k[1] == PHI_REF}):
-        eta = {a: t.get(a, PHI_REF, tau, "eta_r") for a in (1.0, 1.1, 1.2, 1.5, 2.0)}
+    states = sorted({(k[1], k[2]) for k in t.points}, key=lambda s: (s[0] != PHI_REF, s))
+    for phi, tau in states:
+        eta = {a: t.get(a, phi, tau, "eta_r") for a in (1.0, 1.1, 1.2, 1.5, 2.0)}
         if eta[1.5] is None or all(eta[a] is None for a in (1.0, 1.1, 1.2, 2.0)):
             continue
-        measured.append(f"τ/σ_r = {tau:g}: " + ", ".join(
-            f"{_a(a)} {e}" for a, e in eta.items() if e is not None))
+        where = f"τ/σ_r = {tau:g}" if phi == PHI_REF else f"φ = {phi:g}, τ/σ_r = {tau:g}"
+        measured.append(f"{where}: " + ", ".join(f"{_a(a)} {e}" for a, e in eta.items() if e is not None))
         for a in (1.0, 1.1, 1.2, 2.0):
             if eta[a] is not None:
-                checks.compare(f"τ/σ_r = {tau:g}: {_a(a)} above α = 1.5", z_score(eta[a], eta[1.5]))
+                checks.compare(f"{where}: {_a(a)} above α = 1.5", z_score(eta[a], eta[1.5]))
         for a in (1.0, 2.0):
-            if eta[a] is None:
+            if eta[a] is None and phi == PHI_REF:
                 checks.missing.append(f"{_a(a)} at τ/σ_r = {tau:g}")
-    return _outcome(measured, checks, f"needs α = 1.5 and another α at φ = {PHI_REF}")
+    return _outcome(measured, checks, f"needs α = 1.5 and another α at one φ and τ")
 
 
 def jamming_fractions(t: Table, tau: float) -> dict:

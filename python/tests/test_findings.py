@@ -98,6 +98,16 @@ class TestAgainstThePaper(unittest.TestCase):
                 row["eta_r_mean"] = str(float(row["eta_r_mean"]) * 0.1)
         self.assertEqual(verdicts(rows)["viscosity_alpha"], NOT_REPRODUCED)
 
+    def test_viscosity_order_is_checked_at_every_volume_fraction(self):
+        rows = paper_world()
+        for row in rows:  # spheres below alpha = 1.5 at phi = 0.45 only
+            if row["alpha"] == "1.0" and row["particles.phi"] == "0.45":
+                row["eta_r_mean"] = str(float(row["eta_r_mean"]) * 0.1)
+        outcome = dict((f.name, o) for f, o in evaluate(rows))["viscosity_alpha"]
+        self.assertEqual(outcome.verdict, NOT_REPRODUCED)
+        self.assertIn("against the paper: φ = 0.45, τ/σ_r = 0.2: spheres above α = 1.5", outcome.reason)
+        self.assertNotIn("against the paper: τ/σ_r", outcome.reason)  # phi = 0.5 agrees
+
     def test_positive_N1_at_small_alpha_is_not_reproduced(self):
         rows = paper_world()
         for row in rows:
