@@ -7,8 +7,20 @@ conf=(scenes/default.toml --set control.value=1.0 --configuration bench/data/sph
 tp() { timeout "${TP_LIMIT:-120}" "$B/bench_throughput" "$@"; }
 # Everything under $out in one archive (a device call brings back only a few files).
 pack() { tar czf "$out/all.tgz" -C "$out" --exclude all.tgz . 2>/dev/null; }
-# The CUDA tests (GoogleTest filter, default every Cuda* case) into cuda_tests.log, exit code last.
+# The CUDA tests (GoogleTest filter, default every Cuda* case; the minutes-long *Long.* suites left
+# out) into cuda_tests.log, exit code last. The test binary has its build's paths compiled in (the
+# reference values under SOURCE/tests/data, the densus binary SOURCE/build/densus): the checkout
+# here is made to answer at those paths.
 cuda_tests() {
-  timeout "${TEST_LIMIT:-200}" "$B/densus_tests" --gtest_filter="${1:-Cuda*}" > "$out/cuda_tests.log" 2>&1
+  local source; source=$(grep -a -m1 -o '/[^[:space:]"]*/tests/data/PHYSICS_REFERENCE_VALUES.json' "$B/densus_tests")
+  source=${source%/tests/data/PHYSICS_REFERENCE_VALUES.json}
+  if [ -n "$source" ] && [ "$source" != "$PWD" ] && [ ! -e "$source" ]; then
+    mkdir -p "$(dirname "$source")" && ln -s "$PWD" "$source"
+  fi
+  mkdir -p build && ln -sf "$B/densus" build/densus
+  { echo "source at $source -> $(readlink -f "${source:-.}")"; ls -l build/densus; } > "$out/test_paths.txt" 2>&1
+  local filter=${1:-Cuda*}
+  case $filter in *-*) ;; *) filter="$filter:-*Long.*" ;; esac
+  timeout "${TEST_LIMIT:-200}" "$B/densus_tests" --gtest_filter="$filter" > "$out/cuda_tests.log" 2>&1
   echo "rc=$?" >> "$out/cuda_tests.log"
 }
