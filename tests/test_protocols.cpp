@@ -237,7 +237,8 @@ Trajectory advance(const std::string& backendName, const Scene& scene, const Sim
 }
 
 // `slack` scales the tolerances: 1 on the CPU, whose mirrored arithmetic is the same sums with
-// flipped signs; larger on the GPU, whose atomic sums come in any order.
+// flipped signs; larger on the GPU, whose reductions group the sums differently (mirrored terms
+// need not cancel in the same order).
 void expectMirrorSymmetry(const std::string& backendName, const std::string& mode, double value,
                           double slack) {
   const Scene scene = parseScene("[particles]\ncount = 60\nphi = 0.5\nseed = 5\n[control]\nmode = \"" + mode +

@@ -3,6 +3,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <random>
+#include <stdexcept>
 #include <string>
 
 #include "core/backend.hpp"
@@ -21,6 +22,7 @@ inline void startBackend(Backend& b, const PhysicsParameters& p, const Simulatio
 inline const nlohmann::json& reference() {
   static const nlohmann::json values = [] {
     std::ifstream in(DENSUS_REFERENCE_JSON);
+    if (!in) throw std::runtime_error("cannot read the reference values " DENSUS_REFERENCE_JSON);
     return nlohmann::json::parse(in);
   }();
   return values;
