@@ -74,6 +74,11 @@ EOF
 table=$(mktemp); trap 'rm -f "$table"' EXIT
 $A findings "${csvs[@]}" > "$table"
 splice docs/paper.md findings "$table" "${csvs[@]}"
+# The same statements for densus's rigid bond model, where rigid points have run.
+if grep -qs ',rigid,' "${csvs[@]}"; then
+  $A findings "${csvs[@]}" --bond rigid > "$table"
+  splice docs/paper.md "findings rigid" "$table" "${csvs[@]}"
+fi
 /usr/bin/python3 bench/paper_cost.py "$RUNS" bench/data/spring_tau100_seeds > "$table"
 splice bench/RESULTS.md "paper cost" "$table" "the summary.json of the finished points under $RUNS" \
   bench/data/spring_tau100_seeds
