@@ -807,6 +807,10 @@ TEST(CudaBackend, ContactLawKernelsMatch) {
       ASSERT_TRUE(positionsAgree(a, b, kTight)) << "corrector, " << where;
       ASSERT_TRUE(statisticsAgree(t.cpu.pairStatistics(), t.gpu.pairStatistics())) << "corrector, " << where;
       ASSERT_TRUE(contactsAgree(a.contacts, b.contacts, kTight)) << "corrector, " << where;
+      // The storage is accounted when the operator is prepared: both hold the same per effect.
+      t.cpu.prepareOperator();
+      t.gpu.prepareOperator();
+      EXPECT_FALSE(t.cpu.counters().storage_bytes.empty()) << where;
       EXPECT_EQ(t.cpu.counters().storage_bytes, t.gpu.counters().storage_bytes) << where;
     }
 }
