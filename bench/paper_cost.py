@@ -189,8 +189,10 @@ def main(argv=None) -> int:
             ms = args.gpu_ms_spheres if bond == "sphere" else args.gpu_ms_dimers
             all_steps = sum(steps) * args.strain
             hours_of[name, bond] = all_steps * ms / 1e3 / 3600
+            # The rigid model has not run on a GPU: its step is costed as a spring dimer's.
+            assumed = " (a rigid step costed as a spring one)" if bond == "rigid" else ""
             print(f"| {name}.toml | {bond} | {len(runs)} | {sum(steps) / len(steps):.0f} "
-                  f"| {all_steps / 1e6:.1f} M | {hours_of[name, bond]:.1f} | {model.phi_source(bond)} |")
+                  f"| {all_steps / 1e6:.1f} M | {hours_of[name, bond]:.1f}{assumed} | {model.phi_source(bond)} |")
     rest = hours_of.get(("spheres", "sphere"), 0.0) + hours_of.get(("frictionless", "spring"), 0.0)
     for bond in ("spring", "rigid"):
         if ("dimers", bond) in hours_of:
