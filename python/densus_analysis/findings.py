@@ -531,7 +531,7 @@ def dimer_rigidity(t: Table) -> Outcome:
             continue
         measured.append(f"{_a(a)}, φ = {phi:g}: max |α_meas/α − 1| = {worst:.4f}")
         checks.record(f"{_a(a)}, φ = {phi:g}", worst <= ASPECT_TOLERANCE, f"deforms by {worst:.1%}")
-    return _outcome(measured, checks, f"needs spring dimers at τ/σ_r = {TAU_HIGH:g}")
+    return _outcome(measured, checks, f"needs dimers at τ/σ_r = {TAU_HIGH:g}")
 
 
 def onset_friction(t: Table) -> Outcome:
