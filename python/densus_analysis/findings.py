@@ -490,8 +490,10 @@ VORTICITY_LIMIT = math.pi / 4  # φ (angle of the director to vorticity) below t
 
 def director(t: Table) -> Outcome:
     """The director is along vorticity (φ ≈ 0) at low stress for α ≤ 1.5 and in the shear plane
-    (φ ≈ π/2) at small positive θ at high stress for α ≥ 1.5; α < 1.4 never flow-aligned and
-    α > 1.7 never vorticity-aligned."""
+    (φ ≈ π/2) at small positive θ at high stress for α ≥ 1.5; α > 1.7 never vorticity-aligned.
+    "For α < 1.4 I never get alignment along the flow direction" is said of the unthickened state
+    (its Fig. 10, τ/σ_r = 0.2), so α < 1.4 at high stress is shown but not scored: the paper's
+    high-stress statement is for the larger aspect ratios."""
     checks, measured = Checks(), []
     limit = Estimate(VORTICITY_LIMIT, 0.0)
     for a in DIMER_ALPHAS:
@@ -504,10 +506,10 @@ def director(t: Table) -> Outcome:
         measured.append(f"{_a(a)}: φ_dir " + text
                         + (f"; θ at {TAU_HIGH:g}: {theta}" if theta is not None else ""))
         for tau, e in curve:
-            if a < 1.4 or (a <= 1.5 and tau == TAU_LOW):
+            if a <= 1.5 and tau == TAU_LOW:
                 checks.compare(f"{_a(a)}, τ/σ_r = {tau:g}: vorticity-aligned", z_score(e, limit),
                                expect_positive=False)
-            elif a > 1.7 or tau == TAU_HIGH:
+            elif a > 1.7 or (tau == TAU_HIGH and a >= 1.4):
                 checks.compare(f"{_a(a)}, τ/σ_r = {tau:g}: in the shear plane", z_score(e, limit))
         for tau in (TAU_LOW, TAU_HIGH):
             if a >= 1.5 and tau not in [x for x, _ in curve]:

@@ -98,6 +98,17 @@ class TestAgainstThePaper(unittest.TestCase):
                 row["eta_r_mean"] = str(float(row["eta_r_mean"]) * 0.1)
         self.assertEqual(verdicts(rows)["viscosity_alpha"], NOT_REPRODUCED)
 
+    def test_small_alpha_at_high_stress_is_shown_not_scored(self):
+        rows = paper_world()
+        for row in rows:  # alpha = 1.2 in the shear plane at tau/sigma_r = 100: the paper is silent there
+            if row["alpha"] == "1.2" and row["control.value"] == "100.0":
+                row["varphi_mean"] = "1.5"
+        self.assertEqual(verdicts(rows)["director"], REPRODUCED)
+        for row in rows:  # at tau/sigma_r = 0.2 it is scored
+            if row["alpha"] == "1.2" and row["control.value"] == "0.2":
+                row["varphi_mean"] = "1.5"
+        self.assertEqual(verdicts(rows)["director"], NOT_REPRODUCED)
+
     def test_viscosity_order_is_checked_at_every_volume_fraction(self):
         rows = paper_world()
         for row in rows:  # spheres below alpha = 1.5 at phi = 0.45 only
