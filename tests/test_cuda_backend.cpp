@@ -845,6 +845,49 @@ TEST(CudaBackend, ContactLawTrajectoriesFollowTheCpu) {
 // double. Against the double CPU operator the difference is float round-off of the blocks: a few
 // 1e-8 of the column scale, bounded here by 1e-6; a trajectory then follows the CPU to the
 // accuracy of the operator, not of round-off (1e-5 relative over 50 steps, CG tolerance 1e-10).
+namespace {
+
+// Stress-controlled steps of the double CPU backend and a mixed-precision GPU backend from the same
+// state: the worst relative shear-rate difference, and the worst normal-stress difference relative
+// to the shear stress (the normal stresses carry the float blocks' round-off; the shear stress is
+// the target on both).
+struct MixedPrecisionDrift {
+  double rate = 0, normal = 0;
+  SimulationState gpuEnd;  // the GPU's state after the steps
+};
+MixedPrecisionDrift mixedPrecisionDrift(const SimulationState& s, PhysicsParameters p, int steps) {
+  cpu::CpuBackend cpu;
+  densus::testing::startBackend(cpu, p, s);
+  p.mixedPrecision = true;
+  cuda::CudaBackend gpu;
+  densus::testing::startBackend(gpu, p, s);
+  ControlSettings c;
+  c.stressControl = true;
+  c.target = kTau;
+  c.epsilon = 1e-3;
+  c.cg.tolerance = 1e-10;
+  Stepper onCpu(cpu, c), onGpu(gpu, c);
+  MixedPrecisionDrift worst;
+  for (int k = 0; k < steps; ++k) {
+    const Evaluation a = onCpu.step(100.0, "cpu").corrector, b = onGpu.step(100.0, "gpu").corrector;
+    worst.rate = std::max(worst.rate, std::fabs(a.gammaDot - b.gammaDot) / std::fabs(a.gammaDot));
+    for (double d : {a.stress.xx - b.stress.xx, a.stress.yy - b.stress.yy, a.stress.zz - b.stress.zz})
+      worst.normal = std::max(worst.normal, std::fabs(d) / std::fabs(a.stress.xy));
+  }
+  gpu.download(worst.gpuEnd);
+  return worst;
+}
+
+// Each bond's length (a rigid body keeps the one it starts with).
+std::vector<double> bondLengths(const SimulationState& s) {
+  std::vector<double> length;
+  for (const DimerBond& bond : s.bonds)
+    length.push_back(norm(s.box.minimumImage(s.position[bond.j] - s.position[bond.i])));
+  return length;
+}
+
+}  // namespace
+
 TEST(CudaBackend, MixedPrecisionOperatorIsTheDoubleOneToFloatRoundOff) {
   if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
   for (int count : {500, 3000}) {
@@ -873,23 +916,7 @@ TEST(CudaBackend, MixedPrecisionOperatorIsTheDoubleOneToFloatRoundOff) {
   }
   SimulationState s = randomSpheres(300, 0.5, 1.4, 17);
   relaxOverlaps(s, 1e-3, 100000);
-  PhysicsParameters p = allEffects();
-  cpu::CpuBackend cpu;
-  densus::testing::startBackend(cpu, p, s);
-  p.mixedPrecision = true;
-  cuda::CudaBackend gpu;
-  densus::testing::startBackend(gpu, p, s);
-  ControlSettings c;
-  c.stressControl = true;
-  c.target = kTau;
-  c.epsilon = 1e-3;
-  c.cg.tolerance = 1e-10;
-  Stepper onCpu(cpu, c), onGpu(gpu, c);
-  double worst = 0;
-  for (int k = 0; k < 50; ++k) {
-    const StepResult a = onCpu.step(100.0, "cpu"), b = onGpu.step(100.0, "gpu");
-    worst = std::max(worst, std::fabs(a.corrector.gammaDot - b.corrector.gammaDot) / std::fabs(a.corrector.gammaDot));
-  }
+  const double worst = mixedPrecisionDrift(s, allEffects(), 50).rate;
   EXPECT_LT(worst, 1e-5);
   std::printf("[ cuda     ] mixed precision, 300 spheres, 50 steps: worst relative shear-rate difference %.3g\n", worst);
 }
@@ -1248,9 +1275,7 @@ TEST(CudaBackend, RigidDimerTrajectoryFollowsTheCpu) {
   relaxOverlaps(s, 1e-3, 100000);
   // The relaxation leaves bonds within its tolerance of the rest length; a rigid body keeps the
   // length it starts with.
-  std::vector<double> length;
-  for (const DimerBond& bond : s.bonds)
-    length.push_back(norm(s.box.minimumImage(s.position[bond.j] - s.position[bond.i])));
+  const std::vector<double> length = bondLengths(s);
   PhysicsParameters p = dimerEffects(false);
   p.rigidDimers = true;
   Twin t(s, p);
@@ -1259,10 +1284,8 @@ TEST(CudaBackend, RigidDimerTrajectoryFollowsTheCpu) {
   SimulationState a, b;
   t.cpu.download(a);
   t.gpu.download(b);
-  for (std::size_t k = 0; k < b.bonds.size(); ++k) {
-    const DimerBond& bond = b.bonds[k];
-    EXPECT_NEAR(norm(b.box.minimumImage(b.position[bond.j] - b.position[bond.i])), length[k], 1e-10) << "bond " << k;
-  }
+  const std::vector<double> after = bondLengths(b);
+  for (std::size_t k = 0; k < length.size(); ++k) EXPECT_NEAR(after[k], length[k], 1e-10) << "bond " << k;
   std::printf("[ cuda     ] 150 rigid dimers, 1000 steps: worst relative difference %.3g\n", worst);
 }
 
@@ -1273,42 +1296,16 @@ TEST(CudaBackend, RigidDimersInMixedPrecisionFollowTheDoubleCpu) {
   if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
   SimulationState s = randomDimers(150, 0.5, 1.5, 1.4, 29);
   relaxOverlaps(s, 1e-3, 100000);
-  std::vector<double> length;
-  for (const DimerBond& bond : s.bonds)
-    length.push_back(norm(s.box.minimumImage(s.position[bond.j] - s.position[bond.i])));
+  const std::vector<double> length = bondLengths(s);
   PhysicsParameters p = dimerEffects(false);
   p.rigidDimers = true;
-  cpu::CpuBackend cpu;
-  densus::testing::startBackend(cpu, p, s);
-  p.mixedPrecision = true;
-  cuda::CudaBackend gpu;
-  densus::testing::startBackend(gpu, p, s);
-  ControlSettings c;
-  c.stressControl = true;
-  c.target = kTau;
-  c.epsilon = 1e-3;
-  c.cg.tolerance = 1e-10;
-  Stepper onCpu(cpu, c), onGpu(gpu, c);
-  double worstRate = 0, worstNormal = 0;
-  for (int k = 0; k < 50; ++k) {
-    const StepResult a = onCpu.step(100.0, "cpu"), b = onGpu.step(100.0, "gpu");
-    worstRate = std::max(worstRate, std::fabs(a.corrector.gammaDot - b.corrector.gammaDot) / std::fabs(a.corrector.gammaDot));
-    // The shear stress is the target; the normal stresses carry the bond stress's round-off.
-    const double scale = std::fabs(a.corrector.stress.xy);
-    for (double d : {a.corrector.stress.xx - b.corrector.stress.xx, a.corrector.stress.yy - b.corrector.stress.yy,
-                     a.corrector.stress.zz - b.corrector.stress.zz})
-      worstNormal = std::max(worstNormal, std::fabs(d) / scale);
-  }
-  EXPECT_LT(worstRate, 1e-5);
-  EXPECT_LT(worstNormal, 1e-4);
-  SimulationState g;
-  gpu.download(g);
-  for (std::size_t k = 0; k < g.bonds.size(); ++k) {
-    const DimerBond& bond = g.bonds[k];
-    EXPECT_NEAR(norm(g.box.minimumImage(g.position[bond.j] - g.position[bond.i])), length[k], 1e-10) << "bond " << k;
-  }
+  const MixedPrecisionDrift worst = mixedPrecisionDrift(s, p, 50);
+  EXPECT_LT(worst.rate, 1e-5);
+  EXPECT_LT(worst.normal, 1e-4);
+  const std::vector<double> after = bondLengths(worst.gpuEnd);
+  for (std::size_t k = 0; k < length.size(); ++k) EXPECT_NEAR(after[k], length[k], 1e-10) << "bond " << k;
   std::printf("[ cuda     ] mixed precision, 150 rigid dimers, 50 steps: worst relative shear-rate difference %.3g, "
-              "normal stresses %.3g of the shear stress\n", worstRate, worstNormal);
+              "normal stresses %.3g of the shear stress\n", worst.rate, worst.normal);
 }
 
 TEST(CudaBackend, EffectsThatAreOffAllocateNothing) {

@@ -18,8 +18,9 @@ series is short for its correlation time, so the error bar may be too small) is 
 Only finished runs count (status completed, or jammed: docs/physics/jamming_detection.md); a
 run still going or stopped part-way is left out. Rows are filtered to stress-controlled runs at
 one friction coefficient (the paper's μ_p = 0.5 unless `friction` is given), dimers of one bond
-model (the paper's springs unless `bond` is given), with each dimer bond's stress counted once (runs with the reference code's compat.dimer_stress_double_count
-are another model and are left out); several runs of one state point (seeds) are averaged, with
+model (the paper's springs unless `bond` is given), with each dimer bond's stress counted once
+(runs with the reference code's compat.dimer_stress_double_count are another model and are left
+out); several runs of one state point (seeds) are averaged, with
 the larger of the spread over seeds and the propagated single-run errors.
 """
 
@@ -304,7 +305,7 @@ def viscosity_alpha(t: Table) -> Outcome:
         for a in (1.0, 2.0):
             if eta[a] is None and phi == PHI_REF:
                 checks.missing.append(f"{_a(a)} at τ/σ_r = {tau:g}")
-    return _outcome(measured, checks, f"needs α = 1.5 and another α at one φ and τ")
+    return _outcome(measured, checks, "needs α = 1.5 and another α at one φ and τ")
 
 
 def jamming_fractions(t: Table, tau: float) -> dict:

@@ -544,9 +544,6 @@ class TestFigureCommands(unittest.TestCase):
         self.assertIn("no such file", err)
 
 
-if __name__ == "__main__":
-    unittest.main()
-
 
 class TestReadableLogAxes(unittest.TestCase):
     """A panel of one point on log axes: widened to 1.5 decades about the point, no minor labels;
@@ -573,3 +570,7 @@ class TestReadableLogAxes(unittest.TestCase):
         self.assertEqual(wide.get_xlim(), wide_limits)
         self.assertNotIsInstance(wide.xaxis.get_minor_formatter(), NullFormatter)
         plt.close(fig)
+
+
+if __name__ == "__main__":
+    unittest.main()

@@ -100,13 +100,18 @@ class TestAgainstThePaper(unittest.TestCase):
 
     def test_small_alpha_at_high_stress_is_shown_not_scored(self):
         rows = paper_world()
-        for row in rows:  # alpha = 1.2 in the shear plane at tau/sigma_r = 100: the paper is silent there
-            if row["alpha"] == "1.2" and row["control.value"] == "100.0":
-                row["varphi_mean"] = "1.5"
+
+        def flow_align(tau: str) -> int:
+            changed = 0
+            for row in rows:
+                if row["alpha"] == "1.2" and row["control.value"] == tau:
+                    row["varphi_mean"], changed = "1.5", changed + 1
+            return changed
+
+        # alpha = 1.2 in the shear plane at tau/sigma_r = 100: the paper is silent there
+        self.assertGreater(flow_align("100.0"), 0)
         self.assertEqual(verdicts(rows)["director"], REPRODUCED)
-        for row in rows:  # at tau/sigma_r = 0.2 it is scored
-            if row["alpha"] == "1.2" and row["control.value"] == "0.2":
-                row["varphi_mean"] = "1.5"
+        self.assertGreater(flow_align("0.2"), 0)  # at tau/sigma_r = 0.2 it is scored
         self.assertEqual(verdicts(rows)["director"], NOT_REPRODUCED)
 
     def test_viscosity_order_is_checked_at_every_volume_fraction(self):
