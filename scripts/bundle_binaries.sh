@@ -3,6 +3,8 @@
 # into one folder, so they run on a machine without the Debian -dev packages (e.g. a GPU host).
 # Usage: scripts/bundle_binaries.sh BUILD_DIR OUT_DIR program...
 #   then on the other machine: LD_LIBRARY_PATH=OUT_DIR/lib OUT_DIR/bin/program ...
+# Also writes OUT_DIR.tar.gz (about 40 % of the folder), what a device call carries when the folder
+# and the tree together exceed its limit; bench/device/common.sh unpacks it.
 set -euo pipefail
 build=$1; out=$2; shift 2
 mkdir -p "$out/bin" "$out/lib"
@@ -15,4 +17,5 @@ for program in "$@"; do
     esac
   done
 done
-du -sh "$out"
+tar -czf "$out.tar.gz" -C "$(dirname "$out")" "$(basename "$out")"
+du -sh "$out" "$out.tar.gz"
