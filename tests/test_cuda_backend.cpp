@@ -841,10 +841,6 @@ TEST(CudaBackend, ContactLawTrajectoriesFollowTheCpu) {
   }
 }
 
-// Mixed precision (solver.precision = "mixed"): the stored pair blocks in float, every sum in
-// double. Against the double CPU operator the difference is float round-off of the blocks: a few
-// 1e-8 of the column scale, bounded here by 1e-6; a trajectory then follows the CPU to the
-// accuracy of the operator, not of round-off (1e-5 relative over 50 steps, CG tolerance 1e-10).
 namespace {
 
 // Stress-controlled steps of the double CPU backend and a mixed-precision GPU backend from the same
@@ -888,6 +884,10 @@ std::vector<double> bondLengths(const SimulationState& s) {
 
 }  // namespace
 
+// Mixed precision (solver.precision = "mixed"): the stored pair blocks in float, every sum in
+// double. Against the double CPU operator the difference is float round-off of the blocks: a few
+// 1e-8 of the column scale, bounded here by 1e-6; a trajectory then follows the CPU to the
+// accuracy of the operator, not of round-off (1e-5 relative over 50 steps, CG tolerance 1e-10).
 TEST(CudaBackend, MixedPrecisionOperatorIsTheDoubleOneToFloatRoundOff) {
   if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
   for (int count : {500, 3000}) {

@@ -544,7 +544,6 @@ class TestFigureCommands(unittest.TestCase):
         self.assertIn("no such file", err)
 
 
-
 class TestReadableLogAxes(unittest.TestCase):
     """A panel of one point on log axes: widened to 1.5 decades about the point, no minor labels;
     an axis that already spans more is left alone."""
