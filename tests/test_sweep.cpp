@@ -18,6 +18,7 @@
 #include "app/gpu_placement.hpp"
 #include "app/sweep.hpp"
 #include "backends/registry.hpp"
+#include "core/io/run_lock.hpp"
 #include "core/simulation.hpp"
 
 namespace fs = std::filesystem;
@@ -198,6 +199,50 @@ TEST_F(SweepTest, StatusOfHandMadeDirectories) {
   EXPECT_EQ(densus::pointStatus(finished), densus::PointStatus::Finished);
   EXPECT_EQ(densus::pointStatus(broken), densus::PointStatus::Killed);
   EXPECT_EQ(densus::pointStatus(failed), densus::PointStatus::Killed);
+  // A live run looks killed by its files; its lock says otherwise, and only while it is held.
+  {
+    const densus::RunDirectoryLock live(killed.string(), false);
+    EXPECT_EQ(densus::pointStatus(killed), densus::PointStatus::Running);
+  }
+  EXPECT_EQ(densus::pointStatus(killed), densus::PointStatus::Killed);
+}
+
+// A point whose directory another process holds (its run lock) is neither restarted nor counted
+// as failed: restarting would truncate the live run's log before the lock refused the child.
+TEST_F(SweepTest, PointRunByAnotherProcessIsLeftAloneAndTakenUpAfterwards) {
+  const fs::path file = sweep("\"particles.seed\" = [1, 2]\n");
+  const fs::path out = dir_ / "out";
+  ASSERT_EQ(runDensus("sweep " + file.string() + " --out " + out.string() + " --slurm").code, 0);
+  const fs::path live = out / "s" / "000_seed=1", other = out / "s" / "001_seed=2";
+  std::ofstream(live / "trajectory.h5") << "being written";
+  std::ofstream(live / "run.log") << "the live run's log\n";
+  {
+    const densus::RunDirectoryLock lock(live.string(), false);
+    const Result dry = runDensus("sweep " + file.string() + " --out " + out.string() + " --dry-run");
+    EXPECT_NE(dry.output.find("running   000_seed=1"), std::string::npos) << dry.output;
+    for (const char* extra : {"", " --force"}) {
+      const Result r = runDensus("sweep " + file.string() + " --out " + out.string() + extra);
+      EXPECT_EQ(r.code, 4) << extra << r.output;  // not finished, nothing failed: the same command goes on
+      EXPECT_NE(r.output.find("000_seed=1: running in another process (densus pid"), std::string::npos) << r.output;
+      EXPECT_NE(r.output.find("1 done, 0 skipped (already completed), 0 failed"), std::string::npos) << r.output;
+      EXPECT_NE(r.output.find("1 running in another process"), std::string::npos) << r.output;
+      EXPECT_EQ(readText(live / "run.log"), "the live run's log\n") << extra;
+      EXPECT_EQ(readText(live / "trajectory.h5"), "being written") << extra;
+    }
+    EXPECT_EQ(densus::pointStatus(other), densus::PointStatus::Finished);
+    // The Slurm task of that point leaves it too (flock(1) tests the lock without taking it).
+    if (runCommand("command -v flock").code == 0) {
+      const Result task = runCommand("SLURM_ARRAY_TASK_ID=0 bash " + (out / "s" / "sweep.slurm").string());
+      EXPECT_EQ(task.code, 0) << task.output;
+      EXPECT_NE(task.output.find("is running in another process (densus pid"), std::string::npos) << task.output;
+      EXPECT_EQ(readText(live / "run.log"), "the live run's log\n");
+    }
+  }
+  // Once that process has ended its point is an ordinary killed one: restarted from scratch.
+  const Result after = runDensus("sweep " + file.string() + " --out " + out.string());
+  EXPECT_EQ(after.code, 0) << after.output;
+  EXPECT_NE(after.output.find("1 done, 1 skipped"), std::string::npos) << after.output;
+  EXPECT_EQ(densus::pointStatus(live), densus::PointStatus::Finished);
 }
 
 TEST_F(SweepTest, DryRunPrintsThePointsAndWritesNothing) {

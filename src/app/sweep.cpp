@@ -32,6 +32,7 @@
 #include <utility>
 
 #include "backends/registry.hpp"
+#include "core/io/run_lock.hpp"
 #include "core/simulation.hpp"
 #include "core/stepper.hpp"
 #include "messages.hpp"
@@ -387,6 +388,8 @@ std::vector<SweepPoint> expandSweep(const SweepSpec& spec) {
 
 PointStatus pointStatus(const fs::path& dir) {
   std::error_code ec;
+  // First: a live run looks "killed" (outputs, no completed summary) until it ends.
+  if (!runDirectoryHolder(dir.string()).empty()) return PointStatus::Running;
   const fs::path summary = dir / "summary.json";
   if (fs::exists(summary, ec)) {
     try {
@@ -411,6 +414,7 @@ const char* toString(PointStatus status) {
     case PointStatus::Killed: return "killed";
     case PointStatus::Finished: return "finished";
     case PointStatus::Jammed: return "jammed";
+    case PointStatus::Running: return "running";
   }
   return "?";
 }
@@ -491,6 +495,13 @@ std::string slurmScript(const fs::path& sweepDir, const std::string& name,
     << "# A jammed run (the flow stopped under the applied stress) is a result too.\n"
     << "if [ \"$rerun_all\" = 0 ] && grep -qs '\"status\": *\"jammed\"' \"$dir/summary.json\"; then\n"
     << "  echo \"densus sweep: $dir is already jammed; skipping\"\n"
+    << "  exit 0\n"
+    << "fi\n"
+    << "# A point that another process is running (its run lock held) is left to it: starting it\n"
+    << "# here would truncate that run's log before the lock refused this task.\n"
+    << "lock=\"$dir/" << kLockFile << "\"\n"
+    << "if [ -e \"$lock\" ] && command -v flock > /dev/null && ! flock -n -s \"$lock\" true 2> /dev/null; then\n"
+    << "  echo \"densus sweep: $dir is running in another process ($(cat \"$lock\" 2> /dev/null)); leaving it\"\n"
     << "  exit 0\n"
     << "fi\n"
     << "# Exit code 5: the point jammed, which is a result and not a failed task.\n"
@@ -732,6 +743,14 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
       const fs::path dir = sweepDir / p.directory;
       counts.jammed.emplace_back(dir.string(), jammedAtStrain(dir));
       log << "densus sweep: " << p.directory << ": already jammed, skipped\n";
+      continue;
+    }
+    // Even with --force: restarting would truncate the live run's log before its lock refused us.
+    if (status == PointStatus::Running) {
+      ++counts.runningElsewhere;
+      const std::string holder = runDirectoryHolder((sweepDir / p.directory).string());
+      log << "densus sweep: " << p.directory << ": running in another process ("
+          << (holder.empty() ? "it has just ended" : holder) << "), left alone\n";
       continue;
     }
     // A killed run continues from its checkpoint; without one it restarts, which needs --force.
@@ -998,11 +1017,14 @@ int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream
   if (c.stopped + c.notStarted > 0)
     log << ", " << c.stopped << " stopped with a checkpoint, " << c.notStarted
         << " not started (the same command goes on)";
+  if (c.runningElsewhere > 0)
+    log << ", " << c.runningElsewhere << " running in another process (left alone; the same command "
+           "takes them up once it has ended)";
   log << "\n";
   for (const auto& [dir, strain] : c.jammed)
     log << "densus sweep: jammed: " << dir << " (at strain " << strain << ")\n";
   if (c.failed > 0) return 1;
-  return c.stopped + c.notStarted > 0 ? kStoppedWithCheckpoint : 0;
+  return c.stopped + c.notStarted + c.runningElsewhere > 0 ? kStoppedWithCheckpoint : 0;
 }
 
 }  // namespace densus

@@ -64,6 +64,8 @@ enum class PointStatus {
   Killed,    // outputs but no completed summary.json: the run died, restart from scratch
   Finished,  // summary.json says "status": "completed"
   Jammed,    // summary.json says "status": "jammed": the flow stopped, a result like Finished
+  Running,   // a live process holds the directory's run lock (another sweep, a densus run):
+             // left alone, whatever its outputs say, so that its run.log is not truncated
 };
 PointStatus pointStatus(const std::filesystem::path& dir);
 const char* toString(PointStatus status);
@@ -122,6 +124,9 @@ struct LocalRunCounts {
   // After a stop signal: points that stopped with a checkpoint (exit code 4) and points not
   // started; the same command resumes or starts them.
   std::size_t stopped = 0, notStarted = 0;
+  // Points that another process was running when this sweep looked (PointStatus::Running):
+  // not touched; the same command picks them up once that process has ended.
+  std::size_t runningElsewhere = 0;
 };
 // Runs the unfinished points, at most `jobs` child processes at a time; each is
 // `executable run DIR/scene.toml --out DIR [--force]` with OMP_NUM_THREADS = pointThreads and
