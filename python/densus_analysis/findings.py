@@ -554,9 +554,13 @@ def onset_friction(t: Table) -> Outcome:
             continue
         fits[a] = Estimate(fit.mu_c, fit.mu_c_err)
         measured.append(f"{_a(a)}: μ_M,c^1 = {fits[a]}")
-    lows = [a for a in fits if a < 1.5]
-    if 2.0 in fits and lows:
-        checks.compare(f"μ_M,c^1(2) > μ_M,c^1({min(lows):g})", z_score(fits[2.0], fits[min(lows)]))
+    # "Rises from 1.1 to 2": the largest α fitted above the smallest, whichever have run; the
+    # ends of the paper's range that have not are listed as missing.
+    if len(fits) >= 2:
+        lo, hi = min(fits), max(fits)
+        checks.compare(f"μ_M,c^1({hi:g}) > μ_M,c^1({lo:g})", z_score(fits[hi], fits[lo]))
+        checks.missing += [f"μ_M,c^1 of {_a(a)} (three φ at τ/σ_r = {TAU_HIGH:g})"
+                           for a in (min(DIMER_ALPHAS), 2.0) if a not in fits]
     return _outcome(measured, checks, f"needs three φ per α at τ/σ_r = {TAU_HIGH:g}")
 
 

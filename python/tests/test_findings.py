@@ -124,6 +124,19 @@ class TestAgainstThePaper(unittest.TestCase):
         self.assertIn("against the paper: φ = 0.45, τ/σ_r = 0.2: spheres above α = 1.5", outcome.reason)
         self.assertNotIn("against the paper: τ/σ_r", outcome.reason)  # phi = 0.5 agrees
 
+    def test_onset_friction_is_compared_between_the_alphas_that_ran(self):
+        # Without the ends of the paper's range (alpha = 1.1 and 2) the rise is read from the
+        # alphas that ran, and the ends are listed as missing.
+        rows = [r for r in paper_world() if r["alpha"] not in ("1.1", "2.0")]
+        outcome = dict((f.name, o) for f, o in evaluate(rows))["mu_c1"]
+        self.assertEqual(outcome.verdict, PARTLY)
+        self.assertIn("not run: μ_M,c^1 of α = 1.1", outcome.reason)
+        self.assertIn("μ_M,c^1 of α = 2", outcome.reason)
+        for row in rows:  # mu_M falling with alpha at high stress: against the paper
+            if row["control.value"] == "100.0" and row["alpha"] == "1.5":
+                row["mu_M_mean"] = str(float(row["mu_M_mean"]) - 0.3)
+        self.assertEqual(verdicts(rows)["mu_c1"], NOT_REPRODUCED)
+
     def test_positive_N1_at_small_alpha_is_not_reproduced(self):
         rows = paper_world()
         for row in rows:
