@@ -894,7 +894,9 @@ TEST_F(FaultInjectionLong, ManyConcurrentRunsOnOneDirectory) { raceOnOneDirector
 // A sweep whose point is being run by another process (here a `densus run` in the point's
 // directory): the run of the point is refused (only its run.log is rewritten); the point fails
 // naming the holder, and the live run is unharmed.
-TEST_F(FaultInjection, SweepPointInUseByAnotherProcessIsRefused) {
+// The sweep sees the live run's lock and leaves its point alone: it neither restarts it (which
+// would truncate the point's run.log) nor counts it as failed.
+TEST_F(FaultInjection, SweepPointInUseByAnotherProcessIsLeftAlone) {
   const std::string base = smallScene("checkpoint_interval = 0.005\n", 5.0);
   const fs::path sweep = dir_ / "sweep.toml";
   std::ofstream(sweep) << "[sweep]\nname = \"busy\"\nbase = \"" << base << "\"\n[sweep.vary]\n\"particles.seed\" = [1]\n";
@@ -903,10 +905,12 @@ TEST_F(FaultInjection, SweepPointInUseByAnotherProcessIsRefused) {
   ASSERT_TRUE(fs::exists(point / "scene.toml"));
   Child live({"run", (point / "scene.toml").string(), "--out", point.string()}, log("live.log"));
   ASSERT_TRUE(waitFor(point / "checkpoint.bin")) << readText(log("live.log"));
+  std::ofstream(point / "run.log") << "the live run's log\n";
   const Result r = runDensus({"sweep", sweep.string(), "--out", (dir_ / "runs").string()}, log("sweep.log"));
-  EXPECT_NE(r.code, 0) << r.output;
-  EXPECT_NE(readText(point / "run.log").find("is in use by densus pid " + std::to_string(live.pid())), std::string::npos)
-      << readText(point / "run.log") << r.output;
+  EXPECT_EQ(r.code, 4) << r.output;  // not finished, nothing failed
+  EXPECT_NE(r.output.find("running in another process (densus pid " + std::to_string(live.pid())), std::string::npos)
+      << r.output;
+  EXPECT_EQ(readText(point / "run.log"), "the live run's log\n") << r.output;
   EXPECT_TRUE(live.running());
   live.signal(SIGTERM);
   EXPECT_EQ(live.wait().code, 4);
