@@ -892,10 +892,9 @@ TEST_F(FaultInjection, ConcurrentRunsOnOneDirectoryNeverWriteTogether) { raceOnO
 TEST_F(FaultInjectionLong, ManyConcurrentRunsOnOneDirectory) { raceOnOneDirectory(dir_, smallScene(), 30, 42); }
 
 // A sweep whose point is being run by another process (here a `densus run` in the point's
-// directory): the run of the point is refused (only its run.log is rewritten); the point fails
-// naming the holder, and the live run is unharmed.
-// The sweep sees the live run's lock and leaves its point alone: it neither restarts it (which
-// would truncate the point's run.log) nor counts it as failed.
+// directory): the sweep sees the live run's lock and leaves the point alone, naming the holder;
+// it neither restarts it (which would truncate the point's run.log) nor counts it as failed, and
+// the live run is unharmed.
 TEST_F(FaultInjection, SweepPointInUseByAnotherProcessIsLeftAlone) {
   const std::string base = smallScene("checkpoint_interval = 0.005\n", 5.0);
   const fs::path sweep = dir_ / "sweep.toml";
