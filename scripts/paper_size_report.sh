@@ -91,8 +91,12 @@ draw() {
 }
 paper=(--where compat.dimer_stress_double_count=0 --where dimer.bond=spring)
 draw $A plot-flow-curve "${csvs[@]}" "${paper[@]}" --out $FIG/paper_size_fig1_flow_curves.png
+# The jamming fits and mu_M(J) on the two branches of the findings (tau/sigma_r = 0.2 and 100):
+# the dense fractions ran at the low stress only, and must not stand in for an eta_max.
+draw $A plot-jamming "${csvs[@]}" "${paper[@]}" --low-max 0.2 --high-min 100 --out $FIG/paper_size_fig2_jamming.png
 draw $A plot-normal-stress-alpha "${csvs[@]}" "${paper[@]}" --phi 0.5 --tau 0.2 --tau 100 --out $FIG/paper_size_fig4_N_alpha.png
 draw $A plot-mu-stress "${csvs[@]}" "${paper[@]}" --out $FIG/paper_size_fig6_mu_stress.png
+draw $A plot-mu-J "${csvs[@]}" "${paper[@]}" --low-max 0.2 --high-min 100 --out $FIG/paper_size_fig7_mu_J.png
 draw $A plot-order "${csvs[@]}" "${paper[@]}" --out $FIG/paper_size_fig8_lambda1.png
 draw $A plot-director "${csvs[@]}" "${paper[@]}" --phi 0.5 --theta axial --out $FIG/paper_size_fig9_director.png
 echo "docs/paper.md: findings rewritten from ${csvs[*]}" >&2

@@ -349,7 +349,7 @@ def _plot_mu_J(args) -> int:
 def _plot_jamming(args) -> int:
     from .figures import figure_jamming, jamming_table
 
-    fig, data = figure_jamming(_table_rows(args))
+    fig, data = figure_jamming(_table_rows(args), args.low_max, args.high_min)
     table = jamming_table(data)
     buffer = io.StringIO()
     if table:
@@ -583,6 +583,12 @@ def build_parser() -> argparse.ArgumentParser:
     jam = table_command("plot-jamming",
                         "eta_min and eta_max against phi with the fits eta ~ (phi_J - phi)^-2",
                         "Fig. 2", _plot_jamming)
+    jam.add_argument("--low-max", type=float, metavar="TAU",
+                     help="eta_min only over tau/sigma_r <= TAU (default: every stress of the "
+                          "curve)")
+    jam.add_argument("--high-min", type=float, metavar="TAU",
+                     help="eta_max only over tau/sigma_r >= TAU (default: every stress; set it "
+                          "when some fractions ran at low stress only)")
     jam.add_argument("--fits-csv", metavar="FILE",
                      help="also write the phi_J^0, phi_J^1 table here (it goes to stdout anyway)")
 

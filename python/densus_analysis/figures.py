@@ -416,12 +416,17 @@ def figure_mu_J(rows, low_max: float | None = None, high_min: float | None = Non
 # Fig. 2: eta_min and eta_max against phi, Wyart-Cates fits, phi_J against alpha
 
 
-def extrema_by_phi(rows):
+def extrema_by_phi(rows, low_max=None, high_min=None):
     """{(alpha, mu_p): {"phi", "eta_min", "eta_max", "tau_min", "tau_max", "jammed",
     "phi_jammed"}}: the minimum and maximum of <eta_r> over the applied stresses of each flow
     curve, per volume fraction, over its flowing points. jammed[k]: the curve at phi[k] also
     has jammed points (status "jammed"), so its eta_max is only a lower bound of the maximum;
-    phi_jammed: every phi with a jammed point, those with no flowing point included."""
+    phi_jammed: every phi with a jammed point, those with no flowing point included.
+
+    low_max, high_min (optional): the minimum only over stresses tau/sigma_r <= low_max and the
+    maximum only over tau/sigma_r >= high_min, so that a volume fraction run at a low stress
+    alone does not pass its eta_r off as eta_max (the frictional branch); a phi with no point
+    in a branch has NaN there (eta and tau)."""
     T.require(rows, ("particles.phi", "eta_r_mean"), "the jamming fits")
     out, jammed = {}, {}
     for row in rows:
@@ -434,11 +439,14 @@ def extrema_by_phi(rows):
             continue
         out.setdefault(key, {}).setdefault(T.number(row.get("particles.phi")), []).append(
             (eta, T.number(row.get("control.value"))))
+    none = (np.nan, np.nan)
+    in_low = (lambda t: True) if low_max is None else (lambda t: t <= low_max * (1 + 1e-9))
+    in_high = (lambda t: True) if high_min is None else (lambda t: t >= high_min * (1 - 1e-9))
     result = {}
     for key, by_phi in sorted(out.items()):
         phis = sorted(by_phi)
-        mins = [min(by_phi[p]) for p in phis]
-        maxs = [max(by_phi[p]) for p in phis]
+        mins = [min((e for e in by_phi[p] if in_low(e[1])), default=none) for p in phis]
+        maxs = [max((e for e in by_phi[p] if in_high(e[1])), default=none) for p in phis]
         result[key] = {
             "phi": np.array(phis),
             "eta_min": np.array([m[0] for m in mins]),
@@ -460,7 +468,7 @@ def _try_fit_jamming(phi, eta):
         return None, str(error)
 
 
-def figure_jamming(rows):
+def figure_jamming(rows, low_max=None, high_min=None):
     """Left: eta_min (circles) and eta_max (squares) against phi (log y) with the fits
     eta = A (phi_J - phi)^-2; right: the same against phi_J^0 - phi (eta_min) and
     phi_J^1 - phi (eta_max), log-log, with the slope -2 lines; insets: phi_J^0 and phi_J^1
@@ -472,11 +480,12 @@ def figure_jamming(rows):
     flowing viscosity is drawn as an open upward triangle (a lower bound) and left out of the
     eta_max fit; its eta_min, the minimum over the flowing stresses, stays in the eta_min fit.
     A jammed phi is above the frictional jamming point at its stress, so a fitted phi_J^1 above
-    the smallest jammed phi is flagged in the notes.
-    data: {"extrema": extrema_by_phi(rows), "fits": {(alpha, mu_p): {"min": JammingFit|None,
+    the smallest jammed phi is flagged in the notes. low_max, high_min: the stresses of each
+    branch (`extrema_by_phi`); a phi without a point in a branch is left out of its fit.
+    data: {"extrema": extrema_by_phi(rows, low_max, high_min), "fits": {(alpha, mu_p): {"min": JammingFit|None,
     "max": JammingFit|None, "notes": [...]}}}.
     """
-    extrema = extrema_by_phi(rows)
+    extrema = extrema_by_phi(rows, low_max, high_min)
     if not extrema:
         raise ValueError("no row with a positive <eta_r>")
     fig, (left, right) = plt.subplots(1, 2, figsize=(10.4, 4.4))
@@ -488,14 +497,15 @@ def figure_jamming(rows):
             {k[1] for k in extrema}) > 1 else "")
         entry = {"notes": [], "phi_jammed": ex["phi_jammed"]}
         for kind, marker in (("min", "o"), ("max", "s")):
-            phi, eta = ex["phi"], ex[f"eta_{kind}"]
-            if kind == "max" and ex["jammed"].any():
-                left.plot(phi[ex["jammed"]], eta[ex["jammed"]], marker="^", ms=7, ls="none",
+            present = np.isfinite(ex[f"eta_{kind}"])  # a phi with no point in this branch
+            phi, eta, jam = ex["phi"][present], ex[f"eta_{kind}"][present], ex["jammed"][present]
+            if kind == "max" and jam.any():
+                left.plot(phi[jam], eta[jam], marker="^", ms=7, ls="none",
                           color=color, mfc="none", label=f"{label}: jammed above η_max")
                 entry["notes"].append(
-                    "eta_max: phi = " + ", ".join(f"{p:g}" for p in phi[ex["jammed"]])
+                    "eta_max: phi = " + ", ".join(f"{p:g}" for p in phi[jam])
                     + " left out (jammed at a higher stress: eta_max is a lower bound)")
-                phi, eta = phi[~ex["jammed"]], eta[~ex["jammed"]]
+                phi, eta = phi[~jam], eta[~jam]
             left.plot(phi, eta, marker=marker, ls="none", color=color,
                       mfc=color if kind == "max" else "none",
                       label=f"{label}: η_{kind}")

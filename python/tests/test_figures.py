@@ -276,6 +276,31 @@ class TestTableFigures(unittest.TestCase):
         self.assertAlmostEqual(table[2]["phi_J1"], PHI_J1[2.0], places=10)
         close(fig)
 
+    def test_jamming_branches_by_stress(self):
+        # A denser fraction run at the lowest stress only (as the CPU's paper-size sweeps are):
+        # counted as its own eta_max it would bend the frictional fit; with high_min it is left
+        # out of that branch and kept in the frictionless one, and both fits stay exact.
+        dense = make_rows(phis=(0.53,), taus=(TAUS[0],))
+        rows = self.rows + dense
+        fig, mixed = F.figure_jamming(rows)
+        self.assertGreater(abs(mixed["fits"][(2.0, 0.5)]["max"].phi_J - PHI_J1[2.0]), 1e-3)
+        close(fig)
+        fig, data = F.figure_jamming(rows, low_max=TAUS[0], high_min=TAUS[-1])
+        for a in ALPHAS:
+            ex = data["extrema"][(a, 0.5)]
+            np.testing.assert_array_equal(ex["phi"], PHIS + (0.53,))
+            self.assertTrue(np.isnan(ex["eta_max"][-1]) and np.isnan(ex["tau_max"][-1]))
+            self.assertEqual(ex["tau_min"][-1], TAUS[0])
+            fits = data["fits"][(a, 0.5)]
+            self.assertAlmostEqual(fits["min"].phi_J, PHI_J0[a], places=10)
+            self.assertAlmostEqual(fits["max"].phi_J, PHI_J1[a], places=10)
+        close(fig)
+        # A branch bound that selects fewer than three fractions: no fit, and the note says so.
+        fig, data = F.figure_jamming(self.rows + dense, high_min=1000.0)
+        self.assertIsNone(data["fits"][(1.5, 0.5)]["max"])
+        self.assertIn("0 volume fractions", " ".join(data["fits"][(1.5, 0.5)]["notes"]))
+        close(fig)
+
     def test_jamming_needs_three_phis(self):
         rows = [r for r in self.rows if float(r["particles.phi"]) != 0.4]
         fig, data = F.figure_jamming(rows)
