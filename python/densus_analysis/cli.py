@@ -541,6 +541,11 @@ def build_parser() -> argparse.ArgumentParser:
         sub.set_defaults(handler=handler)
         return sub
 
+    def branch_bounds(sub, low_help, high_help):
+        """--low-max and --high-min: the stresses of the frictionless and frictional branches."""
+        sub.add_argument("--low-max", type=float, metavar="TAU", help=low_help)
+        sub.add_argument("--high-min", type=float, metavar="TAU", help=high_help)
+
     flow = table_command("plot-flow-curve",
                          "<eta_r> against <shear rate>, one panel per alpha, one curve per phi",
                          "Fig. 1 (and Fig. 13, left)", _plot_flow_curve)
@@ -573,22 +578,17 @@ def build_parser() -> argparse.ArgumentParser:
     mu_j = table_command("plot-mu-J",
                          "mu_M against J with the fits mu_M = mu_c + c J^(1/2) of both branches",
                          "Fig. 7", _plot_mu_J)
-    mu_j.add_argument("--low-max", type=float, metavar="TAU",
-                      help="low-stress branch: rows with tau/sigma_r <= TAU (default: the "
-                           "smallest tau of each panel)")
-    mu_j.add_argument("--high-min", type=float, metavar="TAU",
-                      help="high-stress branch: rows with tau/sigma_r >= TAU (default: the "
-                           "largest tau of each panel)")
+    branch_bounds(mu_j, "low-stress branch: rows with tau/sigma_r <= TAU (default: the "
+                        "smallest tau of each panel)",
+                  "high-stress branch: rows with tau/sigma_r >= TAU (default: the largest tau "
+                  "of each panel)")
 
     jam = table_command("plot-jamming",
                         "eta_min and eta_max against phi with the fits eta ~ (phi_J - phi)^-2",
                         "Fig. 2", _plot_jamming)
-    jam.add_argument("--low-max", type=float, metavar="TAU",
-                     help="eta_min only over tau/sigma_r <= TAU (default: every stress of the "
-                          "curve)")
-    jam.add_argument("--high-min", type=float, metavar="TAU",
-                     help="eta_max only over tau/sigma_r >= TAU (default: every stress; set it "
-                          "when some fractions ran at low stress only)")
+    branch_bounds(jam, "eta_min only over tau/sigma_r <= TAU (default: every stress of the curve)",
+                  "eta_max only over tau/sigma_r >= TAU (default: every stress; set it when some "
+                  "fractions ran at low stress only)")
     jam.add_argument("--fits-csv", metavar="FILE",
                      help="also write the phi_J^0, phi_J^1 table here (it goes to stdout anyway)")
 

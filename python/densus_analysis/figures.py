@@ -382,8 +382,8 @@ def figure_mu_J(rows, low_max: float | None = None, high_min: float | None = Non
         entry["low_max"], entry["high_min"] = lo, hi
         tau = T.column(group, "control.value")
         branches = (
-            ("low", [r for r, t in zip(group, tau) if t <= lo * (1 + 1e-9)], "--", "0"),
-            ("high", [r for r, t in zip(group, tau) if t >= hi * (1 - 1e-9)], "-.", "1"),
+            ("low", [r for r, t in zip(group, tau) if in_low_branch(t, lo)], "--", "0"),
+            ("high", [r for r, t in zip(group, tau) if in_high_branch(t, hi)], "-.", "1"),
         )
         text = []
         for name, branch, ls, index in branches:
@@ -416,6 +416,17 @@ def figure_mu_J(rows, low_max: float | None = None, high_min: float | None = Non
 # Fig. 2: eta_min and eta_max against phi, Wyart-Cates fits, phi_J against alpha
 
 
+def in_low_branch(tau, low_max) -> bool:
+    """tau/sigma_r <= low_max (None: every stress), with a relative tolerance for the round-off
+    of stresses read back from a CSV."""
+    return low_max is None or tau <= low_max * (1 + 1e-9)
+
+
+def in_high_branch(tau, high_min) -> bool:
+    """tau/sigma_r >= high_min (None: every stress), with the same tolerance."""
+    return high_min is None or tau >= high_min * (1 - 1e-9)
+
+
 def extrema_by_phi(rows, low_max=None, high_min=None):
     """{(alpha, mu_p): {"phi", "eta_min", "eta_max", "tau_min", "tau_max", "jammed",
     "phi_jammed"}}: the minimum and maximum of <eta_r> over the applied stresses of each flow
@@ -440,13 +451,13 @@ def extrema_by_phi(rows, low_max=None, high_min=None):
         out.setdefault(key, {}).setdefault(T.number(row.get("particles.phi")), []).append(
             (eta, T.number(row.get("control.value"))))
     none = (np.nan, np.nan)
-    in_low = (lambda t: True) if low_max is None else (lambda t: t <= low_max * (1 + 1e-9))
-    in_high = (lambda t: True) if high_min is None else (lambda t: t >= high_min * (1 - 1e-9))
     result = {}
     for key, by_phi in sorted(out.items()):
         phis = sorted(by_phi)
-        mins = [min((e for e in by_phi[p] if in_low(e[1])), default=none) for p in phis]
-        maxs = [max((e for e in by_phi[p] if in_high(e[1])), default=none) for p in phis]
+        mins = [min((e for e in by_phi[p] if in_low_branch(e[1], low_max)), default=none)
+                for p in phis]
+        maxs = [max((e for e in by_phi[p] if in_high_branch(e[1], high_min)), default=none)
+                for p in phis]
         result[key] = {
             "phi": np.array(phis),
             "eta_min": np.array([m[0] for m in mins]),
@@ -482,8 +493,8 @@ def figure_jamming(rows, low_max=None, high_min=None):
     A jammed phi is above the frictional jamming point at its stress, so a fitted phi_J^1 above
     the smallest jammed phi is flagged in the notes. low_max, high_min: the stresses of each
     branch (`extrema_by_phi`); a phi without a point in a branch is left out of its fit.
-    data: {"extrema": extrema_by_phi(rows, low_max, high_min), "fits": {(alpha, mu_p): {"min": JammingFit|None,
-    "max": JammingFit|None, "notes": [...]}}}.
+    data: {"extrema": extrema_by_phi(rows, low_max, high_min), "fits": {(alpha, mu_p):
+    {"min": JammingFit|None, "max": JammingFit|None, "notes": [...]}}}.
     """
     extrema = extrema_by_phi(rows, low_max, high_min)
     if not extrema:
