@@ -112,7 +112,6 @@ TEST_F(CliTest, BadInputExitsWithTwoNamesTheFieldAndWritesNothing) {
       {"dimer_wrong_rest_length", dimers + "configuration = \"stretched.conf\"\n", "", "stretched.conf:3"},
       {"dimer_unequal_spheres", dimers + "configuration = \"unequal.conf\"\n", "", "unequal.conf:3"},
       {"mixed_on_cpu", base + "[solver]\nprecision = \"mixed\"\n", "", "solver.precision"},
-      {"rigid_on_cuda", dimers + "[dimer]\nbond = \"rigid\"\n", " --backend cuda", "dimer.bond"},
       {"stages_zero", base + "[[stages]]\nvalue = 0.0\nend_strain = 1.0\n", "", "stages[0].value"},
       {"oscillation_amplitude", base + "[oscillation]\nenabled = true\namplitude = 0\n", "", "oscillation.amplitude"},
       {"oscillation_samples", base + "[oscillation]\nenabled = true\nsamples_per_cycle = 2\n", "",

@@ -537,9 +537,8 @@ TEST(SceneErrors, WhatTheBackendCannotRunIsRefusedByTheRegistry) {
   EXPECT_EQ(refusal("[solver]\nprecision = \"mixed\"\n"),
             "scene.toml: solver.precision = \"mixed\": not available with backend.name = \"cpu\" "
             "(allowed there: \"double\"; or use backend.name = \"cuda\")");
-  EXPECT_EQ(refusal("[backend]\nname = \"cuda\"\n[particles]\nshape = \"dimer\"\n[dimer]\nbond = \"rigid\"\n"),
-            "scene.toml: dimer.bond = \"rigid\": not available with backend.name = \"cuda\" "
-            "(allowed there: \"spring\"; or use backend.name = \"cpu\")");
+  EXPECT_NO_THROW(
+      checkSceneRunnable(parse("[backend]\nname = \"cuda\"\n[particles]\nshape = \"dimer\"\n[dimer]\nbond = \"rigid\"\n")));
   EXPECT_NO_THROW(checkSceneRunnable(parse("[backend]\nname = \"cuda\"\n[solver]\nprecision = \"mixed\"\n")));
   EXPECT_NO_THROW(checkSceneRunnable(parse("[particles]\nshape = \"dimer\"\n[dimer]\nbond = \"rigid\"\n")));
   // Spheres on cuda stay spheres: the bond is not looked at.

@@ -76,9 +76,9 @@ std::string refusal(const BackendInfo& backend, const Setting& setting) {
 const std::vector<BackendInfo>& knownBackends() {
   static const std::vector<BackendInfo> backends = {
       {"cpu", true, {true, true, true, false}},
-      // Rigid dimers: the CUDA code exists (rigid_body_kernels.cu) and is tested against the CPU
-      // in tests/test_cuda_backend.cpp, but has not yet run on a GPU: refused until it has.
-      {"cuda", kCudaBuilt, {true, true, false, true}},
+      // Rigid dimers on cuda: their CPU-comparison tests passed on an H100
+      // (bench/logs/2026-12-22_cuda_tests_H100.log).
+      {"cuda", kCudaBuilt, {true, true, true, true}},
   };
   return backends;
 }
