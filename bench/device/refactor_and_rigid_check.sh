@@ -13,8 +13,7 @@ TEST_LIMIT=${TEST_LIMIT:-200} cuda_tests "${CUDA_FILTER:-Cuda*:*/cuda:*/cuda_*}"
 pack
 gpu=(--set backend.name=\"cuda\")
 scene=scenes/dimers_alpha15_phi050.toml
-# The registry refuses rigid dimers on cuda until they have run on a GPU; a build with that
-# refusal lifted (.device/rigid/densus, when carried) runs the cuda side of this check.
+# A separate build for the cuda side (.device/rigid/densus), when carried, is used instead.
 for backend in cuda cpu; do
   exe=$B/densus
   [ "$backend" = cuda ] && [ -x .device/rigid/densus ] && exe=$PWD/.device/rigid/densus
