@@ -13,11 +13,8 @@ TEST_LIMIT=${TEST_LIMIT:-200} cuda_tests "${CUDA_FILTER:-Cuda*:*/cuda:*/cuda_*}"
 pack
 gpu=(--set backend.name=\"cuda\")
 scene=scenes/dimers_alpha15_phi050.toml
-# A separate build for the cuda side (.device/rigid/densus), when carried, is used instead.
 for backend in cuda cpu; do
-  exe=$B/densus
-  [ "$backend" = cuda ] && [ -x .device/rigid/densus ] && exe=$PWD/.device/rigid/densus
-  timeout 60 "$exe" run $scene --set 'dimer.bond="rigid"' --set integrator.end_strain=0.5 \
+  timeout 60 "$B/densus" run $scene --set 'dimer.bond="rigid"' --set integrator.end_strain=0.5 \
     --set output.interval=0.02 --set output.particles_interval=0 --backend $backend --threads 16 \
     --out "$out/run_$backend" > "$out/run_$backend.log" 2>&1
   echo "rc=$?" >> "$out/run_$backend.log"
