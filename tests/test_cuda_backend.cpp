@@ -289,6 +289,14 @@ void addContactHistory(SimulationState& s, const PhysicsParameters& p, unsigned 
   }
 }
 
+// Every effect with dimer bonds of stiffness 1e4 tau, with or without dashpots.
+PhysicsParameters dimerEffects(bool dashpots) {
+  PhysicsParameters p = allEffects();
+  p.bondLaw.kt = p.bondLaw.ka = 1e4 * kTau;
+  p.bondLaw.gammaT = p.bondLaw.gammaA = dashpots ? 0.01 * p.bondLaw.kt : 0.0;
+  return p;
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -486,20 +494,25 @@ TEST(CudaBackend, PreconditionerAndCgVectorOperationsMatch) {
 // backend: same kernels, same reductions, so X, the iteration count, the residual history and the
 // failure must be bitwise equal, also when the loop stops on the iteration limit or a stall.
 // Three ways of running the same loop: the device loop as CUDA graphs of a few iterations (the
-// default), the device loop as separate launches, and the host-driven loop.
+// default), the device loop as separate launches, and the host-driven loop. Spheres, and rigid
+// dimers (the unknowns are the bodies; the operator is applied through their members).
 TEST(CudaBackend, DeviceCgLoopIsTheHostDrivenLoopBitwise) {
   if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
-  for (int count : {500, 3000})
+  for (int count : {500, 3000, -300, -1500})  // negative: that many rigid dimers
     for (int limit : {5000, 7}) {
-      PhysicsParameters p = allEffects();
-      SimulationState s = denseState(count, 29 * count, 0.5);
+      const bool rigid = count < 0;
+      PhysicsParameters p = rigid ? dimerEffects(false) : allEffects();
+      p.rigidDimers = rigid;
+      SimulationState s = rigid ? randomDimers(-count, 0.5, 1.5, 1.4, 13 * -count)
+                                : denseState(count, 29 * count, 0.5);
       addContactHistory(s, p, 4);
+      const int unknowns = static_cast<int>(s.size() - s.bonds.size());
       cuda::CudaBackend gpu;
       gpu.setCgClusterLimit(0);  // the kernel-per-step loop; the cluster solve is tested below
       densus::testing::startBackend(gpu, p, s);
       gpu.computeRhs();
       gpu.prepareOperator();
-      const std::vector<double> guess = randomVector(count, 5, 1e-3);
+      const std::vector<double> guess = randomVector(unknowns, 5, 1e-3);
       CgOptions options;
       options.tolerance = 1e-10;
       options.maxIterations = limit;
@@ -514,7 +527,8 @@ TEST(CudaBackend, DeviceCgLoopIsTheHostDrivenLoopBitwise) {
         x[mode] = gpu.readVector(SolverVector::X);
       }
       for (int mode = 1; mode < 3; ++mode) {
-        const std::string where = std::to_string(count) + " spheres, limit " + std::to_string(limit) +
+        const std::string where = std::to_string(std::abs(count)) + (rigid ? " rigid dimers" : " spheres") +
+                                  ", limit " + std::to_string(limit) +
                                   (mode == 1 ? ", graph vs launches" : ", graph vs host loop");
         EXPECT_EQ(result[0].iterations, result[mode].iterations) << where;
         EXPECT_EQ(result[0].converged, result[mode].converged) << where;
@@ -928,13 +942,6 @@ TEST(CudaBackend, MixedPrecisionOperatorIsTheDoubleOneToFloatRoundOff) {
 
 namespace {
 
-PhysicsParameters dimerEffects(bool dashpots) {
-  PhysicsParameters p = allEffects();
-  p.bondLaw.kt = p.bondLaw.ka = 1e4 * kTau;
-  p.bondLaw.gammaT = p.bondLaw.gammaA = dashpots ? 0.01 * p.bondLaw.kt : 0.0;
-  return p;
-}
-
 // Random dimers (unrelaxed: overlaps between dimers, none within) with random bond stretches of
 // up to 2 % of the rest separation, twins displaced so that the bond lengths differ from s.
 SimulationState dimerState(int dimers, unsigned seed) {
@@ -1114,8 +1121,9 @@ TEST(CudaBackend, SpringDimerTrajectoryFollowsTheCpu) {
 // equal to round-off. Converged solves (tolerance 1e-10) must give X to 1e-8 of the column scale
 // (the solution differs by at most the condition number times the tolerance; the kernels agree to
 // 1e-12) and the same iteration count within one; a solve stopped after 7 iterations (or by a
-// stall within 3) the same failure, count and residual history to 1e-9 relative. Spheres and
-// spring dimers with dashpots, a zero column, cold and warm starts.
+// stall within 3) the same failure, count and residual history to 1e-9 relative. Spheres,
+// spring dimers with dashpots and rigid dimers (the bodies' CG, with a free sphere), a zero
+// column, cold and warm starts.
 TEST(CudaBackend, ClusterCgSolveIsTheKernelLoopToRoundOff) {
   if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
   struct Case {
@@ -1136,9 +1144,20 @@ TEST(CudaBackend, ClusterCgSolveIsTheKernelLoopToRoundOff) {
     addContactHistory(s, p, 6);
     cases.push_back({"400 dimers with dashpots", p, s});
   }
+  for (int dimers : {50, 500}) {  // rigid: the bodies' CG on the projected operator
+    PhysicsParameters p = dimerEffects(false);
+    p.rigidDimers = true;
+    SimulationState s = randomDimers(dimers, 0.5, 1.5, 1.4, 19 * dimers);
+    addContactHistory(s, p, 6);
+    s.position.push_back({1.0, 0.5 * s.box.L, 1.0});  // and a free sphere (a body of one)
+    s.radius.push_back(1.0);
+    s.partner.push_back(-1);
+    s.velocity.push_back({});
+    cases.push_back({std::to_string(dimers) + " rigid dimers", p, s});
+  }
   for (const Case& c : cases)
     for (int variant = 0; variant < 4; ++variant) {  // converged, limit 7, zero column, cold start
-      const std::size_t n = c.s.size();
+      const std::size_t n = c.s.size(), unknowns = c.p.rigidDimers ? n - c.s.bonds.size() : n;
       Twin t(c.s, c.p);
       t.gpu.setCgClusterLimit(n);  // the cluster solve at every size here, not only the default's
       ASSERT_TRUE(t.gpu.usesClusterCg()) << c.name << ": Hopper launches clusters";
@@ -1159,7 +1178,7 @@ TEST(CudaBackend, ClusterCgSolveIsTheKernelLoopToRoundOff) {
         options.maxIterations = 7;
         options.stallIterations = 3;
       }
-      const std::vector<double> guess = randomVector(n, 5, 1e-3);
+      const std::vector<double> guess = randomVector(unknowns, 5, 1e-3);
       const std::string where = c.name + ", variant " + std::to_string(variant);
       CgResult result[3];
       std::vector<double> x[3];
@@ -1232,7 +1251,8 @@ TEST(CudaBackend, RigidDimerKernelsMatch) {
         ASSERT_EQ(t.gpu.readVector(SolverVector::X).size(), bodies * 12) << where;
         const auto [rzCpu, rzGpu] = expectSolverKernelsAgree(t, bodies, "rigid bodies", where);
         for (int c = 0; c < 2; ++c) EXPECT_TRUE(pairsAgree(rzCpu[c], rzGpu[c], kTight, "R.Z (bodies)")) << where;
-        // A whole solve through the host-driven loop on both (the bodies' CG).
+        // A whole solve on both (the bodies' CG: on the GPU the cluster solve at 300 dimers, the
+        // device kernel loop at 1500).
         t.cpu.computeRhs();
         t.gpu.computeRhs();
         CgOptions options;

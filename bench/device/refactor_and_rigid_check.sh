@@ -5,7 +5,8 @@
 # (trajectories back for a record-by-record comparison); rigid against spring dimers on the GPU at
 # tau/sigma_r = 1 and 100 (1 and 16 runs) and rigid on 2 CPU threads; the GPU before/after
 # throughput at N = 1000 (one run, 16 at once) and N = 1e5.
-# Usage (device): bash bench/device/refactor_and_rigid_check.sh $OUT   (~7 minutes; LARGE=0: no N = 1e5)
+# Usage (device): bash bench/device/refactor_and_rigid_check.sh $OUT   (~7 minutes; LARGE=0: no N = 1e5;
+#   RUNS=0: no densus run comparison; ROUNDS=k: the before/after k times)
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
@@ -13,7 +14,7 @@ TEST_LIMIT=${TEST_LIMIT:-200} cuda_tests "${CUDA_FILTER:-Cuda*:*/cuda:*/cuda_*}"
 pack
 gpu=(--set backend.name=\"cuda\")
 scene=scenes/dimers_alpha15_phi050.toml
-for backend in cuda cpu; do
+for backend in $([ "${RUNS:-1}" = 1 ] && echo cuda cpu); do
   timeout 60 "$B/densus" run $scene --set 'dimer.bond="rigid"' --set integrator.end_strain=0.5 \
     --set output.interval=0.02 --set output.particles_interval=0 --backend $backend --threads 16 \
     --out "$out/run_$backend" > "$out/run_$backend.log" 2>&1
@@ -31,19 +32,6 @@ for tau in 1 100; do
     --steps 40 --repeat 3 >> "$out/dimers.log" 2>&1
 done
 pack
-for build in base new; do
-  dir=$PWD/.device; [ "$build" = base ] && dir=$PWD/.device/base
-  bt() { LD_LIBRARY_PATH=$PWD/.device/lib timeout 60 "$dir/bin/bench_throughput" "$@"; }
-  log="$out/throughput_$build.log"
-  echo "## cuda N=1000 one run" >> "$log"
-  bt "${conf[@]}" "${gpu[@]}" --threads 4 --warmup 30 --steps 300 --repeat 3 --no-phase-timing >> "$log" 2>&1
-  echo "## cuda N=1000 16 concurrent" >> "$log"
-  bt "${conf[@]}" "${gpu[@]}" --threads 1 --warmup 30 --steps 200 --no-phase-timing --concurrent 16 >> "$log" 2>&1
-  if [ "${LARGE:-1}" = 1 ]; then
-    echo "## cuda N=100000" >> "$log"
-    bt scenes/default.toml "${gpu[@]}" --set particles.count=100000 --threads 16 --warmup 5 --steps 20 --repeat 3 --no-phase-timing >> "$log" 2>&1
-  fi
-  pack
-done
+source "$(dirname "$0")/throughput_before_after.sh" "$out"
 echo done > "$out/finished"
 pack

@@ -13,6 +13,7 @@
 
 #include "launchers.cuh"
 #include "operator_rows.cuh"
+#include "physics/rigid_body.hpp"
 
 namespace densus::cuda {
 namespace {
@@ -69,13 +70,20 @@ __device__ void clusterSum(const cg::cluster_group& cluster, double (&v)[K], dou
 // read through the read-only path.
 constexpr unsigned kSharedVectors = 5;
 
+// Rigid bodies (Bodies = true): a block owns a range of bodies (the unknowns) and a range of
+// spheres (the operator's rows). The projected operator Pi^T R_FU Pi is applied through global
+// sphere vectors: each block expands its bodies' direction into their members' velocities
+// (sphereP), the cluster barrier, the rows of its spheres into sphereQ, the barrier, and each
+// block sums its bodies' members' forces and torques into its shared Q: one barrier more per
+// iteration than for particles.
+//
 // Indices are 32-bit here (the host keeps 12 n below 2^31): cheaper index arithmetic in the
 // vector loops.
-template <unsigned Threads>
+template <unsigned Threads, bool Bodies>
 __global__ void __launch_bounds__(Threads)
     clusterCgKernel(ParticleView pt, PairView pv, OperatorView hv, LeesEdwardsBox box,
                     PhysicsParameters prm, const double* M, const double* B, CgVectors v,
-                    CgSetup setup, CgControl* control) {
+                    CgSetup setup, BodyProjection projection, CgControl* control) {
   static_assert(Threads % 32 == 0 && Threads / 32 <= kMaxWarps, "whole warps, at most 16");
   const cg::cluster_group cluster = cg::this_cluster();
   const unsigned rank = cluster.block_rank(), blocks = cluster.num_blocks();
@@ -83,9 +91,12 @@ __global__ void __launch_bounds__(Threads)
   __shared__ double slots[2][4], warpSums[kMaxWarps][4], gathered[kMaxClusterBlocks][4], total[4];
   extern __shared__ double own[];
   int buffer = 0;
-  const unsigned n = static_cast<unsigned>(pt.n);
+  // This block's unknowns [p0, p1) (particles, or bodies) and operator rows [s0, s1).
+  const unsigned n = static_cast<unsigned>(Bodies ? projection.bodies.count : pt.n);
   const unsigned p0 = static_cast<unsigned>(std::size_t(n) * rank / blocks);
   const unsigned p1 = static_cast<unsigned>(std::size_t(n) * (rank + 1) / blocks);
+  const unsigned s0 = Bodies ? static_cast<unsigned>(pt.n * rank / blocks) : p0;
+  const unsigned s1 = Bodies ? static_cast<unsigned>(pt.n * (rank + 1) / blocks) : p1;
   const unsigned v0 = p0 * unsigned(kStride), count = (p1 - p0) * unsigned(kStride);
   double *sX = own, *sR = own + count, *sZ = own + 2 * count, *sQ = own + 3 * count,
          *sP = own + 4 * count;
@@ -96,12 +107,13 @@ __global__ void __launch_bounds__(Threads)
   auto eachValue = [&](auto&& f) {
     for (unsigned l = threadIdx.x; l < count; l += Threads) f(l, v0 + l);
   };
-  const unsigned laneCount = (p1 - p0) * kRowLanes;
-  // y = R_FU x on this block's rows into shared memory; x . y per column added to xy.
+  const unsigned laneCount = (s1 - s0) * kRowLanes;
+  // y = R_FU x on this block's rows (row s0 + local into y at `local`); x . y per column added
+  // to xy.
   auto applyRows = [&](const double* x, double* y, double (&xy)[2]) {
     for (unsigned base = 0; base < laneCount; base += Threads) {
       const unsigned t = base + threadIdx.x, local = t / kRowLanes;
-      const rows::RowResult row = rows::resistanceRow(t < laneCount, p0 + local,
+      const rows::RowResult row = rows::resistanceRow(t < laneCount, s0 + local,
                                                             t % kRowLanes, pt, pv, hv, box, prm, x);
       if (row.owner) {
         storeVec6(y, local, 0, row.y[0]);
@@ -110,6 +122,38 @@ __global__ void __launch_bounds__(Threads)
         xy[1] += row.xy[1];
       }
     }
+  };
+  // Rigid bodies: this block's bodies' x (shared, local index) expanded into their members'
+  // velocities in the global sphereP (Pi x, no strain offset).
+  const BodyView& bv = projection.bodies;
+  auto expandOwn = [&](const double* x) {
+    for (unsigned local = threadIdx.x; local < p1 - p0; local += Threads) {
+      const int members[2] = {bv.first[p0 + local], bv.second[p0 + local]};
+      for (int c = 0; c < 2; ++c) {
+        const Vec6 body = loadVec6(x, local, c);
+        for (int m : members)
+          if (m >= 0) storeVec6(projection.sphereP, m, c, memberVelocity(body, bv.arm[m], false));
+      }
+    }
+  };
+  // y = Pi^T R_FU Pi x for this block's bodies (shared, local index), x . y per column added to
+  // xy. Expects Pi x in sphereP, published to the cluster; ends with y whole in the block.
+  auto applyBodies = [&](const double* x, double* y, double (&xy)[2]) {
+    double unused[2] = {0, 0};
+    applyRows(projection.sphereP, projection.sphereQ + std::size_t(s0) * kStride, unused);
+    cluster.sync();  // every member's force before the bodies sum them
+    for (unsigned local = threadIdx.x; local < p1 - p0; local += Threads) {
+      const int members[2] = {bv.first[p0 + local], bv.second[p0 + local]};
+      for (int c = 0; c < 2; ++c) {
+        Vec6 total{};
+        for (int m : members)
+          if (m >= 0) addMemberWrench(total, loadVec6(projection.sphereQ, m, c), bv.arm[m]);
+        storeVec6(y, local, c, total);
+        const Vec6 own = loadVec6(x, local, c);
+        xy[c] += dot(own.lin, total.lin) + dot(own.ang, total.ang);
+      }
+    }
+    __syncthreads();
   };
   // z = M r for value l from the shared r.
   auto precondition = [&](unsigned l, const double* r) {
@@ -132,10 +176,18 @@ __global__ void __launch_bounds__(Threads)
   __syncthreads();
   if (ctl.bb[0] == 0 || ctl.bb[1] == 0)
     eachValue([&](unsigned, unsigned idx) { X[idx] *= ctl.bb[columnOf(idx)] > 0 ? 1.0 : 0.0; });
-  cluster.sync();  // X whole before any row reads it
   double unused[2] = {0, 0};
-  applyRows(X, sQ, unused);
-  __syncthreads();
+  if constexpr (Bodies) {
+    eachValue([&](unsigned l, unsigned idx) { sX[l] = X[idx]; });
+    __syncthreads();
+    expandOwn(sX);
+    cluster.sync();  // Pi X whole before any row reads it
+    applyBodies(sX, sQ, unused);
+  } else {
+    cluster.sync();  // X whole before any row reads it
+    applyRows(X, sQ, unused);
+    __syncthreads();
+  }
   eachValue([&](unsigned l, unsigned idx) {
     sX[l] = X[idx];
     sR[l] = __ldg(B + idx) - sQ[l];
@@ -157,10 +209,16 @@ __global__ void __launch_bounds__(Threads)
     if (history != nullptr) recordResidual(ctl, history);
   }
   __syncthreads();
+  if constexpr (Bodies) {
+    expandOwn(sP);
+    cluster.sync();  // Pi P whole before the rows read it
+  }
 
   while (ctl.active) {
     double pq[2] = {0, 0};
-    applyRows(P, sQ, pq);  // Q = R_FU P, and P.Q per particle on the rows' lane 0
+    // Q = R_FU P (particles: P.Q per particle on the rows' lane 0), or Pi^T R_FU Pi P
+    if constexpr (Bodies) applyBodies(sP, sQ, pq);
+    else applyRows(P, sQ, pq);
     clusterSum<2>(cluster, pq, slots, buffer, warpSums, gathered, total);  // also orders sQ
     if (threadIdx.x == 0) {
       ctl.pq[0] = total[0];
@@ -196,23 +254,38 @@ __global__ void __launch_bounds__(Threads)
       sP[l] = d;
       P[idx] = d;
     });
-    cluster.sync();  // P whole before the next rows read it
+    if constexpr (Bodies) {
+      __syncthreads();
+      expandOwn(sP);
+    }
+    cluster.sync();  // P (or Pi P) whole before the next rows read it
   }
   eachValue([&](unsigned l, unsigned idx) { X[idx] = sX[l]; });
   if (rank == 0 && threadIdx.x == 0) *control = ctl;
   cluster.sync();  // no block leaves while another may still read its shared memory
 }
 
+template <unsigned Threads, bool Bodies>
+void launchCluster(cudaLaunchConfig_t& config, const ParticleView& pt, const PairView& pv,
+                   const OperatorView& hv, const LeesEdwardsBox& box, const PhysicsParameters& prm,
+                   const double* M, const double* B, const CgVectors& v, const CgSetup& setup,
+                   const BodyProjection& projection, CgControl* control) {
+  DENSUS_CUDA_CHECK(cudaFuncSetAttribute(clusterCgKernel<Threads, Bodies>,
+                                         cudaFuncAttributeMaxDynamicSharedMemorySize,
+                                         static_cast<int>(config.dynamicSmemBytes)));
+  DENSUS_CUDA_CHECK(cudaLaunchKernelEx(&config, clusterCgKernel<Threads, Bodies>, pt, pv, hv, box,
+                                       prm, M, B, v, setup, projection, control));
+}
+
 template <unsigned Threads>
 void launchCluster(cudaLaunchConfig_t& config, const ParticleView& pt, const PairView& pv,
                    const OperatorView& hv, const LeesEdwardsBox& box, const PhysicsParameters& prm,
                    const double* M, const double* B, const CgVectors& v, const CgSetup& setup,
-                   CgControl* control) {
-  DENSUS_CUDA_CHECK(cudaFuncSetAttribute(clusterCgKernel<Threads>,
-                                         cudaFuncAttributeMaxDynamicSharedMemorySize,
-                                         static_cast<int>(config.dynamicSmemBytes)));
-  DENSUS_CUDA_CHECK(cudaLaunchKernelEx(&config, clusterCgKernel<Threads>, pt, pv, hv, box, prm, M,
-                                       B, v, setup, control));
+                   const BodyProjection* projection, CgControl* control) {
+  if (projection != nullptr)
+    launchCluster<Threads, true>(config, pt, pv, hv, box, prm, M, B, v, setup, *projection, control);
+  else
+    launchCluster<Threads, false>(config, pt, pv, hv, box, prm, M, B, v, setup, BodyProjection{}, control);
 }
 
 }  // namespace
@@ -253,7 +326,7 @@ void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const 
                               const LeesEdwardsBox& box, const PhysicsParameters& prm,
                               const double* M, const double* B, const CgVectors& v,
                               const CgSetup& setup, const ClusterShape& shape, CgControl* control,
-                              cudaStream_t stream) {
+                              cudaStream_t stream, const BodyProjection* projection) {
   if (pt.n * kStride >= (std::size_t(1) << 31))
     throw std::runtime_error("cluster CG: too many particles for 32-bit indices");
   const unsigned blocks = clusterCgBlocks(pt.n, shape);
@@ -270,9 +343,9 @@ void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const 
   config.attrs = attribute;
   config.numAttrs = 1;
   switch (shape.threads) {
-    case 128: launchCluster<128>(config, pt, pv, hv, box, prm, M, B, v, setup, control); break;
-    case 256: launchCluster<256>(config, pt, pv, hv, box, prm, M, B, v, setup, control); break;
-    case 512: launchCluster<512>(config, pt, pv, hv, box, prm, M, B, v, setup, control); break;
+    case 128: launchCluster<128>(config, pt, pv, hv, box, prm, M, B, v, setup, projection, control); break;
+    case 256: launchCluster<256>(config, pt, pv, hv, box, prm, M, B, v, setup, projection, control); break;
+    case 512: launchCluster<512>(config, pt, pv, hv, box, prm, M, B, v, setup, projection, control); break;
     default:
       throw std::invalid_argument("cluster CG: threads per block must be 128, 256 or 512, not " +
                                   std::to_string(shape.threads));

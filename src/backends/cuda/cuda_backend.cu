@@ -185,15 +185,19 @@ struct CudaBackend::Impl {
   void clusterSolve(const CgOptions& options, CgResult& result);
   void finishCg(CgResult& result);
 
+  // One iteration of the device loop (rigid bodies: on the projected operator).
+  void deviceCgIteration(const CgVectors& v) {
+    const BodyProjection projection{bodyView(), sphereX.data(), sphereQ.data()};
+    cgIteration(particles(), pairView(), operatorView(), box, params, preconditioner.data(), v,
+                cgControl.data(), ws, rigid() ? &projection : nullptr);
+  }
   // Captures kGraphIterations CG iterations into cgGraphExec.
   void captureCgIterations(const CgVectors& v) {
     reserveCgWorkspace(n, ws);
     cudaGraph_t graph = nullptr;
     DENSUS_CUDA_CHECK(cudaStreamBeginCapture(stream, cudaStreamCaptureModeThreadLocal));
     try {
-      for (int k = 0; k < kGraphIterations; ++k)
-        cgIteration(particles(), pairView(), operatorView(), box, params, preconditioner.data(), v,
-                    cgControl.data(), ws);
+      for (int k = 0; k < kGraphIterations; ++k) deviceCgIteration(v);
     } catch (...) {
       cudaStreamEndCapture(stream, &graph);
       if (graph != nullptr) cudaGraphDestroy(graph);
@@ -765,7 +769,7 @@ void CudaBackend::setCgClusterShape(unsigned threads, unsigned maxBlocks, std::s
 
 bool CudaBackend::usesClusterCg() const {
   const Impl& d = *impl_;
-  return d.deviceLoop && !d.rigid() && d.clusterSupported && d.n > 0 && d.n <= d.cgClusterLimit &&
+  return d.deviceLoop && d.clusterSupported && d.n > 0 && d.n <= d.cgClusterLimit &&
          clusterCgFits(d.n, d.clusterShape);
 }
 
@@ -778,9 +782,10 @@ void CudaBackend::Impl::clusterSolve(const CgOptions& options, CgResult& result)
   const CgVectors v{vec(V::X).data(), vec(V::R).data(), vec(V::Z).data(),
                     vec(V::P).data(), vec(V::Q).data(), cgHistory.data()};
   const CgSetup setup{limitsOf(options), options.warmStart};
+  const BodyProjection projection{bodyView(), sphereX.data(), sphereQ.data()};
   clusterConjugateGradient(particles(), pairView(), operatorView(), box, params,
                            preconditioner.data(), vec(V::B).data(), v, setup, clusterShape,
-                           cgControl.data(), stream);
+                           cgControl.data(), stream, rigid() ? &projection : nullptr);
   DENSUS_CUDA_CHECK(cudaMemcpyAsync(cgHost, cgControl.data(), sizeof(CgControl),
                                     cudaMemcpyDeviceToHost, stream));
   finishCg(result);
@@ -804,9 +809,7 @@ void CudaBackend::Impl::finishCg(CgResult& result) {
 
 bool CudaBackend::runConjugateGradient(const CgOptions& options, CgResult& result) {
   Impl& d = *impl_;
-  // Rigid bodies: the host-driven loop over this backend's vector operations (the device loop's
-  // kernels are per particle).
-  if (!d.deviceLoop || d.rigid()) return false;
+  if (!d.deviceLoop) return false;
   if (usesClusterCg()) {
     d.clusterSolve(options, result);
     return true;
@@ -837,9 +840,7 @@ bool CudaBackend::runConjugateGradient(const CgOptions& options, CgResult& resul
       for (int k = 0; k < chunk; k += Impl::kGraphIterations)
         DENSUS_CUDA_CHECK(cudaGraphLaunch(d.cgGraphExec, d.stream));
     } else {
-      for (int k = 0; k < chunk; ++k)
-        cgIteration(d.particles(), d.pairView(), d.operatorView(), d.box, d.params,
-                    d.preconditioner.data(), v, d.cgControl.data(), d.ws);
+      for (int k = 0; k < chunk; ++k) d.deviceCgIteration(v);
     }
     DENSUS_CUDA_CHECK(cudaMemcpyAsync(d.cgHost, d.cgControl.data(), sizeof(CgControl),
                                       cudaMemcpyDeviceToHost, d.stream));

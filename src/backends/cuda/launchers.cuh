@@ -193,6 +193,22 @@ std::array<PerColumn, 2> residualNorms(std::size_t n, const double* R, const dou
 void updateDirection(std::size_t n, const PerColumn& beta, const double* Z, double* P,
                      cudaStream_t stream);
 
+// Rigid bodies (rigid_body_kernels.cu): a body's members are first[b] and second[b] (-1 for a
+// free sphere), arm[p] = r_p - r_c (0 for a free sphere).
+struct BodyView {
+  std::size_t count = 0;
+  const int* first = nullptr;
+  const int* second = nullptr;
+  const Vec3* arm = nullptr;
+};
+// With rigid bodies the CG's operator is Pi^T R_FU Pi on the bodies' (U, Omega): applied through
+// the members' sphere vectors (P expanded into sphereP, R_FU into sphereQ, reduced into Q).
+struct BodyProjection {
+  BodyView bodies;
+  double* sphereP = nullptr;
+  double* sphereQ = nullptr;
+};
+
 // The CG's control state (core/cg_control.hpp) lives on the device during a kernel-loop or
 // cluster solve, so that an iteration needs no host round trip.
 struct CgVectors {
@@ -200,34 +216,29 @@ struct CgVectors {
   double* history;  // 2 values (relative residual per column) per iteration, maxIterations + 1
 };
 // One iteration of conjugate_gradient.cpp's loop with the same kernels and reductions, so that
-// X, the residual history and the failure are bitwise the host-driven ones.
+// X, the residual history and the failure are bitwise the host-driven ones. `projection` (rigid
+// bodies; null for particles): the unknowns are the bodies and the operator the projected one.
 void cgIteration(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                  const LeesEdwardsBox& box, const PhysicsParameters& prm, const double* M,
-                 const CgVectors& v, CgControl* control, Workspace& ws);
-// Grows the CUB scratch to what cgIteration's reductions need for n particles, so that the
-// iteration allocates nothing (a CUDA graph captures the scratch pointer).
+                 const CgVectors& v, CgControl* control, Workspace& ws,
+                 const BodyProjection* projection = nullptr);
+// Grows the CUB scratch to what cgIteration's reductions need for n unknowns (at most), so that
+// the iteration allocates nothing (a CUDA graph captures the scratch pointer).
 void reserveCgWorkspace(std::size_t n, Workspace& ws);
 
 // ---------------------------------------------------------------------------------------------
-// rigid_body_kernels.cu (cpu/rigid_bodies.cpp): one thread per body; a body's members are
-// first[b] and second[b] (-1 for a free sphere), arm[p] = r_p - r_c (0 for a free sphere).
+// rigid_body_kernels.cu (cpu/rigid_bodies.cpp): one thread per body (BodyView above).
 
-struct BodyView {
-  std::size_t count = 0;
-  const int* first = nullptr;
-  const int* second = nullptr;
-  const Vec3* arm = nullptr;
-};
 // bodyGeometry: the arms of the members from the current positions.
 void bodyArms(const BodyView& bv, const Vec3* position, const LeesEdwardsBox& box, Vec3* arm,
               cudaStream_t stream);
 // Pi X: members' velocities from their bodies' (both columns), the strain offset -E^.arm in
-// column 0 when strainOffset.
+// column 0 when strainOffset. With `active` (the device CG loop's flag) a no-op once it is 0.
 void expandBodies(const BodyView& bv, const double* body, bool strainOffset, double* sphere,
-                  cudaStream_t stream);
+                  cudaStream_t stream, const int* active = nullptr);
 // Pi^T (a + b): the bodies' forces and torques from their members' (b may be null).
 void reduceBodies(const BodyView& bv, const double* a, const double* b, double* body,
-                  cudaStream_t stream);
+                  cudaStream_t stream, const int* active = nullptr);
 // The members' e = E^.arm in column 0 (column 1 zero), for the right-hand side's R e.
 void strainOffsets(std::size_t n, const Vec3* arm, double* sphere, cudaStream_t stream);
 // The bodies' preconditioner: the projected sum of the members' 6x6 blocks, inverted (block
@@ -269,10 +280,12 @@ bool clusterCgFits(std::size_t n, const ClusterShape& shape);
 // systems: X, the residual history and *control (iterations, residuals, done, failure) as the
 // kernel-per-step loop leaves them, to round-off (its sums run in another fixed order). R, Z and
 // Q live in shared memory during the solve: their global arrays are scratch afterwards.
+// `projection` (rigid bodies; null for particles): the unknowns are the bodies and the
+// operator the projected one; the blocks and their shared memory are sized by the spheres.
 void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                               const LeesEdwardsBox& box, const PhysicsParameters& prm,
                               const double* M, const double* B, const CgVectors& v,
                               const CgSetup& setup, const ClusterShape& shape, CgControl* control,
-                              cudaStream_t stream);
+                              cudaStream_t stream, const BodyProjection* projection = nullptr);
 
 }  // namespace densus::cuda

@@ -255,10 +255,18 @@ void reserveCgWorkspace(std::size_t n, Workspace& ws) {
 
 void cgIteration(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                  const LeesEdwardsBox& box, const PhysicsParameters& prm, const double* M,
-                 const CgVectors& v, CgControl* control, Workspace& ws) {
-  const std::size_t n = pt.n;
+                 const CgVectors& v, CgControl* control, Workspace& ws,
+                 const BodyProjection* projection) {
+  const std::size_t n = projection != nullptr ? projection->bodies.count : pt.n;
   const int* active = &control->active;
-  DENSUS_LAUNCH(applyResistanceKernel, n * kRowLanes, ws.stream, pt, pv, hv, box, prm, v.P, v.Q, active);
+  if (projection != nullptr) {  // Q = Pi^T R_FU Pi P, as CudaBackend::applyResistance does
+    expandBodies(projection->bodies, v.P, false, projection->sphereP, ws.stream, active);
+    DENSUS_LAUNCH(applyResistanceKernel, pt.n * kRowLanes, ws.stream, pt, pv, hv, box, prm,
+                  projection->sphereP, projection->sphereQ, active);
+    reduceBodies(projection->bodies, projection->sphereQ, nullptr, v.Q, ws.stream, active);
+  } else {
+    DENSUS_LAUNCH(applyResistanceKernel, n * kRowLanes, ws.stream, pt, pv, hv, box, prm, v.P, v.Q, active);
+  }
   detail::transformReduceOnDevice(n * kStride, DotItem{v.P, v.Q}, detail::SumOp{}, Sum2{{0, 0}},
                                   reinterpret_cast<Sum2*>(control->pq), ws);
   DENSUS_LAUNCH(cgAlphaKernel, 1, ws.stream, control);

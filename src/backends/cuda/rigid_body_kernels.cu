@@ -26,9 +26,9 @@ __global__ void bodyArmKernel(std::size_t count, BodyView bv, const Vec3* positi
 }
 
 __global__ void expandKernel(std::size_t count, BodyView bv, const double* body, bool strainOffset,
-                             double* sphere) {
+                             double* sphere, const int* active) {
   const std::size_t b = threadIndex();
-  if (b >= count) return;
+  if (b >= count || (active != nullptr && *active == 0)) return;
   const int members[2] = {bv.first[b], bv.second[b]};
   for (int c = 0; c < 2; ++c) {
     const Vec6 X = loadVec6(body, b, c);
@@ -38,9 +38,9 @@ __global__ void expandKernel(std::size_t count, BodyView bv, const double* body,
 }
 
 __global__ void reduceKernel(std::size_t count, BodyView bv, const double* a, const double* b2,
-                             double* body) {
+                             double* body, const int* active) {
   const std::size_t b = threadIndex();
-  if (b >= count) return;
+  if (b >= count || (active != nullptr && *active == 0)) return;
   const int members[2] = {bv.first[b], bv.second[b]};
   for (int c = 0; c < 2; ++c) {
     Vec6 total{};
@@ -117,13 +117,13 @@ void bodyArms(const BodyView& bv, const Vec3* position, const LeesEdwardsBox& bo
 }
 
 void expandBodies(const BodyView& bv, const double* body, bool strainOffset, double* sphere,
-                  cudaStream_t stream) {
-  DENSUS_LAUNCH(expandKernel, bv.count, stream, bv, body, strainOffset, sphere);
+                  cudaStream_t stream, const int* active) {
+  DENSUS_LAUNCH(expandKernel, bv.count, stream, bv, body, strainOffset, sphere, active);
 }
 
 void reduceBodies(const BodyView& bv, const double* a, const double* b, double* body,
-                  cudaStream_t stream) {
-  DENSUS_LAUNCH(reduceKernel, bv.count, stream, bv, a, b, body);
+                  cudaStream_t stream, const int* active) {
+  DENSUS_LAUNCH(reduceKernel, bv.count, stream, bv, a, b, body, active);
 }
 
 void strainOffsets(std::size_t n, const Vec3* arm, double* sphere, cudaStream_t stream) {
