@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Rigid against spring dimers on the GPU in the sheared steady state (500 dimers, alpha = 1.5,
+# phi = 0.5): each model started from a configuration at strain 10 of a paper-size run
+# (bench/data/dimers_N500_alpha15_phi050_*_strain10.conf; at tau/sigma_r = 1 both from the spring
+# run, where the two models give the same rheology, at 100 each from its own), strain units per
+# hour for 1 and 16 runs at once, and rigid dimers on 2 CPU threads from the same start. From the
+# scene's start (rigid_dimers_gpu.sh) the steps per strain are not the steady ones: at
+# tau/sigma_r = 100 a spring run needs 2.4x the rigid steps per strain at the start and 3.4x in
+# the steady state, at 1 about 2x at the start and 1.4x in the steady state (bench/RESULTS.md,
+# "Rigid dimers on the GPU with their CG on the device").
+# Usage (device): bash bench/device/rigid_against_spring_steady.sh $OUT   (binaries in .device; ~3 minutes)
+set -u
+out=${1:?out dir}; mkdir -p "$out"
+source "$(dirname "$0")/common.sh"
+scene=scenes/dimers_alpha15_phi050.toml
+gpu=(--set backend.name=\"cuda\")
+start() { echo "bench/data/dimers_N500_alpha15_phi050_tau${1}_${2}_strain10.conf"; }
+for tau in 1 100; do
+  for bond in rigid spring; do
+    from=spring; [ "$tau" = 100 ] && from=$bond
+    echo "## $bond tau=$tau from $(start $tau $from), cuda 1 and 16 runs" >> "$out/steady.log"
+    TP_LIMIT=90 tp $scene "${gpu[@]}" --set control.value=$tau --set dimer.bond=\"$bond\" \
+      --configuration "$(start $tau $from)" --threads 1 --warmup 30 --steps 300 --no-phase-timing \
+      --concurrent 1,16 >> "$out/steady.log" 2>&1
+  done
+  from=spring; [ "$tau" = 100 ] && from=rigid
+  echo "## rigid tau=$tau from $(start $tau $from), cpu 2 threads" >> "$out/steady.log"
+  TP_LIMIT=60 tp $scene --set control.value=$tau --set dimer.bond=\"rigid\" \
+    --configuration "$(start $tau $from)" --threads 2 --warmup 10 --steps 60 --repeat 3 >> "$out/steady.log" 2>&1
+  pack
+done
+echo done > "$out/finished"
+pack
