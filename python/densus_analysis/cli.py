@@ -264,6 +264,10 @@ def _findings(args) -> int:
     if table.unfinished:
         print(f"note: {len(table.unfinished)} run(s) not finished, left out: "
               f"{', '.join(table.unfinished)}", file=sys.stderr)
+    if table.duplicates:
+        print(f"note: {len(table.duplicates)} run(s) repeat the seed of another run of their point "
+              f"(one realisation; the longer counts), left out: {', '.join(table.duplicates)}",
+              file=sys.stderr)
     if args.out:
         path = Path(args.out)
         if path.exists() and not args.force:

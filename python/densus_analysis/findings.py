@@ -116,6 +116,12 @@ class Table:
         self.ignored = 0
         self.unfinished = []  # runs still going or stopped part-way: their averages are not final
         self.unsettled: set = set()  # points read with an unconverged single-run error bar
+        # Runs of one point with the same seed start from the same configuration (a point run on
+        # the CPU and again on the GPU): they are one realisation, not two seeds, and their
+        # trajectories stay close (at τ/σ_r = 0.2 the CPU and H100 runs of a seed agree in η_r
+        # to six digits after 10 strain units). One of them counts: the longest steady series.
+        self.duplicates = []  # the runs left out as repeats of a seed
+        rows = self._one_run_per_seed(rows)
         for row in rows:
             if row.get("status") not in ("completed", "jammed"):
                 self.unfinished.append(row.get("run", "?"))
@@ -133,6 +139,30 @@ class Table:
                 point.n_jammed += 1
             else:
                 point.rows.append(row)
+
+    def _one_run_per_seed(self, rows) -> list:
+        chosen: dict = {}  # (alpha, phi, tau, bond, seed) -> index into kept
+        kept = []
+        for row in rows:
+            seed = str(row.get("particles.seed", "")).strip()
+            if not seed or row.get("status") not in ("completed", "jammed"):
+                kept.append(row)  # an unknown seed is taken as its own
+                continue
+            key = (_key(row_alpha(row)), _key(number(row.get("particles.phi"))),
+                   _key(number(row.get("control.value"))), row.get("dimer.bond") or "",
+                   str(row.get("compat.dimer_stress_double_count", "")), row.get("contact.friction"),
+                   row.get("control.mode"), seed)
+            if key not in chosen:
+                chosen[key] = len(kept)
+                kept.append(row)
+                continue
+            previous = kept[chosen[key]]
+            steady = lambda r: number(r.get("n_steady"))  # noqa: E731
+            longer = steady(row) > steady(previous)
+            self.duplicates.append((previous if longer else row).get("run", "?"))
+            if longer:
+                kept[chosen[key]] = row
+        return kept
 
     def get(self, alpha: float, phi: float, tau: float, name: str) -> Optional[Estimate]:
         point = self.points.get((_key(alpha), _key(phi), _key(tau)))

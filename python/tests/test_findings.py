@@ -242,6 +242,24 @@ class TestSeeds(unittest.TestCase):
         e = Table([a, b]).get(1.5, 0.5, 1.0, "eta_r")
         self.assertAlmostEqual(e.err, math.sqrt(0.08) / 2)
 
+    def test_runs_of_one_seed_are_one_realisation(self):
+        # The same seed run twice (CPU and GPU): one run counts, the one with the longer steady
+        # series; a third run with another seed is averaged with it as a seed.
+        a, b, c = (paper_row(1.5, 0.5, 1.0) for _ in range(3))
+        for row, seed, mean, steady in ((a, "1", "2.0", "100"), (b, "1", "2.0001", "141"), (c, "2", "3.0", "141")):
+            row["particles.seed"], row["eta_r_mean"], row["eta_r_err"], row["n_steady"] = seed, mean, "0.1", steady
+            row["run"] = f"seed{seed}_{steady}"
+        table = Table([a, b])
+        e = table.get(1.5, 0.5, 1.0, "eta_r")
+        self.assertAlmostEqual(e.value, 2.0001)
+        self.assertAlmostEqual(e.err, 0.1)  # one run's error, not 0.1 / sqrt(2)
+        self.assertEqual(table.duplicates, ["seed1_100"])
+        e = Table([a, b, c]).get(1.5, 0.5, 1.0, "eta_r")
+        self.assertAlmostEqual(e.value, (2.0001 + 3.0) / 2)
+        # Another bond model with the same seed is another point's run, not a repeat.
+        d = dict(b, **{"dimer.bond": "rigid"})
+        self.assertEqual(Table([a, d], bond="rigid").duplicates, [])
+
     def test_z_score(self):
         self.assertAlmostEqual(findings.z_score(Estimate(3, 0.3), Estimate(1, 0.4)), 4.0)
         self.assertTrue(math.isnan(findings.z_score(Estimate(3, math.nan), Estimate(1, 0.4))))
