@@ -64,10 +64,12 @@ class Point:
     shape: str  # "sphere" or "dimer"
     phi: float
     tau: float
+    alpha: float = 1.5  # dimers: the aspect ratio
 
     @property
     def name(self) -> str:
-        return f"{self.shape}_phi{self.phi:.2f}_tau{self.tau:g}"
+        shape = self.shape if self.shape == "sphere" or self.alpha == 1.5 else f"dimer{self.alpha:g}"
+        return f"{shape}_phi{self.phi:.2f}_tau{self.tau:g}"
 
     @property
     def scene(self) -> str:
@@ -75,6 +77,10 @@ class Point:
 
 
 ALL_POINTS = [Point(s, p, t) for s in ("sphere", "dimer") for p in (0.45, 0.56) for t in (0.2, 1, 10, 100)]
+# The full map at the paper's size: spheres on both branches and across thickening, dimers of the
+# paper's two largest aspect ratios below and above thickening.
+FULL_POINTS = ([Point("sphere", p, t) for p in (0.45, 0.50, 0.56) for t in (0.3, 3, 30)]
+               + [Point("dimer", 0.50, t, a) for a in (1.5, 2.0) for t in (1, 100)])
 
 # Baseline: the defaults of the scene files (scenes/default.toml, scenes/dimers_alpha15_phi050.toml).
 BASELINE = {
@@ -86,8 +92,11 @@ BASELINE = {
     "contact.kn": 5000.0,
     "contact.kt": 2500.0,
     "dimer.stiffness": 1e4,
+    "dimer.bond": "spring",
     "solver.resistance": "stored",
+    "solver.preconditioner": "block_jacobi",
 }
+DIMER_KEYS = ("dimer.stiffness", "dimer.bond")
 
 
 @dataclass
@@ -125,17 +134,17 @@ def make_plan(mode: str) -> Plan:
             mode="full",
             count_spheres=1000,
             count_dimers=500,
-            preshear=5.0,
-            strain=20.0,
-            transient=2.0,
+            preshear=3.0,
+            strain=10.0,
+            transient=1.0,
             interval=0.02,
-            reference={"solver.tolerance": 1e-10, "integrator.epsilon": 1e-4},
-            tolerances=[1e-4, 1e-5, 1e-6, 1e-8, 1e-10, 1e-12],
-            epsilons=[5e-3, 2e-3, 5e-4, 2.5e-4, 1e-4],
-            ranges=[0.05, 0.1, 0.3, 0.5],
-            roughness=[0.001, 0.005, 0.02],
+            reference={"solver.tolerance": 1e-10, "integrator.epsilon": 2.5e-4},
+            tolerances=[1e-3, 1e-4, 1e-5, 1e-6, 1e-8],
+            epsilons=[5e-3, 2e-3, 5e-4],
+            ranges=[0.05, 0.5],
+            roughness=[0.005, 0.02],
             stiffness_factors=[0.5, 2.0],
-            points=list(ALL_POINTS),
+            points=list(FULL_POINTS),
             velocity_tolerances=[1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-10],
             velocity_samples=10,
         )
@@ -179,6 +188,8 @@ def settings_of(plan: Plan) -> list:
         s.append(Setting("dimer_stiffness", f"k_dimer x{f:g}", {"dimer.stiffness": BASELINE["dimer.stiffness"] * f},
                          dimer_only=True))
     s.append(Setting("resistance", "resistance=recompute", {"solver.resistance": "recompute"}))
+    s.append(Setting("preconditioner", "preconditioner=jacobi", {"solver.preconditioner": "jacobi"}))
+    s.append(Setting("bond", "bond=rigid", {"dimer.bond": "rigid"}, dimer_only=True))
     s.append(Setting("precision", "precision=mixed", {"solver.precision": "mixed"}, cuda_only=True))
     return s
 
@@ -217,9 +228,20 @@ def common_sets(plan: Plan, point: Point, backend: str) -> dict:
         "output.particles_interval": 0.0,
         "output.log_interval": 1e9 if plan.mode == "reduced" else 1.0,
     }
+    if point.shape == "dimer":
+        sets["particles.aspect_ratio"] = point.alpha
     if backend != "cpu":
         sets["backend.name"] = backend
     return sets
+
+
+def baseline_sets(plan: Plan, point: Point, backend: str) -> dict:
+    """The point's fields and the baseline knobs (the dimer knobs for dimers only)."""
+    base = {**common_sets(plan, point, backend), **BASELINE}
+    if point.shape == "sphere":
+        for k in DIMER_KEYS:
+            base.pop(k)
+    return base
 
 
 def densus_argv(densus: str, point: Point, sets: dict, out: Path, threads: int) -> list:
@@ -236,9 +258,7 @@ def plan_jobs(plan: Plan, args, backend_keys: set) -> tuple:
     for point in plan.points:
         pdir = out / point.name
         start = pdir / "start"
-        base = {**common_sets(plan, point, args.backend), **BASELINE}
-        if point.shape == "sphere":
-            base.pop("dimer.stiffness")
+        base = baseline_sets(plan, point, args.backend)
         pre_sets = {**base, "integrator.end_strain": plan.preshear}
         pre = Job(point, None, start, densus_argv(args.densus, point, pre_sets, start, args.threads))
         jobs.append(pre)
@@ -332,6 +352,43 @@ def run_jobs(jobs: list, parallel: int, log) -> None:
         list(pool.map(run, rest))
 
 
+def export_run_dirs(jobs: list, out: Path, log) -> None:
+    """Writes each run's scene, resolved by `densus check`, into its directory, for `densus sweep
+    --run-dirs` (on a GPU host: one process runs 16 at once, checkpoints them on SIGTERM, and the
+    same command continues them). The start configuration is written relative to the scene
+    (../start/final.conf: it need not exist yet, and the folder can move between machines).
+    The directories not yet completed are listed, relative to the repository root, in
+    run_dirs_start.txt (the preshear runs, first) and run_dirs_settings.txt under `out`."""
+    lists = {"start": [], "settings": []}
+    for job in jobs:
+        if completed(job.out):
+            continue
+        densus, _, scene, *rest = job.argv
+        check = [densus, "check", scene]
+        k = 0
+        while k < len(rest):
+            if rest[k] == "--set" and not rest[k + 1].startswith("particles.configuration="):
+                check += rest[k:k + 2]
+            k += 2 if rest[k] in ("--set", "--out", "--threads") else 1
+        check += ["--set", "output.checkpoint_interval=1.0"]
+        checked = subprocess.run(check, capture_output=True, text=True)
+        if checked.returncode != 0:
+            raise SystemExit(f"{job.out}: densus check refused the run's scene: {checked.stderr.strip()}")
+        text = checked.stdout
+        if job.setting is not None:
+            empty = 'configuration = ""\n'
+            if text.count(empty) != 1:
+                raise RuntimeError(f"{job.out}: densus check printed no single empty configuration line")
+            text = text.replace(empty, 'configuration = "../start/final.conf"\n')
+        job.out.mkdir(parents=True, exist_ok=True)
+        (job.out / "scene.toml").write_text(text)
+        lists["start" if job.setting is None else "settings"].append(str(job.out))
+    for name, dirs in lists.items():
+        (out / f"run_dirs_{name}.txt").write_text("".join(d + "\n" for d in dirs))
+    log(f"# wrote the scenes of {sum(map(len, lists.values()))} runs not yet completed "
+        f"({len(lists['start'])} preshear) and {out}/run_dirs_{{start,settings}}.txt")
+
+
 def cost_weight(s: Setting) -> float:
     eps = s.overrides.get("integrator.epsilon", BASELINE["integrator.epsilon"])
     return BASELINE["integrator.epsilon"] / eps
@@ -355,14 +412,44 @@ def series_of(run, name):
     return run.strain, np.asarray(run.observables[name], dtype=float)
 
 
-def analyse_run(out: Path, transient: float) -> dict | None:
+SERIES_FILE = "series.npz"  # a run's observables without its trajectory.h5 (write_compact_series)
+
+
+def run_series(out: Path) -> dict:
+    """{observable: (strain, values)} of a completed run, from its trajectory.h5 or, where only the
+    compact copy was kept, from its series.npz."""
+    if not (out / "trajectory.h5").exists() and (out / SERIES_FILE).exists():
+        with np.load(out / SERIES_FILE) as z:
+            return {name: (z[f"{name}_strain"], z[f"{name}_value"]) for name, _ in OBSERVABLES
+                    if f"{name}_strain" in z}
     from densus_analysis.reader import load_run
+
+    run = load_run(out)
+    return {name: s for name, _ in OBSERVABLES if (s := series_of(run, name)) is not None}
+
+
+def write_compact_series(jobs: list, log) -> None:
+    """series.npz beside each completed run's trajectory.h5: the observables this driver reads,
+    a few kilobytes, so that a long map can keep its finished runs without their trajectories."""
+    written = 0
+    for job in jobs:
+        if job.setting is None or not completed(job.out) or not (job.out / "trajectory.h5").exists():
+            continue
+        arrays = {}
+        for name, (strain, values) in run_series(job.out).items():
+            arrays[f"{name}_strain"], arrays[f"{name}_value"] = strain, values
+        np.savez_compressed(job.out / SERIES_FILE, **arrays)
+        written += 1
+    log(f"# wrote {SERIES_FILE} of {written} completed runs")
+
+
+def analyse_run(out: Path, transient: float) -> dict | None:
     from densus_analysis.statistics import describe
 
     if not completed(out):
         return None
-    run = load_run(out)
-    values = run.summary["values"]
+    values = json.loads((out / "summary.json").read_text())["values"]
+    series = run_series(out)
     row = {
         "wall_seconds": values["wall_seconds"],
         "strain": values["strain"],
@@ -378,7 +465,7 @@ def analyse_run(out: Path, transient: float) -> dict | None:
     except (OSError, ValueError, KeyError):
         row["cpu_seconds_per_strain"] = float("nan")
     for name, _ in OBSERVABLES:
-        s = series_of(run, name)
+        s = series.get(name)
         if s is None:
             continue
         strain, x = s
@@ -540,9 +627,7 @@ def velocity_jobs(plan: Plan, args, backend_keys: set) -> list:
     out = []
     for point in plan.points:
         start = Path(args.out) / point.name / "start" / "final.conf"
-        base = {**common_sets(plan, point, args.backend), **BASELINE}
-        if point.shape == "sphere":
-            base.pop("dimer.stiffness")
+        base = baseline_sets(plan, point, args.backend)
         base.pop("solver.tolerance")
         base["particles.configuration"] = str(start)
         variants = [("warm", {}), ("warm_start=off", {"solver.warm_start": False}),
@@ -842,6 +927,10 @@ def main(argv=None) -> int:
     p.add_argument("--backend", default="cpu", choices=["cpu", "cuda"])
     p.add_argument("--dry-run", action="store_true", help="print the runs, run nothing")
     p.add_argument("--analyse-only", action="store_true", help="no runs, analyse what is there")
+    p.add_argument("--compact", action="store_true", help="run nothing: write series.npz beside each "
+                   "completed run's trajectory.h5 (what the analysis reads, without the trajectory)")
+    p.add_argument("--export", action="store_true", help="run nothing: write each run's scene.toml "
+                   "and the lists of runs to do, for `densus sweep --run-dirs` (bench/device/accuracy_map.sh)")
     p.add_argument("--parallel", type=int, default=None, help="runs at a time (default 2 on the CPU, "
                    "1 with --backend cuda: processes sharing one GPU time-slice it, bench/RESULTS.md)")
     p.add_argument("--threads", type=int, default=1, help="threads per run")
@@ -883,7 +972,8 @@ def main(argv=None) -> int:
     plan = make_plan(args.mode)
     if args.points:
         keep = args.points.split(",")
-        plan.points = [q for q in ALL_POINTS if q.name in keep]
+        known = {q.name: q for q in ALL_POINTS + FULL_POINTS}
+        plan.points = [known[name] for name in keep if name in known]
     if args.count:
         plan.count_spheres, plan.count_dimers = args.count, max(1, args.count // 2)
     for name in ("strain", "preshear", "transient"):
@@ -903,6 +993,13 @@ def main(argv=None) -> int:
         f"{args.threads} thread(s) each, out {args.out}")
     for point, s, why in skipped:
         log(f"# skipped {point.name} {s.label}: {why}")
+    if args.compact:
+        write_compact_series(jobs, log)
+        return 0
+    if args.export:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        export_run_dirs(jobs, Path(args.out), log)
+        return 0
     if args.dry_run:
         for j in jobs:
             log(shlex.join(j.argv))

@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# The full accuracy map (bench/accuracy.py --full --backend cuda: 13 state points at the paper's
+# size, 285 runs) on one GPU, continued from the committed state bench/data/accuracy_full_cuda.tar.xz:
+# the run folders that `accuracy.py --full --backend cuda --export` wrote (each run's scene; the
+# sheared starts, summaries and series.npz of finished runs; checkpoints and trajectories of
+# unfinished ones). The preshear runs first, then every setting whose start has finished, 16 at
+# once in one densus sweep, for at most LIMIT seconds in all (SIGTERM then checkpoints the runs
+# still going, and the same command continues them). OUT/MAP.tar.xz brings the
+# folders back, with the trajectories of the runs finished in this call. Then, here:
+#   rm -rf runs/accuracy_full_cuda && tar xJf OUT/accuracy_full_cuda.tar.xz -C runs
+#   /usr/bin/python3 bench/accuracy.py --full --backend cuda --compact      # series.npz
+#   bash bench/device/accuracy_map.sh --pack                                 # the state to commit
+#   /usr/bin/python3 bench/accuracy.py --full --backend cuda --analyse-only --no-velocity
+# Usage (device): bash bench/device/accuracy_map.sh OUT LIMIT   (binaries in .device)
+#   MAP=NAME: another exported map (runs/NAME, bench/data/NAME.tar.xz), e.g. a small CPU one.
+set -u
+map=${MAP:-accuracy_full_cuda}
+work=runs/$map
+saved=bench/data/$map.tar.xz
+# The folders without what a finished run no longer needs (its checkpoint, its trajectory once
+# series.npz holds the observables): what is committed, and what a call carries.
+pack_state() {
+  local list; list=$(mktemp)
+  for s in "$work"/*/*/summary.json; do
+    [ -f "$s" ] && grep -qE '"status": *"completed"' "$s" || continue
+    d=${s%/summary.json}; d=${d#runs/}
+    echo "$d/checkpoint.bin" >> "$list"
+    [ -f "runs/$d/series.npz" ] && echo "$d/trajectory.h5" >> "$list"
+  done
+  tar cJf "$1" --exclude-from="$list" --exclude='*.tmp' -C runs "$map"
+  rm -f "$list"
+}
+if [ "${1:-}" = --pack ]; then pack_state "$saved"; ls -l "$saved"; exit 0; fi
+out=${1:?out dir}; limit=${2:?seconds}; mkdir -p "$out"
+source "$(dirname "$0")/common.sh"
+mkdir -p runs && [ -f "$saved" ] && tar xJf "$saved" -C runs
+[ -f "$work/run_dirs_start.txt" ] || { echo "no $work/run_dirs_start.txt: accuracy.py --export first" >&2; exit 2; }
+t0=$SECONDS
+left() { echo $(( limit - (SECONDS - t0) )); }
+sweep() {
+  { echo "## $# runs, at most $(left) s"; date -u; } >> "$out/map.log"
+  timeout -s TERM -k 60 "$(left)" "$B/densus" sweep --run-dirs "$@" --runs-per-gpu 16 >> "$out/map.log" 2>&1
+  echo "rc=$?" >> "$out/map.log"
+}
+mapfile -t starts < "$work/run_dirs_start.txt"
+sweep "${starts[@]}"
+mapfile -t ready < <(while read -r d; do [ -f "$d/../start/final.conf" ] && echo "$d"; done < "$work/run_dirs_settings.txt")
+if [ "$(left)" -gt 60 ] && [ ${#ready[@]} -gt 0 ]; then sweep "${ready[@]}"; fi
+for s in "$work"/*/*/summary.json; do grep -qE '"status": *"completed"' "$s" && rm -f "${s%/summary.json}/checkpoint.bin"; done
+tar cJf "$out/$map.tar.xz" --exclude='*.tmp' -C runs "$map"
+echo done > "$out/finished"
