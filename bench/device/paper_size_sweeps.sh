@@ -4,7 +4,7 @@
 # then stops its points with a checkpoint. Each sweep's folder comes back as OUT/NAME.tar.xz:
 # copy it over bench/data/paper_size/ and commit; the same command continues next time.
 # Usage on the GPU host: bash bench/device/paper_size_sweeps.sh OUT LIMIT NAME...   (binaries in .device)
-#   NAME: spheres, dimers_phi050, dimers_jamming
+#   NAME: spheres, dimers_phi050, dimers_jamming, dimers_phi045_seeds
 set -u
 out=${1:?out dir}; limit=${2:?seconds}; shift 2
 mkdir -p "$out"
