@@ -1,27 +1,39 @@
 #!/usr/bin/env bash
 # The paper-size sweeps (examples/paper_size) on one GPU, continued from the committed state in
-# bench/data/paper_size/NAME.tar.xz, each sweep for at most its share of LIMIT seconds; SIGTERM
-# then stops its points with a checkpoint. Each sweep's folder comes back as OUT/NAME.tar.xz:
-# copy it over bench/data/paper_size/ and commit; the same command continues next time.
+# bench/data/paper_size/NAME.tar.xz: the unfinished points of all the NAMEs in one densus sweep
+# (16 at once, so that a sweep's last long points share the card with the next sweep's, not
+# with nobody), the points already started first (they are the long ones), for at most LIMIT
+# seconds; SIGTERM then stops the running points with a checkpoint. Each sweep's folder comes
+# back as OUT/NAME.tar.xz: copy it over bench/data/paper_size/ and commit; the same command
+# continues next time.
 # Usage on the GPU host: bash bench/device/paper_size_sweeps.sh OUT LIMIT NAME...   (binaries in .device)
 #   NAME: spheres, dimers_phi050, dimers_jamming, dimers_phi045_seeds
 set -u
 out=${1:?out dir}; limit=${2:?seconds}; shift 2
 mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
-share=$(( limit / $# ))
 work=$PWD/.paper_size; mkdir -p "$work"
 for name in "$@"; do
   saved=bench/data/paper_size/$name.tar.xz
   [ -f "$saved" ] && tar xJf "$saved" -C "$work"
-  { echo "## $name, at most $share s"; date -u; } >> "$out/sweeps.log"
-  timeout -s TERM -k 60 "$share" "$B/densus" sweep "examples/paper_size/$name.toml" --jobs 16 \
-    --out "$work" >> "$out/sweeps.log" 2>&1
+  # --slurm writes the sweep's point folders (and sweep.json) without running them; it keeps
+  # the points that exist.
+  "$B/densus" sweep "examples/paper_size/$name.toml" --out "$work" --slurm >> "$out/sweeps.log" 2>&1
+done
+finished() { grep -qsE '"status": *"(completed|jammed)"' "$1/summary.json"; }
+mapfile -t started < <(for name in "$@"; do for d in "$work/$name"/*/; do
+  d=${d%/}; [ -f "$d/checkpoint.bin" ] && ! finished "$d" && echo "$d"; done; done)
+mapfile -t fresh < <(for name in "$@"; do for d in "$work/$name"/*/; do
+  d=${d%/}; [ -f "$d/scene.toml" ] && [ ! -f "$d/checkpoint.bin" ] && ! finished "$d" && echo "$d"; done; done)
+{ echo "## $*: ${#started[@]} started and ${#fresh[@]} fresh points, at most $limit s"; date -u; } >> "$out/sweeps.log"
+if [ $(( ${#started[@]} + ${#fresh[@]} )) -gt 0 ]; then
+  timeout -s TERM -k 60 "$limit" "$B/densus" sweep --run-dirs "${started[@]}" "${fresh[@]}" \
+    --runs-per-gpu 16 >> "$out/sweeps.log" 2>&1
   echo "rc=$?" >> "$out/sweeps.log"
+fi
+for name in "$@"; do
   # Checkpoints of finished points are not needed to continue; run.log and the outputs are kept.
-  for ckpt in "$work/$name"/*/checkpoint.bin; do
-    grep -q '"completed"' "$(dirname "$ckpt")/summary.json" 2>/dev/null && rm -f "$ckpt"
-  done
-  tar cJf "$out/$name.tar.xz" -C "$work" "$name"
+  for d in "$work/$name"/*/; do finished "${d%/}" && rm -f "$d/checkpoint.bin"; done
+  tar cJf "$out/$name.tar.xz" --exclude='*.tmp' --exclude='*.slurm' --exclude=gpu_tasks.txt --exclude=cpu_tasks.txt -C "$work" "$name"
 done
 echo done > "$out/finished"
