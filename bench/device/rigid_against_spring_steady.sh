@@ -8,7 +8,9 @@
 # tau/sigma_r = 100 a spring run needs 2.4x the rigid steps per strain at the start and 3.4x in
 # the steady state, at 1 about 2x at the start and 1.4x in the steady state (bench/RESULTS.md,
 # "Rigid dimers on the GPU with their CG on the device").
-# Usage (device): bash bench/device/rigid_against_spring_steady.sh $OUT   (binaries in .device; ~3 minutes)
+# Where .device/base holds another build's bench_throughput, its rigid runs are measured too,
+# right after this build's (a before/after of a change to the rigid CG).
+# Usage (device): bash bench/device/rigid_against_spring_steady.sh $OUT   (binaries in .device; ~3-5 minutes)
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
@@ -19,9 +21,14 @@ for tau in 1 100; do
   for bond in rigid spring; do
     from=spring; [ "$tau" = 100 ] && from=$bond
     echo "## $bond tau=$tau from $(start $tau $from), cuda 1 and 16 runs" >> "$out/steady.log"
-    TP_LIMIT=90 tp $scene "${gpu[@]}" --set control.value=$tau --set dimer.bond=\"$bond\" \
-      --configuration "$(start $tau $from)" --threads 1 --warmup 30 --steps 300 --no-phase-timing \
-      --concurrent 1,16 >> "$out/steady.log" 2>&1
+    args=($scene "${gpu[@]}" --set control.value=$tau --set dimer.bond=\"$bond\"
+      --configuration "$(start $tau $from)" --threads 1 --warmup 30 --steps 300 --no-phase-timing
+      --concurrent 1,16)
+    TP_LIMIT=90 tp "${args[@]}" >> "$out/steady.log" 2>&1
+    if [ "$bond" = rigid ] && [ -x .device/base/bin/bench_throughput ]; then
+      echo "## rigid tau=$tau, the base build (.device/base)" >> "$out/steady.log"
+      timeout 90 .device/base/bin/bench_throughput "${args[@]}" >> "$out/steady.log" 2>&1
+    fi
   done
   from=spring; [ "$tau" = 100 ] && from=rigid
   echo "## rigid tau=$tau from $(start $tau $from), cpu 2 threads" >> "$out/steady.log"
