@@ -5,7 +5,7 @@
 # sheared starts, summaries and series.npz of finished runs; checkpoints and trajectories of
 # unfinished ones). The preshear runs first, then every setting whose start has finished, 16 at
 # once in one densus sweep, for at most LIMIT seconds in all (SIGTERM then checkpoints the runs
-# still going, and the same command continues them). OUT/MAP.tar.xz brings the
+# still going, and the same command continues them; CHUNK: seconds per round, default 300). OUT/MAP.tar.xz brings the
 # folders back, with the trajectories of the runs finished in this call. Then, here:
 #   rm -rf runs/accuracy_full_cuda && tar xJf OUT/accuracy_full_cuda.tar.xz -C runs
 #   /usr/bin/python3 bench/accuracy.py --full --backend cuda --compact      # series.npz
@@ -37,15 +37,19 @@ mkdir -p runs && [ -f "$saved" ] && tar xJf "$saved" -C runs
 [ -f "$work/run_dirs_start.txt" ] || { echo "no $work/run_dirs_start.txt: accuracy.py --export first" >&2; exit 2; }
 t0=$SECONDS
 left() { echo $(( limit - (SECONDS - t0) )); }
-sweep() {
-  { echo "## $# runs, at most $(left) s"; date -u; } >> "$out/map.log"
-  timeout -s TERM -k 60 "$(left)" "$B/densus" sweep --run-dirs "$@" --runs-per-gpu 16 >> "$out/map.log" 2>&1
+# In rounds of at most CHUNK seconds, so that the settings of a point whose start has finished
+# join the pool while a slower point's start still runs (a round's stop checkpoints its runs,
+# the next resumes them): the unfinished starts and the ready settings, starts first.
+finished() { grep -qsE '"status": *"(completed|jammed)"' "$1/summary.json"; }
+while [ "$(left)" -gt 60 ]; do
+  mapfile -t todo < <(while read -r d; do finished "$d" || echo "$d"; done < "$work/run_dirs_start.txt"
+    while read -r d; do [ -f "$d/../start/final.conf" ] && ! finished "$d" && echo "$d"; done < "$work/run_dirs_settings.txt")
+  [ ${#todo[@]} -gt 0 ] || break
+  round=$(left); [ "$round" -gt "${CHUNK:-300}" ] && round=${CHUNK:-300}
+  { echo "## ${#todo[@]} runs, at most $round s"; date -u; } >> "$out/map.log"
+  timeout -s TERM -k 60 "$round" "$B/densus" sweep --run-dirs "${todo[@]}" --runs-per-gpu 16 >> "$out/map.log" 2>&1
   echo "rc=$?" >> "$out/map.log"
-}
-mapfile -t starts < "$work/run_dirs_start.txt"
-sweep "${starts[@]}"
-mapfile -t ready < <(while read -r d; do [ -f "$d/../start/final.conf" ] && echo "$d"; done < "$work/run_dirs_settings.txt")
-if [ "$(left)" -gt 60 ] && [ ${#ready[@]} -gt 0 ]; then sweep "${ready[@]}"; fi
+done
 for s in "$work"/*/*/summary.json; do grep -qE '"status": *"completed"' "$s" && rm -f "${s%/summary.json}/checkpoint.bin"; done
 tar cJf "$out/$map.tar.xz" --exclude='*.tmp' -C runs "$map"
 echo done > "$out/finished"
