@@ -464,6 +464,11 @@ def analyse_run(out: Path, transient: float) -> dict | None:
         row["cpu_seconds_per_strain"] = cost["cpu_seconds"] / abs(values["strain"])
     except (OSError, ValueError, KeyError):
         row["cpu_seconds_per_strain"] = float("nan")
+    try:  # ms per step of the setting alone on the GPU (bench/device/accuracy_map.sh)
+        ms = float((out / "cost_gpu.txt").read_text().split()[0])
+        row["gpu_seconds_per_strain"] = 1e-3 * ms * values["steps_per_strain"]
+    except (OSError, ValueError, IndexError):
+        row["gpu_seconds_per_strain"] = float("nan")
     for name, _ in OBSERVABLES:
         s = series.get(name)
         if s is None:
@@ -493,7 +498,8 @@ def paired_error(a, b) -> float:
 
 def analyse(plan: Plan, jobs: list, velocity: dict, cost_key: str) -> list:
     """One row per run. `cost` is the time per strain unit the comparison uses: `cost_key`
-    (cpu_seconds_per_strain on the CPU backend, seconds_per_strain (wall) on the GPU)."""
+    (cpu_seconds_per_strain on the CPU backend, gpu_seconds_per_strain on the GPU; where that is
+    missing, the wall seconds_per_strain)."""
     rows = []
     by_point = {}
     for j in jobs:
@@ -592,7 +598,8 @@ def mark_dominated(rows) -> None:
 
 CSV_COLUMNS = (
     ["mode", "point", "shape", "phi", "tau", "knob", "setting", "overrides", "status", "threads", "strain",
-     "wall_seconds", "seconds_per_strain", "cpu_seconds_per_strain", "steps_per_strain", "cg_iterations_per_solve"]
+     "wall_seconds", "seconds_per_strain", "cpu_seconds_per_strain", "gpu_seconds_per_strain", "steps_per_strain",
+     "cg_iterations_per_solve"]
     + [f"{n}_{s}" for n, _ in OBSERVABLES
        for s in ("mean", "err", "converged", "diff", "rel_diff", "comb_err", "verdict", "paired_err",
                  "paired_verdict")]
@@ -779,7 +786,7 @@ def markdown(rows, vel_table, plan: Plan, header: str) -> str:
         names = [n for n, _ in OBSERVABLES if dimer or n != "lambda1"]
         titles = dict(OBSERVABLES)
         out += [f"#### {point}", ""]
-        out.append("| setting | wall s per strain | CPU s per strain | steps per strain | CG it. per solve | "
+        out.append("| setting | wall s per strain | cost s per strain | steps per strain | CG it. per solve | "
                    "velocity error (median) | " + " | ".join(f"Δ⟨{titles[n]}⟩" for n in names) + " | dominated by |")
         out.append("|---|---|---|---|---|---|" + "---|" * len(names) + "---|")
         for r in pr:
@@ -787,7 +794,7 @@ def markdown(rows, vel_table, plan: Plan, header: str) -> str:
                 out.append(f"| {r['setting']} | missing |" + " |" * (len(names) + 5))
                 continue
             ve = r.get("velocity_error_median")
-            out.append(f"| {r['setting']} | {r['seconds_per_strain']:.3g} | {r['cpu_seconds_per_strain']:.3g} | "
+            out.append(f"| {r['setting']} | {r['seconds_per_strain']:.3g} | {r['cost']:.3g} | "
                        f"{r['steps_per_strain']:.0f} | "
                        f"{r['cg_iterations_per_solve']:.1f} | {'–' if ve is None else f'{ve:.1e}'} | "
                        + " | ".join(cell(r, n) for n in names) + f" | {r.get('dominated_by', '')} |")
@@ -1013,9 +1020,10 @@ def main(argv=None) -> int:
     t_runs = time.time() - t0
     velocity, vel_table = ({}, []) if args.no_velocity else run_velocity(plan, args, keys, log)
     t_all = time.time() - t0
-    cost_key = "cpu_seconds_per_strain" if args.backend == "cpu" else "seconds_per_strain"
+    cost_key = "cpu_seconds_per_strain" if args.backend == "cpu" else "gpu_seconds_per_strain"
     cost_label = ("CPU time per strain unit (s, 1 thread)" if args.backend == "cpu"
-                  else "wall time per strain unit (s)")
+                  else "GPU time per strain unit of one run alone on the card (s; where not measured, "
+                       "the wall time of the run among up to 15 others)")
     rows = analyse(plan, jobs, velocity, cost_key)
     data = ROOT / "bench" / "data" / f"accuracy_{tag}.csv"
     write_csv(rows, data)

@@ -5,7 +5,8 @@
 # sheared starts, summaries and series.npz of finished runs; checkpoints and trajectories of
 # unfinished ones). The preshear runs first, then every setting whose start has finished, 16 at
 # once in one densus sweep, for at most LIMIT seconds in all (SIGTERM then checkpoints the runs
-# still going, and the same command continues them; CHUNK: seconds per round, default 300). OUT/MAP.tar.xz brings the
+# still going, and the same command continues them; CHUNK: seconds per round, default 300);
+# with the time left, each finished setting's cost alone on the card (cost_gpu.txt). OUT/MAP.tar.xz brings the
 # folders back, with the trajectories of the runs finished in this call. Then, here:
 #   rm -rf runs/accuracy_full_cuda && tar xJf OUT/accuracy_full_cuda.tar.xz -C runs
 #   /usr/bin/python3 bench/accuracy.py --full --backend cuda --compact      # series.npz
@@ -49,6 +50,17 @@ while [ "$(left)" -gt 60 ]; do
   { echo "## ${#todo[@]} runs, at most $round s"; date -u; } >> "$out/map.log"
   timeout -s TERM -k 60 "$round" "$B/densus" sweep --run-dirs "${todo[@]}" --runs-per-gpu 16 >> "$out/map.log" 2>&1
   echo "rc=$?" >> "$out/map.log"
+done
+# The cost of each finished setting on a card of its own (the runs above share it): ms per step
+# of bench_throughput from the run's own scene and start, alone, into cost_gpu.txt; accuracy.py
+# multiplies it by the run's steps per strain unit.
+for s in "$work"/*/*/summary.json; do
+  d=${s%/summary.json}
+  [ "${d##*/}" != start ] && finished "$d" && [ ! -f "$d/cost_gpu.txt" ] || continue
+  [ "$(left)" -gt 30 ] || break
+  ms=$(timeout 60 "$B/bench_throughput" "$d/scene.toml" --threads 1 --warmup 20 --steps 200 \
+       --no-phase-timing 2>/dev/null | awk -F'|' '/^\| *[0-9]/ {gsub(/ /, "", $3); print $3; exit}')
+  [ -n "$ms" ] && echo "$ms" > "$d/cost_gpu.txt"
 done
 for s in "$work"/*/*/summary.json; do grep -qE '"status": *"completed"' "$s" && rm -f "${s%/summary.json}/checkpoint.bin"; done
 tar cJf "$out/$map.tar.xz" --exclude='*.tmp' -C runs "$map"
