@@ -1,0 +1,61 @@
+"""bench/accuracy.py's compact copy of a finished run (series.npz, what a long GPU map keeps
+instead of the trajectory): the analysis must read the same series from it as from the
+trajectory.h5 it was made from, so every mean, error bar and paired error is unchanged.
+"""
+
+import importlib.util
+import json
+import sys
+import tempfile
+import unittest
+from pathlib import Path
+
+import numpy as np
+
+from synthetic import write_run
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def load_driver():
+    spec = importlib.util.spec_from_file_location("accuracy_driver", ROOT / "bench" / "accuracy.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+class TestCompactSeries(unittest.TestCase):
+    def test_the_analysis_reads_the_same_run_from_series_npz(self):
+        acc = load_driver()
+        rng = np.random.default_rng(3)
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "dimer_phi0.50_tau1" / "baseline"
+            summary = {"info": {"status": "completed"},
+                       "values": {"wall_seconds": 10.0, "strain": 10.0, "seconds_per_strain": 1.0,
+                                  "steps_per_strain": 2000.0, "cg_iterations_per_solve": 30.0}}
+            write_run(out, rng=rng, n_records=300, summary=summary,
+                      dimers={"lambda1": 0.2 + 0.01 * rng.standard_normal(300)})
+            from_h5 = acc.run_series(out)
+            self.assertEqual(sorted(from_h5), ["N1_eta", "N2_eta", "eta_r", "lambda1"])
+            before = acc.analyse_run(out, transient=1.0)
+            job = acc.Job(acc.Point("dimer", 0.5, 1.0), acc.Setting("baseline", "baseline", {}), out, [])
+            acc.write_compact_series([job], log=lambda _: None)
+            (out / "trajectory.h5").rename(out / "trajectory.h5.moved")
+            from_npz = acc.run_series(out)
+            for name, (strain, values) in from_h5.items():
+                np.testing.assert_array_equal(from_npz[name][0], strain)
+                np.testing.assert_array_equal(from_npz[name][1], values)
+            after = acc.analyse_run(out, transient=1.0)
+            for key, value in before.items():
+                if key != "_series":
+                    self.assertEqual(json.dumps(value), json.dumps(after[key]), key)
+
+    def test_a_run_without_either_file_is_not_read(self):
+        acc = load_driver()
+        with tempfile.TemporaryDirectory() as tmp:
+            self.assertIsNone(acc.analyse_run(Path(tmp), transient=1.0))  # no summary: not completed
+
+
+if __name__ == "__main__":
+    unittest.main()
