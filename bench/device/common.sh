@@ -16,12 +16,13 @@ pack() { tar czf "$out/all.tgz" -C "$out" --exclude all.tgz . 2>/dev/null; }
 # reference values under SOURCE/tests/data, the densus binary SOURCE/build/densus): the checkout
 # here is made to answer at those paths.
 cuda_tests() {
-  local source; source=$(grep -a -m1 -o '/[^[:space:]"]*/tests/data/PHYSICS_REFERENCE_VALUES.json' "$B/densus_tests")
+  local source; source=$(grep -a -m1 -o '/[^[:space:]"]*/tests/data/PHYSICS_REFERENCE_VALUES.json' "$B/densus_tests" | head -1)
   source=${source%/tests/data/PHYSICS_REFERENCE_VALUES.json}
   if [ -n "$source" ] && [ "$source" != "$PWD" ] && [ ! -e "$source" ]; then
     mkdir -p "$(dirname "$source")" && ln -s "$PWD" "$source"
   fi
-  mkdir -p build && ln -sf "$B/densus" build/densus
+  # (a build of its own, on a development machine, is left alone)
+  mkdir -p build && { [ -f build/densus ] && [ ! -L build/densus ] || ln -sf "$B/densus" build/densus; }
   { echo "source at $source -> $(readlink -f "${source:-.}")"; ls -l build/densus; } > "$out/test_paths.txt" 2>&1
   local filter=${1:-Cuda*}
   case $filter in *-*) ;; *) filter="$filter:-*Long.*" ;; esac
