@@ -41,7 +41,6 @@ left() { echo $(( limit - (SECONDS - t0) )); }
 # In rounds of at most CHUNK seconds, so that the settings of a point whose start has finished
 # join the pool while a slower point's start still runs (a round's stop checkpoints its runs,
 # the next resumes them): the unfinished starts and the ready settings, starts first.
-finished() { grep -qsE '"status": *"(completed|jammed)"' "$1/summary.json"; }
 while [ "$(left)" -gt 60 ]; do
   mapfile -t todo < <(while read -r d; do finished "$d" || echo "$d"; done < "$work/run_dirs_start.txt"
     while read -r d; do [ -f "$d/../start/final.conf" ] && ! finished "$d" && echo "$d"; done < "$work/run_dirs_settings.txt")

@@ -9,6 +9,8 @@ B=$PWD/.device/bin
 { nvidia-smi -L; nvidia-smi --query-gpu=driver_version --format=csv,noheader; nproc; date -u; } > "$out/gpu.txt" 2>&1
 conf=(scenes/default.toml --set control.value=1.0 --configuration bench/data/spheres_N1000_phi050_tau1_strain10.conf)
 tp() { timeout "${TP_LIMIT:-120}" "$B/bench_throughput" "$@"; }
+# Whether a run or sweep point's folder holds a finished run (completed, or jammed).
+finished() { grep -qsE '"status": *"(completed|jammed)"' "$1/summary.json"; }
 # Everything under $out in one archive (a device call brings back only a few files).
 pack() { tar czf "$out/all.tgz" -C "$out" --exclude all.tgz . 2>/dev/null; }
 # The CUDA tests (GoogleTest filter, default every Cuda* case; the minutes-long *Long.* suites left

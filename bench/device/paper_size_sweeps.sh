@@ -20,7 +20,6 @@ for name in "$@"; do
   # the points that exist.
   "$B/densus" sweep "examples/paper_size/$name.toml" --out "$work" --slurm >> "$out/sweeps.log" 2>&1
 done
-finished() { grep -qsE '"status": *"(completed|jammed)"' "$1/summary.json"; }
 mapfile -t started < <(for name in "$@"; do for d in "$work/$name"/*/; do
   d=${d%/}; [ -f "$d/checkpoint.bin" ] && ! finished "$d" && echo "$d"; done; done)
 mapfile -t fresh < <(for name in "$@"; do for d in "$work/$name"/*/; do

@@ -4,7 +4,7 @@
 # (bench/data/dimers_N500_alpha15_phi050_*_strain10.conf; at tau/sigma_r = 1 both from the spring
 # run, where the two models give the same rheology, at 100 each from its own), strain units per
 # hour for 1 and 16 runs at once, and rigid dimers on 2 CPU threads from the same start. From the
-# scene's start (rigid_dimers_gpu.sh) the steps per strain are not the steady ones: at
+# scene's start (refactor_and_rigid_check.sh) the steps per strain are not the steady ones: at
 # tau/sigma_r = 100 a spring run needs 2.4x the rigid steps per strain at the start and 3.4x in
 # the steady state, at 1 about 2x at the start and 1.4x in the steady state (bench/RESULTS.md,
 # "Rigid dimers on the GPU with their CG on the device").
