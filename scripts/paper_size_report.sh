@@ -5,7 +5,8 @@
 # bench/data/spring_tau100_seeds; the findings table of docs/paper.md is
 # rewritten from all those CSVs (`densus_analysis findings`), and the figures that the points
 # allow are drawn into docs/figures/paper_size_*.png; bench/RESULTS.md gets the measured steps per
-# strain of every finished point and the projected GPU cost of the paper (bench/paper_cost.py).
+# strain of every finished point and the projected GPU cost of the paper (bench/paper_cost.py);
+# bench/device/paper_size_run_elsewhere.txt the GPU points that a committed run already made.
 # Usage: scripts/paper_size_report.sh [--pack]   (--pack: also write NAME.tar.xz of each sweep
 #        for committing: finished points without their checkpoint, stopped ones with it)
 set -euo pipefail
@@ -100,3 +101,8 @@ draw $A plot-mu-J "${csvs[@]}" "${paper[@]}" --low-max 0.2 --high-min 100 --out 
 draw $A plot-order "${csvs[@]}" "${paper[@]}" --out $FIG/paper_size_fig8_lambda1.png
 draw $A plot-director "${csvs[@]}" "${paper[@]}" --phi 0.5 --theta axial --out $FIG/paper_size_fig9_director.png
 echo "docs/paper.md: findings rewritten from ${csvs[*]}" >&2
+# The GPU sweeps' points that a committed run has already made, which the device script leaves
+# out (bench/device/paper_size_run_elsewhere.txt; needs the build's densus to resolve scenes).
+if [ -x build/densus ]; then
+  /usr/bin/python3 bench/paper_size_repeats.py --runs "$RUNS" spheres dimers_jamming dimers_phi045_seeds dimers_phi050 >&2
+fi

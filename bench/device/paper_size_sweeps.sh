@@ -3,7 +3,9 @@
 # bench/data/paper_size/NAME.tar.xz: the unfinished points of all the NAMEs in one densus sweep
 # (16 at once, so that a sweep's last long points share the card with the next sweep's, not
 # with nobody), the points already started first (they are the long ones), for at most LIMIT
-# seconds; SIGTERM then stops the running points with a checkpoint. Each sweep's folder comes
+# seconds; SIGTERM then stops the running points with a checkpoint. Points that a committed run
+# has already made (the same scene and seed, on the CPU: bench/device/paper_size_run_elsewhere.txt,
+# written by bench/paper_size_repeats.py) are left out. Each sweep's folder comes
 # back as OUT/NAME.tar.xz: copy it over bench/data/paper_size/ and commit; the same command
 # continues next time.
 # Usage on the GPU host: bash bench/device/paper_size_sweeps.sh OUT LIMIT NAME...   (binaries in .device)
@@ -20,11 +22,13 @@ for name in "$@"; do
   # the points that exist.
   "$B/densus" sweep "examples/paper_size/$name.toml" --out "$work" --slurm >> "$out/sweeps.log" 2>&1
 done
+elsewhere=bench/device/paper_size_run_elsewhere.txt
+run_elsewhere() { [ -f "$elsewhere" ] && awk -v p="${1#"$work"/}" '$1 == p {f = 1} END {exit !f}' "$elsewhere"; }
 mapfile -t started < <(for name in "$@"; do for d in "$work/$name"/*/; do
   d=${d%/}; [ -f "$d/checkpoint.bin" ] && ! finished "$d" && echo "$d"; done; done)
 mapfile -t fresh < <(for name in "$@"; do for d in "$work/$name"/*/; do
-  d=${d%/}; [ -f "$d/scene.toml" ] && [ ! -f "$d/checkpoint.bin" ] && ! finished "$d" && echo "$d"; done; done)
-{ echo "## $*: ${#started[@]} started and ${#fresh[@]} fresh points, at most $limit s"; date -u; } >> "$out/sweeps.log"
+  d=${d%/}; [ -f "$d/scene.toml" ] && [ ! -f "$d/checkpoint.bin" ] && ! finished "$d" && ! run_elsewhere "$d" && echo "$d"; done; done)
+{ echo "## $*: ${#started[@]} started and ${#fresh[@]} fresh points, at most $limit s ($(grep -vc '^#' "$elsewhere" 2>/dev/null || echo 0) run elsewhere, left out)"; date -u; } >> "$out/sweeps.log"
 if [ $(( ${#started[@]} + ${#fresh[@]} )) -gt 0 ]; then
   timeout -s TERM -k 60 "$limit" "$B/densus" sweep --run-dirs "${started[@]}" "${fresh[@]}" \
     --runs-per-gpu 16 >> "$out/sweeps.log" 2>&1
