@@ -70,12 +70,11 @@ __device__ void clusterSum(const cg::cluster_group& cluster, double (&v)[K], dou
 // read through the read-only path.
 constexpr unsigned kSharedVectors = 5;
 
-// Rigid bodies (Bodies = true): a block owns a range of bodies (the unknowns) and a range of
-// spheres (the operator's rows). The projected operator Pi^T R_FU Pi is applied through global
-// sphere vectors: each block expands its bodies' direction into their members' velocities
-// (sphereP), the cluster barrier, the rows of its spheres into sphereQ, the barrier, and each
-// block sums its bodies' members' forces and torques into its shared Q: one barrier more per
-// iteration than for particles.
+// Rigid bodies (Bodies = true): a block owns a range of bodies (the unknowns) and computes the
+// rows of their members, reading every sphere's velocity through its body's (U, Omega) in the
+// global P (rows::MemberVelocities: Pi P is never stored); the members' forces go to shared
+// memory (2 x 12 doubles per body more) and each body sums its own. So an iteration has the
+// particles' three barriers: a body's members are rows of its own block.
 //
 // Indices are 32-bit here (the host keeps 12 n below 2^31): cheaper index arithmetic in the
 // vector loops.
@@ -91,15 +90,14 @@ __global__ void __launch_bounds__(Threads)
   __shared__ double slots[2][4], warpSums[kMaxWarps][4], gathered[kMaxClusterBlocks][4], total[4];
   extern __shared__ double own[];
   int buffer = 0;
-  // This block's unknowns [p0, p1) (particles, or bodies) and operator rows [s0, s1).
+  // This block's unknowns [p0, p1): particles, or bodies.
   const unsigned n = static_cast<unsigned>(Bodies ? projection.bodies.count : pt.n);
   const unsigned p0 = static_cast<unsigned>(std::size_t(n) * rank / blocks);
   const unsigned p1 = static_cast<unsigned>(std::size_t(n) * (rank + 1) / blocks);
-  const unsigned s0 = Bodies ? static_cast<unsigned>(pt.n * rank / blocks) : p0;
-  const unsigned s1 = Bodies ? static_cast<unsigned>(pt.n * (rank + 1) / blocks) : p1;
   const unsigned v0 = p0 * unsigned(kStride), count = (p1 - p0) * unsigned(kStride);
   double *sX = own, *sR = own + count, *sZ = own + 2 * count, *sQ = own + 3 * count,
          *sP = own + 4 * count;
+  double* sMembers = own + kSharedVectors * count;  // rigid bodies: the members' rows
   double* history = rank == 0 ? v.history : nullptr;
   double *X = v.X, *P = v.P;
   // Loops over this block's values (local index l, global v0 + l) and over its particles' row
@@ -107,13 +105,12 @@ __global__ void __launch_bounds__(Threads)
   auto eachValue = [&](auto&& f) {
     for (unsigned l = threadIdx.x; l < count; l += Threads) f(l, v0 + l);
   };
-  const unsigned laneCount = (s1 - s0) * kRowLanes;
-  // y = R_FU x on this block's rows (row s0 + local into y at `local`); x . y per column added
-  // to xy.
+  const unsigned laneCount = (p1 - p0) * kRowLanes;
+  // y = R_FU x on this block's rows into shared memory; x . y per column added to xy.
   auto applyRows = [&](const double* x, double* y, double (&xy)[2]) {
     for (unsigned base = 0; base < laneCount; base += Threads) {
       const unsigned t = base + threadIdx.x, local = t / kRowLanes;
-      const rows::RowResult row = rows::resistanceRow(t < laneCount, s0 + local,
+      const rows::RowResult row = rows::resistanceRow(t < laneCount, p0 + local,
                                                             t % kRowLanes, pt, pv, hv, box, prm, x);
       if (row.owner) {
         storeVec6(y, local, 0, row.y[0]);
@@ -123,34 +120,37 @@ __global__ void __launch_bounds__(Threads)
       }
     }
   };
-  // Rigid bodies: this block's bodies' x (shared, local index) expanded into their members'
-  // velocities in the global sphereP (Pi x, no strain offset).
+  // Rigid bodies: y = Pi^T R_FU Pi x for this block's bodies (shared, local index), x the bodies'
+  // vector in global memory (whole: after a cluster barrier), xOwn this block's part of it;
+  // x . y per column added to xy. Member k of local body l is row slot 2 l + k (empty for a
+  // free sphere's second); the eight lanes of a slot share its member, so `valid` is uniform
+  // over a row's lanes.
   const BodyView& bv = projection.bodies;
-  auto expandOwn = [&](const double* x) {
-    for (unsigned local = threadIdx.x; local < p1 - p0; local += Threads) {
-      const int members[2] = {bv.first[p0 + local], bv.second[p0 + local]};
-      for (int c = 0; c < 2; ++c) {
-        const Vec6 body = loadVec6(x, local, c);
-        for (int m : members)
-          if (m >= 0) storeVec6(projection.sphereP, m, c, memberVelocity(body, bv.arm[m], false));
+  const rows::MemberVelocities members{nullptr, bv.of, bv.arm};
+  auto applyBodies = [&](const double* x, const double* xOwn, double* y, double (&xy)[2]) {
+    rows::MemberVelocities velocities = members;
+    velocities.body = x;
+    const unsigned slotLanes = 2 * (p1 - p0) * kRowLanes;
+    for (unsigned base = 0; base < slotLanes; base += Threads) {
+      const unsigned t = base + threadIdx.x, slot = t / kRowLanes, body = p0 + slot / 2;
+      const int m = t >= slotLanes ? -1 : slot % 2 ? bv.second[body] : bv.first[body];
+      const rows::RowResult row = rows::resistanceRowOf(m >= 0, m >= 0 ? unsigned(m) : 0u,
+                                                        t % kRowLanes, pt, pv, hv, box, prm, velocities);
+      if (row.owner) {
+        storeVec6(sMembers, slot, 0, row.y[0]);
+        storeVec6(sMembers, slot, 1, row.y[1]);
       }
     }
-  };
-  // y = Pi^T R_FU Pi x for this block's bodies (shared, local index), x . y per column added to
-  // xy. Expects Pi x in sphereP, published to the cluster; ends with y whole in the block.
-  auto applyBodies = [&](const double* x, double* y, double (&xy)[2]) {
-    double unused[2] = {0, 0};
-    applyRows(projection.sphereP, projection.sphereQ + std::size_t(s0) * kStride, unused);
-    cluster.sync();  // every member's force before the bodies sum them
+    __syncthreads();
     for (unsigned local = threadIdx.x; local < p1 - p0; local += Threads) {
-      const int members[2] = {bv.first[p0 + local], bv.second[p0 + local]};
-      for (int c = 0; c < 2; ++c) {
+      const int first = bv.first[p0 + local], second = bv.second[p0 + local];
+      for (int c = 0; c < 2; ++c) {  // members in order, as reduceKernel
         Vec6 total{};
-        for (int m : members)
-          if (m >= 0) addMemberWrench(total, loadVec6(projection.sphereQ, m, c), bv.arm[m]);
+        addMemberWrench(total, loadVec6(sMembers, 2 * local, c), bv.arm[first]);
+        if (second >= 0) addMemberWrench(total, loadVec6(sMembers, 2 * local + 1, c), bv.arm[second]);
         storeVec6(y, local, c, total);
-        const Vec6 own = loadVec6(x, local, c);
-        xy[c] += dot(own.lin, total.lin) + dot(own.ang, total.ang);
+        const Vec6 own6 = loadVec6(xOwn, local, c);
+        xy[c] += dot(own6.lin, total.lin) + dot(own6.ang, total.ang);
       }
     }
     __syncthreads();
@@ -176,15 +176,11 @@ __global__ void __launch_bounds__(Threads)
   __syncthreads();
   if (ctl.bb[0] == 0 || ctl.bb[1] == 0)
     eachValue([&](unsigned, unsigned idx) { X[idx] *= ctl.bb[columnOf(idx)] > 0 ? 1.0 : 0.0; });
+  cluster.sync();  // X whole before any row reads it
   double unused[2] = {0, 0};
   if constexpr (Bodies) {
-    eachValue([&](unsigned l, unsigned idx) { sX[l] = X[idx]; });
-    __syncthreads();
-    expandOwn(sX);
-    cluster.sync();  // Pi X whole before any row reads it
-    applyBodies(sX, sQ, unused);
+    applyBodies(X, X + v0, sQ, unused);
   } else {
-    cluster.sync();  // X whole before any row reads it
     applyRows(X, sQ, unused);
     __syncthreads();
   }
@@ -209,15 +205,11 @@ __global__ void __launch_bounds__(Threads)
     if (history != nullptr) recordResidual(ctl, history);
   }
   __syncthreads();
-  if constexpr (Bodies) {
-    expandOwn(sP);
-    cluster.sync();  // Pi P whole before the rows read it
-  }
 
   while (ctl.active) {
     double pq[2] = {0, 0};
     // Q = R_FU P (particles: P.Q per particle on the rows' lane 0), or Pi^T R_FU Pi P
-    if constexpr (Bodies) applyBodies(sP, sQ, pq);
+    if constexpr (Bodies) applyBodies(P, sP, sQ, pq);
     else applyRows(P, sQ, pq);
     clusterSum<2>(cluster, pq, slots, buffer, warpSums, gathered, total);  // also orders sQ
     if (threadIdx.x == 0) {
@@ -254,11 +246,7 @@ __global__ void __launch_bounds__(Threads)
       sP[l] = d;
       P[idx] = d;
     });
-    if constexpr (Bodies) {
-      __syncthreads();
-      expandOwn(sP);
-    }
-    cluster.sync();  // P (or Pi P) whole before the next rows read it
+    cluster.sync();  // P whole before the next rows read it
   }
   eachValue([&](unsigned l, unsigned idx) { X[idx] = sX[l]; });
   if (rank == 0 && threadIdx.x == 0) *control = ctl;
@@ -306,12 +294,14 @@ unsigned clusterCgBlocks(std::size_t n, const ClusterShape& shape) {
   return static_cast<unsigned>(wanted < 1 ? 1 : wanted > shape.maxBlocks ? shape.maxBlocks : wanted);
 }
 
-std::size_t clusterCgSharedBytes(std::size_t n, const ClusterShape& shape) {
+std::size_t clusterCgSharedBytes(std::size_t n, const ClusterShape& shape, std::size_t bodies) {
   const std::size_t blocks = clusterCgBlocks(n, shape);
+  if (bodies > 0)  // the five vectors per body and its two members' rows
+    return (kSharedVectors + 2) * kStride * sizeof(double) * ((bodies + blocks - 1) / blocks);
   return kSharedVectors * kStride * sizeof(double) * ((n + blocks - 1) / blocks);
 }
 
-bool clusterCgFits(std::size_t n, const ClusterShape& shape) {
+bool clusterCgFits(std::size_t n, const ClusterShape& shape, std::size_t bodies) {
   int device = 0, most = 0;
   if (cudaGetDevice(&device) != cudaSuccess ||
       cudaDeviceGetAttribute(&most, cudaDevAttrMaxSharedMemoryPerBlockOptin, device) != cudaSuccess) {
@@ -319,7 +309,7 @@ bool clusterCgFits(std::size_t n, const ClusterShape& shape) {
     return false;
   }
   constexpr std::size_t kStaticBytes = 2048;  // control block and reduction slots, rounded up
-  return clusterCgSharedBytes(n, shape) + kStaticBytes <= static_cast<std::size_t>(most);
+  return clusterCgSharedBytes(n, shape, bodies) + kStaticBytes <= static_cast<std::size_t>(most);
 }
 
 void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
@@ -338,7 +328,8 @@ void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const 
   cudaLaunchConfig_t config = {};
   config.gridDim = dim3(blocks);
   config.blockDim = dim3(shape.threads);
-  config.dynamicSmemBytes = clusterCgSharedBytes(pt.n, shape);
+  config.dynamicSmemBytes =
+      clusterCgSharedBytes(pt.n, shape, projection != nullptr ? projection->bodies.count : 0);
   config.stream = stream;
   config.attrs = attribute;
   config.numAttrs = 1;

@@ -135,7 +135,7 @@ struct CudaBackend::Impl {
   // second or -1), with the members' arms and vectors in sphere space.
   std::size_t unknowns = 0;  // n, or the bodies
   std::vector<std::array<int, 2>> bodyMembers;  // host copy, for checkpoints
-  DeviceBuffer<int> bodyFirst, bodySecond;
+  DeviceBuffer<int> bodyFirst, bodySecond, bodyOf;
   DeviceBuffer<Vec3> arm, bodyVelocityPredictor, bodySpinPredictor;
   DeviceBuffer<double> sphereX, sphereQ, sphereRhs, sphereBlocks;
   bool blocksFresh = false;  // the stored blocks are of the current geometry
@@ -225,7 +225,9 @@ struct CudaBackend::Impl {
   bool rolls() const { return params.rolling; }
   bool dimers() const { return !bondI.empty(); }
   bool rigid() const { return params.rigidDimers && dimers(); }
-  BodyView bodyView() const { return {bodyFirst.size(), bodyFirst.data(), bodySecond.data(), arm.data()}; }
+  BodyView bodyView() const {
+    return {bodyFirst.size(), bodyFirst.data(), bodySecond.data(), arm.data(), bodyOf.data()};
+  }
   // The particles' solution columns: X itself, or with rigid bodies their members' Pi X - e
   // (expanded into sphereX).
   const double* particleSolution() {
@@ -427,8 +429,13 @@ void CudaBackend::Impl::buildBodies(const std::vector<int>& partner) {
     }
     for (const auto& m : bodyMembers) first.push_back(m[0]), second.push_back(m[1]);
   }
+  std::vector<int> of(rigid() ? n : 0, -1);
+  for (std::size_t b = 0; b < bodyMembers.size(); ++b)
+    for (int m : bodyMembers[b])
+      if (m >= 0) of[m] = static_cast<int>(b);
   bodyFirst.upload(first, stream);
   bodySecond.upload(second, stream);
+  bodyOf.upload(of, stream);
   unknowns = rigid() ? bodyMembers.size() : n;
   if (!rigid()) return;
   arm.assignZero(n, stream);
@@ -770,7 +777,7 @@ void CudaBackend::setCgClusterShape(unsigned threads, unsigned maxBlocks, std::s
 bool CudaBackend::usesClusterCg() const {
   const Impl& d = *impl_;
   return d.deviceLoop && d.clusterSupported && d.n > 0 && d.n <= d.cgClusterLimit &&
-         clusterCgFits(d.n, d.clusterShape);
+         clusterCgFits(d.n, d.clusterShape, d.rigid() ? d.unknowns : 0);
 }
 
 // The solve of up to a few thousand particles: one launch, one read-back.

@@ -200,6 +200,7 @@ struct BodyView {
   const int* first = nullptr;
   const int* second = nullptr;
   const Vec3* arm = nullptr;
+  const int* of = nullptr;  // per sphere: its body
 };
 // With rigid bodies the CG's operator is Pi^T R_FU Pi on the bodies' (U, Omega): applied through
 // the members' sphere vectors (P expanded into sphereP, R_FU into sphereQ, reduced into Q).
@@ -273,15 +274,17 @@ struct ClusterShape {
   std::size_t particlesPerBlock = 128;
 };
 unsigned clusterCgBlocks(std::size_t n, const ClusterShape& shape);
-// Dynamic shared memory of one block, and whether the device can give it.
-std::size_t clusterCgSharedBytes(std::size_t n, const ClusterShape& shape);
-bool clusterCgFits(std::size_t n, const ClusterShape& shape);
+// Dynamic shared memory of one block for n particles (or, `bodies` > 0, that many rigid bodies
+// of n spheres), and whether the device can give it.
+std::size_t clusterCgSharedBytes(std::size_t n, const ClusterShape& shape, std::size_t bodies = 0);
+bool clusterCgFits(std::size_t n, const ClusterShape& shape, std::size_t bodies = 0);
 // The whole CG solve (set-up and loop) in one launch on one thread-block cluster, for small
 // systems: X, the residual history and *control (iterations, residuals, done, failure) as the
 // kernel-per-step loop leaves them, to round-off (its sums run in another fixed order). R, Z and
 // Q live in shared memory during the solve: their global arrays are scratch afterwards.
 // `projection` (rigid bodies; null for particles): the unknowns are the bodies and the
-// operator the projected one; the blocks and their shared memory are sized by the spheres.
+// operator the projected one (its sphere vectors unused: the rows read the bodies' velocities);
+// the blocks are as many as for the spheres, each with its share of the bodies.
 void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                               const LeesEdwardsBox& box, const PhysicsParameters& prm,
                               const double* M, const double* B, const CgVectors& v,

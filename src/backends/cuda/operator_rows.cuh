@@ -4,6 +4,7 @@
 // loads and its order of summation (the terms come from src/physics, the CG's scalar logic from
 // core/cg_control.hpp).
 #include "launchers.cuh"
+#include "physics/rigid_body.hpp"
 
 namespace densus::cuda::rows {
 
@@ -59,12 +60,29 @@ struct RowResult {
   bool owner = false;
 };
 
+// The velocities a row reads: x itself, 12 values per particle...
+struct ParticleVelocities {
+  const double* x;
+  __device__ Vec6 operator()(std::size_t p, int column) const { return loadVec6(x, p, column); }
+};
+// ... or, with rigid bodies, each sphere's from its body's (U, Omega) and its arm: (Pi x)_p
+// without storing Pi x (the strain offset is not part of the operator).
+struct MemberVelocities {
+  const double* body;
+  const int* of;
+  const Vec3* arm;
+  __device__ Vec6 operator()(std::size_t p, int column) const {
+    return memberVelocity(loadVec6(body, __ldg(of + p), column), loadConstant(arm + p), false);
+  }
+};
+
 // Computed by the kRowLanes lanes of particle p. Every lane of the warp must call it
 // (shuffles); `valid` is false for lanes past the last particle.
-__device__ inline RowResult resistanceRow(bool valid, std::size_t p, unsigned lane,
-                                          const ParticleView& pt, const PairView& pv,
-                                          const OperatorView& hv, const LeesEdwardsBox& box,
-                                          const PhysicsParameters& prm, const double* x) {
+template <class Velocities>
+__device__ inline RowResult resistanceRowOf(bool valid, std::size_t p, unsigned lane,
+                                            const ParticleView& pt, const PairView& pv,
+                                            const OperatorView& hv, const LeesEdwardsBox& box,
+                                            const PhysicsParameters& prm, const Velocities& x) {
   Vec6 y0, y1;
   if (valid) {
     const std::uint32_t end = __ldg(hv.start + p + 1);
@@ -72,8 +90,8 @@ __device__ inline RowResult resistanceRow(bool valid, std::size_t p, unsigned la
       const OperatorEntry h = loadConstant(hv.rows + e);
       const std::uint32_t i = __ldg(pv.i + h.pair), j = __ldg(pv.j + h.pair);
       const lubrication::PairResistance res = rowBlock(hv, h, pt, pv, box, prm);
-      y0 += lubrication::applyRow(res, h.first, loadVec6(x, i, 0), loadVec6(x, j, 0));
-      y1 += lubrication::applyRow(res, h.first, loadVec6(x, i, 1), loadVec6(x, j, 1));
+      y0 += lubrication::applyRow(res, h.first, x(i, 0), x(j, 0));
+      y1 += lubrication::applyRow(res, h.first, x(i, 1), x(j, 1));
     }
   }
   y0 = Vec6{laneSum(y0.lin), laneSum(y0.ang)};
@@ -81,17 +99,15 @@ __device__ inline RowResult resistanceRow(bool valid, std::size_t p, unsigned la
   RowResult out;
   if (!valid || lane != 0) return out;
   const double radius = __ldg(pt.radius + p);
-  const Vec6 x0 = loadVec6(x, p, 0), x1 = loadVec6(x, p, 1);
+  const Vec6 x0 = x(p, 0), x1 = x(p, 1);
   y0 = dragRow(radius, x0) + y0;
   y1 = dragRow(radius, x1) + y1;
   if (hv.bondOf != nullptr && __ldg(hv.bondOf + p) >= 0) {  // the bond dashpot row (cpu bondRow)
     const int b = __ldg(hv.bondOf + p);
     const std::uint32_t i = __ldg(hv.bondI + b), j = __ldg(hv.bondJ + b);
     const Vec3 r = loadConstant(hv.bondVector + b);
-    y0 += dimer::applyDashpotRow(prm.bondLaw, r, p == i, loadVec6(x, i, 0),
-                                 loadVec6(x, j, 0));
-    y1 += dimer::applyDashpotRow(prm.bondLaw, r, p == i, loadVec6(x, i, 1),
-                                 loadVec6(x, j, 1));
+    y0 += dimer::applyDashpotRow(prm.bondLaw, r, p == i, x(i, 0), x(j, 0));
+    y1 += dimer::applyDashpotRow(prm.bondLaw, r, p == i, x(i, 1), x(j, 1));
   }
   out.y[0] = y0;
   out.y[1] = y1;
@@ -99,6 +115,13 @@ __device__ inline RowResult resistanceRow(bool valid, std::size_t p, unsigned la
   out.xy[1] = dot(x1.lin, y1.lin) + dot(x1.ang, y1.ang);
   out.owner = true;
   return out;
+}
+
+__device__ inline RowResult resistanceRow(bool valid, std::size_t p, unsigned lane,
+                                          const ParticleView& pt, const PairView& pv,
+                                          const OperatorView& hv, const LeesEdwardsBox& box,
+                                          const PhysicsParameters& prm, const double* x) {
+  return resistanceRowOf(valid, p, lane, pt, pv, hv, box, prm, ParticleVelocities{x});
 }
 
 // Column (0 or 1) of value idx of a 12-per-particle vector (32-bit indices divide faster).
