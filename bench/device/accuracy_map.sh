@@ -14,6 +14,8 @@
 #   /usr/bin/python3 bench/accuracy.py --full --backend cuda --analyse-only --no-velocity
 # Usage (device): bash bench/device/accuracy_map.sh OUT LIMIT   (binaries in .device)
 #   MAP=NAME: another exported map (runs/NAME, bench/data/NAME.tar.xz), e.g. a small CPU one.
+#   POOL_WITH=FILE: other run folders (one per line, e.g. paper_size_sweeps.sh's PHASE=list) that
+#   run first in the same pool: one densus sweep per card (two processes time-slice it).
 set -u
 map=${MAP:-accuracy_full_cuda}
 work=runs/$map
@@ -42,7 +44,8 @@ left() { echo $(( limit - (SECONDS - t0) )); }
 # join the pool while a slower point's start still runs (a round's stop checkpoints its runs,
 # the next resumes them): the unfinished starts and the ready settings, starts first.
 while [ "$(left)" -gt 60 ]; do
-  mapfile -t todo < <(while read -r d; do finished "$d" || echo "$d"; done < "$work/run_dirs_start.txt"
+  mapfile -t todo < <([ -n "${POOL_WITH:-}" ] && while read -r d; do finished "$d" || echo "$d"; done < "$POOL_WITH"
+    while read -r d; do finished "$d" || echo "$d"; done < "$work/run_dirs_start.txt"
     while read -r d; do [ -f "$d/../start/final.conf" ] && ! finished "$d" && echo "$d"; done < "$work/run_dirs_settings.txt")
   [ ${#todo[@]} -gt 0 ] || break
   round=$(left); [ "$round" -gt "${CHUNK:-300}" ] && round=${CHUNK:-300}

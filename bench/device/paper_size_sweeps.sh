@@ -10,12 +10,20 @@
 # continues next time.
 # Usage on the GPU host: bash bench/device/paper_size_sweeps.sh OUT LIMIT NAME...   (binaries in .device)
 #   NAME: spheres, dimers_phi050, dimers_jamming, dimers_phi045_seeds
+# One densus sweep per card: two processes time-slice it (measured: 6x less in all). To share the
+# card with the accuracy map, PHASE=list writes the points to run into OUT/run_dirs.txt and stops;
+# accuracy_map.sh runs them in its own pool (POOL_WITH=OUT/run_dirs.txt); PHASE=pack then packs:
+#   PHASE=list bash bench/device/paper_size_sweeps.sh OUT 0 NAME...
+#   POOL_WITH=OUT/run_dirs.txt bash bench/device/accuracy_map.sh OUT2 LIMIT
+#   PHASE=pack bash bench/device/paper_size_sweeps.sh OUT 0 NAME...
 set -u
 out=${1:?out dir}; limit=${2:?seconds}; shift 2
 mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
 work=$PWD/.paper_size; mkdir -p "$work"
-for name in "$@"; do
+phase=${PHASE:-all}
+case $phase in all|list|pack) ;; *) echo "PHASE=$phase: expected all, list or pack" >&2; exit 2 ;; esac
+[ "$phase" = pack ] || for name in "$@"; do
   saved=bench/data/paper_size/$name.tar.xz
   [ -f "$saved" ] && tar xJf "$saved" -C "$work"
   # --slurm writes the sweep's point folders (and sweep.json) without running them; it keeps
@@ -29,7 +37,11 @@ mapfile -t started < <(for name in "$@"; do for d in "$work/$name"/*/; do
 mapfile -t fresh < <(for name in "$@"; do for d in "$work/$name"/*/; do
   d=${d%/}; [ -f "$d/scene.toml" ] && [ ! -f "$d/checkpoint.bin" ] && ! finished "$d" && ! run_elsewhere "$d" && echo "$d"; done; done)
 { echo "## $*: ${#started[@]} started and ${#fresh[@]} fresh points, at most $limit s ($(grep -vc '^#' "$elsewhere" 2>/dev/null || echo 0) run elsewhere, left out)"; date -u; } >> "$out/sweeps.log"
-if [ $(( ${#started[@]} + ${#fresh[@]} )) -gt 0 ]; then
+if [ "$phase" = list ]; then
+  printf '%s\n' "${started[@]}" "${fresh[@]}" | grep -v '^$' > "$out/run_dirs.txt"
+  exit 0
+fi
+if [ "$phase" = all ] && [ $(( ${#started[@]} + ${#fresh[@]} )) -gt 0 ]; then
   timeout -s TERM -k 60 "$limit" "$B/densus" sweep --run-dirs "${started[@]}" "${fresh[@]}" \
     --runs-per-gpu 16 >> "$out/sweeps.log" 2>&1
   echo "rc=$?" >> "$out/sweeps.log"
