@@ -770,6 +770,8 @@ def cell(r, n) -> str:
         return "–"
     if r["setting"] == "reference":
         return f"{r[f'{n}_mean']:.3g} ± {r[f'{n}_err']:.2g}"
+    if f"{n}_diff" not in r:  # the point's reference has not finished (a map still running)
+        return f"{r[f'{n}_mean']:.3g} ± {r[f'{n}_err']:.2g}, no reference yet"
     d, c, p = r[f"{n}_diff"], r[f"{n}_comb_err"], r[f"{n}_paired_err"]
     if r[f"{n}_verdict"] == "effect":
         tag = "**effect**"
