@@ -57,5 +57,16 @@ class TestCompactSeries(unittest.TestCase):
             self.assertIsNone(acc.analyse_run(Path(tmp), transient=1.0))  # no summary: not completed
 
 
+
+class TestTablesOfAMapStillRunning(unittest.TestCase):
+    def test_a_setting_finished_before_its_reference_shows_its_value_not_a_difference(self):
+        acc = load_driver()
+        finished = {"setting": "eps=0.005", "eta_r_mean": 5.37, "eta_r_err": 0.035}
+        self.assertEqual(acc.cell(finished, "eta_r"), "5.37 ± 0.035, no reference yet")
+        compared = {**finished, "eta_r_diff": 0.5, "eta_r_comb_err": 0.1, "eta_r_paired_err": 0.05,
+                    "eta_r_verdict": "effect"}
+        self.assertEqual(acc.cell(compared, "eta_r"), "+0.5 ± 0.1 (0.05) **effect**")
+        self.assertEqual(acc.cell({"setting": "baseline"}, "eta_r"), "–")
+
 if __name__ == "__main__":
     unittest.main()
