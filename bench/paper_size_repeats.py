@@ -27,8 +27,11 @@ IGNORED_FIELDS = (("integrator", "end_strain"),)
 
 def resolved(densus: str, scene: pathlib.Path) -> dict:
     """{(table, field): text} of `densus check SCENE` (every field resolved)."""
-    return parse_resolved(subprocess.run([densus, "check", str(scene)], capture_output=True, text=True,
-                                         check=True).stdout)
+    done = subprocess.run([densus, "check", str(scene)], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise SystemExit(f"paper_size_repeats: `{densus} check {scene}` failed (exit {done.returncode}): "
+                         f"{done.stderr.strip()[-300:]}")
+    return parse_resolved(done.stdout)
 
 
 def parse_resolved(text: str) -> dict:
@@ -78,6 +81,9 @@ def main(argv=None) -> int:
     p.add_argument("--runs", default="runs/paper_size")
     p.add_argument("--out", default="bench/device/paper_size_run_elsewhere.txt")
     args = p.parse_args(argv)
+    if not pathlib.Path(args.densus).is_file():
+        print(f"paper_size_repeats: --densus {args.densus}: no such file (build densus first)", file=sys.stderr)
+        return 2
     runs = pathlib.Path(args.runs)
     others = {}
     for run, status in finished_runs(runs, set(args.names)):
@@ -92,8 +98,12 @@ def main(argv=None) -> int:
                 print(f"paper_size_repeats: no sweep file {sweep}", file=sys.stderr)
                 return 2
             # --slurm writes the point folders without running them.
-            subprocess.run([args.densus, "sweep", str(sweep), "--out", tmp, "--slurm"], check=True,
-                           capture_output=True)
+            done = subprocess.run([args.densus, "sweep", str(sweep), "--out", tmp, "--slurm"],
+                                  capture_output=True, text=True)
+            if done.returncode != 0:
+                print(f"paper_size_repeats: `densus sweep {sweep} --slurm` failed: {done.stderr.strip()[-300:]}",
+                      file=sys.stderr)
+                return 2
             for point in json.loads((pathlib.Path(tmp) / name / "sweep.json").read_text())["points"]:
                 scene = pathlib.Path(tmp) / name / point["directory"] / "scene.toml"
                 fields = resolved(args.densus, scene)
