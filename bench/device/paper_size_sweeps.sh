@@ -13,6 +13,7 @@
 # One densus sweep per card: two processes time-slice it (measured: 6x less in all). To share the
 # card with the accuracy map, PHASE=list writes the points to run into OUT/run_dirs.txt and stops;
 # accuracy_map.sh runs them in its own pool (POOL_WITH=OUT/run_dirs.txt); PHASE=pack then packs:
+#   (bench/device/pooled_sweeps.sh does the three steps)
 #   PHASE=list bash bench/device/paper_size_sweeps.sh OUT 0 NAME...
 #   POOL_WITH=OUT/run_dirs.txt bash bench/device/accuracy_map.sh OUT2 LIMIT
 #   PHASE=pack bash bench/device/paper_size_sweeps.sh OUT 0 NAME...

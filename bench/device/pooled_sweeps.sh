@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# The paper-size sweeps and the accuracy map in one pool on one card (one densus sweep: two
+# processes time-slice the card, bench/RESULTS.md "Rigid against spring dimers from the steady
+# state"): the paper-size points first (the long ones), then the map's starts and settings, for
+# at most LIMIT seconds; everything comes back as one file, OUT/all.tar (paper_size/NAME.tar.xz and
+# map/accuracy_full_cuda.tar.xz, with their logs; a call brings back at most 8 files). Then, here: copy each NAME.tar.xz over
+# bench/data/paper_size/ and remove runs/paper_size/NAME before scripts/paper_size_report.sh
+# --pack; the map's steps are in accuracy_map.sh's header.
+# Usage (device): bash bench/device/pooled_sweeps.sh OUT LIMIT NAME...   (binaries in .device)
+set -u
+out=${1:?out dir}; limit=${2:?seconds}; shift 2
+here=$(dirname "$0")
+logs=$(mktemp -d)
+mkdir -p "$out" "$logs/paper_size" "$logs/map"
+PHASE=list bash "$here/paper_size_sweeps.sh" "$logs/paper_size" 0 "$@"
+POOL_WITH=$logs/paper_size/run_dirs.txt CHUNK=${CHUNK:-$limit} bash "$here/accuracy_map.sh" "$logs/map" "$limit"
+PHASE=pack bash "$here/paper_size_sweeps.sh" "$logs/paper_size" 0 "$@"
+tar cf "$out/all.tar" -C "$logs" paper_size map
