@@ -2,10 +2,11 @@
 # The paper-size sweeps and the accuracy map in one pool on one card (one densus sweep: two
 # processes time-slice the card, bench/RESULTS.md "Rigid against spring dimers from the steady
 # state"): the paper-size points first (the long ones), then the map's starts and settings, for
-# at most LIMIT seconds; everything comes back as one file, OUT/all.tar (paper_size/NAME.tar.xz and
-# map/accuracy_full_cuda.tar.xz, with their logs; a call brings back at most 8 files). Then, here: copy each NAME.tar.xz over
-# bench/data/paper_size/ and remove runs/paper_size/NAME before scripts/paper_size_report.sh
-# --pack; the map's steps are in accuracy_map.sh's header.
+# at most LIMIT seconds. Back come OUT/NAME.tar.xz for each sweep, OUT/accuracy_full_cuda.tar.xz and
+# OUT/logs.tar (a call brings back at most 8 files of at most 16 MiB each: one archive of all
+# of them outgrew that). Then, here: copy each NAME.tar.xz over bench/data/paper_size/ and remove
+# runs/paper_size/NAME before scripts/paper_size_report.sh --pack; the map's steps are in
+# accuracy_map.sh's header.
 # Usage (device): bash bench/device/pooled_sweeps.sh OUT LIMIT NAME...   (binaries in .device)
 set -u
 out=${1:?out dir}; limit=${2:?seconds}; shift 2
@@ -15,4 +16,5 @@ mkdir -p "$out" "$logs/paper_size" "$logs/map"
 PHASE=list bash "$here/paper_size_sweeps.sh" "$logs/paper_size" 0 "$@"
 POOL_WITH=$logs/paper_size/run_dirs.txt CHUNK=${CHUNK:-$limit} bash "$here/accuracy_map.sh" "$logs/map" "$limit"
 PHASE=pack bash "$here/paper_size_sweeps.sh" "$logs/paper_size" 0 "$@"
-tar cf "$out/all.tar" -C "$logs" paper_size map
+mv "$logs"/paper_size/*.tar.xz "$logs"/map/*.tar.xz "$out"/
+tar cf "$out/logs.tar" -C "$logs" paper_size map
