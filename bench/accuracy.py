@@ -548,6 +548,7 @@ def analyse(plan: Plan, jobs: list, velocity: dict, cost_key: str) -> list:
                 row["velocity_error_median"], row["velocity_error_max"] = v
             if r:
                 c = row.get(cost_key, float("nan"))
+                row["cost_measured"] = c == c
                 row["cost"] = c if c == c else row["seconds_per_strain"]
             rows.append(row)
         mark_dominated([r for r in rows if r["point"] == point.name and r["status"] == "completed"])
@@ -568,20 +569,25 @@ def mark_dominated(rows) -> None:
     """A setting is dominated if another one is at least 10 % cheaper per strain unit and no
     worse in any observable (errors within the noise count as zero) nor in the per-step
     velocity error where both have one, or equally cheap (within 10 %) and strictly better in
-    one. The reference is never compared (it is the yardstick)."""
+    one. The reference is never compared (it is the yardstick), nor a setting whose cost is a
+    stand-in (`cost_measured` false: its wall time on a card shared with other runs, which
+    depends on what else ran beside it, not on the setting)."""
     names = [n for n, _ in OBSERVABLES]
 
     def scores(row):
         out = [error_score(row, n) for n in names]
         return out + [row.get("velocity_error_median")]
 
+    def comparable(row):
+        return row["setting"] != "reference" and row.get("cost_measured", True)
+
     for r in rows:
         r["dominated_by"] = ""
-        if r["setting"] == "reference":
+        if not comparable(r):
             continue
         sr = scores(r)
         for o in rows:
-            if o is r or o["setting"] == "reference":
+            if o is r or not comparable(o):
                 continue
             so = scores(o)
             pairs = [(a, b) for a, b in zip(so, sr) if a is not None and b is not None]
@@ -724,17 +730,22 @@ def plot_pareto(rows, figures: Path, mode: str, cost_label: str) -> list:
         fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.8), squeeze=False)
         for ax, (n, title) in zip(axes[0], names):
             ref = next((r for r in pr if r["setting"] == "reference"), None)
+            # A log axis from a floor of a tenth of the reference's error bar: |differences|
+            # below it sit on the floor, error bars stop there (no negative side to draw).
+            floor = 0.1 * ref[f"{n}_err"] if ref and ref.get(f"{n}_err", 0) > 0 else 1e-4
             for r in pr:
                 if f"{n}_diff" not in r or r["setting"] == "reference":
                     continue
                 color, marker = KNOB_STYLE.get(r["knob"], ("gray", "o"))
-                rel = abs(r[f"{n}_diff"])
-                ax.errorbar(r["cost"], rel, yerr=r[f"{n}_comb_err"], fmt=marker, color=color,
+                rel = max(abs(r[f"{n}_diff"]), floor)
+                err = r[f"{n}_comb_err"]
+                ax.errorbar(r["cost"], rel, yerr=[[min(err, rel - floor)], [err]], fmt=marker, color=color,
                             mfc=color if r[f"{n}_verdict"] == "effect" else "white", ms=6, capsize=2, lw=0.8)
-                ax.annotate(r["setting"], (r["cost"], rel), fontsize=5.5, xytext=(3, 2),
+                label = r["setting"] if r.get("cost_measured", True) else f"({r['setting']})"
+                ax.annotate(label, (r["cost"], rel), fontsize=5.5, xytext=(3, 2),
                             textcoords="offset points")
             # Pareto front over (time, |difference|), non-dominated settings.
-            pts = sorted((r["cost"], abs(r[f"{n}_diff"])) for r in pr
+            pts = sorted((r["cost"], max(abs(r[f"{n}_diff"]), floor)) for r in pr
                          if f"{n}_diff" in r and r["setting"] != "reference")
             front, best = [], float("inf")
             for t, e in pts:
@@ -747,7 +758,8 @@ def plot_pareto(rows, figures: Path, mode: str, cost_label: str) -> list:
                 ax.axhline(SIGNIFICANCE * math.hypot(ref[f"{n}_err"], ref[f"{n}_err"]), color="gray", ls=":", lw=0.8)
                 ax.axvline(ref["cost"], color="black", ls="--", lw=0.6)
             ax.set_xscale("log")
-            ax.set_yscale("symlog", linthresh=max(1e-3, 0.1 * (ref[f"{n}_err"] if ref else 1e-3)))
+            ax.set_yscale("log")
+            ax.set_ylim(bottom=0.7 * floor)
             ax.set_xlabel(cost_label)
             ax.set_ylabel(f"|⟨{title}⟩ − reference|")
             ax.set_title(title, fontsize=9)
@@ -756,7 +768,8 @@ def plot_pareto(rows, figures: Path, mode: str, cost_label: str) -> list:
         fig.legend(handles=handles, loc="lower center", ncol=min(6, len(handles)), fontsize=7, frameon=False)
         fig.suptitle(f"{point} ({mode}): filled = effect (> {SIGNIFICANCE:g} combined error bars), "
                      f"open = noise; dotted: {SIGNIFICANCE:g}σ noise level of two reference-like runs; "
-                     "dashed: reference cost", fontsize=7.5)
+                     "dashed: reference cost; |differences| below a tenth of the reference's error bar "
+                     "on the axis' floor", fontsize=7.5)
         fig.tight_layout(rect=(0, 0.08, 1, 0.95))
         path = figures / f"accuracy_{mode}_{point}.png"
         fig.savefig(path, dpi=110)
@@ -796,7 +809,8 @@ def markdown(rows, vel_table, plan: Plan, header: str) -> str:
                 out.append(f"| {r['setting']} | missing |" + " |" * (len(names) + 5))
                 continue
             ve = r.get("velocity_error_median")
-            out.append(f"| {r['setting']} | {r['seconds_per_strain']:.3g} | {r['cost']:.3g} | "
+            cost = f"{r['cost']:.3g}" if r.get("cost_measured", True) else f"({r['cost']:.3g})"
+            out.append(f"| {r['setting']} | {r['seconds_per_strain']:.3g} | {cost} | "
                        f"{r['steps_per_strain']:.0f} | "
                        f"{r['cg_iterations_per_solve']:.1f} | {'–' if ve is None else f'{ve:.1e}'} | "
                        + " | ".join(cell(r, n) for n in names) + f" | {r.get('dominated_by', '')} |")
@@ -1024,12 +1038,14 @@ def main(argv=None) -> int:
     t_all = time.time() - t0
     cost_key = "cpu_seconds_per_strain" if args.backend == "cpu" else "gpu_seconds_per_strain"
     cost_label = ("CPU time per strain unit (s, 1 thread)" if args.backend == "cpu"
-                  else "GPU time per strain unit of one run alone on the card (s; where not measured, "
-                       "the wall time of the run among up to 15 others)")
+                  else "GPU time per strain unit of one run alone on the card (s; in brackets where not "
+                       "measured yet: the run's wall time among up to 15 others, left out of 'dominated by')")
     rows = analyse(plan, jobs, velocity, cost_key)
     data = ROOT / "bench" / "data" / f"accuracy_{tag}.csv"
     write_csv(rows, data)
-    figs = plot_pareto(rows, ROOT / "bench" / "figures", tag, cost_label)
+    axis_label = ("CPU s per strain unit (1 thread)" if args.backend == "cpu"
+                  else "GPU s per strain unit, alone\n(bracketed: shared-card wall time)")
+    figs = plot_pareto(rows, ROOT / "bench" / "figures", tag, axis_label)
     cmd = "/usr/bin/python3 bench/accuracy.py " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
     header = (
         f"Machine: {machine()}; {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC; "

@@ -16,6 +16,8 @@
 #   MAP=NAME: another exported map (runs/NAME, bench/data/NAME.tar.xz), e.g. a small CPU one.
 #   POOL_WITH=FILE: other run folders (one per line, e.g. paper_size_sweeps.sh's PHASE=list) that
 #   run first in the same pool: one densus sweep per card (two processes time-slice it).
+#   COST_ONLY=1: no sweep, only the cost alone on the card of the finished settings that have
+#   none yet (about 5 s each): the runs' own wall times are those of a shared card.
 set -u
 map=${MAP:-accuracy_full_cuda}
 work=runs/$map
@@ -43,7 +45,7 @@ left() { echo $(( limit - (SECONDS - t0) )); }
 # In rounds of at most CHUNK seconds, so that the settings of a point whose start has finished
 # join the pool while a slower point's start still runs (a round's stop checkpoints its runs,
 # the next resumes them): the unfinished starts and the ready settings, starts first.
-while [ "$(left)" -gt 60 ]; do
+while [ -z "${COST_ONLY:-}" ] && [ "$(left)" -gt 60 ]; do
   mapfile -t todo < <([ -n "${POOL_WITH:-}" ] && while read -r d; do finished "$d" || echo "$d"; done < "$POOL_WITH"
     while read -r d; do finished "$d" || echo "$d"; done < "$work/run_dirs_start.txt"
     while read -r d; do [ -f "$d/../start/final.conf" ] && ! finished "$d" && echo "$d"; done < "$work/run_dirs_settings.txt")

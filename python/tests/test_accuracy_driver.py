@@ -68,5 +68,23 @@ class TestTablesOfAMapStillRunning(unittest.TestCase):
         self.assertEqual(acc.cell(compared, "eta_r"), "+0.5 ± 0.1 (0.05) **effect**")
         self.assertEqual(acc.cell({"setting": "baseline"}, "eta_r"), "–")
 
+
+class TestCostOfASharedCard(unittest.TestCase):
+    def rows(self, acc, measured):
+        # Three settings of one point: 'cheap' is as accurate as 'dear' and a third of its cost.
+        base = {"point": "p", "status": "completed", "eta_r_verdict": "noise", "eta_r_diff": 0.0}
+        rows = [dict(base, setting="reference", eta_r_verdict="reference", cost=50.0, cost_measured=True),
+                dict(base, setting="dear", cost=30.0, cost_measured=True),
+                dict(base, setting="cheap", cost=10.0, cost_measured=measured)]
+        acc.mark_dominated(rows)
+        return {r["setting"]: r["dominated_by"] for r in rows}
+
+    def test_a_cheaper_setting_dominates_only_with_a_measured_cost(self):
+        acc = load_driver()
+        self.assertEqual(self.rows(acc, measured=True), {"reference": "", "dear": "cheap", "cheap": ""})
+        # Its wall time on a shared card says what ran beside it, not what it costs.
+        self.assertEqual(self.rows(acc, measured=False), {"reference": "", "dear": "", "cheap": ""})
+
+
 if __name__ == "__main__":
     unittest.main()
