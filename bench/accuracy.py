@@ -793,8 +793,89 @@ def cell(r, n) -> str:
     return f"{d:+.2g} ± {c:.2g} ({p:.2g}) {tag}"
 
 
+# Knobs that set the model, not the numerics: the map reports what they change, but no default
+# is chosen from them (the lubrication range and the roughness are part of the physics).
+MODEL_KNOBS = ("h_lub", "delta")
+
+
+def _ratio_range(values) -> str:
+    values = [v for v in values if v == v]
+    if not values:
+        return "–"
+    lo, hi = f"{min(values):.2f}", f"{max(values):.2f}"
+    return lo if lo == hi else f"{lo}–{hi}"
+
+
+def knob_summary(rows) -> list:
+    """One entry per setting (not the reference or the baseline), over every point of the map:
+    the points planned and those compared so far (completed, with their reference), each effect
+    (point, observable, difference ± combined error), and the setting's steps per strain, CG
+    iterations per solve and cost against the baseline of the same point (cost only where both
+    were measured alone). verdict: 'effect' if any point shows one; 'noise' once it is noise on
+    every observable at every planned point; 'noise so far' while points are missing; 'not run'.
+    A candidate default is what a verdict of 'noise' allows; 'noise so far' allows nothing yet."""
+    baseline = {r["point"]: r for r in rows if r["setting"] == "baseline" and r["status"] == "completed"}
+    names = [n for n, _ in OBSERVABLES]
+    entries = {}
+    for r in rows:
+        if r["setting"] in ("reference", "baseline"):
+            continue
+        e = entries.setdefault(r["setting"], {"knob": r["knob"], "setting": r["setting"], "planned": 0,
+                                              "compared": 0, "effects": [], "steps": [], "cg": [], "cost": []})
+        e["planned"] += 1
+        if r["status"] != "completed" or not any(f"{n}_verdict" in r for n in names):
+            continue
+        e["compared"] += 1
+        for n in names:
+            if r.get(f"{n}_verdict") == "effect":
+                e["effects"].append((r["point"], n, r[f"{n}_diff"], r[f"{n}_comb_err"]))
+        b = baseline.get(r["point"])
+        if b is not None:
+            e["steps"].append(r["steps_per_strain"] / b["steps_per_strain"])
+            e["cg"].append(r["cg_iterations_per_solve"] / b["cg_iterations_per_solve"])
+            if r.get("cost_measured", True) and b.get("cost_measured", True):
+                e["cost"].append(r["cost"] / b["cost"])
+    out = []
+    for e in entries.values():
+        if e["effects"]:
+            e["verdict"] = "effect"
+        elif e["compared"] == 0:
+            e["verdict"] = "not run"
+        else:
+            e["verdict"] = "noise" if e["compared"] == e["planned"] else "noise so far"
+        out.append(e)
+    return out
+
+
+def knob_markdown(rows) -> list:
+    titles = dict(OBSERVABLES)
+    entries = knob_summary(rows)
+    if not entries:
+        return []
+    out = ["#### Knobs over all points (conclusions so far)", "",
+           "Each setting against the reference at every point where both have finished; against the "
+           "baseline (today's defaults) of the same point for its steps per strain unit, CG iterations "
+           "per solve and cost (cost only where both were measured alone on the card). A default may "
+           "move to a setting only once it is noise at every point it is planned for; h_lub and δ are "
+           "model parameters, reported, not chosen.", "",
+           "| knob | setting | points compared (of planned) | steps / baseline | CG it. / baseline | "
+           "cost / baseline | effects (point: observable Δ ± combined error) | verdict |",
+           "|---|---|---|---|---|---|---|---|"]
+    for e in entries:
+        by_point = {}
+        for p, n, d, c in e["effects"]:
+            by_point.setdefault(p, []).append(f"{titles[n]} {d:+.2g} ± {c:.2g}")
+        effects = "; ".join(f"{p}: " + ", ".join(v) for p, v in by_point.items()) or "–"
+        verdict = e["verdict"] + (" (model parameter)" if e["knob"] in MODEL_KNOBS else "")
+        out.append(f"| {e['knob']} | {e['setting']} | {e['compared']} of {e['planned']} | "
+                   f"{_ratio_range(e['steps'])} | {_ratio_range(e['cg'])} | {_ratio_range(e['cost'])} | "
+                   f"{effects} | {verdict} |")
+    return out + [""]
+
+
 def markdown(rows, vel_table, plan: Plan, header: str) -> str:
     out = [header, ""]
+    out += knob_markdown(rows)
     for point in sorted({r["point"] for r in rows}, key=lambda s: [p.name for p in plan.points].index(s)):
         pr = [r for r in rows if r["point"] == point]
         dimer = any("lambda1_mean" in r for r in pr)

@@ -86,5 +86,42 @@ class TestCostOfASharedCard(unittest.TestCase):
         self.assertEqual(self.rows(acc, measured=False), {"reference": "", "dear": "", "cheap": ""})
 
 
+class TestKnobsOverAllPoints(unittest.TestCase):
+    @staticmethod
+    def row(point, setting, knob, verdict=None, status="completed", steps=1000.0, cg=20.0, cost=10.0,
+            measured=True, diff=0.0):
+        r = {"point": point, "setting": setting, "knob": knob, "status": status, "steps_per_strain": steps,
+             "cg_iterations_per_solve": cg, "cost": cost, "cost_measured": measured}
+        if verdict is not None:
+            r.update({"eta_r_verdict": verdict, "eta_r_diff": diff, "eta_r_comb_err": 0.1})
+        return r
+
+    def test_a_setting_is_noise_only_once_every_planned_point_says_so(self):
+        acc = load_driver()
+        rows = []
+        for p in ("a", "b"):
+            rows += [self.row(p, "reference", "reference", "reference"), self.row(p, "baseline", "baseline", "noise")]
+        rows += [self.row("a", "tol=1e-04", "tolerance", "noise", cg=5.0, cost=6.0),
+                 self.row("b", "tol=1e-04", "tolerance", status="missing"),
+                 self.row("a", "eps=0.005", "epsilon", "noise", steps=200.0, cost=3.0, measured=False),
+                 self.row("b", "eps=0.005", "epsilon", "noise", steps=250.0, cost=2.0, measured=False),
+                 self.row("a", "h_lub=0.5", "h_lub", "effect", diff=1.2),
+                 self.row("b", "h_lub=0.5", "h_lub", "noise")]
+        got = {e["setting"]: e for e in acc.knob_summary(rows)}
+        self.assertEqual(got["tol=1e-04"]["verdict"], "noise so far")  # point b has not run it
+        self.assertEqual((got["tol=1e-04"]["compared"], got["tol=1e-04"]["planned"]), (1, 2))
+        self.assertEqual(got["tol=1e-04"]["cg"], [0.25])
+        self.assertEqual(got["tol=1e-04"]["cost"], [0.6])
+        self.assertEqual(got["eps=0.005"]["verdict"], "noise")
+        self.assertEqual(got["eps=0.005"]["steps"], [0.2, 0.25])
+        self.assertEqual(got["eps=0.005"]["cost"], [])  # shared-card wall times are no cost
+        self.assertEqual(got["h_lub=0.5"]["verdict"], "effect")
+        self.assertEqual(got["h_lub=0.5"]["effects"], [("a", "eta_r", 1.2, 0.1)])
+        table = "\n".join(acc.knob_markdown(rows))
+        self.assertIn("| epsilon | eps=0.005 | 2 of 2 | 0.20–0.25 | 1.00 | – | – | noise |", table)
+        self.assertIn("| h_lub | h_lub=0.5 | 2 of 2 |", table)
+        self.assertIn("effect (model parameter) |", table)
+
+
 if __name__ == "__main__":
     unittest.main()
