@@ -3,8 +3,8 @@
 # into one folder, so they run on a machine without the Debian -dev packages (e.g. a GPU host).
 # Usage: scripts/bundle_binaries.sh BUILD_DIR OUT_DIR program...
 #   then on the other machine: LD_LIBRARY_PATH=OUT_DIR/lib OUT_DIR/bin/program ...
-# Also writes OUT_DIR.tar.gz (about 40 % of the folder), what a device call carries when the folder
-# and the tree together exceed its limit; bench/device/common.sh unpacks it.
+# Also writes OUT_DIR.tar.xz (about a quarter of the folder; gzip made 40 %), what a device call
+# carries when the folder and the tree together exceed its limit; bench/device/common.sh unpacks it.
 set -euo pipefail
 build=$1; out=$2; shift 2
 mkdir -p "$out/bin" "$out/lib"
@@ -17,5 +17,5 @@ for program in "$@"; do
     esac
   done
 done
-tar -czf "$out.tar.gz" -C "$(dirname "$out")" "$(basename "$out")"
-du -sh "$out" "$out.tar.gz"
+tar -cJf "$out.tar.xz" -C "$(dirname "$out")" "$(basename "$out")"
+du -sh "$out" "$out.tar.xz"

@@ -22,16 +22,23 @@ set -u
 map=${MAP:-accuracy_full_cuda}
 work=runs/$map
 saved=bench/data/$map.tar.xz
-# The folders without what a finished run no longer needs (its checkpoint, its trajectory once
-# series.npz holds the observables): what is committed, and what a call carries.
-pack_state() {
-  local list; list=$(mktemp)
+# What a finished run no longer needs: its checkpoint, its final configuration unless it is a
+# point's start (the settings start from it), and its trajectory once series.npz holds the
+# observables (made here, by accuracy.py --compact: the GPU host has no h5py).
+finished_run_leftovers() {
   for s in "$work"/*/*/summary.json; do
     [ -f "$s" ] && grep -qE '"status": *"completed"' "$s" || continue
-    d=${s%/summary.json}; d=${d#runs/}
-    echo "$d/checkpoint.bin" >> "$list"
-    [ -f "runs/$d/series.npz" ] && echo "$d/trajectory.h5" >> "$list"
+    d=${s%/summary.json}
+    echo "${d#runs/}/checkpoint.bin"
+    [ "${d##*/}" = start ] || echo "${d#runs/}/final.conf"
+    [ -f "$d/series.npz" ] && echo "${d#runs/}/trajectory.h5"
   done
+  return 0
+}
+# The folders without those: what is committed, what a call carries and what comes back.
+pack_state() {
+  local list; list=$(mktemp)
+  finished_run_leftovers > "$list"
   tar cJf "$1" --exclude-from="$list" --exclude='*.tmp' -C runs "$map"
   rm -f "$list"
 }
@@ -66,6 +73,5 @@ for s in "$work"/*/*/summary.json; do
        --no-phase-timing 2>/dev/null | awk -F'|' '/^\| *[0-9]/ {gsub(/ /, "", $3); print $3; exit}')
   [ -n "$ms" ] && echo "$ms" > "$d/cost_gpu.txt"
 done
-for s in "$work"/*/*/summary.json; do grep -qE '"status": *"completed"' "$s" && rm -f "${s%/summary.json}/checkpoint.bin"; done
-tar cJf "$out/$map.tar.xz" --exclude='*.tmp' -C runs "$map"
+pack_state "$out/$map.tar.xz"
 echo done > "$out/finished"

@@ -1,9 +1,9 @@
-# Sourced by the device scripts: the carried binaries (.device or .device.tar.gz,
+# Sourced by the device scripts: the carried binaries (.device or .device.tar.xz,
 # scripts/bundle_binaries.sh), the card and the host, the steady N = 1000 start, and a
 # bench_throughput with a time limit.
 # The tree and the binaries together exceed what a call carries, so the binaries travel packed
-# (.device.tar.gz, written by scripts/bundle_binaries.sh) and are unpacked here.
-[ -d .device ] || { [ -f .device.tar.gz ] && tar -xzf .device.tar.gz; }
+# (.device.tar.xz, written by scripts/bundle_binaries.sh) and are unpacked here.
+[ -d .device ] || { [ -f .device.tar.xz ] && tar -xJf .device.tar.xz; }
 export LD_LIBRARY_PATH=$PWD/.device/lib
 B=$PWD/.device/bin
 { nvidia-smi -L; nvidia-smi --query-gpu=driver_version --format=csv,noheader; nproc; date -u; } > "$out/gpu.txt" 2>&1
