@@ -24,7 +24,7 @@ work=runs/$map
 saved=bench/data/$map.tar.xz
 # What a finished run no longer needs: its checkpoint, its final configuration unless it is a
 # point's start (the settings start from it), and its trajectory once series.npz holds the
-# observables (made here, by accuracy.py --compact: the GPU host has no h5py).
+# observables (written after the call by accuracy.py --compact, where the analysis runs).
 finished_run_leftovers() {
   for s in "$work"/*/*/summary.json; do
     [ -f "$s" ] && grep -qE '"status": *"completed"' "$s" || continue
