@@ -746,6 +746,12 @@ TEST_F(SweepTest, RunDirsRunsSkipsAndResumesWrittenPoints) {
   const Result both = runDensus("sweep " + file.string() + " --run-dirs " + a.string());
   EXPECT_EQ(both.code, 2) << both.output;
   EXPECT_NE(both.output.find("takes no sweep file"), std::string::npos) << both.output;
+  // Points of two sweeps in one pool: the summary names both, not the first one's alone.
+  const fs::path other = sweep("\"particles.seed\" = [4]\n", "[sweep.set]\n\"integrator.end_strain\" = 1.0\n", "t");
+  ASSERT_EQ(runDensus("sweep " + other.string() + " --out " + out.string() + " --slurm").code, 0);
+  const Result pooled = runDensus("sweep --run-dirs " + a.string() + " " + (out / "t" / "000_seed=4").string());
+  ASSERT_EQ(pooled.code, 0) << pooled.output;
+  EXPECT_NE(pooled.output.find("densus sweep s + t: 2 points: 1 done, 1 skipped"), std::string::npos) << pooled.output;
 }
 
 // ---------------------------------------------------------------------------------------------

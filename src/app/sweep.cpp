@@ -944,6 +944,20 @@ GpuPool gpuPoolFor(const std::vector<SweepPoint>& points, const std::optional<in
   return pool;
 }
 
+// The name a --run-dirs sweep reports: its points' sweep directory, or all of them where the
+// points come from several sweeps (e.g. the paper-size points and the accuracy map in one pool).
+std::string nameOfDirectories(const std::vector<SweepPoint>& points) {
+  std::vector<std::string> names;
+  for (const SweepPoint& p : points) {
+    std::string name = fs::path(p.directory).parent_path().filename().string();
+    if (std::find(names.begin(), names.end(), name) == names.end()) names.push_back(std::move(name));
+  }
+  std::string out;
+  for (std::size_t k = 0; k < names.size() && k < 3; ++k) out += (k ? " + " : "") + names[k];
+  if (names.size() > 3) out += " + " + std::to_string(names.size() - 3) + " more";
+  return out;
+}
+
 }  // namespace
 
 int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream& log) {
@@ -957,7 +971,7 @@ int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream
   std::vector<SweepPoint> points;
   if (fromDirectories) {
     points = pointsFromDirectories(options.runDirs);
-    spec.name = fs::path(points.front().directory).parent_path().filename().string();
+    spec.name = nameOfDirectories(points);
   } else {
     spec = loadSweep(options.sweepPath);
     points = expandSweep(spec);
