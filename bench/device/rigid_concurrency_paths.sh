@@ -8,8 +8,11 @@
 # instead of the cluster CG (--cg-cluster-limit 0), and clusters of 4 blocks instead of 8 (twice
 # as many clusters fit the card at once). A cost that grows with the runs faster for rigid than
 # for spring on the cluster CG alone points at the cluster's residency; on every path, at the
-# rigid step's kernels outside the CG.
-# Usage (device): bash bench/device/rigid_concurrency_paths.sh $OUT   (binaries in .device; ~4 minutes)
+# rigid step's kernels outside the CG. (3) The kernels of a step, one run, under Nsight Compute
+# (duration only, clocks left alone): 2 and 4 timed steps from the same start, so that the
+# difference is two steps' launches, each with its GPU time (ncu_BOND_STEPS.csv; summarised
+# where the analysis runs).
+# Usage (device): bash bench/device/rigid_concurrency_paths.sh $OUT   (binaries in .device; ~5 minutes)
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
@@ -26,5 +29,15 @@ for bond in rigid spring; do
   TP_LIMIT=60 tp "${args[@]}" --concurrent 16 --cg-cluster-shape 512,4,128 >> "$out/paths.log" 2>&1
   pack
 done
+if command -v ncu > /dev/null; then
+  for bond in rigid spring; do
+    for steps in 2 4; do
+      timeout 120 ncu --clock-control none --csv --metrics gpu__time_duration.sum "$B/bench_throughput" \
+        $scene --set backend.name=\"cuda\" --set control.value=1 --set dimer.bond=\"$bond\" \
+        --configuration $start --threads 1 --warmup 0 --steps $steps --repeat 1 --no-phase-timing \
+        > "$out/ncu_${bond}_${steps}.csv" 2> "$out/ncu_${bond}_${steps}.err"
+    done
+  done
+fi
 echo done > "$out/finished"
 pack
