@@ -59,7 +59,7 @@ while [ -z "${COST_ONLY:-}" ] && [ "$(left)" -gt 60 ]; do
   [ ${#todo[@]} -gt 0 ] || break
   round=$(left); [ "$round" -gt "${CHUNK:-300}" ] && round=${CHUNK:-300}
   { echo "## ${#todo[@]} runs, at most $round s"; date -u; } >> "$out/map.log"
-  timeout -s TERM -k 60 "$round" "$B/densus" sweep --run-dirs "${todo[@]}" --runs-per-gpu 16 >> "$out/map.log" 2>&1
+  timeout -s TERM -k 60 "$round" "$B/densus" sweep --run-dirs "${todo[@]}" --runs-per-gpu "${RUNS_PER_GPU:-16}" >> "$out/map.log" 2>&1
   echo "rc=$?" >> "$out/map.log"
 done
 # The cost of each finished setting on a card of its own (the runs above share it): ms per step

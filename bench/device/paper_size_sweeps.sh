@@ -44,7 +44,7 @@ if [ "$phase" = list ]; then
 fi
 if [ "$phase" = all ] && [ $(( ${#started[@]} + ${#fresh[@]} )) -gt 0 ]; then
   timeout -s TERM -k 60 "$limit" "$B/densus" sweep --run-dirs "${started[@]}" "${fresh[@]}" \
-    --runs-per-gpu 16 >> "$out/sweeps.log" 2>&1
+    --runs-per-gpu "${RUNS_PER_GPU:-16}" >> "$out/sweeps.log" 2>&1
   echo "rc=$?" >> "$out/sweeps.log"
 fi
 for name in "$@"; do
