@@ -10,7 +10,8 @@
 # Usage (device): bash bench/device/pooled_sweeps.sh OUT LIMIT NAME...   (binaries in .device)
 #   RUNS_PER_GPU=K: at most K runs at once (default 16, the most strain units per hour in all;
 #   fewer give each run more of the card: the long paper-size points, which go first, finish
-#   sooner, 8 runs at once measured 1711 strain units per hour in all against 1941 for 16).
+#   sooner; 8 runs of 1000 spheres at once measured 1711 strain units per hour in all against
+#   1941 for 16, bench/RESULTS.md).
 set -u
 out=${1:?out dir}; limit=${2:?seconds}; shift 2
 here=$(dirname "$0")

@@ -3,26 +3,19 @@ instead of the trajectory): the analysis must read the same series from it as fr
 trajectory.h5 it was made from, so every mean, error bar and paired error is unchanged.
 """
 
-import importlib.util
 import json
-import sys
 import tempfile
 import unittest
 from pathlib import Path
 
 import numpy as np
 
+from bench_scripts import load_bench_script
 from synthetic import write_run
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def load_driver():
-    spec = importlib.util.spec_from_file_location("accuracy_driver", ROOT / "bench" / "accuracy.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # its dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
+    return load_bench_script("accuracy.py", "accuracy_driver")
 
 
 class TestCompactSeries(unittest.TestCase):

@@ -2,21 +2,15 @@
 in the number of steps. The set-up kernels cancel; names lose namespaces and template arguments;
 durations in any of ncu's units add up in microseconds."""
 
-import importlib.util
-import sys
 import tempfile
 import unittest
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from bench_scripts import load_bench_script
 
 
 def load():
-    spec = importlib.util.spec_from_file_location("kernels_per_step", ROOT / "bench" / "kernels_per_step.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_bench_script("kernels_per_step.py", "kernels_per_step")
 
 
 HEADER = ('"ID","Process ID","Process Name","Host Name","Kernel Name","Context","Stream","Block Size",'

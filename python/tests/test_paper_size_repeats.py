@@ -2,12 +2,10 @@
 everything but where they ran and what they wrote; the seed, the physics and the integrator's
 knobs all count."""
 
-import importlib.util
-import sys
 import unittest
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from bench_scripts import load_bench_script
+
 
 RESOLVED = """# densus scene, every field resolved (docs/scenes.md)
 
@@ -30,11 +28,7 @@ threads = 0
 
 
 def load():
-    spec = importlib.util.spec_from_file_location("paper_size_repeats", ROOT / "bench" / "paper_size_repeats.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_bench_script("paper_size_repeats.py", "paper_size_repeats")
 
 
 class TestRealisation(unittest.TestCase):
