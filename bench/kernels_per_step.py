@@ -19,7 +19,9 @@ from collections import defaultdict
 from pathlib import Path
 
 # ncu's duration units, in microseconds.
-UNITS = {"nsecond": 1e-3, "usecond": 1.0, "msecond": 1e3, "second": 1e6}
+# ncu 2025 writes ns, us, ms; older versions nsecond, usecond, msecond.
+UNITS = {"nsecond": 1e-3, "usecond": 1.0, "msecond": 1e3, "second": 1e6,
+         "ns": 1e-3, "us": 1.0, "ms": 1e3, "s": 1e6}
 
 
 def short_name(kernel: str) -> str:

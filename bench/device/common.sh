@@ -13,8 +13,8 @@ tp() { timeout "${TP_LIMIT:-120}" "$B/bench_throughput" "$@"; }
 finished() { grep -qsE '"status": *"(completed|jammed)"' "$1/summary.json"; }
 # Everything under $out in one archive (a device call brings back only a few files).
 pack() { tar czf "$out/all.tgz" -C "$out" --exclude all.tgz . 2>/dev/null; }
-# The CUDA tests (GoogleTest filter, default every Cuda* case; the minutes-long *Long.* suites left
-# out) into cuda_tests.log, exit code last. The test binary has its build's paths compiled in (the
+# The CUDA tests (GoogleTest filter, default the CudaBackend cases and every test body's cuda
+# instance, `*/cuda` and `*/cuda_*`; the minutes-long *Long.* suites left out) into cuda_tests.log, exit code last. The test binary has its build's paths compiled in (the
 # reference values under SOURCE/tests/data, the densus binary SOURCE/build/densus): the checkout
 # here is made to answer at those paths.
 cuda_tests() {
@@ -26,7 +26,7 @@ cuda_tests() {
   # (a build of its own, on a development machine, is left alone)
   mkdir -p build && { [ -f build/densus ] && [ ! -L build/densus ] || ln -sf "$B/densus" build/densus; }
   { echo "source at $source -> $(readlink -f "${source:-.}")"; ls -l build/densus; } > "$out/test_paths.txt" 2>&1
-  local filter=${1:-Cuda*}
+  local filter=${1:-Cuda*:*/cuda:*/cuda_*}
   case $filter in *-*) ;; *) filter="$filter:-*Long.*" ;; esac
   timeout "${TEST_LIMIT:-200}" "$B/densus_tests" --gtest_filter="$filter" > "$out/cuda_tests.log" 2>&1
   echo "rc=$?" >> "$out/cuda_tests.log"

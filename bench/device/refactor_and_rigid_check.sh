@@ -10,7 +10,7 @@
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
-TEST_LIMIT=${TEST_LIMIT:-200} cuda_tests "${CUDA_FILTER:-Cuda*:*/cuda:*/cuda_*}"
+TEST_LIMIT=${TEST_LIMIT:-200} cuda_tests ${CUDA_FILTER:+"$CUDA_FILTER"}
 pack
 gpu=(--set backend.name=\"cuda\")
 scene=scenes/dimers_alpha15_phi050.toml

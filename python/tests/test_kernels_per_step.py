@@ -31,7 +31,7 @@ class TestKernelsPerStep(unittest.TestCase):
         setup = [("void densus::cuda::buildCells(densus::cuda::ParticleView)", "usecond", "50")]
         step = [("void densus::cuda::(anonymous namespace)::clusterCgKernel<512u, true>(int)", "msecond", "0.5"),
                 ("void densus::cuda::moveBodies(int)", "nsecond", "4,000"),
-                ("void densus::cuda::moveBodies(int)", "nsecond", "4,000")]
+                ("void densus::cuda::moveBodies(int)", "ns", "4,000")]  # the newer ncu's spelling
         with tempfile.TemporaryDirectory() as tmp:
             a, b = Path(tmp) / "a.csv", Path(tmp) / "b.csv"
             a.write_text(ncu_csv(setup + step * 2))

@@ -137,7 +137,7 @@ struct CudaBackend::Impl {
   std::vector<std::array<int, 2>> bodyMembers;  // host copy, for checkpoints
   DeviceBuffer<int> bodyFirst, bodySecond, bodyOf;
   DeviceBuffer<Vec3> arm, bodyVelocityPredictor, bodySpinPredictor;
-  DeviceBuffer<double> sphereX, sphereQ, sphereRhs, sphereBlocks;
+  DeviceBuffer<double> sphereX, sphereQ, sphereRhs;
   bool blocksFresh = false;  // the stored blocks are of the current geometry
 
   NeighbourScratch neighbourScratch;
@@ -187,7 +187,7 @@ struct CudaBackend::Impl {
 
   // One iteration of the device loop (rigid bodies: on the projected operator).
   void deviceCgIteration(const CgVectors& v) {
-    const BodyProjection projection{bodyView(), sphereX.data(), sphereQ.data()};
+    const BodyProjection projection{bodyView()};
     cgIteration(particles(), pairView(), operatorView(), box, params, preconditioner.data(), v,
                 cgControl.data(), ws, rigid() ? &projection : nullptr);
   }
@@ -440,7 +440,6 @@ void CudaBackend::Impl::buildBodies(const std::vector<int>& partner) {
   if (!rigid()) return;
   arm.assignZero(n, stream);
   for (auto* v : {&sphereX, &sphereQ, &sphereRhs}) v->assignZero(n * kStride, stream);
-  sphereBlocks.resize(n * 36);
   bodyVelocityPredictor.assignZero(unknowns, stream);
   bodySpinPredictor.assignZero(unknowns, stream);
 }
@@ -633,10 +632,8 @@ void CudaBackend::computeRhs() {
   }
   if (d.rigid()) {  // Pi^T (B + R e): R e needs the operator of this configuration
     d.computeStoredBlocks();
-    strainOffsets(d.n, d.arm.data(), d.sphereX.data(), d.stream);
-    d.applySpheres(d.sphereX.data(), d.sphereQ.data());
-    reduceBodies(d.bodyView(), d.sphereRhs.data(), d.sphereQ.data(), d.vec(SolverVector::B).data(),
-                 d.stream);
+    projectedStrainRhs(pt, pv, d.operatorView(), d.box, d.params, d.bodyView(), d.sphereRhs.data(),
+                       d.vec(SolverVector::B).data(), d.stream);
   }
   d.tally("rhs", d.stop(timer));
 }
@@ -654,9 +651,7 @@ void CudaBackend::prepareOperator() {
   if (d.rigid()) {  // the members' blocks (without the bond dashpots, as the CPU), projected
     OperatorView withoutBonds = d.operatorView();
     withoutBonds.bondOf = nullptr;
-    computeDiagonalBlocks(d.particles(), d.pairView(), withoutBonds, d.box, d.params,
-                          d.sphereBlocks.data(), d.stream);
-    bodyPreconditioner(d.bodyView(), d.sphereBlocks.data(), d.params.blockJacobi,
+    bodyPreconditioner(d.particles(), d.pairView(), withoutBonds, d.box, d.params, d.bodyView(),
                        d.preconditioner.data(), d.stream);
   } else {
     computePreconditioner(d.particles(), d.pairView(), d.operatorView(), d.box, d.params,
@@ -699,10 +694,9 @@ void CudaBackend::Impl::computeStoredBlocks() {
 void CudaBackend::applyResistance(SolverVector in, SolverVector out) {
   Impl& d = *impl_;
   Timer timer;
-  if (d.rigid()) {  // R projected on rigid motions: expand, apply, sum forces and torques
-    expandBodies(d.bodyView(), d.vec(in).data(), false, d.sphereX.data(), d.stream);
-    d.applySpheres(d.sphereX.data(), d.sphereQ.data());
-    reduceBodies(d.bodyView(), d.sphereQ.data(), nullptr, d.vec(out).data(), d.stream);
+  if (d.rigid()) {  // R projected on rigid motions
+    applyProjected(d.particles(), d.pairView(), d.operatorView(), d.box, d.params, d.bodyView(),
+                   d.vec(in).data(), d.vec(out).data(), d.stream);
   } else {
     d.applySpheres(d.vec(in).data(), d.vec(out).data());
   }
@@ -789,7 +783,7 @@ void CudaBackend::Impl::clusterSolve(const CgOptions& options, CgResult& result)
   const CgVectors v{vec(V::X).data(), vec(V::R).data(), vec(V::Z).data(),
                     vec(V::P).data(), vec(V::Q).data(), cgHistory.data()};
   const CgSetup setup{limitsOf(options), options.warmStart};
-  const BodyProjection projection{bodyView(), sphereX.data(), sphereQ.data()};
+  const BodyProjection projection{bodyView()};
   clusterConjugateGradient(particles(), pairView(), operatorView(), box, params,
                            preconditioner.data(), vec(V::B).data(), v, setup, clusterShape,
                            cgControl.data(), stream, rigid() ? &projection : nullptr);

@@ -148,11 +148,6 @@ void computeBlocks(const ParticleView& pt, const PairView& pv, const LeesEdwards
 void computePreconditioner(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                            const LeesEdwardsBox& box, const PhysicsParameters& prm, double* out,
                            cudaStream_t stream);
-// prepareOperator with rigid bodies: each particle's 6x6 diagonal block itself (36 values),
-// before the projection on its body.
-void computeDiagonalBlocks(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
-                           const LeesEdwardsBox& box, const PhysicsParameters& prm, double* blocks,
-                           cudaStream_t stream);
 // applyResistance: y = R_FU x, both columns.
 void applyResistance(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                      const LeesEdwardsBox& box, const PhysicsParameters& prm, const double* x,
@@ -202,12 +197,9 @@ struct BodyView {
   const Vec3* arm = nullptr;
   const int* of = nullptr;  // per sphere: its body
 };
-// With rigid bodies the CG's operator is Pi^T R_FU Pi on the bodies' (U, Omega): applied through
-// the members' sphere vectors (P expanded into sphereP, R_FU into sphereQ, reduced into Q).
+// With rigid bodies the CG's operator is Pi^T R_FU Pi on the bodies' (U, Omega) (applyProjected).
 struct BodyProjection {
   BodyView bodies;
-  double* sphereP = nullptr;
-  double* sphereQ = nullptr;
 };
 
 // The CG's control state (core/cg_control.hpp) lives on the device during a kernel-loop or
@@ -237,14 +229,21 @@ void bodyArms(const BodyView& bv, const Vec3* position, const LeesEdwardsBox& bo
 // column 0 when strainOffset. With `active` (the device CG loop's flag) a no-op once it is 0.
 void expandBodies(const BodyView& bv, const double* body, bool strainOffset, double* sphere,
                   cudaStream_t stream, const int* active = nullptr);
-// Pi^T (a + b): the bodies' forces and torques from their members' (b may be null).
-void reduceBodies(const BodyView& bv, const double* a, const double* b, double* body,
-                  cudaStream_t stream, const int* active = nullptr);
-// The members' e = E^.arm in column 0 (column 1 zero), for the right-hand side's R e.
-void strainOffsets(std::size_t n, const Vec3* arm, double* sphere, cudaStream_t stream);
-// The bodies' preconditioner: the projected sum of the members' 6x6 blocks, inverted (block
-// Jacobi) or its inverse diagonal (Jacobi).
-void bodyPreconditioner(const BodyView& bv, const double* sphereBlocks, bool blockJacobi,
+// y = Pi^T R_FU Pi x on the bodies' (U, Omega), both columns, in one launch: each member's row
+// reads its velocity through its body's, and a body sums its members' forces and torques. With
+// `active` (the device CG loop's flag) a no-op once it is 0.
+void applyProjected(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
+                    const LeesEdwardsBox& box, const PhysicsParameters& prm, const BodyView& bv,
+                    const double* x, double* y, cudaStream_t stream, const int* active = nullptr);
+// The bodies' right-hand side Pi^T (B + R_FU e) from the members' B (sphereRhs), e = E^.arm in
+// column 0, in one launch.
+void projectedStrainRhs(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
+                        const LeesEdwardsBox& box, const PhysicsParameters& prm, const BodyView& bv,
+                        const double* sphereRhs, double* B, cudaStream_t stream);
+// The bodies' preconditioner: the projected sum of the members' 6x6 diagonal blocks of hv,
+// inverted (block Jacobi) or its inverse diagonal (Jacobi).
+void bodyPreconditioner(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
+                        const LeesEdwardsBox& box, const PhysicsParameters& prm, const BodyView& bv,
                         double* out, cudaStream_t stream);
 // (prop, indep) sums of the internal bond virials, from the first member's force balance
 // f = (R V)_first - B_first per column; not yet divided by the volume.
@@ -283,7 +282,7 @@ bool clusterCgFits(std::size_t n, const ClusterShape& shape, std::size_t bodies 
 // kernel-per-step loop leaves them, to round-off (its sums run in another fixed order). R, Z and
 // Q live in shared memory during the solve: their global arrays are scratch afterwards.
 // `projection` (rigid bodies; null for particles): the unknowns are the bodies and the
-// operator the projected one (its sphere vectors unused: the rows read the bodies' velocities);
+// operator the projected one (the rows read the bodies' velocities);
 // the blocks are as many as for the spheres, each with its share of the bodies.
 void clusterConjugateGradient(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                               const LeesEdwardsBox& box, const PhysicsParameters& prm,

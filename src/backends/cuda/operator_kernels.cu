@@ -24,29 +24,15 @@ __global__ void blockKernelF(std::size_t count, ParticleView pt, PairView pv, Le
   if (b < count) blocks[b] = narrow(resistanceOf(pt, pv, box, prm, operatorPairs[b]));
 }
 
-// Per particle: its 6x6 diagonal block (drag plus the self blocks of its pairs, in row order),
-// then its inverse (block Jacobi) or the inverse of its diagonal into `out`; or, with `raw` set,
-// the block itself into raw (rigid bodies project the members' blocks before inverting).
+// Per particle: its 6x6 diagonal block, then its inverse (block Jacobi) or the inverse of its
+// diagonal into `out`.
 __global__ void preconditionerKernel(std::size_t n, ParticleView pt, PairView pv, OperatorView hv,
-                                     LeesEdwardsBox box, PhysicsParameters prm, double* out,
-                                     double* raw) {
+                                     LeesEdwardsBox box, PhysicsParameters prm, double* out) {
   const std::size_t p = threadIndex();
   if (p >= n) return;
   double block[36];
-  setDragBlock(pt.radius[p], block);
-  for (std::uint32_t e = hv.start[p]; e < hv.start[p + 1]; ++e) {
-    const OperatorEntry h = hv.rows[e];
-    lubrication::addSelfBlock(rows::rowBlock(hv, h, pt, pv, box, prm), h.first, block);
-  }
-  if (hv.bondOf != nullptr && hv.bondOf[p] >= 0) {
-    const int b = hv.bondOf[p];
-    dimer::addDashpotSelfBlock(prm.bondLaw, hv.bondVector[b], p == hv.bondI[b], block);
-  }
-  if (raw != nullptr) {
-    for (int c = 0; c < 36; ++c) raw[p * 36 + c] = block[c];
-  } else {
-    rows::invertBlock(prm.blockJacobi, block, out + p * (prm.blockJacobi ? 36 : 6));
-  }
+  rows::diagonalBlock(p, pt, pv, hv, box, prm, block);
+  rows::invertBlock(prm.blockJacobi, block, out + p * (prm.blockJacobi ? 36 : 6));
 }
 
 using rows::kRowLanes;
@@ -186,15 +172,7 @@ void computeBlocks(const ParticleView& pt, const PairView& pv, const LeesEdwards
 void computePreconditioner(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
                            const LeesEdwardsBox& box, const PhysicsParameters& prm, double* out,
                            cudaStream_t stream) {
-  DENSUS_LAUNCH(preconditionerKernel, pt.n, stream, pt, pv, hv, box, prm, out,
-                static_cast<double*>(nullptr));
-}
-
-void computeDiagonalBlocks(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
-                           const LeesEdwardsBox& box, const PhysicsParameters& prm, double* blocks,
-                           cudaStream_t stream) {
-  DENSUS_LAUNCH(preconditionerKernel, pt.n, stream, pt, pv, hv, box, prm,
-                static_cast<double*>(nullptr), blocks);
+  DENSUS_LAUNCH(preconditionerKernel, pt.n, stream, pt, pv, hv, box, prm, out);
 }
 
 void applyResistance(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
@@ -260,10 +238,7 @@ void cgIteration(const ParticleView& pt, const PairView& pv, const OperatorView&
   const std::size_t n = projection != nullptr ? projection->bodies.count : pt.n;
   const int* active = &control->active;
   if (projection != nullptr) {  // Q = Pi^T R_FU Pi P, as CudaBackend::applyResistance does
-    expandBodies(projection->bodies, v.P, false, projection->sphereP, ws.stream, active);
-    DENSUS_LAUNCH(applyResistanceKernel, pt.n * kRowLanes, ws.stream, pt, pv, hv, box, prm,
-                  projection->sphereP, projection->sphereQ, active);
-    reduceBodies(projection->bodies, projection->sphereQ, nullptr, v.Q, ws.stream, active);
+    applyProjected(pt, pv, hv, box, prm, projection->bodies, v.P, v.Q, ws.stream, active);
   } else {
     DENSUS_LAUNCH(applyResistanceKernel, n * kRowLanes, ws.stream, pt, pv, hv, box, prm, v.P, v.Q, active);
   }

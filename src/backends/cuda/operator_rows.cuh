@@ -124,6 +124,22 @@ __device__ inline RowResult resistanceRow(bool valid, std::size_t p, unsigned la
   return resistanceRowOf(valid, p, lane, pt, pv, hv, box, prm, ParticleVelocities{x});
 }
 
+// Particle p's 6x6 diagonal block of R_FU (row-major): drag plus the self blocks of its pairs, in
+// row order, plus its bond dashpot's when hv carries bonds. One thread.
+__device__ inline void diagonalBlock(std::size_t p, const ParticleView& pt, const PairView& pv,
+                                     const OperatorView& hv, const LeesEdwardsBox& box,
+                                     const PhysicsParameters& prm, double* block) {
+  setDragBlock(pt.radius[p], block);
+  for (std::uint32_t e = hv.start[p]; e < hv.start[p + 1]; ++e) {
+    const OperatorEntry h = hv.rows[e];
+    lubrication::addSelfBlock(rowBlock(hv, h, pt, pv, box, prm), h.first, block);
+  }
+  if (hv.bondOf != nullptr && hv.bondOf[p] >= 0) {
+    const int b = hv.bondOf[p];
+    dimer::addDashpotSelfBlock(prm.bondLaw, hv.bondVector[b], p == hv.bondI[b], block);
+  }
+}
+
 // Column (0 or 1) of value idx of a 12-per-particle vector (32-bit indices divide faster).
 template <class Index>
 __device__ inline int columnOf(Index idx) {

@@ -37,42 +37,75 @@ __global__ void expandKernel(std::size_t count, BodyView bv, const double* body,
   }
 }
 
-__global__ void reduceKernel(std::size_t count, BodyView bv, const double* a, const double* b2,
-                             double* body, const int* active) {
-  const std::size_t b = threadIndex();
-  if (b >= count || (active != nullptr && *active == 0)) return;
-  const int members[2] = {bv.first[b], bv.second[b]};
+// The second member's row (kRowLanes lanes up) on the first member's lanes of a body.
+__device__ inline Vec3 shuffleDown(Vec3 v) {
+  constexpr unsigned kBodyLanes = 2 * rows::kRowLanes;
+  return {__shfl_down_sync(0xffffffffu, v.x, rows::kRowLanes, kBodyLanes),
+          __shfl_down_sync(0xffffffffu, v.y, rows::kRowLanes, kBodyLanes),
+          __shfl_down_sync(0xffffffffu, v.z, rows::kRowLanes, kBodyLanes)};
+}
+// f + add_p (column c), or f when there is nothing to add; the sum as the CPU's B + R e.
+__device__ inline Vec6 plus(Vec6 f, const double* add, int p, int c) {
+  if (add == nullptr) return f;
+  const Vec6 a = loadVec6(add, p, c);
+  return {a.lin + f.lin, a.ang + f.ang};
+}
+
+// Velocities for the right-hand side's R e: each member's e = E^.arm in column 0, none in 1.
+struct StrainOffsetVelocities {
+  const Vec3* arm;
+  __device__ Vec6 operator()(std::size_t p, int column) const {
+    return column == 0 ? Vec6{strainTimes(rows::loadConstant(arm + p)), {}} : Vec6{};
+  }
+};
+
+// y = Pi^T (add + R_FU v) per body, v the members' velocities (Pi x read through the bodies, or
+// e), `add` a sphere vector or null. A body's two members are two rows of kRowLanes lanes each,
+// consecutive lanes of one warp: the second member's row comes to the first's lane 0 by a
+// shuffle, and that lane sums the wrench in member order (as the CPU's reduceBodies). One launch
+// for what was expand, apply and reduce, with no sphere vector in between.
+template <class Velocities>
+__global__ void projectedRowsKernel(std::size_t lanes, ParticleView pt, PairView pv, OperatorView hv,
+                                    LeesEdwardsBox box, PhysicsParameters prm, BodyView bv,
+                                    Velocities v, const double* add, double* y, const int* active) {
+  if (active != nullptr && *active == 0) return;  // uniform over the grid
+  // No early return before the shuffles: every lane of the warp takes part.
+  constexpr unsigned kBodyLanes = 2 * rows::kRowLanes;
+  const std::size_t idx = threadIndex(), b = idx / kBodyLanes;
+  const unsigned lane = static_cast<unsigned>(idx % kBodyLanes);
+  const int m = idx >= lanes ? -1 : lane >= rows::kRowLanes ? bv.second[b] : bv.first[b];
+  const rows::RowResult row = rows::resistanceRowOf(m >= 0, m >= 0 ? unsigned(m) : 0u,
+                                                    lane % rows::kRowLanes, pt, pv, hv, box, prm, v);
+  Vec6 other[2];
+  for (int c = 0; c < 2; ++c) {
+    other[c].lin = shuffleDown(row.y[c].lin);
+    other[c].ang = shuffleDown(row.y[c].ang);
+  }
+  if (lane != 0 || m < 0) return;
+  const int second = bv.second[b];
   for (int c = 0; c < 2; ++c) {
     Vec6 total{};
-    for (int p : members) {
-      if (p < 0) continue;
-      Vec6 f = loadVec6(a, p, c);
-      if (b2 != nullptr) {  // elementwise first, as the CPU sums B + R e before reducing
-        const Vec6 g = loadVec6(b2, p, c);
-        f = Vec6{f.lin + g.lin, f.ang + g.ang};
-      }
-      addMemberWrench(total, f, bv.arm[p]);
-    }
-    storeVec6(body, b, c, total);
+    addMemberWrench(total, plus(row.y[c], add, m, c), bv.arm[m]);
+    if (second >= 0) addMemberWrench(total, plus(other[c], add, second, c), bv.arm[second]);
+    storeVec6(y, b, c, total);
   }
 }
 
-__global__ void strainOffsetKernel(std::size_t n, const Vec3* arm, double* sphere) {
-  const std::size_t p = threadIndex();
-  if (p >= n) return;
-  storeVec6(sphere, p, 0, Vec6{strainTimes(arm[p]), {}});
-  storeVec6(sphere, p, 1, Vec6{});
-}
-
-__global__ void bodyPreconditionerKernel(std::size_t count, BodyView bv, const double* sphereBlocks,
-                                         bool blockJacobi, double* out) {
+// Per body: the projected sum of its members' 6x6 diagonal blocks (hv without the bond
+// dashpots, as the CPU), inverted (block Jacobi) or its inverse diagonal (Jacobi).
+__global__ void bodyPreconditionerKernel(std::size_t count, ParticleView pt, PairView pv,
+                                         OperatorView hv, LeesEdwardsBox box, PhysicsParameters prm,
+                                         BodyView bv, double* out) {
   const std::size_t b = threadIndex();
   if (b >= count) return;
-  double block[36] = {0};
+  double block[36] = {0}, member[36];
   const int members[2] = {bv.first[b], bv.second[b]};
-  for (int p : members)
-    if (p >= 0) addProjectedBlock(sphereBlocks + std::size_t(p) * 36, bv.arm[p], block);
-  rows::invertBlock(blockJacobi, block, out + b * (blockJacobi ? 36 : 6));
+  for (int p : members) {
+    if (p < 0) continue;
+    rows::diagonalBlock(std::size_t(p), pt, pv, hv, box, prm, member);
+    addProjectedBlock(member, bv.arm[p], block);
+  }
+  rows::invertBlock(prm.blockJacobi, block, out + b * (prm.blockJacobi ? 36 : 6));
 }
 
 struct RigidVirialItem {
@@ -121,18 +154,26 @@ void expandBodies(const BodyView& bv, const double* body, bool strainOffset, dou
   DENSUS_LAUNCH(expandKernel, bv.count, stream, bv, body, strainOffset, sphere, active);
 }
 
-void reduceBodies(const BodyView& bv, const double* a, const double* b, double* body,
-                  cudaStream_t stream, const int* active) {
-  DENSUS_LAUNCH(reduceKernel, bv.count, stream, bv, a, b, body, active);
+void applyProjected(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
+                    const LeesEdwardsBox& box, const PhysicsParameters& prm, const BodyView& bv,
+                    const double* x, double* y, cudaStream_t stream, const int* active) {
+  const rows::MemberVelocities v{x, bv.of, bv.arm};
+  DENSUS_LAUNCH(projectedRowsKernel<rows::MemberVelocities>, bv.count * 2 * rows::kRowLanes, stream,
+                pt, pv, hv, box, prm, bv, v, static_cast<const double*>(nullptr), y, active);
 }
 
-void strainOffsets(std::size_t n, const Vec3* arm, double* sphere, cudaStream_t stream) {
-  DENSUS_LAUNCH(strainOffsetKernel, n, stream, arm, sphere);
+void projectedStrainRhs(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
+                        const LeesEdwardsBox& box, const PhysicsParameters& prm, const BodyView& bv,
+                        const double* sphereRhs, double* B, cudaStream_t stream) {
+  DENSUS_LAUNCH(projectedRowsKernel<StrainOffsetVelocities>, bv.count * 2 * rows::kRowLanes, stream,
+                pt, pv, hv, box, prm, bv, StrainOffsetVelocities{bv.arm}, sphereRhs, B,
+                static_cast<const int*>(nullptr));
 }
 
-void bodyPreconditioner(const BodyView& bv, const double* sphereBlocks, bool blockJacobi,
+void bodyPreconditioner(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
+                        const LeesEdwardsBox& box, const PhysicsParameters& prm, const BodyView& bv,
                         double* out, cudaStream_t stream) {
-  DENSUS_LAUNCH(bodyPreconditionerKernel, bv.count, stream, bv, sphereBlocks, blockJacobi, out);
+  DENSUS_LAUNCH(bodyPreconditionerKernel, bv.count, stream, pt, pv, hv, box, prm, bv, out);
 }
 
 std::array<Sym3, 2> rigidBondVirials(const BodyView& bv, const double* resistanceForce,
