@@ -873,9 +873,74 @@ def knob_markdown(rows) -> list:
     return out + [""]
 
 
-def markdown(rows, vel_table, plan: Plan, header: str) -> str:
+# What the map still needs, per point, in card time: each unfinished run's strain left at its own
+# steps per strain unit (its partial summary's, else its point's start's: the ε settings scale that
+# by 0.2–2×, about cancelling over the three) times the card's time per step of one run among 16.
+CARD_MS_PER_STEP = 0.25  # 16 runs of 1000 spheres or 500 dimers at 3.3–4.7 ms per step each, H100 (bench/RESULTS.md)
+
+
+def run_progress(out: Path) -> tuple:
+    """(finished, strain reached, steps per strain unit) of a run folder; (False, 0, None) before it ran."""
+    try:
+        d = json.loads((out / "summary.json").read_text())
+    except (OSError, ValueError):
+        return False, 0.0, None
+    values = d.get("values", {})
+    finished = d.get("info", {}).get("status") in ("completed", "jammed")
+    sps = values.get("steps_per_strain")
+    return finished, float(values.get("strain", 0.0)), (float(sps) if sps else None)
+
+
+def work_left(plan: Plan, jobs: list, card_ms_per_step: float = CARD_MS_PER_STEP) -> list:
+    """Per point (plan order): runs planned and finished, strain units and steps left, and the card
+    hours those take with 16 runs sharing it (None where no run of the point has a step rate yet)."""
+    out = []
+    for point in plan.points:
+        pj = [j for j in jobs if j.point.name == point.name]
+        start = next((j for j in pj if j.setting is None), None)
+        start_rate = run_progress(start.out)[2] if start is not None else None
+        done, strain, steps, unknown = 0, 0.0, 0.0, False
+        for j in pj:
+            finished, reached, rate = run_progress(j.out)
+            if finished:
+                done += 1
+                continue
+            left = max(0.0, (plan.preshear if j.setting is None else plan.strain) - reached)
+            strain += left
+            rate = rate or start_rate
+            if rate is None:
+                unknown = True
+            else:
+                steps += left * rate
+        hours = None if unknown else steps * card_ms_per_step / 1000 / 3600
+        out.append({"point": point.name, "planned": len(pj), "finished": done, "strain_left": strain,
+                    "steps_left": None if unknown else steps, "card_hours": hours})
+    return out
+
+
+def work_left_markdown(left: list, card_ms_per_step: float = CARD_MS_PER_STEP) -> list:
+    known = [r["card_hours"] for r in left if r["card_hours"] is not None]
+    lines = ["#### What the map still needs", "",
+             f"Unfinished runs' strain units left at their steps per strain unit (a run's own rate, else "
+             f"its point's start's), in hours of one card shared by 16 runs ({card_ms_per_step:g} ms of card "
+             f"per step of one run, `CARD_MS_PER_STEP`).", "",
+             "| point | runs finished (of planned) | strain units left | steps left (10⁶) | card hours |",
+             "|---|---|---|---|---|"]
+    for r in left:
+        steps = "–" if r["steps_left"] is None else f"{r['steps_left'] / 1e6:.2f}"
+        hours = "– (no step rate yet)" if r["card_hours"] is None else f"{r['card_hours']:.2f}"
+        lines.append(f"| {r['point']} | {r['finished']} of {r['planned']} | {r['strain_left']:.1f} | {steps} | {hours} |")
+    lines += [f"| **all** | {sum(r['finished'] for r in left)} of {sum(r['planned'] for r in left)} | "
+              f"{sum(r['strain_left'] for r in left):.1f} | | **{sum(known):.2f}**"
+              + (" + points without a rate" if len(known) < len(left) else "") + " |", ""]
+    return lines
+
+
+def markdown(rows, vel_table, plan: Plan, header: str, left: list | None = None) -> str:
     out = [header, ""]
     out += knob_markdown(rows)
+    if left:
+        out += work_left_markdown(left)
     for point in sorted({r["point"] for r in rows}, key=lambda s: [p.name for p in plan.points].index(s)):
         pr = [r for r in rows if r["point"] == point]
         dimer = any("lambda1_mean" in r for r in pr)
@@ -1142,7 +1207,8 @@ def main(argv=None) -> int:
         f"change of this trajectory segment). Cost for the Pareto plots and 'dominated by': {cost_label}. CSV `{data.relative_to(ROOT)}`, figures "
         + ", ".join(f"`{f.relative_to(ROOT)}`" for f in figs) + "."
     )
-    replace_section(ROOT / "bench" / "ACCURACY.md", f"accuracy {tag}", markdown(rows, vel_table, plan, header))
+    left = work_left(plan, jobs) if args.backend == "cuda" else None
+    replace_section(ROOT / "bench" / "ACCURACY.md", f"accuracy {tag}", markdown(rows, vel_table, plan, header, left))
     log(f"# wrote {data.relative_to(ROOT)}, {len(figs)} figures, bench/ACCURACY.md section 'accuracy {tag}'")
     return 0
 

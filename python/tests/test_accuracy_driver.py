@@ -116,5 +116,47 @@ class TestKnobsOverAllPoints(unittest.TestCase):
         self.assertIn("effect (model parameter) |", table)
 
 
+class TestWhatTheMapStillNeeds(unittest.TestCase):
+    @staticmethod
+    def summary(folder, status, strain, steps_per_strain):
+        folder.mkdir(parents=True)
+        (folder / "summary.json").write_text(json.dumps(
+            {"info": {"status": status}, "values": {"strain": strain, "steps_per_strain": steps_per_strain}}))
+
+    def test_the_strain_left_is_counted_at_each_runs_own_rate_else_its_starts(self):
+        from types import SimpleNamespace
+        acc = load_driver()
+        point = acc.Point("sphere", 0.5, 3.0)
+        with tempfile.TemporaryDirectory() as tmp:
+            d = Path(tmp)
+            self.summary(d / "start", "completed", 3.0, 1000.0)
+            self.summary(d / "done", "completed", 10.0, 1200.0)
+            self.summary(d / "partial", "interrupted", 4.0, 2000.0)  # 6 left at its own 2000 per unit
+            jobs = [acc.Job(point, None, d / "start", []), acc.Job(point, "a", d / "done", []),
+                    acc.Job(point, "b", d / "partial", []), acc.Job(point, "c", d / "absent", [])]
+            plan = SimpleNamespace(points=[point], preshear=3.0, strain=10.0)
+            left = acc.work_left(plan, jobs, card_ms_per_step=0.5)
+        self.assertEqual(len(left), 1)
+        r = left[0]
+        self.assertEqual((r["planned"], r["finished"]), (4, 2))
+        self.assertAlmostEqual(r["strain_left"], 16.0)
+        self.assertAlmostEqual(r["steps_left"], 6 * 2000.0 + 10 * 1000.0)  # the absent run at the start's rate
+        self.assertAlmostEqual(r["card_hours"], 22000 * 0.5e-3 / 3600)
+        table = "\n".join(acc.work_left_markdown(left, 0.5))
+        self.assertIn("| sphere_phi0.50_tau3 | 2 of 4 | 16.0 | 0.02 |", table)
+
+    def test_a_point_whose_start_has_not_run_has_no_estimate(self):
+        from types import SimpleNamespace
+        acc = load_driver()
+        point = acc.Point("dimer", 0.5, 100.0, 2.0)
+        with tempfile.TemporaryDirectory() as tmp:
+            d = Path(tmp)
+            jobs = [acc.Job(point, None, d / "start", []), acc.Job(point, "a", d / "a", [])]
+            left = acc.work_left(SimpleNamespace(points=[point], preshear=3.0, strain=10.0), jobs)
+        self.assertIsNone(left[0]["card_hours"])
+        self.assertAlmostEqual(left[0]["strain_left"], 13.0)
+        self.assertIn("no step rate yet", "\n".join(acc.work_left_markdown(left)))
+
+
 if __name__ == "__main__":
     unittest.main()
