@@ -5,7 +5,8 @@
 # with nobody), the points already started first (they are the long ones), for at most LIMIT
 # seconds; SIGTERM then stops the running points with a checkpoint. Points that a committed run
 # has already made (the same scene and seed, on the CPU: bench/device/paper_size_run_elsewhere.txt,
-# written by bench/paper_size_repeats.py) are left out. Each sweep's folder comes
+# written by bench/paper_size_repeats.py) are left out, and so are the points parked in
+# bench/device/paper_size_parked.txt. Each sweep's folder comes
 # back as OUT/NAME.tar.xz: copy it over bench/data/paper_size/ and commit; the same command
 # continues next time.
 # Usage on the GPU host: bash bench/device/paper_size_sweeps.sh OUT LIMIT NAME...   (binaries in .device)
@@ -32,12 +33,18 @@ case $phase in all|list|pack) ;; *) echo "PHASE=$phase: expected all, list or pa
   "$B/densus" sweep "examples/paper_size/$name.toml" --out "$work" --slurm >> "$out/sweeps.log" 2>&1
 done
 elsewhere=bench/device/paper_size_run_elsewhere.txt
-run_elsewhere() { [ -f "$elsewhere" ] && awk -v p="${1#"$work"/}" '$1 == p {f = 1} END {exit !f}' "$elsewhere"; }
+# Points parked by hand (bench/device/paper_size_parked.txt, one NAME/POINT per line with the
+# reason after it): kept with their checkpoints, not run, so that their slots go to points that
+# can finish.
+parked_list=bench/device/paper_size_parked.txt
+listed() { [ -f "$2" ] && awk -v p="${1#"$work"/}" '$1 == p {f = 1} END {exit !f}' "$2"; }
+run_elsewhere() { listed "$1" "$elsewhere"; }
+parked() { listed "$1" "$parked_list"; }
 mapfile -t started < <(for name in "$@"; do for d in "$work/$name"/*/; do
-  d=${d%/}; [ -f "$d/checkpoint.bin" ] && ! finished "$d" && echo "$d"; done; done)
+  d=${d%/}; [ -f "$d/checkpoint.bin" ] && ! finished "$d" && ! parked "$d" && echo "$d"; done; done)
 mapfile -t fresh < <(for name in "$@"; do for d in "$work/$name"/*/; do
-  d=${d%/}; [ -f "$d/scene.toml" ] && [ ! -f "$d/checkpoint.bin" ] && ! finished "$d" && ! run_elsewhere "$d" && echo "$d"; done; done)
-{ echo "## $*: ${#started[@]} started and ${#fresh[@]} fresh points, at most $limit s ($(grep -vc '^#' "$elsewhere" 2>/dev/null || echo 0) run elsewhere, left out)"; date -u; } >> "$out/sweeps.log"
+  d=${d%/}; [ -f "$d/scene.toml" ] && [ ! -f "$d/checkpoint.bin" ] && ! finished "$d" && ! run_elsewhere "$d" && ! parked "$d" && echo "$d"; done; done)
+{ echo "## $*: ${#started[@]} started and ${#fresh[@]} fresh points, at most $limit s ($(grep -vc '^#' "$elsewhere" 2>/dev/null || echo 0) run elsewhere, $(grep -vc '^#' "$parked_list" 2>/dev/null || echo 0) parked, left out)"; date -u; } >> "$out/sweeps.log"
 if [ "$phase" = list ]; then
   printf '%s\n' "${started[@]}" "${fresh[@]}" | grep -v '^$' > "$out/run_dirs.txt"
   exit 0

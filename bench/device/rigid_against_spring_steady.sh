@@ -10,7 +10,8 @@
 # "Rigid dimers on the GPU with their CG on the device").
 # Where .device/base holds another build's bench_throughput, its rigid runs are measured too,
 # right after this build's (a before/after of a change to the rigid CG).
-# Usage (device): bash bench/device/rigid_against_spring_steady.sh $OUT   (binaries in .device; ~3-5 minutes)
+# Usage (device): bash bench/device/rigid_against_spring_steady.sh $OUT   (binaries in .device; ~3-5 minutes,
+#   LONG=1 ~3 more)
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
@@ -36,5 +37,20 @@ for tau in 1 100; do
     --configuration "$(start $tau $from)" --threads 2 --warmup 10 --steps 60 --repeat 3 >> "$out/steady.log" 2>&1
   pack
 done
+# LONG=1: the same configuration at tau/sigma_r = 1 over 3000 timed steps with 16 runs, both
+# models (and the base build's rigid): a 300-step window gave 1.96x and a 3000-step one 1.65x
+# on another card (bench/RESULTS.md), so the window matters as much as the card.
+if [ "${LONG:-0}" = 1 ]; then
+  for run in rigid:new spring:new rigid:base; do
+    bond=${run%%:*} build=${run##*:}
+    dir=$PWD/.device; [ "$build" = base ] && dir=$PWD/.device/base
+    [ -x "$dir/bin/bench_throughput" ] || continue
+    echo "## $bond tau=1 from $(start 1 spring), 3000 steps, 16 runs, $build build" >> "$out/steady.log"
+    timeout 240 "$dir/bin/bench_throughput" $scene "${gpu[@]}" --set control.value=1 \
+      --set dimer.bond=\"$bond\" --configuration "$(start 1 spring)" --threads 1 --warmup 30 \
+      --steps 3000 --no-phase-timing --concurrent 16 >> "$out/steady.log" 2>&1
+    pack
+  done
+fi
 echo done > "$out/finished"
 pack
