@@ -1,9 +1,10 @@
-// Rigid dimers on the device (dimer.bond = "rigid"), one thread per body, scheduling the
-// per-body kinematics of physics/rigid_body.hpp as src/backends/cpu/rigid_bodies.cpp does: the
-// solver's unknowns are the bodies' (U, Omega); the resistance operator is applied to their
-// members' velocities (expand, apply, reduce), the preconditioner is the projected block, the
-// internal bond force follows from the first member's force balance, and the bodies move by
-// exact rotations. A sphere belongs to one body, so a body thread owns its members' rows.
+// Rigid dimers on the device (dimer.bond = "rigid"), scheduling the per-body kinematics of
+// physics/rigid_body.hpp as src/backends/cpu/rigid_bodies.cpp does: the solver's unknowns are
+// the bodies' (U, Omega); the projected operator is applied in one kernel, the members' rows on
+// 2 x 8 lanes per body reading their velocities through the body's, the preconditioner is the
+// projected block, the internal bond force follows from the first member's force balance, and
+// the bodies move by exact rotations (one thread per body). A sphere belongs to one body, so a
+// body owns its members' rows.
 #include "launchers.cuh"
 #include "physics/dimer_bond_terms.hpp"
 #include "physics/rigid_body.hpp"
