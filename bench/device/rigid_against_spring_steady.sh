@@ -11,14 +11,15 @@
 # Where .device/base holds another build's bench_throughput, its rigid runs are measured too,
 # right after this build's (a before/after of a change to the rigid CG).
 # Usage (device): bash bench/device/rigid_against_spring_steady.sh $OUT   (binaries in .device; ~3-5 minutes,
-#   LONG=1 ~3 more)
+#   LONG=1 ~3 more; LONG=only: the 3000-step window alone)
 set -u
 out=${1:?out dir}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
 scene=scenes/dimers_alpha15_phi050.toml
 gpu=(--set backend.name=\"cuda\")
 start() { echo "bench/data/dimers_N500_alpha15_phi050_tau${1}_${2}_strain10.conf"; }
-for tau in 1 100; do
+taus="1 100"; [ "${LONG:-0}" = only ] && taus=""
+for tau in $taus; do
   for bond in rigid spring; do
     from=spring; [ "$tau" = 100 ] && from=$bond
     echo "## $bond tau=$tau from $(start $tau $from), cuda 1 and 16 runs" >> "$out/steady.log"
@@ -40,7 +41,7 @@ done
 # LONG=1: the same configuration at tau/sigma_r = 1 over 3000 timed steps with 16 runs, both
 # models (and the base build's rigid): a 300-step window gave 1.96x and a 3000-step one 1.65x
 # on another card (bench/RESULTS.md), so the window matters as much as the card.
-if [ "${LONG:-0}" = 1 ]; then
+if [ "${LONG:-0}" = 1 ] || [ "${LONG:-0}" = only ]; then
   for run in rigid:new spring:new rigid:base; do
     bond=${run%%:*} build=${run##*:}
     dir=$PWD/.device; [ "$build" = base ] && dir=$PWD/.device/base

@@ -235,6 +235,11 @@ struct CudaBackend::Impl {
     expandBodies(bodyView(), vec(SolverVector::X).data(), true, sphereX.data(), stream);
     return sphereX.data();
   }
+  // V = gamma_dot X0 + X1 per particle; with rigid bodies from the bodies' X directly.
+  void currentVelocities(double gammaDot, Vec6* V) {
+    if (rigid()) memberCurrentVelocity(n, bodyView(), vec(SolverVector::X).data(), gammaDot, V, stream);
+    else currentVelocity(n, vec(SolverVector::X).data(), gammaDot, V, stream);
+  }
   void buildBodies(const std::vector<int>& partner);
   void computeStoredBlocks();
   // y = R_FU x over the particles (sphere space).
@@ -885,7 +890,7 @@ StressSplit CudaBackend::stresslets() {
 double CudaBackend::maxVelocity(double gammaDot) {
   Impl& d = *impl_;
   d.velocityWork.resize(d.n);
-  currentVelocity(d.n, d.particleSolution(), gammaDot, d.velocityWork.data(), d.stream);
+  d.currentVelocities(gammaDot, d.velocityWork.data());
   const double pairs = cuda::maxVelocity(d.particles(), d.pairView(), d.velocityWork.data(),
                                          gammaDot, d.params.interactionRange(), d.frictional(), d.ws,
                                          d.rolls());
@@ -904,7 +909,7 @@ void CudaBackend::predictorMove(double gammaDot, double dt, double shiftDisplace
   Impl& d = *impl_;
   Timer timer;
   d.velocityPredictor.resize(d.n);
-  currentVelocity(d.n, d.particleSolution(), gammaDot, d.velocityPredictor.data(), d.stream);
+  d.currentVelocities(gammaDot, d.velocityPredictor.data());
   d.displacementPredictor.resize(d.n);
   if (d.frictional()) {
     // Rates at the saved geometry (separation is that of the step's start).
@@ -942,7 +947,7 @@ void CudaBackend::correctorMove(double gammaDot, double dt, double shiftDisplace
   Timer timer;
   d.velocityWork.resize(d.n);
   const Vec6* V = d.velocityWork.data();
-  currentVelocity(d.n, d.particleSolution(), gammaDot, d.velocityWork.data(), d.stream);
+  d.currentVelocities(gammaDot, d.velocityWork.data());
   if (d.frictional())  // rates at the predictor geometry
     slidingRates(d.particles(), d.pairView(), V, gammaDot, d.rateCorrector.data(), d.stream);
   if (d.rolls()) {  // before the flags are restored: they tell whether the contact held

@@ -229,6 +229,10 @@ void bodyArms(const BodyView& bv, const Vec3* position, const LeesEdwardsBox& bo
 // column 0 when strainOffset. With `active` (the device CG loop's flag) a no-op once it is 0.
 void expandBodies(const BodyView& bv, const double* body, bool strainOffset, double* sphere,
                   cudaStream_t stream, const int* active = nullptr);
+// currentVelocity with rigid bodies: each of the n spheres' V = gamma_dot X0 + X1 from its body's
+// (U, Omega) (the strain offset -E^.arm in column 0), without the expanded sphere vector.
+void memberCurrentVelocity(std::size_t n, const BodyView& bv, const double* X, double gammaDot,
+                           Vec6* V, cudaStream_t stream);
 // y = Pi^T R_FU Pi x on the bodies' (U, Omega), both columns, in one launch: each member's row
 // reads its velocity through its body's, and a body sums its members' forces and torques. With
 // `active` (the device CG loop's flag) a no-op once it is 0.

@@ -126,6 +126,17 @@ struct RigidVirialItem {
   }
 };
 
+// V = gamma_dot X0 + X1 of each sphere from its body's (U, Omega) and its arm, Pi X - e in the
+// rate-proportional column: what expandKernel then currentVelocityKernel give, in one pass.
+__global__ void memberCurrentVelocityKernel(std::size_t n, BodyView bv, const double* X,
+                                            double gammaDot, Vec6* V) {
+  const std::size_t p = threadIndex();
+  if (p >= n) return;
+  const int b = bv.of[p];
+  V[p] = velocityOf(gammaDot, memberVelocity(loadVec6(X, b, 0), bv.arm[p], true),
+                    memberVelocity(loadVec6(X, b, 1), bv.arm[p], false));
+}
+
 __global__ void moveBodiesKernel(std::size_t count, BodyView bv, const double* X,
                                  const Vec3* savedPosition, LeesEdwardsBox savedBox,
                                  LeesEdwardsBox box, double gammaDot, double dt, bool predictor,
@@ -153,6 +164,11 @@ void bodyArms(const BodyView& bv, const Vec3* position, const LeesEdwardsBox& bo
 void expandBodies(const BodyView& bv, const double* body, bool strainOffset, double* sphere,
                   cudaStream_t stream, const int* active) {
   DENSUS_LAUNCH(expandKernel, bv.count, stream, bv, body, strainOffset, sphere, active);
+}
+
+void memberCurrentVelocity(std::size_t n, const BodyView& bv, const double* X, double gammaDot,
+                           Vec6* V, cudaStream_t stream) {
+  DENSUS_LAUNCH(memberCurrentVelocityKernel, n, stream, bv, X, gammaDot, V);
 }
 
 void applyProjected(const ParticleView& pt, const PairView& pv, const OperatorView& hv,
