@@ -399,6 +399,11 @@ def cost_weight(s: Setting) -> float:
 
 OBSERVABLES = [("eta_r", "η_r"), ("N1_eta", "N1/(η_f γ̇)"), ("N2_eta", "N2/(η_f γ̇)"), ("lambda1", "λ1")]
 SIGNIFICANCE = 2.0  # |difference| > 2 combined error bars: an effect; otherwise noise
+# Over a setting's comparisons at every point (13 points x 3-4 observables), one at two error bars
+# is expected by chance in about 1 of 22: a knob's verdict counts only the differences that
+# Holm's step-down test keeps at this family-wise error rate (valid however the observables
+# correlate), so that "keep the default" rests on an effect, not on the number of comparisons.
+FAMILY_ALPHA = 0.05
 
 
 def series_of(run, name):
@@ -806,13 +811,33 @@ def _ratio_range(values) -> str:
     return lo if lo == hi else f"{lo}–{hi}"
 
 
+def two_sided_p(z: float) -> float:
+    """P(|Z| > z) for a standard normal Z."""
+    return math.erfc(abs(z) / math.sqrt(2.0))
+
+
+def holm_rejected(p_values, alpha=FAMILY_ALPHA) -> list:
+    """Which of the hypotheses Holm's step-down test rejects at family-wise error rate alpha: the
+    k-th smallest p (k = 0, 1, ...) is compared with alpha / (m - k) until one is not below it."""
+    m = len(p_values)
+    order = sorted(range(m), key=lambda i: p_values[i])
+    rejected = [False] * m
+    for k, i in enumerate(order):
+        if p_values[i] > alpha / (m - k):
+            break
+        rejected[i] = True
+    return rejected
+
+
 def knob_summary(rows) -> list:
     """One entry per setting (not the reference or the baseline), over every point of the map:
     the points planned and those compared so far (completed, with their reference), each effect
-    (point, observable, difference ± combined error), and the setting's steps per strain, CG
+    (point, observable, difference ± combined error) that Holm's test keeps over all of the
+    setting's comparisons (FAMILY_ALPHA), the number of comparisons and of those beyond two
+    combined error bars taken one by one ('flagged'), and the setting's steps per strain, CG
     iterations per solve and cost against the baseline of the same point (cost only where both
-    were measured alone). verdict: 'effect' if any point shows one; 'noise' once it is noise on
-    every observable at every planned point; 'noise so far' while points are missing; 'not run'.
+    were measured alone). verdict: 'effect' if any effect is kept; 'noise' once no effect is kept
+    and every planned point has been compared; 'noise so far' while points are missing; 'not run'.
     A candidate default is what a verdict of 'noise' allows; 'noise so far' allows nothing yet."""
     baseline = {r["point"]: r for r in rows if r["setting"] == "baseline" and r["status"] == "completed"}
     names = [n for n, _ in OBSERVABLES]
@@ -821,14 +846,18 @@ def knob_summary(rows) -> list:
         if r["setting"] in ("reference", "baseline"):
             continue
         e = entries.setdefault(r["setting"], {"knob": r["knob"], "setting": r["setting"], "planned": 0,
-                                              "compared": 0, "effects": [], "steps": [], "cg": [], "cost": []})
+                                              "compared": 0, "comparisons": [], "flagged": 0, "effects": [],
+                                              "steps": [], "cg": [], "cost": []})
         e["planned"] += 1
         if r["status"] != "completed" or not any(f"{n}_verdict" in r for n in names):
             continue
         e["compared"] += 1
         for n in names:
-            if r.get(f"{n}_verdict") == "effect":
-                e["effects"].append((r["point"], n, r[f"{n}_diff"], r[f"{n}_comb_err"]))
+            if f"{n}_verdict" not in r:
+                continue
+            d, c = r[f"{n}_diff"], r[f"{n}_comb_err"]
+            e["comparisons"].append((r["point"], n, d, c))
+            e["flagged"] += r[f"{n}_verdict"] == "effect"
         b = baseline.get(r["point"])
         if b is not None:
             e["steps"].append(r["steps_per_strain"] / b["steps_per_strain"])
@@ -837,6 +866,9 @@ def knob_summary(rows) -> list:
                 e["cost"].append(r["cost"] / b["cost"])
     out = []
     for e in entries.values():
+        # A zero error bar (identical runs) gives p = 1 when the difference is 0 as well.
+        p = [two_sided_p(d / c) if c > 0 else (0.0 if d != 0 else 1.0) for _, _, d, c in e["comparisons"]]
+        e["effects"] = [cmp for cmp, kept in zip(e["comparisons"], holm_rejected(p)) if kept]
         if e["effects"]:
             e["verdict"] = "effect"
         elif e["compared"] == 0:
@@ -855,12 +887,15 @@ def knob_markdown(rows) -> list:
     out = ["#### Knobs over all points (conclusions so far)", "",
            "Each setting against the reference at every point where both have finished; against the "
            "baseline (today's defaults) of the same point for its steps per strain unit, CG iterations "
-           "per solve and cost (cost only where both were measured alone on the card). A default may "
-           "move to a setting only once it is noise at every point it is planned for; h_lub and δ are "
-           "model parameters, reported, not chosen.", "",
+           "per solve and cost (cost only where both were measured alone on the card). Effects are the "
+           f"differences that Holm's test keeps over all of a setting's comparisons at a family-wise "
+           f"error rate of {FAMILY_ALPHA:g}; '2σ flags' counts those beyond two combined error bars one "
+           "by one (about 1 in 22 by chance alone), which the per-point tables mark **effect**. A "
+           "default may move to a setting only once it is noise at every point it is planned for; "
+           "h_lub and δ are model parameters, reported, not chosen.", "",
            "| knob | setting | points compared (of planned) | steps / baseline | CG it. / baseline | "
-           "cost / baseline | effects (point: observable Δ ± combined error) | verdict |",
-           "|---|---|---|---|---|---|---|---|"]
+           "cost / baseline | 2σ flags (of comparisons) | effects (point: observable Δ ± combined error) | verdict |",
+           "|---|---|---|---|---|---|---|---|---|"]
     for e in entries:
         by_point = {}
         for p, n, d, c in e["effects"]:
@@ -869,7 +904,7 @@ def knob_markdown(rows) -> list:
         verdict = e["verdict"] + (" (model parameter)" if e["knob"] in MODEL_KNOBS else "")
         out.append(f"| {e['knob']} | {e['setting']} | {e['compared']} of {e['planned']} | "
                    f"{_ratio_range(e['steps'])} | {_ratio_range(e['cg'])} | {_ratio_range(e['cost'])} | "
-                   f"{effects} | {verdict} |")
+                   f"{e['flagged']} of {len(e['comparisons'])} | {effects} | {verdict} |")
     return out + [""]
 
 

@@ -111,9 +111,43 @@ class TestKnobsOverAllPoints(unittest.TestCase):
         self.assertEqual(got["h_lub=0.5"]["verdict"], "effect")
         self.assertEqual(got["h_lub=0.5"]["effects"], [("a", "eta_r", 1.2, 0.1)])
         table = "\n".join(acc.knob_markdown(rows))
-        self.assertIn("| epsilon | eps=0.005 | 2 of 2 | 0.20–0.25 | 1.00 | – | – | noise |", table)
+        self.assertIn("| epsilon | eps=0.005 | 2 of 2 | 0.20–0.25 | 1.00 | – | 0 of 2 | – | noise |", table)
         self.assertIn("| h_lub | h_lub=0.5 | 2 of 2 |", table)
         self.assertIn("effect (model parameter) |", table)
+
+
+    def test_holm_keeps_what_a_family_of_comparisons_still_supports(self):
+        acc = load_driver()
+        # Holm by hand: p sorted 0.001, 0.011, 0.02, 0.04 against 0.05/4, 0.05/3, 0.05/2, 0.05/1:
+        # 0.001 <= 0.0125, 0.011 <= 0.0167, 0.02 <= 0.025, 0.04 <= 0.05: all four rejected; with
+        # 0.03 in place of 0.02 the third step fails (0.03 > 0.025) and stops the test there.
+        self.assertEqual(acc.holm_rejected([0.04, 0.001, 0.02, 0.011]), [True, True, True, True])
+        self.assertEqual(acc.holm_rejected([0.04, 0.001, 0.03, 0.011]), [False, True, False, True])
+        self.assertAlmostEqual(acc.two_sided_p(1.959963984540054), 0.05, places=12)
+        self.assertAlmostEqual(acc.two_sided_p(-1.0), 0.31731050786291404, places=12)
+
+    def test_one_flag_among_many_comparisons_is_noise_and_a_large_one_an_effect(self):
+        acc = load_driver()
+        # 40 points: one difference of 2.3 combined error bars (p = 0.021, beyond two taken alone)
+        # is what 40 comparisons give by chance (Holm's first threshold 0.05/40 = 0.00125); one of
+        # 4.5 (p = 7e-6) is kept.
+        rows = []
+        for k in range(40):
+            p = f"p{k}"
+            rows += [self.row(p, "reference", "reference", "reference"), self.row(p, "baseline", "baseline", "noise")]
+            chance = 0.23 if k == 7 else 0.05
+            rows.append(self.row(p, "tol=1e-03", "tolerance", "effect" if k == 7 else "noise", diff=chance))
+            large = 0.45 if k == 3 else -0.05
+            rows.append(self.row(p, "eps=0.005", "epsilon", "effect" if k == 3 else "noise", diff=large))
+        got = {e["setting"]: e for e in acc.knob_summary(rows)}
+        self.assertEqual((got["tol=1e-03"]["flagged"], len(got["tol=1e-03"]["comparisons"])), (1, 40))
+        self.assertEqual(got["tol=1e-03"]["effects"], [])
+        self.assertEqual(got["tol=1e-03"]["verdict"], "noise")
+        self.assertEqual(got["eps=0.005"]["effects"], [("p3", "eta_r", 0.45, 0.1)])
+        self.assertEqual(got["eps=0.005"]["verdict"], "effect")
+        table = "\n".join(acc.knob_markdown(rows))
+        self.assertIn("| tolerance | tol=1e-03 | 40 of 40 |", table)
+        self.assertIn("| 1 of 40 | – | noise |", table)
 
 
 class TestWhatTheMapStillNeeds(unittest.TestCase):
