@@ -170,7 +170,9 @@ def make_plan(mode: str) -> Plan:
     raise ValueError(mode)
 
 
-def settings_of(plan: Plan) -> list:
+def settings_of(plan: Plan, candidate: dict | None = None) -> list:
+    """The settings of every point; `candidate`: the overrides of the chosen defaults together
+    (candidate_defaults, saved as CANDIDATE_FILE), run once per point as the setting 'candidate'."""
     s = [Setting("reference", "reference", dict(plan.reference)), Setting("baseline", "baseline", {})]
     for t in plan.tolerances:
         s.append(Setting("tolerance", f"tol={t:.0e}", {"solver.tolerance": t}))
@@ -191,7 +193,18 @@ def settings_of(plan: Plan) -> list:
     s.append(Setting("preconditioner", "preconditioner=jacobi", {"solver.preconditioner": "jacobi"}))
     s.append(Setting("bond", "bond=rigid", {"dimer.bond": "rigid"}, dimer_only=True))
     s.append(Setting("precision", "precision=mixed", {"solver.precision": "mixed"}, cuda_only=True))
+    if candidate:
+        s.append(Setting("candidate", "candidate", dict(candidate),
+                         cuda_only="solver.precision" in candidate))
     return s
+
+
+CANDIDATE_FILE = "candidate.json"  # in the map's run folder: the chosen defaults' overrides
+
+
+def saved_candidate(out: Path) -> dict | None:
+    f = Path(out) / CANDIDATE_FILE
+    return json.loads(f.read_text())["overrides"] if f.exists() else None
 
 
 # --------------------------------------------------------------------------------------------
@@ -262,7 +275,10 @@ def plan_jobs(plan: Plan, args, backend_keys: set) -> tuple:
         pre_sets = {**base, "integrator.end_strain": plan.preshear}
         pre = Job(point, None, start, densus_argv(args.densus, point, pre_sets, start, args.threads))
         jobs.append(pre)
-        for s in settings_of(plan):
+        for s in settings_of(plan, saved_candidate(out)):
+            if s.knob == "candidate" and point.shape != "dimer":  # the dimer keys are the dimers' only
+                s = Setting(s.knob, s.label, {k: v for k, v in s.overrides.items() if k not in DIMER_KEYS},
+                            s.cuda_only)
             if s.cuda_only and args.backend != "cuda":
                 skipped.append((point, s, "CUDA backend only"))
                 continue
@@ -908,6 +924,62 @@ def knob_markdown(rows) -> list:
     return out + [""]
 
 
+# The numerical knobs a default may be chosen from (the model's h_lub, δ and bond are reported).
+CHOSEN_KNOBS = ("tolerance", "warm_start", "epsilon", "contact_stiffness", "dimer_stiffness", "resistance",
+                "preconditioner", "precision")
+
+
+def candidate_defaults(rows) -> dict:
+    """The defaults the map allows: for each knob of CHOSEN_KNOBS, the cheapest setting that is
+    noise at every point it is planned for and cheaper than the baseline at every one of them
+    (cost measured alone at each), else the baseline's value. A knob is undecided while one of
+    its settings is not compared at every planned point or lacks a cost there. Returns
+    {"overrides": the chosen settings' overrides together, "choices": [(knob, label or None,
+    why)], "undecided": [(knob, why)]}."""
+    overrides_of = {r["setting"]: r.get("overrides", "") for r in rows}
+    by_knob = {}
+    for e in knob_summary(rows):
+        by_knob.setdefault(e["knob"], []).append(e)
+    out = {"overrides": {}, "choices": [], "undecided": []}
+    for knob in CHOSEN_KNOBS:
+        entries = by_knob.get(knob)
+        if not entries:
+            continue
+        waiting = [e["setting"] for e in entries
+                   if e["verdict"] in ("noise so far", "not run")
+                   or (e["verdict"] == "noise" and len(e["cost"]) < e["planned"])]
+        if waiting:
+            out["undecided"].append((knob, "not every planned point has run or been costed alone: "
+                                     + ", ".join(waiting)))
+            continue
+        cheaper = [e for e in entries if e["verdict"] == "noise" and max(e["cost"]) < 1.0]
+        if not cheaper:
+            forbidden = [f"{e['setting']} ({'effect' if e['verdict'] == 'effect' else 'not cheaper'})"
+                         for e in entries]
+            out["choices"].append((knob, None, "keep the baseline: " + ", ".join(forbidden)))
+            continue
+        best = min(cheaper, key=lambda e: max(e["cost"]))
+        out["choices"].append((knob, best["setting"], f"noise at all {best['planned']} points, cost "
+                               f"{_ratio_range(best['cost'])} of the baseline"))
+        for item in overrides_of.get(best["setting"], "").split():  # toml_value's key=value pairs
+            key, value = item.split("=", 1)
+            out["overrides"][key] = value == "true" if value in ("true", "false") else json.loads(value)
+    return out
+
+
+def candidate_markdown(rows, saved: dict | None) -> list:
+    c = candidate_defaults(rows)
+    out = ["#### Candidate defaults", "",
+           "From the knobs' verdicts above (`accuracy.py --choose-candidate` saves them once no knob is "
+           f"undecided, as `{CANDIDATE_FILE}` in the map's folder; the next `--export` adds one run of them "
+           "together, 'candidate', at every point).", "",
+           "| knob | choice | why |", "|---|---|---|"]
+    out += [f"| {k} | {label or 'baseline'} | {why} |" for k, label, why in c["choices"]]
+    out += [f"| {k} | undecided | {why} |" for k, why in c["undecided"]]
+    out += ["", "Saved candidate: " + (", ".join(f"{k} = {v}" for k, v in saved.items()) if saved else "none yet") + "."]
+    return out + [""]
+
+
 # What the map still needs, per point, in card time: each unfinished run's strain left at its own
 # steps per strain unit (its partial summary's, else its point's start's: the ε settings scale that
 # by 0.2–2×, about cancelling over the three) times the card's time per step of one run among 16.
@@ -971,9 +1043,12 @@ def work_left_markdown(left: list, card_ms_per_step: float = CARD_MS_PER_STEP) -
     return lines
 
 
-def markdown(rows, vel_table, plan: Plan, header: str, left: list | None = None) -> str:
+def markdown(rows, vel_table, plan: Plan, header: str, left: list | None = None,
+             candidate: dict | None = None) -> str:
     out = [header, ""]
     out += knob_markdown(rows)
+    if any(r["knob"] in CHOSEN_KNOBS for r in rows):
+        out += candidate_markdown(rows, candidate)
     if left:
         out += work_left_markdown(left)
     for point in sorted({r["point"] for r in rows}, key=lambda s: [p.name for p in plan.points].index(s)):
@@ -1133,6 +1208,9 @@ def main(argv=None) -> int:
     p.add_argument("--analyse-only", action="store_true", help="no runs, analyse what is there")
     p.add_argument("--compact", action="store_true", help="run nothing: write series.npz beside each "
                    "completed run's trajectory.h5 (what the analysis reads, without the trajectory)")
+    p.add_argument("--choose-candidate", action="store_true", help="analyse what is there, then save the "
+                   f"defaults the verdicts allow as {CANDIDATE_FILE} in the run folder (refused while a knob is "
+                   "undecided); the next --export adds their run at every point")
     p.add_argument("--export", action="store_true", help="run nothing: write each run's scene.toml "
                    "and the lists of runs to do, for `densus sweep --run-dirs` (bench/device/accuracy_map.sh)")
     p.add_argument("--parallel", type=int, default=None, help="runs at a time (default 2 on the CPU, "
@@ -1212,6 +1290,8 @@ def main(argv=None) -> int:
                 log(shlex.join(argv))
         return 0
     t0 = time.time()
+    if args.choose_candidate:
+        args.analyse_only = True
     if not args.analyse_only:
         run_jobs(jobs, args.parallel, log)
     t_runs = time.time() - t0
@@ -1243,7 +1323,19 @@ def main(argv=None) -> int:
         + ", ".join(f"`{f.relative_to(ROOT)}`" for f in figs) + "."
     )
     left = work_left(plan, jobs) if args.backend == "cuda" else None
-    replace_section(ROOT / "bench" / "ACCURACY.md", f"accuracy {tag}", markdown(rows, vel_table, plan, header, left))
+    if args.choose_candidate:
+        c = candidate_defaults(rows)
+        for knob, why in c["undecided"]:
+            log(f"# undecided: {knob}: {why}")
+        if c["undecided"] or not c["overrides"]:
+            log("# no candidate saved: " + ("knobs are undecided" if c["undecided"] else
+                                            "every knob keeps the baseline"))
+            return 1
+        (Path(args.out) / CANDIDATE_FILE).write_text(json.dumps(
+            {"overrides": c["overrides"], "choices": c["choices"]}, indent=1) + "\n")
+        log(f"# saved {Path(args.out) / CANDIDATE_FILE}: {c['overrides']}")
+    replace_section(ROOT / "bench" / "ACCURACY.md", f"accuracy {tag}",
+                    markdown(rows, vel_table, plan, header, left, saved_candidate(Path(args.out))))
     log(f"# wrote {data.relative_to(ROOT)}, {len(figs)} figures, bench/ACCURACY.md section 'accuracy {tag}'")
     return 0
 

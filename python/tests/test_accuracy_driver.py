@@ -150,6 +150,69 @@ class TestKnobsOverAllPoints(unittest.TestCase):
         self.assertIn("| 1 of 40 | – | noise |", table)
 
 
+    def test_the_candidate_takes_each_knobs_cheapest_setting_that_is_noise_everywhere(self):
+        acc = load_driver()
+
+        def setting(p, label, knob, overrides, verdict="noise", cost=10.0, diff=0.0, measured=True):
+            r = self.row(p, label, knob, verdict, cost=cost, diff=diff, measured=measured)
+            r["overrides"] = overrides
+            return r
+
+        rows = []
+        for p in ("a", "b"):
+            rows += [self.row(p, "reference", "reference", "reference"), self.row(p, "baseline", "baseline", "noise")]
+            rows += [setting(p, "tol=1e-03", "tolerance", "solver.tolerance=0.001", cost=4.0),
+                     setting(p, "tol=1e-04", "tolerance", "solver.tolerance=0.0001", cost=5.0),
+                     # eps=0.005 is cheapest but an effect at b (10 error bars); eps=0.002 is noise
+                     setting(p, "eps=0.005", "epsilon", "integrator.epsilon=0.005", cost=2.0,
+                             verdict="effect" if p == "b" else "noise", diff=1.0 if p == "b" else 0.0),
+                     setting(p, "eps=0.002", "epsilon", "integrator.epsilon=0.002", cost=5.5),
+                     setting(p, "warm_start=off", "warm_start", "solver.warm_start=false", cost=16.0),
+                     setting(p, "preconditioner=jacobi", "preconditioner", 'solver.preconditioner="jacobi"',
+                             cost=11.0),
+                     # mixed precision is noise and cheaper, but b's cost is a shared-card wall time
+                     setting(p, "precision=mixed", "precision", 'solver.precision="mixed"', cost=9.0,
+                             measured=p == "a"),
+                     # the model's h_lub is never a candidate
+                     setting(p, "h_lub=0.5", "h_lub", "lubrication.range=0.5", cost=1.0)]
+        c = acc.candidate_defaults(rows)
+        self.assertEqual(c["overrides"], {"solver.tolerance": 0.001, "integrator.epsilon": 0.002})
+        choices = {k: label for k, label, _ in c["choices"]}
+        self.assertEqual(choices, {"tolerance": "tol=1e-03", "epsilon": "eps=0.002", "warm_start": None,
+                                   "preconditioner": None})
+        self.assertEqual([k for k, _ in c["undecided"]], ["precision"])
+        why = dict((k, w) for k, _, w in c["choices"])
+        self.assertIn("warm_start=off (not cheaper)", why["warm_start"])
+        self.assertIn("0.55", why["epsilon"])
+
+    def test_a_saved_candidate_is_one_more_setting_at_every_point(self):
+        acc = load_driver()
+        plan = acc.make_plan("reduced")
+        labels = [s.label for s in acc.settings_of(plan)]
+        with_candidate = acc.settings_of(plan, {"solver.tolerance": 1e-4, "dimer.stiffness": 5e3})
+        self.assertEqual([s.label for s in with_candidate], labels + ["candidate"])
+        self.assertEqual(with_candidate[-1].overrides, {"solver.tolerance": 1e-4, "dimer.stiffness": 5e3})
+        self.assertFalse(with_candidate[-1].cuda_only)
+        self.assertTrue(acc.settings_of(plan, {"solver.precision": "mixed"})[-1].cuda_only)
+        with tempfile.TemporaryDirectory() as tmp:
+            self.assertIsNone(acc.saved_candidate(Path(tmp)))
+            (Path(tmp) / acc.CANDIDATE_FILE).write_text(json.dumps({"overrides": {"integrator.epsilon": 0.002}}))
+            self.assertEqual(acc.saved_candidate(Path(tmp)), {"integrator.epsilon": 0.002})
+            # planned: the spheres' candidate run leaves the dimer keys out, the dimers' keeps them
+            from types import SimpleNamespace
+            (Path(tmp) / acc.CANDIDATE_FILE).write_text(json.dumps(
+                {"overrides": {"solver.tolerance": 1e-4, "dimer.stiffness": 5e3}}))
+            args = SimpleNamespace(out=tmp, backend="cpu", densus="densus", threads=1)
+            keys = set(acc.BASELINE) | {"solver.precision"}
+            jobs, _ = acc.plan_jobs(plan, args, keys)
+            candidates = {j.point.shape: " ".join(j.argv) for j in jobs
+                          if j.setting is not None and j.setting.label == "candidate"}
+            self.assertEqual(set(candidates), {"sphere", "dimer"})
+            self.assertIn("solver.tolerance=0.0001", candidates["sphere"])
+            self.assertNotIn("dimer.stiffness", candidates["sphere"])
+            self.assertIn("dimer.stiffness=5000.0", candidates["dimer"])
+
+
 class TestWhatTheMapStillNeeds(unittest.TestCase):
     @staticmethod
     def summary(folder, status, strain, steps_per_strain):
