@@ -7,7 +7,8 @@
 # of them outgrew that). Then, here: copy each NAME.tar.xz over bench/data/paper_size/ and remove
 # runs/paper_size/NAME before scripts/paper_size_report.sh --pack; the map's steps are in
 # accuracy_map.sh's header.
-# Usage (device): bash bench/device/pooled_sweeps.sh OUT LIMIT NAME...   (binaries in .device)
+# Usage (device): bash bench/device/pooled_sweeps.sh OUT LIMIT [NAME...]   (binaries in .device;
+#   no NAME: the map alone, and the log says so)
 #   RUNS_PER_GPU=K: at most K runs at once (default 16, the most strain units per hour in all;
 #   fewer give each run more of the card: the long paper-size points, which go first, finish
 #   sooner; 8 runs of 1000 spheres at once measured 1711 strain units per hour in all against
@@ -17,8 +18,14 @@ out=${1:?out dir}; limit=${2:?seconds}; shift 2
 here=$(dirname "$0")
 logs=$(mktemp -d)
 mkdir -p "$out" "$logs/paper_size" "$logs/map"
-PHASE=list bash "$here/paper_size_sweeps.sh" "$logs/paper_size" 0 "$@"
+# No NAME: the map alone (said in the log, so that a forgotten name is seen).
+if [ $# -eq 0 ]; then
+  echo "# pooled_sweeps.sh: no paper-size sweep named: the accuracy map alone" | tee "$logs/paper_size/none.txt" >&2
+  : > "$logs/paper_size/run_dirs.txt"
+else
+  PHASE=list bash "$here/paper_size_sweeps.sh" "$logs/paper_size" 0 "$@"
+fi
 POOL_WITH=$logs/paper_size/run_dirs.txt CHUNK=${CHUNK:-$limit} bash "$here/accuracy_map.sh" "$logs/map" "$limit"
-PHASE=pack bash "$here/paper_size_sweeps.sh" "$logs/paper_size" 0 "$@"
-mv "$logs"/paper_size/*.tar.xz "$logs"/map/*.tar.xz "$out"/
+[ $# -eq 0 ] || PHASE=pack bash "$here/paper_size_sweeps.sh" "$logs/paper_size" 0 "$@"
+mv "$logs"/paper_size/*.tar.xz "$logs"/map/*.tar.xz "$out"/ 2>/dev/null
 tar cf "$out/logs.tar" -C "$logs" paper_size map
