@@ -279,6 +279,8 @@ def plan_jobs(plan: Plan, args, backend_keys: set) -> tuple:
             if s.knob == "candidate" and point.shape != "dimer":  # the dimer keys are the dimers' only
                 s = Setting(s.knob, s.label, {k: v for k, v in s.overrides.items() if k not in DIMER_KEYS},
                             s.cuda_only)
+                if not s.overrides:  # nothing but dimer keys: the spheres' baseline is the check
+                    continue
             if s.cuda_only and args.backend != "cuda":
                 skipped.append((point, s, "CUDA backend only"))
                 continue

@@ -211,6 +211,11 @@ class TestKnobsOverAllPoints(unittest.TestCase):
             self.assertIn("solver.tolerance=0.0001", candidates["sphere"])
             self.assertNotIn("dimer.stiffness", candidates["sphere"])
             self.assertIn("dimer.stiffness=5000.0", candidates["dimer"])
+            # a candidate of dimer keys alone is no run at the sphere points (their baseline is it)
+            (Path(tmp) / acc.CANDIDATE_FILE).write_text(json.dumps({"overrides": {"dimer.stiffness": 5e3}}))
+            jobs, _ = acc.plan_jobs(plan, args, keys)
+            shapes = [j.point.shape for j in jobs if j.setting is not None and j.setting.label == "candidate"]
+            self.assertEqual(shapes, ["dimer"])
 
 
 class TestWhatTheMapStillNeeds(unittest.TestCase):
