@@ -162,16 +162,34 @@ Measurement measure(const Scene& scene, const SimulationState& start, int thread
   return m;
 }
 
+// Neighbour-list rebuilds a backend has made so far.
+double neighbourSearches(Backend& backend) {
+  const auto& phases = backend.counters().phases;
+  const auto it = phases.find("neighbour_search");
+  return it == phases.end() ? 0.0 : static_cast<double>(it->second.calls);
+}
+
+// Device allocations of every CUDA backend of this process so far (0 without CUDA): each one
+// synchronises the whole card, all runs' streams.
+std::size_t deviceAllocations() {
+#ifdef DENSUS_HAVE_CUDA
+  return cuda::deviceAllocations();
+#else
+  return 0;
+#endif
+}
+
 // K independent runs of the same start in K host threads of this process, each with its own
 // backend (on CUDA its own stream: kernels of different runs may overlap on the GPU, which
 // separate processes without MPS cannot). All start timing together after their warm-up.
 void measureConcurrent(const Scene& scene, const SimulationState& start, int runs, int threads,
                        int warmup, int steps, const CudaModes& modes) {
-  std::vector<double> seconds(runs), strain(runs);
+  std::vector<double> seconds(runs), strain(runs), rebuilds(runs);
   std::mutex mutex;
   std::condition_variable ready;
   int warmed = 0;
   double wallStart = 0;
+  std::size_t allocationsStart = 0;
   auto body = [&](int r) {
     omp_set_num_threads(threads);
     std::unique_ptr<Backend> backend = startedBackend(scene, start, modes);
@@ -181,16 +199,19 @@ void measureConcurrent(const Scene& scene, const SimulationState& start, int run
       std::unique_lock<std::mutex> lock(mutex);
       if (++warmed == runs) {
         wallStart = now();
+        allocationsStart = deviceAllocations();
         ready.notify_all();
       } else {
         ready.wait(lock, [&] { return warmed == runs; });
       }
     }
     const double t0 = now();
+    const double rebuildsBefore = neighbourSearches(*backend);
     double s = 0;
     for (int k = 0; k < steps; ++k) s += stepper.step(1e9, "timed").strainIncrement;
     seconds[r] = now() - t0;
     strain[r] = std::fabs(s);
+    rebuilds[r] = neighbourSearches(*backend) - rebuildsBefore;
   };
   std::vector<std::thread> pool;
   std::vector<std::exception_ptr> errors(runs);
@@ -206,13 +227,14 @@ void measureConcurrent(const Scene& scene, const SimulationState& start, int run
     });
   for (auto& t : pool) t.join();
   const double wall = now() - wallStart;
+  const std::size_t allocations = deviceAllocations() - allocationsStart;
   for (auto& e : errors)
     if (e) std::rethrow_exception(e);
   double totalStrain = 0;
   for (double s : strain) totalStrain += s;
-  std::printf("| %d | %.2f | %.1f | %.0f | %.1f |\n", runs, 1e3 * median(seconds) / steps,
+  std::printf("| %d | %.2f | %.1f | %.0f | %.1f | %.1f | %zu |\n", runs, 1e3 * median(seconds) / steps,
               static_cast<double>(runs) * steps / wall, 3600.0 * totalStrain / wall,
-              3600.0 * totalStrain / wall / runs);
+              3600.0 * totalStrain / wall / runs, median(rebuilds), allocations);
   std::fflush(stdout);
 }
 
@@ -309,8 +331,8 @@ int main(int argc, char** argv) {
     if (!concurrent.empty()) {
       const char* queues = std::getenv("CUDA_DEVICE_MAX_CONNECTIONS");
       std::printf("# CUDA_DEVICE_MAX_CONNECTIONS=%s\n", queues != nullptr ? queues : "(unset)");
-      std::printf("| runs at once | ms per step per run (median) | steps per second, all runs | strain units per hour, all runs | per run |\n");
-      std::printf("|---|---|---|---|---|\n");
+      std::printf("| runs at once | ms per step per run (median) | steps per second, all runs | strain units per hour, all runs | per run | list rebuilds per run (median) | device allocations, all runs |\n");
+      std::printf("|---|---|---|---|---|---|---|\n");
       for (int k : concurrent) measureConcurrent(scene, start, k, threads.front(), warmup, steps, modes);
       return 0;
     }

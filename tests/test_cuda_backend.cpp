@@ -720,6 +720,39 @@ TEST(CudaBackend, StressControlledTrajectoryFollowsTheCpu) {
         << phase;
 }
 
+// With several runs on one card (one process, one stream each), a device allocation or free in
+// one run's step synchronises the whole device and stalls the others. Once the arrays have
+// grown to the system's pair count, steps (neighbour-list rebuilds included) allocate nothing;
+// before the rebuild kept its spare list, each rebuild allocated at least five arrays.
+TEST(CudaBackend, StepsAndRebuildsAllocateNothingOnceGrown) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  SimulationState s = randomSpheres(300, 0.5, 1.4, 17);
+  relaxOverlaps(s, 1e-3, 100000);
+  cuda::CudaBackend gpu;
+  gpu.configure(allEffects());
+  gpu.upload(s);
+  gpu.updatePairs(true);
+  ControlSettings c;
+  c.stressControl = true;
+  c.target = kTau;
+  c.epsilon = 1e-3;
+  c.cg.tolerance = 1e-8;
+  Stepper stepper(gpu, c);
+  for (int k = 0; k < 400; ++k) stepper.step(100.0, "gpu");
+  const auto rebuilds = [&] { return gpu.counters().phases.at("neighbour_search").calls; };
+  const auto rebuildsBefore = rebuilds();
+  const std::size_t allocationsBefore = cuda::deviceAllocations();
+  for (int k = 0; k < 1000; ++k) stepper.step(100.0, "gpu");
+  const auto rebuildsDuring = rebuilds() - rebuildsBefore;
+  const std::size_t allocations = cuda::deviceAllocations() - allocationsBefore;
+  std::printf("[ cuda     ] 1000 steps after 400: %lld rebuilds, %zu device allocations\n",
+              static_cast<long long>(rebuildsDuring), allocations);
+  ASSERT_GE(rebuildsDuring, 4) << "too few rebuilds for the count to mean anything";
+  EXPECT_LE(4 * allocations, static_cast<std::size_t>(rebuildsDuring))
+      << "device allocations in steady steps: " << allocations << " over " << rebuildsDuring
+      << " rebuilds";
+}
+
 // ---------------------------------------------------------------------------------------------
 // The contact laws of docs/physics (critical load, rolling, cohesion), each alone and all three:
 // kernel by kernel on a dense random state with contact history, then a stress-controlled

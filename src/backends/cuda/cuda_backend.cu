@@ -37,6 +37,8 @@ bool deviceAvailable() {
   return count > 0;
 }
 
+std::size_t deviceAllocations() { return detail::deviceAllocationCount().load(); }
+
 int deviceCount() {
   int count = 0;
   if (cudaGetDeviceCount(&count) != cudaSuccess) {
@@ -84,6 +86,12 @@ struct CudaBackend::Impl {
   DeviceBuffer<double> gap;
   DeviceBuffer<std::uint8_t> flags;
   DeviceBuffer<Vec3> displacementSinceBuild;
+  // The list before the current one, whose arrays the next rebuild reuses.
+  struct SparePairList {
+    DeviceBuffer<std::uint32_t> i, j, start;
+    DeviceBuffer<std::uint8_t> flags;
+    DeviceBuffer<Vec3> stretch, rollStretch;
+  } spare;
   double strainSinceBuild = 0;
   bool listValid = false;
 
@@ -265,8 +273,9 @@ struct CudaBackend::Impl {
 
   void sync() { DENSUS_CUDA_CHECK(cudaStreamSynchronize(stream)); }
   // Phase times need the stream drained; without phase timing a phase only counts its calls
-  // (seconds 0) and the host runs ahead of the device until a value is needed.
-  bool phaseTiming = true;
+  // (seconds 0) and the host runs ahead of the device until a value is needed. Off unless asked
+  // for (bench_throughput): a run's steps are not to wait for the card at every phase.
+  bool phaseTiming = false;
   double stop(const Timer& t) {
     if (!phaseTiming) return 0.0;
     sync();
@@ -513,12 +522,20 @@ ListedPairs CudaBackend::listedPairs() const {
 
 void CudaBackend::Impl::rebuildPairList() {
   Timer timer;
-  DeviceBuffer<std::uint32_t> freshI, freshJ, freshStart;
+  // The new list is built in the spare arrays, which hold the list before the last (their
+  // allocations kept, so that a rebuild allocates nothing), then swapped in.
+  DeviceBuffer<std::uint32_t> &freshI = spare.i, &freshJ = spare.j, &freshStart = spare.start;
+  freshI.renew(0);
+  freshJ.renew(0);
+  freshStart.renew(0);
   buildPairList(position.data(), radius.data(), partner.data(), n, box, params.interactionRange(),
                 params.skin, maxRadius, neighbourScratch, freshI, freshJ, freshStart, ws);
   const std::size_t count = freshI.size();
-  DeviceBuffer<std::uint8_t> freshFlags;
-  DeviceBuffer<Vec3> freshStretch, freshRollStretch;
+  DeviceBuffer<std::uint8_t>& freshFlags = spare.flags;
+  DeviceBuffer<Vec3> &freshStretch = spare.stretch, &freshRollStretch = spare.rollStretch;
+  freshFlags.renew(count);
+  freshStretch.renew(frictional() ? count : 0);
+  freshRollStretch.renew(rolls() ? count : 0);
   freshFlags.assignZero(count, stream);
   if (frictional()) freshStretch.assignZero(count, stream);
   if (rolls()) freshRollStretch.assignZero(count, stream);

@@ -19,6 +19,9 @@ bool deviceAvailable();
 // The devices the CUDA runtime lets this process use (CUDA_VISIBLE_DEVICES applies): 0 without
 // a driver or a device, never an exception.
 int deviceCount();
+// Device allocations the CUDA backend has made in this process so far (all backends, all
+// threads): each one, with the free that goes with it, synchronises the whole device.
+std::size_t deviceAllocations();
 
 class CudaBackend final : public Backend {
  public:

@@ -3,6 +3,7 @@
 // std::vector-like capacity rules (so the storage counters read like the CPU's), kernel launch,
 // and wrappers of the CUB scan, sort and reduction calls with one reusable scratch buffer.
 #include <cuda_runtime.h>
+#include <atomic>
 
 #include <cstddef>
 #include <cstdint>
@@ -75,8 +76,21 @@ __device__ inline std::size_t threadIndex() {
   return static_cast<std::size_t>(blockIdx.x) * blockDim.x + threadIdx.x;
 }
 
-// Owning cudaMalloc'ed array. Capacity follows std::vector's rules as used by the CPU backend:
-// growing reallocates to exactly the new size, shrinking keeps the allocation, swap exchanges.
+// Device allocations made by DeviceBuffer so far (all threads): cudaMalloc and the cudaFree that
+// goes with it synchronise the whole device, so with several runs on one card a step that
+// allocates stalls all of them; a test counts them over steps.
+inline std::atomic<std::size_t>& deviceAllocationCount() {
+  static std::atomic<std::size_t> count{0};
+  return count;
+}
+
+// Owning cudaMalloc'ed array. capacity() follows std::vector's rules as used by the CPU
+// backend (growing raises it to exactly the new size, shrinking keeps it, swap exchanges,
+// renew(n) is a fresh vector of n), so the two backends report the same storage; the
+// allocation underneath only grows, and always by a quarter more than asked, so that a step's
+// pair arrays, whose length fluctuates by a few per cent, stop reallocating after their first
+// allocation (headroom from the second growth on left 16 allocations in 1000 steady steps,
+// each a device-wide stall).
 template <class T>
 class DeviceBuffer {
  public:
@@ -94,6 +108,7 @@ class DeviceBuffer {
     std::swap(data_, o.data_);
     std::swap(size_, o.size_);
     std::swap(capacity_, o.capacity_);
+    std::swap(allocated_, o.allocated_);
   }
 
   T* data() { return data_; }
@@ -104,18 +119,20 @@ class DeviceBuffer {
 
   // New elements are not initialised (use assignZero for that).
   void resize(std::size_t n) {
-    if (n > capacity_) {
-      release();
-      DENSUS_CUDA_CHECK(cudaMalloc(reinterpret_cast<void**>(&data_), n * sizeof(T)));
-      capacity_ = n;
-    }
+    if (n > allocated_) allocate(n + n / 4);
+    if (n > capacity_) capacity_ = n;
     size_ = n;
+  }
+  // As a newly made buffer of n elements (capacity n), in the allocation it already has.
+  void renew(std::size_t n) {
+    capacity_ = 0;
+    resize(n);
   }
   void clear() { size_ = 0; }
   void release() {
     if (data_ != nullptr) cudaFree(data_);  // no throw from destructors
     data_ = nullptr;
-    size_ = capacity_ = 0;
+    size_ = capacity_ = allocated_ = 0;
   }
   // All-zero bytes: 0.0 for doubles, {0, 0, 0} for Vec3, 0 for integers.
   void assignZero(std::size_t n, cudaStream_t stream) {
@@ -152,8 +169,15 @@ class DeviceBuffer {
   }
 
  private:
+  // Contents are not kept: every caller rewrites what it resized.
+  void allocate(std::size_t elements) {
+    release();
+    DENSUS_CUDA_CHECK(cudaMalloc(reinterpret_cast<void**>(&data_), elements * sizeof(T)));
+    allocated_ = elements;
+    ++deviceAllocationCount();
+  }
   T* data_ = nullptr;
-  std::size_t size_ = 0, capacity_ = 0;
+  std::size_t size_ = 0, capacity_ = 0, allocated_ = 0;
 };
 
 // Page-locked host memory, grown on demand (never shrunk). Read-backs go through it: a copy to
