@@ -9,6 +9,7 @@
 # with the time left, each finished setting's cost alone on the card (cost_gpu.txt). OUT/MAP.tar.xz brings the
 # folders back, with the trajectories of the runs finished in this call. Then, here:
 #   rm -rf runs/accuracy_full_cuda && tar xJf OUT/accuracy_full_cuda.tar.xz -C runs
+#   (over 15 MiB it comes back in parts: cat OUT/accuracy_full_cuda.tar.xz.part-* > it first)
 #   /usr/bin/python3 bench/accuracy.py --full --backend cuda --compact      # series.npz
 #   bash bench/device/accuracy_map.sh --pack                                 # the state to commit
 #   /usr/bin/python3 bench/accuracy.py --full --backend cuda --analyse-only --no-velocity
@@ -74,4 +75,5 @@ for s in "$work"/*/*/summary.json; do
   [ -n "$ms" ] && echo "$ms" > "$d/cost_gpu.txt"
 done
 pack_state "$out/$map.tar.xz"
+bash "$(dirname "$0")/split_for_return.sh" "$out/$map.tar.xz"
 echo done > "$out/finished"

@@ -4,7 +4,7 @@
 # state"): the paper-size points first (the long ones), then the map's starts and settings, for
 # at most LIMIT seconds. Back come OUT/NAME.tar.xz for each sweep, OUT/accuracy_full_cuda.tar.xz and
 # OUT/logs.tar (a call brings back at most 8 files of at most 16 MiB each: one archive of all
-# of them outgrew that). Then, here: copy each NAME.tar.xz over bench/data/paper_size/ and remove
+# of them outgrew that; one over 15 MiB comes back as FILE.part-NN, bench/device/split_for_return.sh). Then, here: copy each NAME.tar.xz over bench/data/paper_size/ and remove
 # runs/paper_size/NAME before scripts/paper_size_report.sh --pack; the map's steps are in
 # accuracy_map.sh's header.
 # Usage (device): bash bench/device/pooled_sweeps.sh OUT LIMIT [NAME...]   (binaries in .device;
@@ -27,5 +27,6 @@ else
 fi
 POOL_WITH=$logs/paper_size/run_dirs.txt CHUNK=${CHUNK:-$limit} bash "$here/accuracy_map.sh" "$logs/map" "$limit"
 [ $# -eq 0 ] || PHASE=pack bash "$here/paper_size_sweeps.sh" "$logs/paper_size" 0 "$@"
-mv "$logs"/paper_size/*.tar.xz "$logs"/map/*.tar.xz "$out"/ 2>/dev/null
+mv "$logs"/paper_size/*.tar.xz "$logs"/map/*.tar.xz* "$out"/ 2>/dev/null
+bash "$here/split_for_return.sh" "$out"/*.tar.xz
 tar cf "$out/logs.tar" -C "$logs" paper_size map
