@@ -13,7 +13,7 @@ measured fractions, at least 1; that of spheres for a bond model measured at one
 it runs at the paper's sizes (1000 spheres, 500 dimers): the size is not looked at.
 
     /usr/bin/python3 bench/paper_cost.py RUN_DIR_OR_SWEEP_DIR ... \\
-        [--gpu-ms-spheres 0.384] [--gpu-ms-dimers 0.62] [--strain 20]
+        [--gpu-ms-spheres 0.384] [--gpu-ms-dimers 0.40] [--gpu-ms-rigid 0.35] [--strain 20]
 
 Prints the measured points and the projection as Markdown tables (bench/RESULTS.md).
 """
@@ -158,8 +158,15 @@ def main(argv=None) -> int:
     parser.add_argument("paths", nargs="+", help="run or sweep directories with finished points")
     parser.add_argument("--gpu-ms-spheres", type=float, default=0.384,
                         help="GPU ms per step of 1000 spheres, 16 runs sharing the H100")
-    parser.add_argument("--gpu-ms-dimers", type=float, default=0.62,
-                        help="GPU ms per step of 500 dimers, 16 runs sharing the H100")
+    # Measured in the GPU sweep of examples/paper_size/dimers_phi050.toml: 2.79 M steps of its 16
+    # spring points in 1130 s of one H100, 16 at once (before a rebuild stopped allocating and
+    # production runs stopped timing phases, so an upper bound for today's build).
+    parser.add_argument("--gpu-ms-dimers", type=float, default=0.40,
+                        help="GPU ms per step of 500 spring dimers, 16 runs sharing the H100")
+    # The spring step times the rigid/spring ratio of ms per step with 16 runs on an H100:
+    # 0.85-0.90 (median 0.87), bench/RESULTS.md "No device allocation in a steady step".
+    parser.add_argument("--gpu-ms-rigid", type=float, default=0.35,
+                        help="GPU ms per step of 500 rigid dimers, 16 runs sharing the H100")
     parser.add_argument("--strain", type=float, default=20.0, help="strain units per run")
     args = parser.parse_args(argv)
     points = measured_points(args.paths)
@@ -174,8 +181,8 @@ def main(argv=None) -> int:
               f"| `{p['run']}` |")
     model = StepModel([p for p in points if p["friction"] > 0])
     print()
-    print("| data set (examples/paper) | bond | runs | mean steps per strain | steps in all | H100 hours | φ dependence from |")
-    print("|---|---|---|---|---|---|---|")
+    print("| data set (examples/paper) | bond | runs | mean steps per strain | steps in all | H100 hours | GPU ms per step (16 runs) | φ dependence from |")
+    print("|---|---|---|---|---|---|---|---|")
     hours_of = {}
     for name in DATA_SETS:
         runs = data_set_runs(name)
@@ -184,15 +191,13 @@ def main(argv=None) -> int:
             try:
                 steps = [model.steps(bond, a, phi, tau) for a, phi, tau in runs]
             except ValueError as error:
-                print(f"| {name}.toml | {bond} | {len(runs)} | — | — | — ({error}) | |")
+                print(f"| {name}.toml | {bond} | {len(runs)} | — | — | — ({error}) | | |")
                 continue
-            ms = args.gpu_ms_spheres if bond == "sphere" else args.gpu_ms_dimers
+            ms = {"sphere": args.gpu_ms_spheres, "rigid": args.gpu_ms_rigid}.get(bond, args.gpu_ms_dimers)
             all_steps = sum(steps) * args.strain
             hours_of[name, bond] = all_steps * ms / 1e3 / 3600
-            # The rigid model has not run on a GPU: its step is costed as a spring dimer's.
-            assumed = " (a rigid step costed as a spring one)" if bond == "rigid" else ""
             print(f"| {name}.toml | {bond} | {len(runs)} | {sum(steps) / len(steps):.0f} "
-                  f"| {all_steps / 1e6:.1f} M | {hours_of[name, bond]:.1f}{assumed} | {model.phi_source(bond)} |")
+                  f"| {all_steps / 1e6:.1f} M | {hours_of[name, bond]:.1f} | {ms:g} | {model.phi_source(bond)} |")
     rest = hours_of.get(("spheres", "sphere"), 0.0) + hours_of.get(("frictionless", "spring"), 0.0)
     for bond in ("spring", "rigid"):
         if ("dimers", bond) in hours_of:
