@@ -753,6 +753,40 @@ TEST(CudaBackend, StepsAndRebuildsAllocateNothingOnceGrown) {
       << " rebuilds";
 }
 
+// A run's CUDA backend times no phase (timing one makes the host wait for the card at its end)
+// unless the scene asks for it with backend.time_phases; the calls are counted either way.
+TEST(CudaBackend, PhasesAreTimedOnlyWhenTheSceneAsks) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  SimulationState s = randomSpheres(300, 0.5, 1.4, 23);
+  relaxOverlaps(s, 1e-3, 100000);
+  for (const bool timed : {false, true}) {
+    Scene scene;
+    scene.backend.name = "cuda";
+    scene.backend.time_phases = timed;
+    std::unique_ptr<Backend> gpu = makeBackendFor(scene);
+    gpu->configure(allEffects());
+    gpu->upload(s);
+    gpu->updatePairs(true);
+    ControlSettings c;
+    c.stressControl = true;
+    c.target = kTau;
+    c.epsilon = 1e-3;
+    Stepper stepper(*gpu, c);
+    for (int k = 0; k < 20; ++k) stepper.step(100.0, "gpu");
+    double seconds = 0;
+    long long calls = 0;
+    for (const auto& [name, phase] : gpu->counters().phases) {
+      calls += phase.calls;
+      seconds += phase.seconds;
+    }
+    EXPECT_GT(calls, 0);
+    if (timed)
+      EXPECT_GT(seconds, 0.0) << "backend.time_phases = true timed nothing";
+    else
+      EXPECT_EQ(seconds, 0.0) << "phases timed although backend.time_phases = false";
+  }
+}
+
 // ---------------------------------------------------------------------------------------------
 // The contact laws of docs/physics (critical load, rolling, cohesion), each alone and all three:
 // kernel by kernel on a dense random state with contact history, then a stress-controlled

@@ -61,6 +61,7 @@ void expectSameScene(const Scene& a, const Scene& b) {
   EXPECT_EQ(a.output.log_interval, b.output.log_interval);
   EXPECT_EQ(a.backend.name, b.backend.name);
   EXPECT_EQ(a.backend.threads, b.backend.threads);
+  EXPECT_EQ(a.backend.time_phases, b.backend.time_phases);
   EXPECT_EQ(a.neighbours.skin, b.neighbours.skin);
   EXPECT_EQ(a.relaxation.max_overlap, b.relaxation.max_overlap);
   EXPECT_EQ(a.relaxation.max_iterations, b.relaxation.max_iterations);
@@ -125,6 +126,7 @@ log_interval = 2
 [backend]
 name = "cuda"
 threads = 4
+time_phases = true
 
 [neighbours]
 skin = 0.6
@@ -227,6 +229,7 @@ TEST(Scene, ParsesEveryTable) {
   EXPECT_EQ(s.output.log_interval, 2.0);
   EXPECT_EQ(s.backend.name, "cuda");
   EXPECT_EQ(s.backend.threads, 4);
+  EXPECT_TRUE(s.backend.time_phases);
   EXPECT_EQ(s.neighbours.skin, 0.6);
   EXPECT_EQ(s.relaxation.max_overlap, 0.01);
   EXPECT_EQ(s.relaxation.max_iterations, 1000);
@@ -411,6 +414,7 @@ TEST(SceneErrors, WrongType) {
       {"[particles]\nphi = \"half\"\n", "particles.phi", "\"half\""},
       {"[particles]\nshape = 3\n", "particles.shape", "3"},
       {"[lubrication]\nenabled = 1\n", "lubrication.enabled", "1"},
+      {"[backend]\ntime_phases = \"yes\"\n", "backend.time_phases", "\"yes\""},
       {"[solver]\ntolerance = [1e-6]\n", "solver.tolerance", "[1e-6]"},
       {"[particles]\nphi = 1979-05-27\n", "particles.phi", "1979-05-27"},
       {"particles = 5\n", "particles", "5"},

@@ -115,16 +115,24 @@ std::unique_ptr<Backend> makeBackend(const std::string& name, int device) {
   return std::make_unique<cpu::CpuBackend>();
 }
 
-std::unique_ptr<Backend> makeBackendFor(const Scene& scene) {
+namespace {
+
+// The backend a scene asks for, on a device, with the scene's backend options applied.
+std::unique_ptr<Backend> makeBackendForScene(const Scene& scene, int device) {
   checkSceneRunnable(scene);
-  return makeBackend(scene.backend.name);
+  std::unique_ptr<Backend> backend = makeBackend(scene.backend.name, device);
+#ifdef DENSUS_HAVE_CUDA
+  if (auto* gpu = dynamic_cast<cuda::CudaBackend*>(backend.get())) gpu->setPhaseTiming(scene.backend.time_phases);
+#endif
+  return backend;
 }
 
+}  // namespace
+
+std::unique_ptr<Backend> makeBackendFor(const Scene& scene) { return makeBackendForScene(scene, 0); }
+
 BackendFactory backendFactoryOnDevice(int device) {
-  return [device](const Scene& scene) {
-    checkSceneRunnable(scene);
-    return makeBackend(scene.backend.name, device);
-  };
+  return [device](const Scene& scene) { return makeBackendForScene(scene, device); };
 }
 
 int cudaDeviceCount() {

@@ -232,6 +232,7 @@ std::vector<Field> fieldsOf(Scene& s) {
 
       text("backend", "name", s.backend.name, {"cpu", "cuda"}),
       integer("backend", "threads", s.backend.threads, intAtLeast(0)),
+      flag("backend", "time_phases", s.backend.time_phases),
 
       real("neighbours", "skin", s.neighbours.skin, openClosed(0, 2)),
 

@@ -119,6 +119,9 @@ struct Scene {
   struct Backend {
     std::string name = "cpu";
     int threads = 0;             // 0: OpenMP default
+    // CUDA: time each phase of a step (the host waits for the card at each phase's end);
+    // the CPU backend always times them, at no cost.
+    bool time_phases = false;
   } backend;
 
   struct Neighbours {
