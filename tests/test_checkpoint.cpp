@@ -342,11 +342,12 @@ TEST_F(CheckpointTest, SigtermStopsWithACheckpointAndExitCodeFour) {
   EXPECT_NE(readBytes(b / "summary.json").find("\"interrupted\""), std::string::npos);
   // A new run in the same directory is refused, resuming is not.
   EXPECT_EQ(cli("run " + sc + " --out " + b.string()).code, 2);
-  // --backend may move a resumed run; an unknown one is an input error naming the field.
+  // --backend may move a resumed run (and --time-phases time its phases, changing no result);
+  // an unknown backend is an input error naming the field.
   const Result wrong = cli("run --resume " + b.string() + " --backend tpu");
   EXPECT_EQ(wrong.code, 2) << wrong.output;
   EXPECT_NE(wrong.output.find("backend.name"), std::string::npos) << wrong.output;
-  const Result resumed = cli("run --resume " + b.string() + " --threads 1 --backend cpu");
+  const Result resumed = cli("run --resume " + b.string() + " --threads 1 --backend cpu --time-phases");
   ASSERT_EQ(resumed.code, 0) << resumed.output;
 
   // Records up to the checkpoint are the uninterrupted run's, bit for bit; after it the run

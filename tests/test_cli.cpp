@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
@@ -70,6 +71,24 @@ TEST_F(CliTest, RunsASceneAndWritesTrajectorySummaryAndFinalConfiguration) {
   EXPECT_NEAR(s["values"]["strain"].get<double>(), 0.02, 1e-9);
   // Every effect of the default physics ran (so the zero-call checks below can fail).
   for (const char* effect : {"lubrication", "contact", "repulsion"}) EXPECT_GT(calls(s, effect), 0) << effect;
+}
+
+// --time-phases sets backend.time_phases (what a CUDA run needs to time its phases; the CPU
+// backend always times them) and changes nothing else: the same trajectory to the last bit.
+TEST_F(CliTest, TimePhasesFlagSetsTheSceneFieldAndChangesNoResult) {
+  const auto bytes = [](const fs::path& file) {
+    std::ifstream in(file, std::ios::binary);
+    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  };
+  const fs::path plain = dir_ / "plain", timed = dir_ / "timed";
+  ASSERT_EQ(run("run " + smallScene() + " --threads 1 --out " + plain.string()).code, 0);
+  const Result r = run("run " + smallScene() + " --threads 1 --time-phases --out " + timed.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  // The resolved scene is stored as text in the trajectory file's parameters.
+  EXPECT_NE(bytes(plain / "trajectory.h5").find("time_phases = false"), std::string::npos);
+  EXPECT_NE(bytes(timed / "trajectory.h5").find("time_phases = true"), std::string::npos);
+  EXPECT_EQ(bytes(plain / "final.conf"), bytes(timed / "final.conf"));
+  EXPECT_EQ(summary(plain)["values"]["steps"], summary(timed)["values"]["steps"]);
 }
 
 TEST_F(CliTest, RefusesToOverwriteWithoutForce) {

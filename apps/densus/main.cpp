@@ -110,6 +110,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> overrides;
   int threads = -1;
   bool force = false;
+  bool timePhases = false;
 
   std::string resumeDir;
   CLI::App* run = app.add_subcommand("run", "run a scene, or continue a stopped run (--resume)");
@@ -128,6 +129,9 @@ int main(int argc, char** argv) {
   run->add_option("--out", outDir, "output directory (default runs/<scene name>)");
   run->add_option("--set", overrides, "override a scene field: key=value (repeatable)");
   run->add_flag("--force", force, "overwrite an existing run in the output directory");
+  run->add_flag("--time-phases", timePhases,
+                "CUDA: time each phase of a step into summary.json (sets backend.time_phases; the host "
+                "then waits for the card at every phase)");
 
   CLI::App* check = app.add_subcommand("check", "validate a scene and print it resolved");
   check->add_option("scene", scenePath, "scene file (TOML)")->required();
@@ -188,10 +192,11 @@ int main(int argc, char** argv) {
       if (!scenePath.empty() || !overrides.empty() || !outDir.empty() || force)
         throw densus::InputError("--resume " + resumeDir +
                                  ": takes no scene, --set, --out or --force (the run continues with the "
-                                 "scene of its checkpoint; only --threads and --backend may change)");
+                                 "scene of its checkpoint; only --threads, --backend and --time-phases may change)");
       densus::RunOptions options = runOptions(resumeDir);
       options.threads = threads;
       options.backend = backend;
+      options.timePhases = timePhases;
       installStopHandlers();
       const densus::RunOutcome outcome = densus::resumeSimulation(options);
       return report(outcome, options.outDir);
@@ -200,6 +205,7 @@ int main(int argc, char** argv) {
       throw densus::InputError("run: a scene file is required (or --resume DIR)");
     if (!backend.empty()) overrides.push_back("backend.name=\"" + backend + "\"");
     if (threads >= 0) overrides.push_back("backend.threads=" + std::to_string(threads));
+    if (timePhases) overrides.push_back("backend.time_phases=true");
     const densus::Scene scene = densus::loadScene(scenePath, overrides, "--set");
     densus::checkSceneRunnable(scene, scenePath);
     if (app.got_subcommand("check")) {
