@@ -423,6 +423,36 @@ TEST_F(SweepTest, FailingInProcessPointIsReportedAndTheOthersStillRun) {
   EXPECT_EQ(densus::pointStatus(out / "s" / "001_seed=2"), densus::PointStatus::Finished);
 }
 
+// A point continued by hand with other backend options (`densus run --resume DIR --threads 2`,
+// or on the CPU for a GPU sweep) keeps them in its checkpoint; the sweep resumes it with the
+// options of the point's scene.toml, in a child process and in a thread alike, not the
+// checkpoint's (a GPU sweep once ran such a point on the CPU of the GPU host, 10x slower).
+TEST_F(SweepTest, AResumedPointRunsWithItsScenesBackendOptionsNotItsCheckpoints) {
+  for (const std::string mode : {"", " --in-process"}) {
+    const std::string name = mode.empty() ? "child" : "thread";
+    const fs::path file = sweep("\"particles.seed\" = [1]\n",
+                                "[sweep.set]\n\"integrator.end_strain\" = 3.0\n\"output.checkpoint_interval\" = 0.05\n",
+                                name);
+    const fs::path out = dir_ / "out";
+    ASSERT_EQ(runDensus("sweep " + file.string() + " --out " + out.string() + " --slurm").code, 0);
+    const fs::path point = out / name / "000_seed=1";
+    const Result stopped = runDensus("run " + (point / "scene.toml").string() + " --out " + point.string() +
+                                     " --threads 2 & pid=$!; sleep 1; kill -TERM $pid; wait $pid");
+    ASSERT_EQ(stopped.code, 4) << "the run finished within 1 s or did not stop cleanly: " << stopped.output;
+    ASSERT_NE(readText(point / "summary.json").find("backend.threads = 2"), std::string::npos);
+    const Result r = runDensus("sweep " + file.string() + " --out " + out.string() + mode);
+    ASSERT_EQ(r.code, 0) << r.output;
+    EXPECT_NE(r.output.find("resuming " + point.string()), std::string::npos) << r.output;
+    std::ifstream in(point / "summary.json");
+    const nlohmann::json summary = nlohmann::json::parse(in);
+    EXPECT_EQ(summary["info"]["status"], "completed") << name;
+    EXPECT_EQ(summary["info"]["backend"], "cpu") << name;
+    // The scene's backend.threads = 0: the sweep's choice, not the hand-run's 2.
+    EXPECT_EQ(summary["info"]["threads_chosen"].get<std::string>().find("backend.threads"), std::string::npos)
+        << name << ": " << summary["info"]["threads_chosen"];
+  }
+}
+
 // SIGTERM to an in-process sweep: its running points stop after their step with a checkpoint
 // (run.log and the sweep say so, not as a failure), no new point starts, the sweep exits 4 as
 // densus run does, and the next sweep resumes them to completion.

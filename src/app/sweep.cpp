@@ -507,9 +507,10 @@ std::string slurmScript(const fs::path& sweepDir, const std::string& name,
     << "# Exit code 5: the point jammed, which is a result and not a failed task.\n"
     << "finish() { if [ \"$1\" = " << kJammedExitCode << " ]; then echo \"densus sweep: $dir jammed (see $dir/" << kRunLog
     << ")\"; exit 0; fi; exit \"$1\"; }\n"
-    << "# A killed run with a checkpoint continues from it; other outputs are restarted.\n"
+    << "# A killed run with a checkpoint continues from it (on this array's backend and threads,\n"
+    << "# whatever a hand-continued run left in its checkpoint); other outputs are restarted.\n"
     << "if [ \"$rerun_all\" = 0 ] && [ -e \"$dir/checkpoint.bin\" ]; then\n"
-    << "  rc=0; OMP_NUM_THREADS=\"${SLURM_CPUS_PER_TASK:-" << cpus << "}\" \"$densus\" run --resume \"$dir\" >> \"$dir/" << kRunLog << "\" 2>&1 || rc=$?\n"
+    << "  rc=0; OMP_NUM_THREADS=\"${SLURM_CPUS_PER_TASK:-" << cpus << "}\" \"$densus\" run --resume \"$dir\" --backend cpu --threads 0 >> \"$dir/" << kRunLog << "\" 2>&1 || rc=$?\n"
     << "  finish \"$rc\"\n"
     << "fi\n"
     << "force=\"\"\n"
@@ -688,6 +689,10 @@ int runPointInThread(const fs::path& dir, const Scene& scene, bool restart, bool
     options.stopRequested = stop;
     RunOutcome outcome;
     if (resume) {
+      // Where the sweep runs the point, not where its checkpoint was written: a point continued
+      // by hand elsewhere (`densus run --resume DIR --backend cpu --threads 2`) comes back.
+      options.backend = scene.backend.name;
+      options.threads = scene.backend.threads;
       outcome = resumeSimulation(options);
     } else {
       options.overwrite = restart;
@@ -859,7 +864,9 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
         } else {
           std::vector<std::string> argv = {executable, "run", (dir / kSceneFile).string(), "--out", dir.string()};
           if (job.restart) argv.push_back("--force");
-          if (job.resume) argv = {executable, "run", "--resume", dir.string()};
+          if (job.resume)  // on the point's backend options, as in a thread (runPointInThread)
+            argv = {executable, "run", "--resume", dir.string(), "--backend", job.point->scene.backend.name,
+                    "--threads", std::to_string(job.point->scene.backend.threads)};
           key = spawnChild(argv, pointThreads(job.point->scene), (dir / kRunLog).string(), job.resume);
         }
         running[key] = {job.point, Clock::now(), device.value_or(-1)};
