@@ -3,9 +3,8 @@
 # bench/data/paper_size/NAME.tar.xz) resumed alone on the card with its phases timed
 # (`densus run --resume DIR --backend cuda --time-phases`) for SECONDS, then its steps per
 # second, CG iterations per solve and the phases by time from summary.json, one block per point,
-# into OUT/point_phases.log (the summaries beside it). For a point whose pooled GPU step was ten
-# times its neighbours' (spring alpha = 2, phi = 0.5, tau/sigma_r = 100: 22.6 steps/s among 16
-# runs where alpha = 1.2 and 1.5 at phi = 0.56 made 236-251).
+# into OUT/point_phases.log (the summaries beside it): where a slow point's step goes, alone on
+# the card, without the 15 other runs of a pooled call.
 # Usage (device): bash bench/device/point_phases.sh OUT SECONDS NAME/POINT...   (binaries in .device)
 set -u
 out=${1:?out dir}; seconds=${2:?seconds}; shift 2
