@@ -131,7 +131,7 @@ int main(int argc, char** argv) {
   run->add_flag("--force", force, "overwrite an existing run in the output directory");
   run->add_flag("--time-phases", timePhases,
                 "CUDA: time each phase of a step into summary.json (sets backend.time_phases; the host "
-                "then waits for the card at every phase)");
+                "then waits for the card at every phase); --time-phases=false turns it off");
 
   CLI::App* check = app.add_subcommand("check", "validate a scene and print it resolved");
   check->add_option("scene", scenePath, "scene file (TOML)")->required();
@@ -196,7 +196,7 @@ int main(int argc, char** argv) {
       densus::RunOptions options = runOptions(resumeDir);
       options.threads = threads;
       options.backend = backend;
-      options.timePhases = timePhases;
+      if (run->count("--time-phases")) options.timePhases = timePhases ? 1 : 0;
       installStopHandlers();
       const densus::RunOutcome outcome = densus::resumeSimulation(options);
       return report(outcome, options.outDir);
@@ -205,7 +205,7 @@ int main(int argc, char** argv) {
       throw densus::InputError("run: a scene file is required (or --resume DIR)");
     if (!backend.empty()) overrides.push_back("backend.name=\"" + backend + "\"");
     if (threads >= 0) overrides.push_back("backend.threads=" + std::to_string(threads));
-    if (timePhases) overrides.push_back("backend.time_phases=true");
+    if (run->count("--time-phases")) overrides.push_back(std::string("backend.time_phases=") + (timePhases ? "true" : "false"));
     const densus::Scene scene = densus::loadScene(scenePath, overrides, "--set");
     densus::checkSceneRunnable(scene, scenePath);
     if (app.got_subcommand("check")) {

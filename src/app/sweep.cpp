@@ -689,10 +689,12 @@ int runPointInThread(const fs::path& dir, const Scene& scene, bool restart, bool
     options.stopRequested = stop;
     RunOutcome outcome;
     if (resume) {
-      // Where the sweep runs the point, not where its checkpoint was written: a point continued
-      // by hand elsewhere (`densus run --resume DIR --backend cpu --threads 2`) comes back.
+      // Where and how the sweep runs the point, not what its checkpoint was written with: a point
+      // continued by hand elsewhere (`densus run --resume DIR --backend cpu --threads 2`, or
+      // with --time-phases) comes back.
       options.backend = scene.backend.name;
       options.threads = scene.backend.threads;
+      options.timePhases = scene.backend.time_phases ? 1 : 0;
       outcome = resumeSimulation(options);
     } else {
       options.overwrite = restart;
@@ -866,7 +868,8 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
           if (job.restart) argv.push_back("--force");
           if (job.resume)  // on the point's backend options, as in a thread (runPointInThread)
             argv = {executable, "run", "--resume", dir.string(), "--backend", job.point->scene.backend.name,
-                    "--threads", std::to_string(job.point->scene.backend.threads)};
+                    "--threads", std::to_string(job.point->scene.backend.threads),
+                    std::string("--time-phases=") + (job.point->scene.backend.time_phases ? "true" : "false")};
           key = spawnChild(argv, pointThreads(job.point->scene), (dir / kRunLog).string(), job.resume);
         }
         running[key] = {job.point, Clock::now(), device.value_or(-1)};

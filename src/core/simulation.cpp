@@ -755,7 +755,8 @@ RunOutcome resumeSimulation(const RunOptions& options) {
   std::vector<std::string> overrides;
   if (options.threads >= 0) overrides.push_back("backend.threads=" + std::to_string(options.threads));
   if (!options.backend.empty()) overrides.push_back("backend.name=\"" + options.backend + "\"");
-  if (options.timePhases) overrides.push_back("backend.time_phases=true");
+  if (options.timePhases >= 0)
+    overrides.push_back(std::string("backend.time_phases=") + (options.timePhases ? "true" : "false"));
   const Scene scene = parseScene(checkpoint.sceneToml, overrides, (dir / kCheckpointFile).string() + " (scene)");
   RunOptions resumed = options;
   resumed.scenePath = checkpoint.scenePath;

@@ -40,7 +40,8 @@ struct RunOptions {
   int threads = -1;            // resume only: replaces backend.threads when >= 0
   std::string backend;         // resume only: replaces backend.name when not empty (a run
                                // continues on another backend; bitwise only on the same one)
-  bool timePhases = false;     // resume only: sets backend.time_phases (no effect on the physics)
+  int timePhases = -1;         // resume only: replaces backend.time_phases when 0 or 1 (no
+                               // effect on the physics)
   // Makes the run's backend for its scene, before anything is written; it refuses a scene the
   // backend cannot run (the application passes the backend registry's makeBackendFor).
   BackendFactory makeBackend;
