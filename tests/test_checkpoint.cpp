@@ -23,6 +23,7 @@
 #include <thread>
 
 #include "core/io/checkpoint.hpp"
+#include "core/io/configuration_io.hpp"
 #include "core/scene.hpp"
 
 namespace fs = std::filesystem;
@@ -370,6 +371,66 @@ TEST_F(CheckpointTest, SigtermStopsWithACheckpointAndExitCodeFour) {
   double worst = 0;
   for (std::size_t k = 0; k < posA.size(); ++k) worst = std::max(worst, std::fabs(posA[k] - posB[k]));
   EXPECT_LT(worst, 1e-6) << "positions of the continued run drifted from the uninterrupted one";
+}
+
+// `densus export DIR --out FILE`: a stopped run's checkpoint as a text configuration, the
+// checkpointed state exactly (box, shift, positions, radii, partners), from which a new run
+// starts; never over an existing file without --force, and a clear error where there is no
+// checkpoint (naming final.conf when the run has completed).
+TEST_F(CheckpointTest, ExportWritesTheCheckpointedStateAsAConfigurationANewRunStartsFrom) {
+  const std::string sc = scene();
+  const fs::path b = dir_ / "b", conf = dir_ / "state.conf";
+  const pid_t pid = spawn({"run", sc, "--out", b.string()}, dir_ / "b.log");
+  while (true) {
+    const Datasets d = datasets(b / "trajectory.h5");
+    if (d.count("/observables/strain/step") && steps(d, "/observables/strain/step").size() >= 8) break;
+    int status;
+    ASSERT_NE(::waitpid(pid, &status, WNOHANG), pid) << "finished before the signal";
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ::kill(pid, SIGTERM);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  ASSERT_EQ(WEXITSTATUS(status), 4) << readBytes(dir_ / "b.log");
+  const Checkpoint c = readCheckpoint((b / kCheckpointFile).string());
+
+  Result r = cli("export " + b.string() + " --out " + conf.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  const TextConfiguration t = readConfiguration(conf.string());
+  EXPECT_EQ(t.Lx, c.state.box.L);
+  EXPECT_EQ(t.shift, c.state.box.shift);
+  ASSERT_EQ(t.position.size(), c.state.position.size());
+  for (std::size_t i = 0; i < t.position.size(); ++i) {
+    EXPECT_EQ(t.position[i].x, c.state.position[i].x) << i;
+    EXPECT_EQ(t.position[i].y, c.state.position[i].y) << i;
+    EXPECT_EQ(t.position[i].z, c.state.position[i].z) << i;
+  }
+  EXPECT_EQ(t.radius, c.state.radius);
+  EXPECT_EQ(t.partner, c.state.partner);
+
+  // An existing file stays as it is without --force.
+  const std::string before = readBytes(conf);
+  r = cli("export " + b.string() + " --out " + conf.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("--force"), std::string::npos) << r.output;
+  EXPECT_EQ(readBytes(conf), before);
+  EXPECT_EQ(cli("export " + b.string() + " --out " + conf.string() + " --force").code, 0);
+
+  // A new run starts from it.
+  r = cli("run " + sc + " --out " + (dir_ / "from_state").string() + " --set particles.configuration=\"" +
+          conf.string() + "\" --set integrator.end_strain=0.01");
+  EXPECT_EQ(r.code, 0) << r.output;
+
+  // No checkpoint: a completed run names its final.conf; a missing directory says so.
+  r = cli("run --resume " + b.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = cli("export " + b.string() + " --out " + (dir_ / "other.conf").string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("final.conf"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir_ / "other.conf"));
+  r = cli("export " + (dir_ / "nowhere").string() + " --out " + (dir_ / "other.conf").string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_FALSE(fs::exists(dir_ / "other.conf"));
 }
 
 TEST_F(CheckpointTest, ResumeRefusesWhatItCannotContinue) {

@@ -158,6 +158,14 @@ int main(int argc, char** argv) {
   sweep->add_flag("--in-process", sweepOptions.inProcess,
                   "run points as threads of this process (always so for backend cuda: the runs share the GPU)");
 
+  std::string exportDir, exportOut;
+  bool exportForce = false;
+  CLI::App* exportCmd = app.add_subcommand(
+      "export", "write the state of a run's checkpoint as a text configuration (particles.configuration)");
+  exportCmd->add_option("run", exportDir, "run directory holding checkpoint.bin")->required();
+  exportCmd->add_option("--out", exportOut, "configuration file to write")->required();
+  exportCmd->add_flag("--force", exportForce, "overwrite an existing file");
+
   app.add_subcommand("version", "print the version");
 
   try {
@@ -170,6 +178,14 @@ int main(int argc, char** argv) {
   try {
     if (app.got_subcommand("version")) {
       std::cout << "densus " << DENSUS_VERSION << "\n";
+      return 0;
+    }
+    if (app.got_subcommand("export")) {
+      if (!exportForce && std::filesystem::exists(exportOut))
+        throw densus::InputError("--out " + exportOut + ": file already exists; pass --force to overwrite it");
+      const double strain = densus::exportCheckpointConfiguration(exportDir, exportOut, exportForce);
+      std::fprintf(stderr, "densus: wrote %s, the state of %s/checkpoint.bin at strain %.6g\n",
+                   exportOut.c_str(), exportDir.c_str(), strain);
       return 0;
     }
     if (app.got_subcommand("sweep")) {

@@ -378,14 +378,8 @@ void Run::writeRunSummary(const std::string& status, const std::string& failure)
 }
 
 void Run::writeFinalConfiguration() {
-  TextConfiguration final;
-  final.Lx = final.Ly = final.Lz = state_.box.L;
-  final.shift = state_.box.shift;
-  final.position = state_.position;
-  final.radius = state_.radius;
-  final.partner = state_.partner;
   writeOutput([&] {
-    writeConfiguration(file("final.conf").string(), final, true,
+    writeConfiguration(file("final.conf").string(), textConfiguration(state_), true,
                        "densus final configuration at strain " + std::to_string(state_.strain));
   });
 }
@@ -718,6 +712,34 @@ RunOutcome Run::execute(Checkpoint* from) {
 }
 
 }  // namespace
+
+TextConfiguration textConfiguration(const SimulationState& state) {
+  TextConfiguration c;
+  c.Lx = c.Ly = c.Lz = state.box.L;
+  c.shift = state.box.shift;
+  c.position = state.position;
+  c.radius = state.radius;
+  c.partner = state.partner;
+  return c;
+}
+
+double exportCheckpointConfiguration(const std::string& runDir, const std::string& outPath, bool overwrite) {
+  const fs::path dir(runDir), checkpoint = fs::path(runDir) / kCheckpointFile;
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) throw InputError(runDir + ": not a run directory");
+  if (!fs::exists(checkpoint, ec)) {
+    const bool completed = fs::exists(dir / "final.conf", ec);
+    throw InputError(runDir + ": no " + std::string(kCheckpointFile) +
+                     (completed ? " (the run has completed: its last state is " + (dir / "final.conf").string() + ")"
+                                : " (a run writes one every output.checkpoint_interval and when it stops)"));
+  }
+  // Checkpoints are written atomically: one being written beside this read is either old or new.
+  const Checkpoint c = readCheckpoint(checkpoint.string());
+  writeConfiguration(outPath, textConfiguration(c.state), overwrite,
+                     "densus configuration of " + checkpoint.string() + " at strain " +
+                         std::to_string(c.state.strain) + ", step " + std::to_string(c.state.step));
+  return c.state.strain;
+}
 
 RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
   checkOutputDirectory(options.outDir, options.overwrite);

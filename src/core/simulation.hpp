@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "backend.hpp"
+#include "io/configuration_io.hpp"
 #include "jamming_monitor.hpp"
 #include "scene.hpp"
 #include "stepper.hpp"
@@ -104,5 +105,14 @@ RunOutcome runSimulation(const Scene& scene, const RunOptions& options);
 // checkpoint was a periodic one (output.checkpoint_interval). Throws InputError if there is no
 // usable checkpoint or trajectory, or the run has completed.
 RunOutcome resumeSimulation(const RunOptions& options);
+
+// A state as a text configuration (box, shift, positions, radii, dimer partners): what
+// particles.configuration starts a new run from; velocities and contact history are not in it.
+TextConfiguration textConfiguration(const SimulationState& state);
+// Writes the state of runDir's checkpoint as a text configuration to outPath (`densus export`),
+// from which a new run can start (a stopped run's state, e.g. to branch at another stress).
+// Throws InputError when runDir has no checkpoint (naming final.conf when the run completed),
+// the checkpoint is unreadable, or outPath exists and overwrite is not set. Returns its strain.
+double exportCheckpointConfiguration(const std::string& runDir, const std::string& outPath, bool overwrite);
 
 }  // namespace densus
