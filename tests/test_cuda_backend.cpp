@@ -753,8 +753,9 @@ TEST(CudaBackend, StepsAndRebuildsAllocateNothingOnceGrown) {
       << " rebuilds";
 }
 
-// A run's CUDA backend times no phase (timing one makes the host wait for the card at its end)
-// unless the scene asks for it with backend.time_phases; the calls are counted either way.
+// A run's CUDA backend times no phase but its CG solve (timing one makes the host wait for the
+// card at its end) unless the scene asks for it with backend.time_phases; the calls are counted
+// either way.
 TEST(CudaBackend, PhasesAreTimedOnlyWhenTheSceneAsks) {
   if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
   SimulationState s = randomSpheres(300, 0.5, 1.4, 23);
@@ -773,13 +774,16 @@ TEST(CudaBackend, PhasesAreTimedOnlyWhenTheSceneAsks) {
     c.epsilon = 1e-3;
     Stepper stepper(*gpu, c);
     for (int k = 0; k < 20; ++k) stepper.step(100.0, "gpu");
+    // cg_loop is timed either way: a solve ends by reading its result back, which waits for
+    // the card anyway.
     double seconds = 0;
     long long calls = 0;
     for (const auto& [name, phase] : gpu->counters().phases) {
       calls += phase.calls;
-      seconds += phase.seconds;
+      if (name != "cg_loop") seconds += phase.seconds;
     }
     EXPECT_GT(calls, 0);
+    EXPECT_GT(gpu->counters().phases.at("cg_loop").seconds, 0.0);
     if (timed)
       EXPECT_GT(seconds, 0.0) << "backend.time_phases = true timed nothing";
     else
