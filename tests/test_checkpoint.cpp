@@ -147,6 +147,23 @@ class CheckpointTest : public ::testing::Test {
     return p.string();
   }
   Result cli(const std::string& args) { return runCli(args, dir_ / "cli.log"); }
+  // `densus run scene --out out` (log: dir_/<out's name>.log), sent SIGTERM once `records`
+  // records are out; its exit code (4: stopped with a checkpoint), -1 if it finished first or
+  // did not exit normally.
+  int stoppedAfterRecords(const std::string& scene, const fs::path& out, std::size_t records) {
+    const pid_t pid = spawn({"run", scene, "--out", out.string()}, dir_ / (out.filename().string() + ".log"));
+    while (true) {
+      const Datasets d = datasets(out / "trajectory.h5");
+      if (d.count("/observables/strain/step") && steps(d, "/observables/strain/step").size() >= records) break;
+      int status;
+      if (::waitpid(pid, &status, WNOHANG) == pid) return -1;  // finished before the signal
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    ::kill(pid, SIGTERM);
+    int status = 0;
+    ::waitpid(pid, &status, 0);
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  }
   fs::path dir_;
 };
 
@@ -323,20 +340,7 @@ TEST_F(CheckpointTest, SigtermStopsWithACheckpointAndExitCodeFour) {
   const std::string sc = scene();
   const fs::path a = dir_ / "a", b = dir_ / "b";
   ASSERT_EQ(cli("run " + sc + " --out " + a.string()).code, 0);
-  const pid_t pid = spawn({"run", sc, "--out", b.string()}, dir_ / "b.log");
-  // Once a few records are out: SIGTERM.
-  while (true) {
-    const Datasets d = datasets(b / "trajectory.h5");
-    if (d.count("/observables/strain/step") && steps(d, "/observables/strain/step").size() >= 5) break;
-    int status;
-    ASSERT_NE(::waitpid(pid, &status, WNOHANG), pid) << "finished before the signal";
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  }
-  ::kill(pid, SIGTERM);
-  int status = 0;
-  ::waitpid(pid, &status, 0);
-  ASSERT_TRUE(WIFEXITED(status)) << readBytes(dir_ / "b.log");
-  ASSERT_EQ(WEXITSTATUS(status), 4) << readBytes(dir_ / "b.log");
+  ASSERT_EQ(stoppedAfterRecords(sc, b, 5), 4) << readBytes(dir_ / "b.log");
   EXPECT_NE(readBytes(dir_ / "b.log").find("--resume"), std::string::npos);
   const Checkpoint c = readCheckpoint((b / kCheckpointFile).string());
   EXPECT_EQ(c.reason, "signal");
@@ -380,18 +384,7 @@ TEST_F(CheckpointTest, SigtermStopsWithACheckpointAndExitCodeFour) {
 TEST_F(CheckpointTest, ExportWritesTheCheckpointedStateAsAConfigurationANewRunStartsFrom) {
   const std::string sc = scene();
   const fs::path b = dir_ / "b", conf = dir_ / "state.conf";
-  const pid_t pid = spawn({"run", sc, "--out", b.string()}, dir_ / "b.log");
-  while (true) {
-    const Datasets d = datasets(b / "trajectory.h5");
-    if (d.count("/observables/strain/step") && steps(d, "/observables/strain/step").size() >= 8) break;
-    int status;
-    ASSERT_NE(::waitpid(pid, &status, WNOHANG), pid) << "finished before the signal";
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  }
-  ::kill(pid, SIGTERM);
-  int status = 0;
-  ::waitpid(pid, &status, 0);
-  ASSERT_EQ(WEXITSTATUS(status), 4) << readBytes(dir_ / "b.log");
+  ASSERT_EQ(stoppedAfterRecords(sc, b, 8), 4) << readBytes(dir_ / "b.log");
   const Checkpoint c = readCheckpoint((b / kCheckpointFile).string());
 
   Result r = cli("export " + b.string() + " --out " + conf.string());
