@@ -39,8 +39,9 @@ for tau in $taus; do
   pack
 done
 # LONG=1: the same configuration at tau/sigma_r = 1 over 3000 timed steps with 16 runs, both
-# models (and the base build's rigid): a 300-step window gave 1.96x and a 3000-step one 1.65x
-# on another card (bench/RESULTS.md), so the window matters as much as the card.
+# models (and the base build's rigid): the longer window has list rebuilds, which once cost a
+# device allocation each (1.96x over 300 steps and 1.65x over 3000 before that was removed,
+# 2.20x and 2.24x after, bench/RESULTS.md "No device allocation in a steady step").
 if [ "${LONG:-0}" = 1 ] || [ "${LONG:-0}" = only ]; then
   for run in rigid:new spring:new rigid:base; do
     bond=${run%%:*} build=${run##*:}
