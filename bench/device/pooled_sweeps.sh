@@ -4,7 +4,8 @@
 # state"): the paper-size points first (the long ones), then the map's starts and settings, for
 # at most LIMIT seconds. Back come OUT/NAME.tar.xz for each sweep, OUT/accuracy_full_cuda.tar.xz and
 # OUT/logs.tar (a call brings back at most 8 files of at most 16 MiB each: one archive of all
-# of them outgrew that; one over 15 MiB comes back as FILE.part-NN, bench/device/split_for_return.sh). Then, here: copy each NAME.tar.xz over bench/data/paper_size/ and remove
+# of them outgrew that; one over 15 MiB comes back as FILE.part-NN, bench/device/split_for_return.sh). Then, here,
+# `scripts/take_in_pooled_call.sh FILES_AT` does all of the following: copy each NAME.tar.xz over bench/data/paper_size/ and remove
 # runs/paper_size/NAME before scripts/paper_size_report.sh --pack; the map's steps are in
 # accuracy_map.sh's header.
 # Usage (device): bash bench/device/pooled_sweeps.sh OUT LIMIT [NAME...]   (binaries in .device;
