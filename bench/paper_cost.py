@@ -160,7 +160,7 @@ def main(argv=None) -> int:
                         help="GPU ms per step of 1000 spheres, 16 runs sharing the H100")
     # Measured in the GPU sweep of examples/paper_size/dimers_phi050.toml: 2.79 M steps of its 16
     # spring points in 1130 s of one H100, 16 at once (before a rebuild stopped allocating and
-    # production runs stopped timing phases, so an upper bound for today's build).
+    # production runs stopped timing phases, so an upper bound for the current build).
     parser.add_argument("--gpu-ms-dimers", type=float, default=0.40,
                         help="GPU ms per step of 500 spring dimers, 16 runs sharing the H100")
     # The spring step times the rigid/spring ratio of ms per step with 16 runs on an H100:
