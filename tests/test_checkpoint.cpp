@@ -408,6 +408,13 @@ TEST_F(CheckpointTest, ExportWritesTheCheckpointedStateAsAConfigurationANewRunSt
   EXPECT_NE(r.output.find("--force"), std::string::npos) << r.output;
   EXPECT_EQ(readBytes(conf), before);
   EXPECT_EQ(cli("export " + b.string() + " --out " + conf.string() + " --force").code, 0);
+  // A folder that does not exist, or a folder given as the file: input errors naming --out.
+  for (const fs::path& bad : {dir_ / "missing" / "x.conf", dir_}) {
+    r = cli("export " + b.string() + " --out " + bad.string() + " --force");
+    EXPECT_EQ(r.code, 2) << r.output;
+    EXPECT_NE(r.output.find("--out"), std::string::npos) << r.output;
+  }
+  EXPECT_FALSE(fs::exists(dir_ / "missing"));
 
   // A new run starts from it.
   r = cli("run " + sc + " --out " + (dir_ / "from_state").string() + " --set particles.configuration=\"" +

@@ -82,6 +82,20 @@ densus::RunOptions runOptions(const std::string& outDir) {
   return options;
 }
 
+// `densus export --out FILE`: a file to write in an existing folder, replaced only with --force.
+void checkExportTarget(const std::string& out, bool force) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const fs::path path(out);
+  if (fs::is_directory(path, ec))
+    throw densus::InputError("--out " + out + ": is a directory; give the configuration file to write");
+  const fs::path parent = path.parent_path().empty() ? fs::path(".") : path.parent_path();
+  if (!fs::is_directory(parent, ec))
+    throw densus::InputError("--out " + out + ": its folder " + parent.string() + " does not exist");
+  if (!force && fs::exists(path, ec))
+    throw densus::InputError("--out " + out + ": file already exists; pass --force to overwrite it");
+}
+
 int report(const densus::RunOutcome& outcome, const std::string& outDir) {
   if (outcome.status == densus::RunStatus::Interrupted) {
     std::fprintf(stderr, "densus: stopped by a signal at step %lld, strain %.6g; checkpoint %s; "
@@ -181,8 +195,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (app.got_subcommand("export")) {
-      if (!exportForce && std::filesystem::exists(exportOut))
-        throw densus::InputError("--out " + exportOut + ": file already exists; pass --force to overwrite it");
+      checkExportTarget(exportOut, exportForce);
       const double strain = densus::exportCheckpointConfiguration(exportDir, exportOut, exportForce);
       std::fprintf(stderr, "densus: wrote %s, the state of %s/checkpoint.bin at strain %.6g\n",
                    exportOut.c_str(), exportDir.c_str(), strain);
