@@ -46,7 +46,7 @@ pack_state() {
 if [ "${1:-}" = --pack ]; then pack_state "$saved"; ls -l "$saved"; exit 0; fi
 out=${1:?out dir}; limit=${2:?seconds}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
-mkdir -p runs && [ -f "$saved" ] && tar xJf "$saved" -C runs
+mkdir -p runs && continue_or_unpack "$saved" runs "$map" >> "$out/map.log"
 [ -f "$work/run_dirs_start.txt" ] || { echo "no $work/run_dirs_start.txt: accuracy.py --export first" >&2; exit 2; }
 t0=$SECONDS
 left() { echo $(( limit - (SECONDS - t0) )); }

@@ -27,7 +27,9 @@ phase=${PHASE:-all}
 case $phase in all|list|pack) ;; *) echo "PHASE=$phase: expected all, list or pack" >&2; exit 2 ;; esac
 [ "$phase" = pack ] || for name in "$@"; do
   saved=bench/data/paper_size/$name.tar.xz
-  [ -f "$saved" ] && tar xJf "$saved" -C "$work"
+  # On a machine still warm from an earlier call that started from the same carried archive,
+  # that call's state is newer than the archive: continue it (bench/device/common.sh).
+  continue_or_unpack "$saved" "$work" "$name" >> "$out/sweeps.log"
   # --slurm writes the sweep's point folders (and sweep.json) without running them; it keeps
   # the points that exist.
   "$B/densus" sweep "examples/paper_size/$name.toml" --out "$work" --slurm >> "$out/sweeps.log" 2>&1
