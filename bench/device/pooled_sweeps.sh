@@ -7,7 +7,9 @@
 # of them outgrew that; one over 15 MiB comes back as FILE.part-NN, bench/device/split_for_return.sh). Then, here,
 # `scripts/take_in_pooled_call.sh FILES_AT` does all of the following: copy each NAME.tar.xz over bench/data/paper_size/ and remove
 # runs/paper_size/NAME before scripts/paper_size_report.sh --pack; the map's steps are in
-# accuracy_map.sh's header.
+# accuracy_map.sh's header. Calls in a row on a machine that stays warm (the next call sent
+# within its idle time) need no taking in between: each continues the state the one before left
+# there (continue_or_unpack, common.sh); take in the last call's archives only.
 # Usage (device): bash bench/device/pooled_sweeps.sh OUT LIMIT [NAME...]   (binaries in .device;
 #   no NAME: the map alone, and the log says so)
 #   RUNS_PER_GPU=K: at most K runs at once (default 16, the most strain units per hour in all;
