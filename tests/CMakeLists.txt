@@ -43,6 +43,11 @@ add_test(NAME slurm_local_cluster_gpu
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/slurm/local_cluster_test.sh $<TARGET_FILE:densus> gpu)
 set_tests_properties(slurm_local_cluster_gpu PROPERTIES LABELS slurm SKIP_RETURN_CODE 77 TIMEOUT 300 RUN_SERIAL TRUE)
 
+# The device scripts' carried state: a warm machine's newer state kept, a changed archive
+# unpacked; archives split for the return join back whole.
+add_test(NAME device_scripts_carried_state
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/device_scripts/carried_state_test.sh)
+
 # The layers: the core includes no backend and no application header, and none of its messages
 # names a command-line option (the application words those).
 add_test(NAME core_includes_no_backend_or_app
