@@ -28,7 +28,7 @@ case $phase in all|list|pack) ;; *) echo "PHASE=$phase: expected all, list or pa
 [ "$phase" = pack ] || for name in "$@"; do
   saved=bench/data/paper_size/$name.tar.xz
   # On a machine still warm from an earlier call that started from the same carried archive,
-  # that call's state is newer than the archive: continue it (bench/device/common.sh).
+  # that call's state is newer than the archive: continue it (bench/device/carried_state.sh).
   continue_or_unpack "$saved" "$work" "$name" >> "$out/sweeps.log"
   # --slurm writes the sweep's point folders (and sweep.json) without running them; it keeps
   # the points that exist.

@@ -9,7 +9,7 @@
 # runs/paper_size/NAME before scripts/paper_size_report.sh --pack; the map's steps are in
 # accuracy_map.sh's header. Calls in a row on a machine that stays warm (the next call sent
 # within its idle time) need no taking in between: each continues the state the one before left
-# there (continue_or_unpack, common.sh); take in the last call's archives only.
+# there (continue_or_unpack, carried_state.sh); take in the last call's archives only.
 # Usage (device): bash bench/device/pooled_sweeps.sh OUT LIMIT [NAME...]   (binaries in .device;
 #   no NAME: the map alone, and the log says so)
 #   RUNS_PER_GPU=K: at most K runs at once (default 16, the most strain units per hour in all;

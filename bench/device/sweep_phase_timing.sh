@@ -6,7 +6,7 @@
 # summed from their summary.json, one line per sweep, into OUT/phase_timing.log.
 # Usage (device): bash bench/device/sweep_phase_timing.sh OUT [SECONDS]   (binaries in .device)
 set -u
-out=${1:?out dir}; seconds=${2:-90}
+out=${1:?out dir}; seconds=${2:-90}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
 log=$out/phase_timing.log
 : > "$log"
