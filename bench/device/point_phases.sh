@@ -7,7 +7,7 @@
 # the card, without the 15 other runs of a pooled call.
 # Usage (device): bash bench/device/point_phases.sh OUT SECONDS NAME/POINT...   (binaries in .device)
 set -u
-out=${1:?out dir}; seconds=${2:?seconds}; shift 2
+out=${1:?out dir}; seconds=${2:?seconds}; shift 2; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
 log=$out/point_phases.log
 : > "$log"
