@@ -47,6 +47,9 @@ set_tests_properties(slurm_local_cluster_gpu PROPERTIES LABELS slurm SKIP_RETURN
 # unpacked; archives split for the return join back whole.
 add_test(NAME device_scripts_carried_state
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/device_scripts/carried_state_test.sh)
+# A point continued outside its sweep folded back in, and what that refuses.
+add_test(NAME fold_in_continued_point
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/device_scripts/fold_in_continued_point_test.sh)
 
 # The layers: the core includes no backend and no application header, and none of its messages
 # names a command-line option (the application words those).
