@@ -926,6 +926,50 @@ def knob_markdown(rows) -> list:
     return out + [""]
 
 
+def reference_offsets(rows, min_settings: int = 5) -> list:
+    """Each point's reference against the consensus of its numerical settings (the baseline and
+    every setting of CHOSEN_KNOBS, model knobs left out): every comparison carries the
+    reference's own sampling error, so when nearly all settings differ from it the same way the
+    reference's segment is what sits off. Per point and observable with at least min_settings
+    compared settings: the median difference, the reference's own error bar and whether the
+    median is beyond SIGNIFICANCE of those error bars ('offset': a longer or second reference run
+    would remove it; the knobs' Holm verdicts, which test each setting, are not changed by it)."""
+    ref = {r["point"]: r for r in rows if r["setting"] == "reference" and r["status"] == "completed"}
+    out = []
+    for point, rr in ref.items():
+        for n, _ in OBSERVABLES:
+            err = rr.get(f"{n}_err")
+            diffs = [r[f"{n}_diff"] for r in rows
+                     if r["point"] == point and r["status"] == "completed" and f"{n}_diff" in r
+                     and (r["setting"] == "baseline" or r["knob"] in CHOSEN_KNOBS)]
+            if err is None or len(diffs) < min_settings:
+                continue
+            median = float(np.median(diffs))
+            same_sign = max(sum(d > 0 for d in diffs), sum(d < 0 for d in diffs))
+            out.append({"point": point, "observable": n, "median": median, "reference_err": err,
+                        "settings": len(diffs), "same_sign": same_sign,
+                        "offset": err > 0 and abs(median) > SIGNIFICANCE * err})
+    return out
+
+
+def reference_offsets_markdown(rows) -> list:
+    titles = dict(OBSERVABLES)
+    flagged = [o for o in reference_offsets(rows) if o["offset"]]
+    out = ["#### The references against their settings' consensus", "",
+           "Every comparison of a point carries its reference's own sampling error. Where the median "
+           "difference of the point's numerical settings (the baseline and the knobs a default may be "
+           f"chosen from) is beyond {SIGNIFICANCE:g} of the reference's own error bars, the reference's "
+           "segment is what sits off: a longer or second reference run would remove the offset; the "
+           "knobs' verdicts above, Holm's test of each setting, are not changed by it.", ""]
+    if not flagged:
+        return out + ["No reference sits off its settings' consensus.", ""]
+    out += ["| point | observable | median Δ of the settings | reference's error bar | settings with Δ of one sign |",
+            "|---|---|---|---|---|"]
+    out += [f"| {o['point']} | {titles[o['observable']]} | {o['median']:+.3g} | {o['reference_err']:.3g} | "
+            f"{o['same_sign']} of {o['settings']} |" for o in flagged]
+    return out + [""]
+
+
 # The numerical knobs a default may be chosen from (the model's h_lub, δ and bond are reported).
 CHOSEN_KNOBS = ("tolerance", "warm_start", "epsilon", "contact_stiffness", "dimer_stiffness", "resistance",
                 "preconditioner", "precision")
@@ -1050,6 +1094,7 @@ def markdown(rows, vel_table, plan: Plan, header: str, left: list | None = None,
     out = [header, ""]
     out += knob_markdown(rows)
     if any(r["knob"] in CHOSEN_KNOBS for r in rows):
+        out += reference_offsets_markdown(rows)
         out += candidate_markdown(rows, candidate)
     if left:
         out += work_left_markdown(left)

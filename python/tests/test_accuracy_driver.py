@@ -150,6 +150,33 @@ class TestKnobsOverAllPoints(unittest.TestCase):
         self.assertIn("| 1 of 40 | – | noise |", table)
 
 
+    def test_a_reference_off_its_settings_consensus_is_named_and_one_within_is_not(self):
+        acc = load_driver()
+
+        def rows_of(point, diffs, ref_err=0.5):
+            ref = self.row(point, "reference", "reference", "reference")
+            ref["eta_r_err"] = ref_err
+            out = [ref, self.row(point, "baseline", "baseline", "noise", diff=diffs[0])]
+            knobs = ["tolerance", "epsilon", "warm_start", "precision", "preconditioner", "resistance"]
+            out += [self.row(point, f"s{k}", knob, "noise", diff=d) for k, (knob, d) in enumerate(zip(knobs, diffs[1:]))]
+            # a model knob's large difference is not part of the consensus
+            out.append(self.row(point, "h_lub=0.5", "h_lub", "effect", diff=-9.0))
+            return out
+        # Point "off": every numerical setting 1.1–1.6 above the reference, median 1.3 > 2 x 0.5.
+        # Point "within": differences of both signs, median 0.1.
+        rows = rows_of("off", [1.2, 1.3, 1.1, 1.6, 1.4, 1.3, 1.2]) + rows_of("within", [0.4, -0.3, 0.1, -0.5, 0.6, 0.1, -0.2])
+        got = {o["point"]: o for o in acc.reference_offsets(rows)}
+        self.assertTrue(got["off"]["offset"])
+        self.assertAlmostEqual(got["off"]["median"], 1.3)
+        self.assertEqual((got["off"]["settings"], got["off"]["same_sign"]), (7, 7))
+        self.assertFalse(got["within"]["offset"])
+        self.assertAlmostEqual(got["within"]["median"], 0.1)
+        table = "\n".join(acc.reference_offsets_markdown(rows))
+        self.assertIn("| off | η_r | +1.3 | 0.5 | 7 of 7 |", table)
+        self.assertNotIn("| within |", table)
+        # Too few settings compared: no verdict either way.
+        self.assertEqual(acc.reference_offsets(rows_of("few", [3.0, 3.0, 3.0])), [])
+
     def test_the_candidate_takes_each_knobs_cheapest_setting_that_is_noise_everywhere(self):
         acc = load_driver()
 
