@@ -430,6 +430,7 @@ TEST_F(CheckpointTest, ExportWritesTheCheckpointedStateAsAConfigurationANewRunSt
   EXPECT_FALSE(fs::exists(dir_ / "other.conf"));
   r = cli("export " + (dir_ / "nowhere").string() + " --out " + (dir_ / "other.conf").string());
   EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("nowhere: no such folder"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(dir_ / "other.conf"));
 }
 

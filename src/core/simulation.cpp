@@ -726,7 +726,9 @@ TextConfiguration textConfiguration(const SimulationState& state) {
 double exportCheckpointConfiguration(const std::string& runDir, const std::string& outPath, bool overwrite) {
   const fs::path dir(runDir), checkpoint = fs::path(runDir) / kCheckpointFile;
   std::error_code ec;
-  if (!fs::is_directory(dir, ec)) throw InputError(runDir + ": not a run directory");
+  if (!fs::is_directory(dir, ec))
+    throw InputError("run directory " + runDir + ": no such folder (expected a run's folder holding " +
+                     std::string(kCheckpointFile) + ")");
   if (!fs::exists(checkpoint, ec)) {
     const bool completed = fs::exists(dir / "final.conf", ec);
     throw InputError(runDir + ": no " + std::string(kCheckpointFile) +
