@@ -487,9 +487,10 @@ def analyse_run(out: Path, transient: float) -> dict | None:
         row["cpu_seconds_per_strain"] = cost["cpu_seconds"] / abs(values["strain"])
     except (OSError, ValueError, KeyError):
         row["cpu_seconds_per_strain"] = float("nan")
-    try:  # ms per step of the setting alone on the GPU (bench/device/accuracy_map.sh)
-        ms = float((out / "cost_gpu.txt").read_text().split()[0])
-        row["gpu_seconds_per_strain"] = 1e-3 * ms * values["steps_per_strain"]
+    try:  # ms per step of the setting alone on the GPU, then the card (bench/device/accuracy_map.sh)
+        words = (out / "cost_gpu.txt").read_text().split()
+        row["gpu_seconds_per_strain"] = 1e-3 * float(words[0]) * values["steps_per_strain"]
+        row["gpu_card"] = " ".join(words[1:])  # empty: measured before the card was written down
     except (OSError, ValueError, IndexError):
         row["gpu_seconds_per_strain"] = float("nan")
     for name, _ in OBSERVABLES:
@@ -574,8 +575,29 @@ def analyse(plan: Plan, jobs: list, velocity: dict, cost_key: str) -> list:
                 row["cost_measured"] = c == c
                 row["cost"] = c if c == c else row["seconds_per_strain"]
             rows.append(row)
+    one_cost_card(rows)
+    for point in by_point:
         mark_dominated([r for r in rows if r["point"] == point.name and r["status"] == "completed"])
     return rows
+
+
+def one_cost_card(rows) -> str:
+    """Costs alone on the GPU compare only when they are of one kind of card: the map's card is
+    the one most of them name (a cost written before cards were named counts as that card);
+    a cost on another card is demoted to a stand-in (`cost_measured` false), said on stderr.
+    Returns the map's card ('' when none is named)."""
+    named = [r["gpu_card"] for r in rows if r.get("cost_measured") and r.get("gpu_card")]
+    if not named:
+        return ""
+    card = max(sorted(set(named)), key=named.count)
+    for r in rows:
+        other = r.get("gpu_card")
+        if r.get("cost_measured") and other and other != card:
+            r["cost_measured"] = False
+            r["cost"] = r["seconds_per_strain"]
+            print(f"# {r['point']} {r['setting']}: its cost alone was measured on '{other}', the map's "
+                  f"costs on '{card}': used as a stand-in", file=sys.stderr)
+    return card
 
 
 def error_score(row, name):
@@ -627,7 +649,8 @@ def mark_dominated(rows) -> None:
 
 CSV_COLUMNS = (
     ["mode", "point", "shape", "phi", "tau", "knob", "setting", "overrides", "status", "threads", "strain",
-     "wall_seconds", "seconds_per_strain", "cpu_seconds_per_strain", "gpu_seconds_per_strain", "steps_per_strain",
+     "wall_seconds", "seconds_per_strain", "cpu_seconds_per_strain", "gpu_seconds_per_strain", "gpu_card",
+     "steps_per_strain",
      "cg_iterations_per_solve"]
     + [f"{n}_{s}" for n, _ in OBSERVABLES
        for s in ("mean", "err", "converged", "diff", "rel_diff", "comb_err", "verdict", "paired_err",

@@ -18,7 +18,8 @@
 #   POOL_WITH=FILE: other run folders (one per line, e.g. paper_size_sweeps.sh's PHASE=list) that
 #   run first in the same pool: one densus sweep per card (two processes time-slice it).
 #   COST_ONLY=1: no sweep, only the cost alone on the card of the finished settings that have
-#   none yet (about 5 s each): the runs' own wall times are those of a shared card.
+#   none yet (about 5 s each): the runs' own wall times are those of a shared card. Costs are
+#   measured only on a COST_CARD (default H200; ask for that kind of machine).
 set -u
 map=${MAP:-accuracy_full_cuda}
 work=runs/$map
@@ -65,14 +66,23 @@ while [ -z "${COST_ONLY:-}" ] && [ "$(left)" -gt 60 ]; do
 done
 # The cost of each finished setting on a card of its own (the runs above share it): ms per step
 # of bench_throughput from the run's own scene and start, alone, into cost_gpu.txt; accuracy.py
-# multiplies it by the run's steps per strain unit.
+# multiplies it by the run's steps per strain unit. The map's costs are of one kind of card
+# (COST_CARD, default H200: every cost so far, bench/ACCURACY.md), so that they compare: on another card the runs
+# go on (their observables do not depend on it) and the costs wait. The card's name follows the
+# figure on the line (accuracy.py reads the first word).
+card=$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1)
+case "$card" in
+  *"${COST_CARD:-H200}"*) cost_here=1 ;;
+  *) cost_here=; echo "# costs alone not measured: card '$card' is not COST_CARD=${COST_CARD:-H200}" >> "$out/map.log" ;;
+esac
 for s in "$work"/*/*/summary.json; do
+  [ -n "$cost_here" ] || break
   d=${s%/summary.json}
   [ "${d##*/}" != start ] && finished "$d" && [ ! -f "$d/cost_gpu.txt" ] || continue
   [ "$(left)" -gt 30 ] || break
   ms=$(timeout 60 "$B/bench_throughput" "$d/scene.toml" --threads 1 --warmup 20 --steps 200 \
        --no-phase-timing 2>/dev/null | awk -F'|' '/^\| *[0-9]/ {gsub(/ /, "", $3); print $3; exit}')
-  [ -n "$ms" ] && echo "$ms" > "$d/cost_gpu.txt"
+  [ -n "$ms" ] && echo "$ms $card" > "$d/cost_gpu.txt"
 done
 pack_state "$out/$map.tar.xz"
 bash "$(dirname "$0")/split_for_return.sh" "$out/$map.tar.xz"

@@ -78,6 +78,31 @@ class TestCostOfASharedCard(unittest.TestCase):
         # Its wall time on a shared card says what ran beside it, not what it costs.
         self.assertEqual(self.rows(acc, measured=False), {"reference": "", "dear": "", "cheap": ""})
 
+    def test_the_card_follows_the_cost_and_a_cost_on_another_card_is_a_stand_in(self):
+        acc = load_driver()
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "run"
+            summary = {"info": {"status": "completed"},
+                       "values": {"wall_seconds": 10.0, "strain": 5.0, "seconds_per_strain": 2.0,
+                                  "steps_per_strain": 2000.0, "cg_iterations_per_solve": 30.0}}
+            write_run(out, rng=np.random.default_rng(5), n_records=100, summary=summary)
+            (out / "cost_gpu.txt").write_text("1.5 NVIDIA H200\n")
+            row = acc.analyse_run(out, transient=1.0)
+            self.assertAlmostEqual(row["gpu_seconds_per_strain"], 3.0)  # 1.5 ms x 2000 steps
+            self.assertEqual(row["gpu_card"], "NVIDIA H200")
+            (out / "cost_gpu.txt").write_text("1.5\n")  # written before the card was named
+            self.assertEqual(acc.analyse_run(out, transient=1.0)["gpu_card"], "")
+
+        def row(setting, card, cost):
+            return {"point": "p", "setting": setting, "gpu_card": card, "cost": cost, "cost_measured": True,
+                    "seconds_per_strain": 99.0}
+        rows = [row("a", "NVIDIA H200", 1.0), row("b", "NVIDIA H200", 2.0), row("c", "NVIDIA H100", 3.0),
+                row("d", "", 4.0)]
+        self.assertEqual(acc.one_cost_card(rows), "NVIDIA H200")
+        self.assertEqual([r["cost_measured"] for r in rows], [True, True, False, True])
+        self.assertEqual([r["cost"] for r in rows], [1.0, 2.0, 99.0, 4.0])  # c: its shared-card wall time
+        self.assertEqual(acc.one_cost_card([row("a", "", 1.0)]), "")
+
 
 class TestKnobsOverAllPoints(unittest.TestCase):
     @staticmethod
