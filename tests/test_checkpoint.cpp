@@ -22,6 +22,8 @@
 #include <string>
 #include <thread>
 
+#include <nlohmann/json.hpp>
+
 #include "core/io/checkpoint.hpp"
 #include "core/io/configuration_io.hpp"
 #include "core/scene.hpp"
@@ -209,6 +211,8 @@ TEST_F(CheckpointTest, FileRoundTripIsExact) {
   c.strainDirected = -1.0 / 3.0;
   c.reversalStrain = 2.5e-17;
   c.oscillation = {17, 0.5, -1e-300, 3, 4, 5, 6, 7, 1.0 / 7.0};
+  c.totals.wallSeconds = 10.75;
+  c.totals.wallSecondsByBackend = {{"cpu", 3.5}, {"cuda", 7.25}};
   const std::string path = (dir_ / "c.bin").string();
   writeCheckpoint(path, c);
   const Checkpoint r = readCheckpoint(path);
@@ -240,6 +244,8 @@ TEST_F(CheckpointTest, FileRoundTripIsExact) {
   EXPECT_EQ(r.nextCheckpoint, 13.5);
   EXPECT_EQ(r.totals.cgIterations, 777);
   EXPECT_EQ(r.totals.lastGammaDot, -0.25);
+  EXPECT_EQ(r.totals.wallSeconds, 10.75);
+  EXPECT_EQ(r.totals.wallSecondsByBackend, c.totals.wallSecondsByBackend);
   EXPECT_EQ(r.timeStep.smallSteps, 17);
   EXPECT_EQ(r.counters.phases.at("cg").calls, 10);
   EXPECT_EQ(r.counters.storage_bytes.at("contact"), 4096);
@@ -249,6 +255,54 @@ TEST_F(CheckpointTest, FileRoundTripIsExact) {
   int files = 0;
   for (const auto& e : fs::directory_iterator(dir_)) files += e.path().filename() == "c.bin" ? 0 : 1;
   EXPECT_EQ(files, 0);
+}
+
+// A checkpoint of the previous format (tests/data/checkpoint_version3.bin, written by densus
+// 0.1.0 before the wall time was split by backend, from sampleState()) still reads: the runs
+// parked in bench/data are such files.
+TEST_F(CheckpointTest, AVersion3CheckpointStillReadsWithItsWallTimeOnNoBackend) {
+  const Checkpoint r = readCheckpoint(DENSUS_SOURCE_DIR "/tests/data/checkpoint_version3.bin");
+  const SimulationState s = sampleState();
+  EXPECT_EQ(r.reason, "interval");
+  EXPECT_EQ(r.state.step, s.step);
+  EXPECT_EQ(r.state.time, s.time);
+  EXPECT_EQ(r.state.box.shift, s.box.shift);
+  ASSERT_EQ(r.state.position.size(), 3u);
+  EXPECT_EQ(r.state.position[2].z, 9.5);
+  EXPECT_EQ(r.state.velocity[2].ang.z, 1e-300);
+  ASSERT_EQ(r.state.bonds.size(), 1u);
+  EXPECT_EQ(r.state.bonds[0].xiT.z, 0.03);
+  EXPECT_EQ(r.totals.wallSeconds, 42.5);
+  EXPECT_EQ(r.totals.outputSeconds, 1.25);
+  EXPECT_EQ(r.totals.lastGammaDot, -0.25);
+  EXPECT_TRUE(r.totals.wallSecondsByBackend.empty());
+}
+
+// A run resumed on another backend says in summary.json what each backend spent: the stretch
+// before the checkpoint on its own backend's account ("cuda" here, written into the checkpoint
+// as a run on the card would have: CI has no card), what an older checkpoint carried on none,
+// the resumed stretch on the CPU's; together the run's wall time.
+TEST_F(CheckpointTest, TheWallTimeIsSplitByBackendAcrossAResume) {
+  const std::string sc = scene();
+  const fs::path b = dir_ / "b";
+  ASSERT_EQ(stoppedAfterRecords(sc, b, 5), 4) << readBytes(dir_ / "b.log");
+  const std::string path = (b / kCheckpointFile).string();
+  Checkpoint c = readCheckpoint(path);
+  ASSERT_GT(c.totals.wallSeconds, 0);
+  ASSERT_EQ(c.totals.wallSecondsByBackend.size(), 1u);
+  EXPECT_EQ(c.totals.wallSecondsByBackend.at("cpu"), c.totals.wallSeconds);
+  const double before = c.totals.wallSeconds;
+  c.totals.wallSeconds = before + 100.0;              // 100 s of an older checkpoint's stretch
+  c.totals.wallSecondsByBackend = {{"cuda", before}};  // and the run's own stretch on the card
+  writeCheckpoint(path, c);
+  const Result resumed = cli("run --resume " + b.string() + " --threads 1 --backend cpu");
+  ASSERT_EQ(resumed.code, 0) << resumed.output;
+  const auto s = nlohmann::json::parse(readBytes(b / "summary.json"))["values"];
+  EXPECT_NEAR(s["wall_seconds_cuda"].get<double>(), before, 1e-9 * before);
+  EXPECT_NEAR(s["wall_seconds_unattributed"].get<double>(), 100.0, 1e-9);
+  const double cpu = s["wall_seconds_cpu"].get<double>();
+  EXPECT_GT(cpu, 0);
+  EXPECT_NEAR(before + 100.0 + cpu, s["wall_seconds"].get<double>(), 1e-9);
 }
 
 TEST_F(CheckpointTest, TruncatedCorruptedAndForeignFilesAreInputErrors) {

@@ -282,7 +282,9 @@ Checkpoint Run::snapshot(const char* reason) {
   c.nextFrame = nextFrame_;
   c.nextCheckpoint = nextCheckpoint_;
   c.totals = totals_;
-  c.totals.wallSeconds += wallClock() - segmentStart_;
+  const double segment = wallClock() - segmentStart_;  // read once: the totals must agree
+  c.totals.wallSeconds += segment;
+  c.totals.wallSecondsByBackend[backend_->name()] += segment;
   c.timeStep = stepper_->timeStepState();
   c.counters = backend_->counters();
   c.strainTraversed = strainTraversed_;
@@ -334,9 +336,20 @@ void writeOutput(const Write& write) {
 
 void Run::writeRunSummary(const std::string& status, const std::string& failure) {
   RunSummary summary = backend_->counters();
-  const double wall = totals_.wallSeconds + (wallClock() - segmentStart_);
+  const double segment = wallClock() - segmentStart_;  // read once: the totals must agree
+  const double wall = totals_.wallSeconds + segment;
   summary.phases["output"].seconds += totals_.outputSeconds;
   summary.values["wall_seconds"] = wall;
+  // Each backend's share (a run resumed on another says what each spent); what a checkpoint
+  // older than the split carried is on no backend's account.
+  std::map<std::string, double> byBackend = totals_.wallSecondsByBackend;
+  byBackend[backend_->name()] += segment;
+  double attributed = 0;
+  for (const auto& [backend, seconds] : byBackend) {
+    summary.values["wall_seconds_" + backend] = seconds;
+    attributed += seconds;
+  }
+  if (wall - attributed > 1e-6 * wall) summary.values["wall_seconds_unattributed"] = wall - attributed;
   summary.values["steps"] = static_cast<double>(state_.step);
   summary.values["strain"] = state_.strain;
   summary.values["time"] = state_.time;

@@ -20,9 +20,10 @@ namespace {
 // Numbers are raw little-endian IEEE 754 / two's complement, as the host (x86-64, aarch64) has
 // them; the reader checks a byte-order marker.
 constexpr char kMagic[8] = {'D', 'E', 'N', 'S', 'U', 'S', 'C', 'K'};
-constexpr std::uint32_t kVersion = 3;  // 2: FNV-1a proper, strain traversed at the end;
+constexpr std::uint32_t kVersion = 4;  // 2: FNV-1a proper, strain traversed at the end;
                                        // 3: jamming marks, the directed strain, the reversal
-                                       // strain, the oscillation (then optional rolling stretches)
+                                       // strain, the oscillation (then optional rolling stretches);
+                                       // 4: the wall time per backend, after the output time
 constexpr std::uint32_t kOldestVersion = 1;
 constexpr std::uint64_t kFnvOffsetBasis = 14695981039346656037ull;
 constexpr std::uint64_t kVersion1OffsetBasis = 1469598103934665603ull;
@@ -166,6 +167,11 @@ void writeCheckpoint(const std::string& path, const Checkpoint& c) {
   w.put(t.relaxationIterations);
   w.put(t.wallSeconds);
   w.put(t.outputSeconds);
+  w.put<std::uint64_t>(t.wallSecondsByBackend.size());
+  for (const auto& [backend, seconds] : t.wallSecondsByBackend) {
+    w.putString(backend);
+    w.put(seconds);
+  }
   w.put(t.lastGammaDot);
   w.put(c.timeStep.typical);
   w.put(c.timeStep.smallSteps);
@@ -287,6 +293,13 @@ Checkpoint readCheckpoint(const std::string& path) {
   t.relaxationIterations = r.get<double>();
   t.wallSeconds = r.get<double>();
   t.outputSeconds = r.get<double>();
+  if (version >= 4) {
+    const auto backends = r.getCount(16);  // a handful of backend names, never more
+    for (std::uint64_t k = 0; k < backends; ++k) {
+      const std::string backend = r.getString();
+      t.wallSecondsByBackend[backend] = r.getFinite();
+    }
+  }
   t.lastGammaDot = r.get<double>();
   c.timeStep.typical = r.get<double>();
   c.timeStep.smallSteps = r.get<std::int64_t>();

@@ -2,6 +2,7 @@
 // Checkpoints (docs/output.md, "checkpoint.bin"): everything a run needs to continue, in one
 // binary file written atomically (temporary file in the same directory, fsync, rename).
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -17,6 +18,9 @@ struct RunTotals {
   double recordResidual = 0, worstResidual = 0, maxStepIterations = 0;
   double relaxationIterations = 0;
   double wallSeconds = 0, outputSeconds = 0;  // spent before this checkpoint (all segments)
+  // The same wall time per backend ("cpu", "cuda"): a run resumed on another backend says what
+  // each spent. From version 4; a version-3 checkpoint's time is on no backend's account.
+  std::map<std::string, double> wallSecondsByBackend;
   double lastGammaDot = 0;                     // shear rate of the last step (final frame)
 };
 
