@@ -352,13 +352,17 @@ densus::Checkpoint sampleCheckpoint() {
   c.state.radius = {1, 1.4};
   c.state.partner = {-1, -1};
   c.strainTraversed = 0.75;
+  c.totals.wallSeconds = 2.5;
+  c.totals.wallSecondsByBackend = {{"cpu", 2.5}};
+  c.totals.lastGammaDot = 0.5;
   return c;
 }
 }  // namespace
 
 TEST_F(FaultInjection, CheckpointHashIsFnv1aAndVersionOneFilesStillLoad) {
   const fs::path path = dir_ / "c.bin";
-  densus::writeCheckpoint(path.string(), sampleCheckpoint());
+  const densus::Checkpoint sample = sampleCheckpoint();
+  densus::writeCheckpoint(path.string(), sample);
   const std::string bytes = readText(path);
   constexpr std::size_t header = 8 + 4 + 4 + 8;
   std::uint32_t version;
@@ -366,28 +370,51 @@ TEST_F(FaultInjection, CheckpointHashIsFnv1aAndVersionOneFilesStillLoad) {
   std::memcpy(&version, bytes.data() + 8, 4);
   std::memcpy(&length, bytes.data() + 16, 8);
   std::memcpy(&stored, bytes.data() + header + length, 8);
-  EXPECT_EQ(version, 3u);
+  EXPECT_EQ(version, 4u);
   EXPECT_EQ(stored, fnv1aWithBasis(bytes.substr(header, length), 14695981039346656037ull)) << "FNV-1a 64";
-  EXPECT_EQ(densus::readCheckpoint(path.string()).strainTraversed, 0.75);
+  const densus::Checkpoint four = densus::readCheckpoint(path.string());
+  EXPECT_EQ(four.strainTraversed, 0.75);
+  ASSERT_EQ(four.totals.wallSecondsByBackend.size(), 1u);
+  EXPECT_EQ(four.totals.wallSecondsByBackend.at("cpu"), 2.5);
+
+  // The same checkpoint as an older version wrote it: that version, its payload, its hash.
+  auto written = [&](const std::string& name, std::uint32_t v, const std::string& payload, std::uint64_t basis) {
+    std::string file = bytes.substr(0, header) + payload;
+    const std::uint64_t n = payload.size(), hash = fnv1aWithBasis(payload, basis);
+    std::memcpy(file.data() + 8, &v, 4);
+    std::memcpy(file.data() + 16, &n, 8);
+    file.append(reinterpret_cast<const char*>(&hash), 8);
+    const fs::path p = dir_ / name;
+    std::ofstream(p, std::ios::binary) << file;
+    return p;
+  };
+  // Version 4 put the wall time per backend after the output seconds: its count, then per
+  // backend the name (a string) and the seconds; version 3 lacks that block. It starts after
+  // the three strings, the step, 4 floats, the stage, 3 floats, 3 integers and 6 floats.
+  const std::size_t block = 3 * 8 + sample.reason.size() + sample.sceneToml.size() + sample.scenePath.size() +
+                            8 + 4 * 8 + 8 + 3 * 8 + 3 * 8 + 6 * 8;
+  const std::size_t blockBytes = 8 + (8 + 3) + 8;  // one backend, "cpu"
+  std::uint64_t backends;
+  std::memcpy(&backends, bytes.data() + header + block, 8);
+  ASSERT_EQ(backends, 1u) << "the per-backend block is not where the format puts it";
+  const std::string payload4 = bytes.substr(header, length);
+  const std::string payload3 = payload4.substr(0, block) + payload4.substr(block + blockBytes);
+  {
+    const densus::Checkpoint loaded = densus::readCheckpoint(written("three.bin", 3, payload3, 14695981039346656037ull).string());
+    EXPECT_TRUE(loaded.totals.wallSecondsByBackend.empty()) << "version 3: no backend's account";
+    EXPECT_EQ(loaded.totals.wallSeconds, 2.5);
+    EXPECT_EQ(loaded.totals.lastGammaDot, 0.5);
+    EXPECT_EQ(loaded.strainTraversed, 0.75);
+  }
   // Version 3 ends with the jamming marks (their count, 0 here), the directed strain, the
   // reversal strain and the oscillation's state (none: its count 0), 32 bytes that versions 1
   // and 2 lack.
   constexpr std::size_t version3Tail = 8 + 8 + 8 + 8;
 
-  // The same checkpoint as version 2 wrote it: no jamming marks, and its stress control had no
-  // reversals.
+  // As version 2 wrote it: no jamming marks, and its stress control had no reversals.
   {
-    std::string payload = bytes.substr(header, length - version3Tail);
-    std::string two = bytes.substr(0, header) + payload;
-    const std::uint32_t v2 = 2;
-    const std::uint64_t length2 = payload.size();
-    std::memcpy(two.data() + 8, &v2, 4);
-    std::memcpy(two.data() + 16, &length2, 8);
-    const std::uint64_t hash2 = fnv1aWithBasis(payload, 14695981039346656037ull);
-    two.append(reinterpret_cast<const char*>(&hash2), 8);
-    const fs::path twoPath = dir_ / "two.bin";
-    std::ofstream(twoPath, std::ios::binary) << two;
-    const densus::Checkpoint loaded = densus::readCheckpoint(twoPath.string());
+    const std::string payload = payload3.substr(0, payload3.size() - version3Tail);
+    const densus::Checkpoint loaded = densus::readCheckpoint(written("two.bin", 2, payload, 14695981039346656037ull).string());
     EXPECT_EQ(loaded.strainTraversed, 0.75);
     EXPECT_TRUE(loaded.jamming.time.empty());
     EXPECT_EQ(loaded.strainDirected, loaded.state.strain) << "version 2: the directed strain is the strain";
@@ -395,22 +422,14 @@ TEST_F(FaultInjection, CheckpointHashIsFnv1aAndVersionOneFilesStillLoad) {
     EXPECT_TRUE(loaded.oscillation.empty());
   }
 
-  // The same checkpoint as version 1 wrote it: no strain traversed, the old basis.
-  std::string payload = bytes.substr(header, length - version3Tail - 8);
-  std::string old = bytes.substr(0, header) + payload;
-  const std::uint32_t one = 1;
-  const std::uint64_t oldLength = payload.size();
-  std::memcpy(old.data() + 8, &one, 4);
-  std::memcpy(old.data() + 16, &oldLength, 8);
-  const std::uint64_t oldHash = fnv1aWithBasis(payload, 1469598103934665603ull);
-  old.append(reinterpret_cast<const char*>(&oldHash), 8);
-  const fs::path oldPath = dir_ / "old.bin";
-  std::ofstream(oldPath, std::ios::binary) << old;
+  // As version 1 wrote it: no strain traversed, the old basis.
+  const std::string payload = payload3.substr(0, payload3.size() - version3Tail - 8);
+  const fs::path oldPath = written("old.bin", 1, payload, 1469598103934665603ull);
   const densus::Checkpoint loaded = densus::readCheckpoint(oldPath.string());
   EXPECT_EQ(loaded.state.strain, 0.25);
   EXPECT_EQ(loaded.strainTraversed, 0.25) << "version 1: the strain traversed is |strain|";
   // A version-1 file hashed with the proper basis is corrupted (hashes are not mixed up).
-  std::string mixed = old;
+  std::string mixed = readText(oldPath);
   const std::uint64_t wrong = fnv1aWithBasis(payload, 14695981039346656037ull);
   std::memcpy(mixed.data() + mixed.size() - 8, &wrong, 8);
   std::ofstream(oldPath, std::ios::binary | std::ios::trunc) << mixed;
