@@ -760,6 +760,35 @@ KNOB_STYLE = {
 }
 
 
+def spread_labels(ax, items, fontsize: float = 5.5, tries: int = 12) -> None:
+    """Each (x, y, text) labelled to the right of its point, moved up or down by whole label
+    heights just enough not to cover a label placed before it (greedy, from the top; the
+    labels' extents as the renderer draws them); a thin line joins a moved label to its point.
+    Settings of one point crowd at similar cost and error, where labels at a fixed offset are
+    unreadable."""
+    renderer = ax.figure.canvas.get_renderer()
+    step = 1.3 * fontsize  # points
+    placed = []
+    order = sorted(items, key=lambda i: tuple(-v for v in ax.transData.transform((i[0], i[1]))[::-1]))
+    for x, y, text in order:
+        note = ax.annotate(text, (x, y), xytext=(3, 0), textcoords="offset points", fontsize=fontsize,
+                           va="center")
+        for dy in [0.0] + [sign * k * step for k in range(1, tries + 1) for sign in (1, -1)]:
+            note.xyann = (3, dy)
+            box = note.get_window_extent(renderer)
+            if not any(box.overlaps(b) for b in placed):
+                break
+        else:
+            dy = 0.0  # nowhere free within reach: beside the point
+            note.xyann = (3, 0)
+            box = note.get_window_extent(renderer)
+        placed.append(box)
+        if dy:  # drawn again with its leader line (an annotation takes its arrow when made)
+            note.remove()
+            ax.annotate(text, (x, y), xytext=(3, dy), textcoords="offset points", fontsize=fontsize,
+                        va="center", arrowprops=dict(arrowstyle="-", lw=0.3, color="0.55", shrinkA=0, shrinkB=2))
+
+
 def plot_pareto(rows, figures: Path, mode: str, cost_label: str) -> list:
     import matplotlib
 
@@ -773,7 +802,8 @@ def plot_pareto(rows, figures: Path, mode: str, cost_label: str) -> list:
         names = [(n, t) for n, t in OBSERVABLES if any(f"{n}_diff" in r for r in pr)]
         if not names:
             continue
-        fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.8), squeeze=False)
+        fig, axes = plt.subplots(1, len(names), figsize=(5.2 * len(names), 4.6), squeeze=False)
+        labels = {}
         for ax, (n, title) in zip(axes[0], names):
             ref = next((r for r in pr if r["setting"] == "reference"), None)
             # A log axis from a floor of a tenth of the reference's error bar: |differences|
@@ -788,8 +818,7 @@ def plot_pareto(rows, figures: Path, mode: str, cost_label: str) -> list:
                 ax.errorbar(r["cost"], rel, yerr=[[min(err, rel - floor)], [err]], fmt=marker, color=color,
                             mfc=color if r[f"{n}_verdict"] == "effect" else "white", ms=6, capsize=2, lw=0.8)
                 label = r["setting"] if r.get("cost_measured", True) else f"({r['setting']})"
-                ax.annotate(label, (r["cost"], rel), fontsize=5.5, xytext=(3, 2),
-                            textcoords="offset points")
+                labels.setdefault(ax, []).append((r["cost"], rel, label))
             # Pareto front over (time, |difference|), non-dominated settings.
             pts = sorted((r["cost"], max(abs(r[f"{n}_diff"]), floor)) for r in pr
                          if f"{n}_diff" in r and r["setting"] != "reference")
@@ -817,8 +846,10 @@ def plot_pareto(rows, figures: Path, mode: str, cost_label: str) -> list:
                      "dashed: reference cost; |differences| below a tenth of the reference's error bar "
                      "on the axis' floor", fontsize=7.5)
         fig.tight_layout(rect=(0, 0.08, 1, 0.95))
+        for ax, items in labels.items():  # after the layout: the axes' final size places them
+            spread_labels(ax, items)
         path = figures / f"accuracy_{mode}_{point}.png"
-        fig.savefig(path, dpi=110)
+        fig.savefig(path, dpi=130)
         plt.close(fig)
         written.append(path)
     return written

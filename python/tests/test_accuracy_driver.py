@@ -314,3 +314,38 @@ class TestWhatTheMapStillNeeds(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class TestParetoLabels(unittest.TestCase):
+    def test_labels_of_crowded_settings_do_not_cover_each_other(self):
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        acc = load_driver()
+        fig, ax = plt.subplots(figsize=(4, 3))
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlim(1, 100)
+        ax.set_ylim(0.1, 10)
+        # Six settings at one cost and error, three more nearby, one far away.
+        items = [(10.0, 1.0, f"(tol=1e-0{k})") for k in range(3, 9)]
+        items += [(10.5, 1.05, "eps=0.005"), (11.0, 0.95, "h_lub=0.05"), (9.8, 1.02, "baseline"), (50.0, 5.0, "far")]
+        acc.spread_labels(ax, items)
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        texts = [t for t in ax.texts]
+        self.assertEqual(sorted(t.get_text() for t in texts), sorted(text for _, _, text in items))
+        from matplotlib.text import Text
+
+        boxes = [Text.get_window_extent(t, renderer) for t in texts]  # the text, not its leader line
+        for i in range(len(boxes)):
+            for j in range(i + 1, len(boxes)):
+                overlap_x = min(boxes[i].x1, boxes[j].x1) - max(boxes[i].x0, boxes[j].x0)
+                overlap_y = min(boxes[i].y1, boxes[j].y1) - max(boxes[i].y0, boxes[j].y0)
+                self.assertFalse(overlap_x > 0.5 and overlap_y > 0.5,
+                                 f"{texts[i].get_text()} covers {texts[j].get_text()}")
+        far = next(t for t in texts if t.get_text() == "far")
+        self.assertIsNone(far.arrow_patch)  # alone: beside its point, no leader line
+        plt.close(fig)
