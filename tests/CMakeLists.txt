@@ -30,6 +30,11 @@ if(DENSUS_PYTHON)
            COMMAND ${DENSUS_PYTHON} -m unittest discover -s tests
            WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}/python)
   set_tests_properties(python_analysis PROPERTIES ENVIRONMENT "MPLBACKEND=Agg" TIMEOUT 900)
+  # The default scene before and after new defaults (bench/defaults_before_after.py), tiny.
+  add_test(NAME defaults_before_after
+           COMMAND ${DENSUS_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/bench_scripts/defaults_before_after_test.py
+                   $<TARGET_FILE:densus>)
+  set_tests_properties(defaults_before_after PROPERTIES TIMEOUT 300)
 endif()
 
 # The Slurm job array on a real one-node cluster on localhost (needs root and Debian's slurm-wlm

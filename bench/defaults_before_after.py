@@ -1,0 +1,159 @@
+#!/usr/bin/env python3
+"""The default scene before and after new defaults: one run with the defaults the accuracy map
+started from (bench/accuracy.py BASELINE, given explicitly, so that the run means the same once
+the scene files have moved), one with the scene as it is plus the new values not yet in it
+(--after), on one backend; then their cost per strain unit and their rheology side by side, each
+difference against its combined error bar (blocking, python/densus_analysis).
+
+Usage: /usr/bin/python3 bench/defaults_before_after.py OUT [--backend cpu|cuda] [--threads 2]
+         [--scene scenes/default.toml] [--set KEY=VALUE ...] [--after KEY=VALUE ...]
+         [--transient 1] [--densus build/densus] [--force]
+Writes OUT/before, OUT/after (the runs) and OUT/before_after.md (the table, also printed).
+Exit 0 once both runs have finished and the table is written (its last line says whether the
+rheology agrees), 2 for bad input (nothing run), 1 if a run failed.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "python"))
+sys.path.insert(0, str(ROOT / "bench"))
+
+OBSERVABLES = [("eta_r", "η_r"), ("N1_eta", "N1/(η_f γ̇)"), ("N2_eta", "N2/(η_f γ̇)"), ("mu_M", "μ_M")]
+SIGNIFICANCE = 2.0  # combined error bars: a larger difference is called one
+
+
+def key_values(items, field: str) -> dict:
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"{field}: '{item}' is not KEY=VALUE (e.g. solver.tolerance=1e-4)")
+        out[key] = value
+    return out
+
+
+def before_sets(shape: str) -> dict:
+    """The map's baseline as explicit fields (dimer fields only for a dimer scene)."""
+    import accuracy
+
+    return {k: accuracy.toml_value(v) for k, v in accuracy.BASELINE.items()
+            if shape == "dimer" or k not in accuracy.DIMER_KEYS}
+
+
+def scene_shape(scene: Path) -> str:
+    import tomllib
+
+    with scene.open("rb") as f:
+        return tomllib.load(f).get("particles", {}).get("shape", "sphere")
+
+
+def run(args, name: str, sets: dict) -> Path:
+    out = Path(args.out) / name
+    argv = [args.densus, "run", str(args.scene), "--out", str(out), "--backend", args.backend,
+            "--threads", str(args.threads)]
+    for k, v in sets.items():
+        argv += ["--set", f"{k}={v}"]
+    if args.force:
+        argv.append("--force")
+    print("#", " ".join(argv), flush=True)
+    done = subprocess.run(argv)
+    if done.returncode != 0:
+        raise RuntimeError(f"the {name} run ended with exit code {done.returncode} (its log: {out}/run.log)")
+    return out
+
+
+def measure(run_dir: Path, transient: float) -> dict:
+    from densus_analysis.reader import load_run
+    from densus_analysis.statistics import describe, steady_mask
+
+    r = load_run(run_dir)
+    mask = steady_mask(r.strain, transient)
+    values = json.loads((run_dir / "summary.json").read_text())["values"]
+    row = {"seconds_per_strain": values["seconds_per_strain"], "steps_per_strain": values["steps_per_strain"],
+           "cg_iterations_per_solve": values["cg_iterations_per_solve"]}
+    for name, _ in OBSERVABLES:
+        s = describe(r.observables[name][mask])
+        row[name] = (s.mean, s.err)
+    return row
+
+
+def table(before: dict, after: dict, header: str) -> tuple[list, bool]:
+    lines = [header, "", "| | s per strain | steps per strain | CG it. per solve | "
+             + " | ".join(f"⟨{t}⟩" for _, t in OBSERVABLES) + " |", "|---" * (4 + len(OBSERVABLES)) + "|"]
+    for label, r in (("before", before), ("after", after)):
+        lines.append(f"| {label} | {r['seconds_per_strain']:.4g} | {r['steps_per_strain']:.0f} | "
+                     f"{r['cg_iterations_per_solve']:.1f} | "
+                     + " | ".join(f"{r[n][0]:.4g} ± {r[n][1]:.2g}" for n, _ in OBSERVABLES) + " |")
+    agree = True
+    cells = []
+    for n, _ in OBSERVABLES:
+        d = after[n][0] - before[n][0]
+        comb = math.hypot(after[n][1], before[n][1])
+        within = abs(d) <= SIGNIFICANCE * comb
+        agree = agree and within
+        cells.append(f"{d:+.3g} ± {comb:.2g}" + ("" if within else " **differs**"))
+    ratio = after["seconds_per_strain"] / before["seconds_per_strain"]
+    lines.append(f"| after − before | ×{ratio:.3g} | ×{after['steps_per_strain'] / before['steps_per_strain']:.3g} | "
+                 f"×{after['cg_iterations_per_solve'] / max(before['cg_iterations_per_solve'], 1e-300):.3g} | "
+                 + " | ".join(cells) + " |")
+    lines += ["", f"Cost after / before: {ratio:.3g} (wall time per strain unit, each run alone). Rheology: "
+              + ("every difference within " if agree else "a difference beyond ")
+              + f"{SIGNIFICANCE:g} combined error bars."]
+    return lines, agree
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("out")
+    p.add_argument("--backend", default="cpu", choices=["cpu", "cuda"])
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--scene", type=Path, default=ROOT / "scenes" / "default.toml")
+    p.add_argument("--set", nargs="*", default=[], dest="common", help="fields of both runs")
+    p.add_argument("--after", nargs="*", default=[], help="the new defaults not yet in the scene")
+    p.add_argument("--transient", type=float, default=1.0, help="strain discarded at the start")
+    p.add_argument("--densus", default=str(ROOT / "build" / "densus"))
+    p.add_argument("--force", action="store_true", help="replace OUT/before and OUT/after")
+    args = p.parse_args(argv)
+    try:
+        common = key_values(args.common, "--set")
+        after = key_values(args.after, "--after")
+        if not args.scene.is_file():
+            raise ValueError(f"--scene: {args.scene}: no such file")
+        if args.threads < 1:
+            raise ValueError(f"--threads: {args.threads}: at least 1")
+        if not args.transient >= 0:
+            raise ValueError(f"--transient: {args.transient}: a strain of at least 0")
+        for name in ("before", "after", "before_after.md"):
+            if (Path(args.out) / name).exists() and not args.force:
+                raise ValueError(f"{Path(args.out) / name} exists (--force replaces it)")
+    except ValueError as e:
+        print(f"defaults_before_after.py: error: {e}", file=sys.stderr)
+        return 2
+    before = {**before_sets(scene_shape(args.scene)), **common}
+    try:
+        dirs = {"before": run(args, "before", before), "after": run(args, "after", {**common, **after})}
+    except RuntimeError as e:
+        print(f"defaults_before_after.py: {e}", file=sys.stderr)
+        return 1
+    rows = {k: measure(d, args.transient) for k, d in dirs.items()}
+    header = (f"Default scene `{args.scene.relative_to(ROOT) if args.scene.is_relative_to(ROOT) else args.scene}`, "
+              f"backend {args.backend} ({args.threads} thread(s)), first {args.transient:g} strain units "
+              f"discarded. Before: " + " ".join(f"{k}={v}" for k, v in before.items())
+              + ". After: the scene" + (" with " + " ".join(f"{k}={v}" for k, v in {**common, **after}.items())
+                                        if common or after else "") + ".")
+    lines, _ = table(rows["before"], rows["after"], header)
+    text = "\n".join(lines) + "\n"
+    (Path(args.out) / "before_after.md").write_text(text)
+    print(text, end="")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
