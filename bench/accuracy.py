@@ -1006,6 +1006,63 @@ def reference_offsets(rows, min_settings: int = 5) -> list:
     return out
 
 
+# What the map is to resolve (the issue it answers): an effect of 3 % in eta_r and of 0.02 in lambda1.
+RESOLVE = {"eta_r": ("relative", 0.03), "lambda1": ("absolute", 0.02)}
+
+
+def resolution(rows, strain: float, transient: float) -> list:
+    """Per point and RESOLVE observable: the smallest difference the map calls an effect,
+    SIGNIFICANCE times the median over the compared settings of the combined error bar and of
+    the paired one, against the target; and the strain per run at which the combined error
+    would reach it (the measured strain, past `transient`, grows by (error / target)^2: error
+    bars shrink as 1/sqrt(strain) once past the correlation strain; every setting and the
+    reference alike)."""
+    ref = {r["point"]: r for r in rows if r["setting"] == "reference" and r["status"] == "completed"}
+    out = []
+    for point, rr in ref.items():
+        for n, (kind, target) in RESOLVE.items():
+            if f"{n}_mean" not in rr:
+                continue
+            pr = [r for r in rows if r["point"] == point and r["setting"] != "reference"
+                  and r["status"] == "completed" and f"{n}_comb_err" in r]
+            if not pr:
+                continue
+            scale = abs(rr[f"{n}_mean"]) if kind == "relative" else 1.0
+            comb = SIGNIFICANCE * float(np.median([r[f"{n}_comb_err"] for r in pr])) / scale
+            paired = [r[f"{n}_paired_err"] for r in pr if r[f"{n}_paired_err"] == r[f"{n}_paired_err"]]
+            pair = SIGNIFICANCE * float(np.median(paired)) / scale if paired else float("nan")
+            out.append({"point": point, "observable": n, "kind": kind, "target": target, "settings": len(pr),
+                        "combined": comb, "paired": pair, "by_combined": comb <= target,
+                        "by_paired": pair <= target,
+                        "strain_for_target": transient + (strain - transient) * (comb / target) ** 2})
+    return out
+
+
+def resolution_markdown(rows, strain: float, transient: float) -> list:
+    res = resolution(rows, strain, transient)
+    if not res:
+        return []
+    titles = dict(OBSERVABLES)
+
+    def size(r, v):
+        return f"{100 * v:.2g} %" if r["kind"] == "relative" else f"{v:.2g}"
+
+    out = ["#### What the map resolves", "",
+           f"The smallest difference called an effect at each point: {SIGNIFICANCE:g} × the median over the "
+           "compared settings of the combined error bar (and of the paired one), against what the map is "
+           "to resolve (3 % of ⟨η_r⟩, 0.02 in ⟨λ1⟩); and the strain per run (every setting and the "
+           f"reference; now {strain:g}, the first {transient:g} discarded) at which the combined error bar "
+           "would reach it, error bars shrinking as 1/√(measured strain).", "",
+           "| point | observable | settings | smallest effect (combined) | (paired) | target | resolved by | "
+           "strain per run for the target (combined) |", "|---|---|---|---|---|---|---|---|"]
+    for r in res:
+        by = ("combined" if r["by_combined"] else "paired only" if r["by_paired"] else "**neither**")
+        out.append(f"| {r['point']} | {titles[r['observable']]} | {r['settings']} | {size(r, r['combined'])} | "
+                   f"{size(r, r['paired']) if r['paired'] == r['paired'] else '–'} | {size(r, r['target'])} | {by} | "
+                   f"{r['strain_for_target']:.3g} |")
+    return out + [""]
+
+
 def reference_offsets_markdown(rows) -> list:
     titles = dict(OBSERVABLES)
     flagged = [o for o in reference_offsets(rows) if o["offset"]]
@@ -1148,6 +1205,7 @@ def markdown(rows, vel_table, plan: Plan, header: str, left: list | None = None,
     out = [header, ""]
     out += knob_markdown(rows)
     if any(r["knob"] in CHOSEN_KNOBS for r in rows):
+        out += resolution_markdown(rows, plan.strain, plan.transient)
         out += reference_offsets_markdown(rows)
         out += candidate_markdown(rows, candidate)
     if left:

@@ -349,3 +349,26 @@ class TestParetoLabels(unittest.TestCase):
         far = next(t for t in texts if t.get_text() == "far")
         self.assertIsNone(far.arrow_patch)  # alone: beside its point, no leader line
         plt.close(fig)
+
+
+class TestResolution(unittest.TestCase):
+    def test_the_smallest_effect_against_the_target_and_the_strain_that_would_reach_it(self):
+        acc = load_driver()
+
+        def row(point, setting, comb, paired, mean=100.0):
+            return {"point": point, "setting": setting, "status": "completed", "eta_r_mean": mean,
+                    "eta_r_comb_err": comb, "eta_r_paired_err": paired}
+        rows = [row("a", "reference", 0.0, 0.0), row("a", "s1", 1.0, 0.2), row("a", "s2", 1.0, 0.2),
+                row("a", "s3", 5.0, 0.4),  # median combined 1.0: 2 % of 100 is resolved
+                row("b", "reference", 0.0, 0.0, mean=50.0), row("b", "s1", 3.0, 0.5), row("b", "s2", 3.0, 1.0)]
+        res = {r["point"]: r for r in acc.resolution(rows, strain=10.0, transient=1.0)}
+        self.assertAlmostEqual(res["a"]["combined"], 0.02)
+        self.assertAlmostEqual(res["a"]["paired"], 0.004)
+        self.assertTrue(res["a"]["by_combined"])
+        # b: 2 x 3 / 50 = 12 %, four times the 3 % target: 16 times the 9 measured strain units.
+        self.assertAlmostEqual(res["b"]["combined"], 0.12)
+        self.assertFalse(res["b"]["by_combined"])
+        self.assertAlmostEqual(res["b"]["paired"], 2 * 0.75 / 50)
+        self.assertTrue(res["b"]["by_paired"])
+        self.assertAlmostEqual(res["b"]["strain_for_target"], 1.0 + 9.0 * 16)
+        self.assertNotIn("lambda1", {r["observable"] for r in acc.resolution(rows, 10.0, 1.0)})
