@@ -126,6 +126,10 @@ class Plan:
     points: list
     velocity_tolerances: list
     velocity_samples: int
+    # Independent starts per point (point name -> count; 1 where absent): replica k preshears on
+    # from replica k-1's start, and every setting runs again from it. Where one start's strain
+    # does not resolve what the map is to resolve ("What the map resolves").
+    replicas: dict = field(default_factory=dict)
 
 
 def make_plan(mode: str) -> Plan:
@@ -147,6 +151,10 @@ def make_plan(mode: str) -> Plan:
             points=list(FULL_POINTS),
             velocity_tolerances=[1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-10],
             velocity_samples=10,
+            # From "What the map resolves" after one start: where 2 combined error bars of eta_r
+            # exceeded 3 % (bench/ACCURACY.md), the replicas that bring them under it.
+            replicas={"sphere_phi0.45_tau30": 2, "sphere_phi0.50_tau3": 2, "sphere_phi0.50_tau30": 3,
+                      "sphere_phi0.56_tau3": 4},
         )
     if mode == "reduced":
         return Plan(
@@ -228,6 +236,7 @@ class Job:
     out: Path
     argv: list
     after: list = field(default_factory=list)  # jobs that must finish first
+    replica: int = 1  # which of the point's independent starts it runs from
 
 
 def common_sets(plan: Plan, point: Point, backend: str) -> dict:
@@ -268,12 +277,18 @@ def densus_argv(densus: str, point: Point, sets: dict, out: Path, threads: int) 
 def plan_jobs(plan: Plan, args, backend_keys: set) -> tuple:
     jobs, skipped = [], []
     out = Path(args.out)
-    for point in plan.points:
-        pdir = out / point.name
+    for point, replica, previous in ((p, k, None if k == 1 else replica_dir(p, k - 1))
+                                     for p in plan.points for k in range(1, plan.replicas.get(p.name, 1) + 1)):
+        pdir = out / replica_dir(point, replica)
         start = pdir / "start"
         base = baseline_sets(plan, point, args.backend)
         pre_sets = {**base, "integrator.end_strain": plan.preshear}
-        pre = Job(point, None, start, densus_argv(args.densus, point, pre_sets, start, args.threads))
+        after = []
+        if previous is not None:  # sheared on from the previous replica's start
+            pre_sets["particles.configuration"] = str(out / previous / "start" / "final.conf")
+            after = [next(j for j in jobs if j.out == out / previous / "start")]
+        pre = Job(point, None, start, densus_argv(args.densus, point, pre_sets, start, args.threads), after,
+                  replica)
         jobs.append(pre)
         for s in settings_of(plan, saved_candidate(out)):
             if s.knob == "candidate" and point.shape != "dimer":  # the dimer keys are the dimers' only
@@ -293,8 +308,13 @@ def plan_jobs(plan: Plan, args, backend_keys: set) -> tuple:
             sets = {**base, **s.overrides, "integrator.end_strain": plan.strain,
                     "particles.configuration": str(start / "final.conf")}
             d = pdir / slug(s.label)
-            jobs.append(Job(point, s, d, densus_argv(args.densus, point, sets, d, args.threads), [pre]))
+            jobs.append(Job(point, s, d, densus_argv(args.densus, point, sets, d, args.threads), [pre], replica))
     return jobs, skipped
+
+
+def replica_dir(point: Point, replica: int) -> str:
+    """A replica's folder beside the point's own (two levels, as the device scripts expect)."""
+    return point.name if replica == 1 else f"{point.name}_r{replica}"
 
 
 def slug(label: str) -> str:
@@ -376,7 +396,8 @@ def export_run_dirs(jobs: list, out: Path, log) -> None:
     same command continues them). The start configuration is written relative to the scene
     (../start/final.conf: it need not exist yet, and the folder can move between machines).
     The directories not yet completed are listed, relative to the repository root, in
-    run_dirs_start.txt (the preshear runs, first) and run_dirs_settings.txt under `out`."""
+    run_dirs_start.txt (the preshear runs, first) and run_dirs_settings.txt under `out` (the
+    longest first)."""
     lists = {"start": [], "settings": []}
     for job in jobs:
         if completed(job.out):
@@ -393,14 +414,21 @@ def export_run_dirs(jobs: list, out: Path, log) -> None:
         if checked.returncode != 0:
             raise SystemExit(f"{job.out}: densus check refused the run's scene: {checked.stderr.strip()}")
         text = checked.stdout
-        if job.setting is not None:
+        conf = next((a.split("=", 1)[1].strip('"') for a in rest if a.startswith("particles.configuration=")), None)
+        if conf is not None:  # relative to the scene: ../start/final.conf for a setting
             empty = 'configuration = ""\n'
             if text.count(empty) != 1:
                 raise RuntimeError(f"{job.out}: densus check printed no single empty configuration line")
-            text = text.replace(empty, 'configuration = "../start/final.conf"\n')
+            text = text.replace(empty, f'configuration = "{os.path.relpath(conf, job.out)}"\n')
         job.out.mkdir(parents=True, exist_ok=True)
         (job.out / "scene.toml").write_text(text)
-        lists["start" if job.setting is None else "settings"].append(str(job.out))
+        lists["start" if job.setting is None else "settings"].append(job)
+    # The pool takes the settings in this order: the longest first (the point's start's steps
+    # per strain unit times the setting's epsilon ratio), so that the last calls are not left
+    # with a few long runs on a card that would hold sixteen.
+    rate = {j.point: run_progress(j.out)[2] or 0.0 for j in jobs if j.setting is None and j.replica == 1}
+    lists["settings"].sort(key=lambda j: -rate.get(j.point, 0.0) * cost_weight(j.setting))
+    lists = {name: [str(j.out) for j in js] for name, js in lists.items()}
     for name, dirs in lists.items():
         (out / f"run_dirs_{name}.txt").write_text("".join(d + "\n" for d in dirs))
     log(f"# wrote the scenes of {sum(map(len, lists.values()))} runs not yet completed "
@@ -520,29 +548,73 @@ def paired_error(a, b) -> float:
     return describe(d).err
 
 
+def merge_replicas(reps: dict, keep=None) -> dict | None:
+    """One setting's row from its replicas' rows (replica -> analyse_run's row, None where not
+    finished), over the finished replicas in `keep` (all when None): each observable's mean
+    weighted by the replica's records past the transient (its measured strain), its error bar
+    from the replicas' independent ones; the cost columns are the first replica's (a property
+    of the setting). `replicas` counts them; `_replicas` keeps the rows for paired errors."""
+    done = {k: r for k, r in sorted(reps.items()) if r is not None and (keep is None or k in keep)}
+    if not done:
+        return None
+    if len(done) == 1:
+        row = dict(next(iter(done.values())))
+    else:
+        first = next(iter(done.values()))
+        row = {k: v for k, v in first.items() if not k.endswith(("_mean", "_err", "_converged"))}
+        for name, _ in OBSERVABLES:
+            if not all(f"{name}_mean" in r for r in done.values()):
+                continue
+            w = np.array([len(r["_series"][name][0]) for r in done.values()], dtype=float)
+            w /= w.sum()
+            row[f"{name}_mean"] = float(sum(wk * r[f"{name}_mean"] for wk, r in zip(w, done.values())))
+            row[f"{name}_err"] = float(math.sqrt(sum((wk * r[f"{name}_err"]) ** 2 for wk, r in zip(w, done.values()))))
+            row[f"{name}_converged"] = int(all(r[f"{name}_converged"] for r in done.values()))
+    row["replicas"] = len(done)
+    row["_replicas"] = done
+    return row
+
+
+def paired_error_over_replicas(r: dict, ref: dict, name: str) -> float:
+    """The paired error of a setting against the reference, replica by replica (each pair of
+    runs shares its start), combined as the merged means are."""
+    common = [k for k in r["_replicas"] if k in ref["_replicas"] and name in r["_replicas"][k]["_series"]
+              and name in ref["_replicas"][k]["_series"]]
+    if not common:
+        return float("nan")
+    errors = [paired_error(r["_replicas"][k]["_series"][name], ref["_replicas"][k]["_series"][name]) for k in common]
+    if len(common) == 1:
+        return errors[0]
+    w = np.array([len(r["_replicas"][k]["_series"][name][0]) for k in common], dtype=float)
+    w /= w.sum()
+    return float(math.sqrt(sum((wk * e) ** 2 for wk, e in zip(w, errors))))
+
+
 def analyse(plan: Plan, jobs: list, velocity: dict, cost_key: str) -> list:
-    """One row per run. `cost` is the time per strain unit the comparison uses: `cost_key`
-    (cpu_seconds_per_strain on the CPU backend, gpu_seconds_per_strain on the GPU; where that is
-    missing, the wall seconds_per_strain)."""
+    """One row per point and setting, over its replicas (merge_replicas; a setting is compared
+    with the reference over the replicas both have finished). `cost` is the time per strain
+    unit the comparison uses: `cost_key` (cpu_seconds_per_strain on the CPU backend,
+    gpu_seconds_per_strain on the GPU; where that is missing, the wall seconds_per_strain)."""
     rows = []
     by_point = {}
     for j in jobs:
         if j.setting is not None:
-            by_point.setdefault(j.point, []).append(j)
-    for point, pjobs in by_point.items():
-        results = {j.setting.label: analyse_run(j.out, plan.transient) for j in pjobs}
-        ref = results.get("reference")
-        for j in pjobs:
-            r = results[j.setting.label]
+            by_point.setdefault(j.point, {}).setdefault(j.setting.label, []).append(j)
+    for point, by_label in by_point.items():
+        reps = {label: {j.replica: analyse_run(j.out, plan.transient) for j in pj} for label, pj in by_label.items()}
+        ref = merge_replicas(reps.get("reference", {}))
+        for label, pj in by_label.items():
+            setting = pj[0].setting
+            r = ref if label == "reference" else merge_replicas(reps[label], set(ref["_replicas"]) if ref else None)
             row = {
                 "mode": plan.mode,
                 "point": point.name,
                 "shape": point.shape,
                 "phi": point.phi,
                 "tau": point.tau,
-                "knob": j.setting.knob,
-                "setting": j.setting.label,
-                "overrides": " ".join(f"{k}={toml_value(v)}" for k, v in j.setting.overrides.items()),
+                "knob": setting.knob,
+                "setting": setting.label,
+                "overrides": " ".join(f"{k}={toml_value(v)}" for k, v in setting.overrides.items()),
                 "status": "completed" if r else "missing",
             }
             if r:
@@ -556,18 +628,18 @@ def analyse(plan: Plan, jobs: list, velocity: dict, cost_key: str) -> list:
                     row[f"{name}_comb_err"] = comb
                     row[f"{name}_rel_diff"] = diff / abs(ref[f"{name}_mean"]) if ref[f"{name}_mean"] else float("nan")
                     row[f"{name}_paired_err"] = (
-                        paired_error(r["_series"][name], ref["_series"][name]) if j.setting.label != "reference" else 0.0
+                        paired_error_over_replicas(r, ref, name) if label != "reference" else 0.0
                     )
                     pe = row[f"{name}_paired_err"]
                     row[f"{name}_paired_verdict"] = (
-                        "reference" if j.setting.label == "reference"
+                        "reference" if label == "reference"
                         else ("effect" if pe == pe and abs(diff) > SIGNIFICANCE * pe else "noise")
                     )
                     row[f"{name}_verdict"] = (
-                        "reference" if j.setting.label == "reference"
+                        "reference" if label == "reference"
                         else ("effect" if abs(diff) > SIGNIFICANCE * comb else "noise")
                     )
-            v = velocity.get((point.name, j.setting.label))
+            v = velocity.get((point.name, label))
             if v:
                 row["velocity_error_median"], row["velocity_error_max"] = v
             if r:
@@ -650,7 +722,7 @@ def mark_dominated(rows) -> None:
 CSV_COLUMNS = (
     ["mode", "point", "shape", "phi", "tau", "knob", "setting", "overrides", "status", "threads", "strain",
      "wall_seconds", "seconds_per_strain", "cpu_seconds_per_strain", "gpu_seconds_per_strain", "gpu_card",
-     "steps_per_strain",
+     "steps_per_strain", "replicas",
      "cg_iterations_per_solve"]
     + [f"{n}_{s}" for n, _ in OBSERVABLES
        for s in ("mean", "err", "converged", "diff", "rel_diff", "comb_err", "verdict", "paired_err",
@@ -1034,7 +1106,9 @@ def resolution(rows, strain: float, transient: float) -> list:
             out.append({"point": point, "observable": n, "kind": kind, "target": target, "settings": len(pr),
                         "combined": comb, "paired": pair, "by_combined": comb <= target,
                         "by_paired": pair <= target,
-                        "strain_for_target": transient + (strain - transient) * (comb / target) ** 2})
+                        "strain_for_target": transient + (strain - transient) * (comb / target) ** 2,
+                        "replicas": rr.get("replicas", 1),
+                        "replicas_for_target": math.ceil(rr.get("replicas", 1) * (comb / target) ** 2 - 1e-9)})
     return out
 
 
@@ -1052,14 +1126,16 @@ def resolution_markdown(rows, strain: float, transient: float) -> list:
            "compared settings of the combined error bar (and of the paired one), against what the map is "
            "to resolve (3 % of ⟨η_r⟩, 0.02 in ⟨λ1⟩); and the strain per run (every setting and the "
            f"reference; now {strain:g}, the first {transient:g} discarded) at which the combined error bar "
-           "would reach it, error bars shrinking as 1/√(measured strain).", "",
-           "| point | observable | settings | smallest effect (combined) | (paired) | target | resolved by | "
-           "strain per run for the target (combined) |", "|---|---|---|---|---|---|---|---|"]
+           "would reach it, error bars shrinking as 1/√(measured strain), or the number of independent "
+           "starts (replicas, `Plan.replicas`) of the plan's strain that would.", "",
+           "| point | observable | settings | replicas | smallest effect (combined) | (paired) | target | resolved by | "
+           "strain per run for the target (combined) | or replicas of the plan's strain |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
     for r in res:
         by = ("combined" if r["by_combined"] else "paired only" if r["by_paired"] else "**neither**")
-        out.append(f"| {r['point']} | {titles[r['observable']]} | {r['settings']} | {size(r, r['combined'])} | "
-                   f"{size(r, r['paired']) if r['paired'] == r['paired'] else '–'} | {size(r, r['target'])} | {by} | "
-                   f"{r['strain_for_target']:.3g} |")
+        out.append(f"| {r['point']} | {titles[r['observable']]} | {r['settings']} | {r['replicas']} | "
+                   f"{size(r, r['combined'])} | {size(r, r['paired']) if r['paired'] == r['paired'] else '–'} | "
+                   f"{size(r, r['target'])} | {by} | {r['strain_for_target']:.3g} | {r['replicas_for_target']} |")
     return out + [""]
 
 
@@ -1163,15 +1239,19 @@ def work_left(plan: Plan, jobs: list, card_ms_per_step: float = CARD_MS_PER_STEP
         pj = [j for j in jobs if j.point.name == point.name]
         start = next((j for j in pj if j.setting is None), None)
         start_rate = run_progress(start.out)[2] if start is not None else None
+        progress = {id(j): run_progress(j.out) for j in pj}
+        # A further replica's run not begun goes at its setting's rate in another replica.
+        own = {getattr(j.setting, "label", j.setting): progress[id(j)][2] for j in pj if progress[id(j)][2]}
         done, strain, steps, unknown = 0, 0.0, 0.0, False
         for j in pj:
-            finished, reached, rate = run_progress(j.out)
+            finished, reached, rate = progress[id(j)]
             if finished:
                 done += 1
                 continue
             left = max(0.0, (plan.preshear if j.setting is None else plan.strain) - reached)
             strain += left
-            rate = rate or start_rate
+            weight = cost_weight(j.setting) if isinstance(j.setting, Setting) else 1.0  # epsilon's steps
+            rate = rate or own.get(getattr(j.setting, "label", j.setting)) or (start_rate and start_rate * weight)
             if rate is None:
                 unknown = True
             else:
@@ -1186,7 +1266,7 @@ def work_left_markdown(left: list, card_ms_per_step: float = CARD_MS_PER_STEP) -
     known = [r["card_hours"] for r in left if r["card_hours"] is not None]
     lines = ["#### What the map still needs", "",
              f"Unfinished runs' strain units left at their steps per strain unit (a run's own rate, else "
-             f"its point's start's), in hours of one card shared by 16 runs ({card_ms_per_step:g} ms of card "
+             f"its setting's in another replica, else its point's start's times the setting's ε ratio), in hours of one card shared by 16 runs ({card_ms_per_step:g} ms of card "
              f"per step of one run, `CARD_MS_PER_STEP`).", "",
              "| point | runs finished (of planned) | strain units left | steps left (10⁶) | card hours |",
              "|---|---|---|---|---|"]

@@ -49,6 +49,12 @@ out=${1:?out dir}; limit=${2:?seconds}; mkdir -p "$out"
 source "$(dirname "$0")/common.sh"
 mkdir -p runs && continue_or_unpack "$saved" runs "$map" >> "$out/map.log"
 [ -f "$work/run_dirs_start.txt" ] || { echo "no $work/run_dirs_start.txt: accuracy.py --export first" >&2; exit 2; }
+# A start runs once the configuration its scene names (a further replica's: the previous
+# replica's start) is there; a point's first start names none.
+start_ready() {
+  local conf; conf=$(sed -n 's/^configuration = "\(.*\)"$/\1/p' "$1/scene.toml")
+  [ -z "$conf" ] || [ -f "$1/$conf" ]
+}
 t0=$SECONDS
 left() { echo $(( limit - (SECONDS - t0) )); }
 # In rounds of at most CHUNK seconds, so that the settings of a point whose start has finished
@@ -56,7 +62,7 @@ left() { echo $(( limit - (SECONDS - t0) )); }
 # the next resumes them): the unfinished starts and the ready settings, starts first.
 while [ -z "${COST_ONLY:-}" ] && [ "$(left)" -gt 60 ]; do
   mapfile -t todo < <([ -n "${POOL_WITH:-}" ] && while read -r d; do finished "$d" || echo "$d"; done < "$POOL_WITH"
-    while read -r d; do finished "$d" || echo "$d"; done < "$work/run_dirs_start.txt"
+    while read -r d; do finished "$d" || ! start_ready "$d" || echo "$d"; done < "$work/run_dirs_start.txt"
     while read -r d; do [ -f "$d/../start/final.conf" ] && ! finished "$d" && echo "$d"; done < "$work/run_dirs_settings.txt")
   [ ${#todo[@]} -gt 0 ] || break
   round=$(left); [ "$round" -gt "${CHUNK:-300}" ] && round=${CHUNK:-300}

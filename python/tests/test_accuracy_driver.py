@@ -4,6 +4,7 @@ trajectory.h5 it was made from, so every mean, error bar and paired error is unc
 """
 
 import json
+import math
 import tempfile
 import unittest
 from pathlib import Path
@@ -371,4 +372,51 @@ class TestResolution(unittest.TestCase):
         self.assertAlmostEqual(res["b"]["paired"], 2 * 0.75 / 50)
         self.assertTrue(res["b"]["by_paired"])
         self.assertAlmostEqual(res["b"]["strain_for_target"], 1.0 + 9.0 * 16)
+        self.assertEqual(res["b"]["replicas_for_target"], 16)
+        self.assertEqual(res["a"]["replicas_for_target"], 1)
         self.assertNotIn("lambda1", {r["observable"] for r in acc.resolution(rows, 10.0, 1.0)})
+
+
+class TestReplicas(unittest.TestCase):
+    def test_a_further_replica_shears_on_from_the_one_before_and_its_settings_run_from_it(self):
+        from types import SimpleNamespace
+        acc = load_driver()
+        plan = acc.make_plan("reduced")
+        name = plan.points[0].name
+        plan.replicas = {name: 3}
+        with tempfile.TemporaryDirectory() as tmp:
+            args = SimpleNamespace(out=tmp, backend="cpu", densus="densus", threads=1)
+            jobs, _ = acc.plan_jobs(plan, args, set(acc.BASELINE) | {"solver.precision"})
+            one = [j for j in jobs if j.point.name == plan.points[1].name]
+            mine = [j for j in jobs if j.point.name == name]
+            self.assertEqual(len(mine), 3 * len(one))  # three starts and three of every setting
+            starts = {j.replica: j for j in mine if j.setting is None}
+            self.assertEqual(sorted(starts), [1, 2, 3])
+            self.assertEqual(starts[2].out, Path(tmp) / f"{name}_r2" / "start")
+            self.assertEqual(starts[2].after, [starts[1]])
+            self.assertIn(f'particles.configuration="{Path(tmp) / name / "start" / "final.conf"}"', starts[2].argv)
+            self.assertIn(f'particles.configuration="{Path(tmp) / (name + "_r2") / "start" / "final.conf"}"',
+                          starts[3].argv)
+            self.assertFalse(any(a.startswith("particles.configuration") for a in starts[1].argv))
+            ref3 = next(j for j in mine if j.replica == 3 and j.setting and j.setting.label == "reference")
+            self.assertEqual(ref3.after, [starts[3]])
+            self.assertIn(f'particles.configuration="{starts[3].out / "final.conf"}"', ref3.argv)
+
+    def test_replicas_merge_by_their_measured_strain_and_compare_over_those_both_have(self):
+        acc = load_driver()
+
+        def rep(mean, err, records, conv=1):
+            strain = np.linspace(1.0, 10.0, records)
+            return {"steps_per_strain": 100.0, "eta_r_mean": mean, "eta_r_err": err, "eta_r_converged": conv,
+                    "_series": {"eta_r": (strain, mean + 0.0 * strain)}}
+        one = rep(10.0, 0.3, 100)
+        self.assertEqual(acc.merge_replicas({1: one})["eta_r_err"], 0.3)  # one replica: its own row
+        merged = acc.merge_replicas({1: one, 2: rep(13.0, 0.6, 200, conv=0), 3: None})
+        self.assertEqual(merged["replicas"], 2)
+        self.assertAlmostEqual(merged["eta_r_mean"], (10.0 + 2 * 13.0) / 3)
+        self.assertAlmostEqual(merged["eta_r_err"], math.sqrt((0.3 / 3) ** 2 + (2 * 0.6 / 3) ** 2))
+        self.assertEqual(merged["eta_r_converged"], 0)
+        self.assertEqual(merged["steps_per_strain"], 100.0)
+        # compared over the reference's replicas only
+        self.assertEqual(acc.merge_replicas({1: one, 2: rep(13.0, 0.6, 200)}, keep={1})["eta_r_mean"], 10.0)
+        self.assertIsNone(acc.merge_replicas({2: rep(13.0, 0.6, 200)}, keep={1}))
