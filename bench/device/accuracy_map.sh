@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The full accuracy map (bench/accuracy.py --full --backend cuda: 13 state points at the paper's
-# size, 285 runs) on one GPU, continued from the committed state bench/data/accuracy_full_cuda.tar.xz:
+# size, 432 runs with the replicas of four points) on one GPU, continued from the committed state bench/data/accuracy_full_cuda.tar.xz:
 # the run folders that `accuracy.py --full --backend cuda --export` wrote (each run's scene; the
 # sheared starts, summaries and series.npz of finished runs; checkpoints and trajectories of
 # unfinished ones). The preshear runs first, then every setting whose start has finished, 16 at
