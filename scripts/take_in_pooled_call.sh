@@ -19,6 +19,7 @@ for f in "$in"/*.tar.xz; do [ -e "$f" ] && cp "$f" "$work/"; done
 for first in "$in"/*.tar.xz.part-00; do
   [ -e "$first" ] || continue
   whole=$(basename "${first%.part-00}")
+  [ ! -e "$in/$whole" ] || continue  # cut while splitting: the whole one is still there
   cat "${first%-00}"-* > "$work/$whole"
 done
 paper=0

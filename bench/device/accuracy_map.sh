@@ -55,6 +55,15 @@ start_ready() {
   local conf; conf=$(sed -n 's/^configuration = "\(.*\)"$/\1/p' "$1/scene.toml")
   [ -z "$conf" ] || [ -f "$1/$conf" ]
 }
+# ROUND_PACK_TO=DIR: after each round the state so far in DIR (where the call's files come back
+# from), so that a call cut short by its time limit still brings back its last round: written
+# beside, then put in place of the last round's (whole or in parts).
+round_pack() {
+  XZ_OPT=-T0 pack_state "$1/$map.tar.xz.tmp" || return 0
+  rm -f "$1/$map.tar.xz" "$1/$map.tar.xz".part-*
+  mv "$1/$map.tar.xz.tmp" "$1/$map.tar.xz"
+  bash "$(dirname "$0")/split_for_return.sh" "$1/$map.tar.xz"
+}
 t0=$SECONDS
 left() { echo $(( limit - (SECONDS - t0) )); }
 # In rounds of at most CHUNK seconds, so that the settings of a point whose start has finished
@@ -69,6 +78,7 @@ while [ -z "${COST_ONLY:-}" ] && [ "$(left)" -gt 60 ]; do
   { echo "## ${#todo[@]} runs, at most $round s"; date -u; } >> "$out/map.log"
   timeout -s TERM -k 60 "$round" "$B/densus" sweep --run-dirs "${todo[@]}" --runs-per-gpu "${RUNS_PER_GPU:-16}" >> "$out/map.log" 2>&1
   echo "rc=$?" >> "$out/map.log"
+  [ -z "${ROUND_PACK_TO:-}" ] || round_pack "$ROUND_PACK_TO"
 done
 # The cost of each finished setting on a card of its own (the runs above share it): ms per step
 # of bench_throughput from the run's own scene and start, alone, into cost_gpu.txt; accuracy.py

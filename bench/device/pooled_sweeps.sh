@@ -28,8 +28,11 @@ if [ $# -eq 0 ]; then
 else
   PHASE=list bash "$here/paper_size_sweeps.sh" "$logs/paper_size" 0 "$@"
 fi
-POOL_WITH=$logs/paper_size/run_dirs.txt CHUNK=${CHUNK:-$limit} bash "$here/accuracy_map.sh" "$logs/map" "$limit"
+# The map's state after each round comes back even from a call cut short (ROUND_PACK_TO).
+POOL_WITH=$logs/paper_size/run_dirs.txt CHUNK=${CHUNK:-$limit} ROUND_PACK_TO=$out \
+  bash "$here/accuracy_map.sh" "$logs/map" "$limit"
 [ $# -eq 0 ] || PHASE=pack bash "$here/paper_size_sweeps.sh" "$logs/paper_size" 0 "$@"
+rm -f "$out/${MAP:-accuracy_full_cuda}.tar.xz" "$out/${MAP:-accuracy_full_cuda}".tar.xz.part-*  # the last round's, replaced
 mv "$logs"/paper_size/*.tar.xz "$logs"/map/*.tar.xz* "$out"/ 2>/dev/null
 bash "$here/split_for_return.sh" "$out"/*.tar.xz
 tar cf "$out/logs.tar" -C "$logs" paper_size map
