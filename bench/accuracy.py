@@ -443,7 +443,11 @@ def cost_weight(s: Setting) -> float:
 # --------------------------------------------------------------------------------------------
 # Analysis
 
-OBSERVABLES = [("eta_r", "η_r"), ("N1_eta", "N1/(η_f γ̇)"), ("N2_eta", "N2/(η_f γ̇)"), ("lambda1", "λ1")]
+OBSERVABLES = [("eta_r", "η_r"), ("N1_eta", "N1/(η_f γ̇)"), ("N2_eta", "N2/(η_f γ̇)"), ("mu_M", "μ_M"),
+               ("lambda1", "λ1"), ("aspect_dev", "aspect-ratio deviation")]
+# Dimer observables, of their own elements: the order parameter and (spring bonds) the largest
+# relative deviation of a dimer's aspect ratio from its rest value, per record.
+DIMER_SERIES = {"lambda1": "dimers/lambda1", "aspect_dev": "dimers/aspect_ratio_max_relative_deviation"}
 SIGNIFICANCE = 2.0  # |difference| > 2 combined error bars: an effect; otherwise noise
 # Over a setting's comparisons at every point (13 points x 3-4 observables), one at two error bars
 # is expected by chance in about 1 of 22: a knob's verdict counts only the differences that
@@ -453,13 +457,16 @@ FAMILY_ALPHA = 0.05
 
 
 def series_of(run, name):
-    """(strain, values) of an observable; lambda1 comes from its own element."""
-    if name == "lambda1":
-        s = run.series.get("dimers/lambda1")
+    """(strain, values) of an observable, None where the run has none (the dimer series of a
+    sphere run; mu_M of a run without a particle pressure record)."""
+    if name in DIMER_SERIES:
+        s = run.series.get(DIMER_SERIES[name])
         if s is None:
             return None
         strain = np.interp(s.step, run.step, run.strain)
         return strain, np.asarray(s.value, dtype=float)
+    if name not in run.observables:
+        return None
     return run.strain, np.asarray(run.observables[name], dtype=float)
 
 
@@ -557,19 +564,21 @@ def merge_replicas(reps: dict, keep=None) -> dict | None:
     done = {k: r for k, r in sorted(reps.items()) if r is not None and (keep is None or k in keep)}
     if not done:
         return None
-    if len(done) == 1:
-        row = dict(next(iter(done.values())))
-    else:
-        first = next(iter(done.values()))
-        row = {k: v for k, v in first.items() if not k.endswith(("_mean", "_err", "_converged"))}
-        for name, _ in OBSERVABLES:
-            if not all(f"{name}_mean" in r for r in done.values()):
-                continue
-            w = np.array([len(r["_series"][name][0]) for r in done.values()], dtype=float)
+    first = next(iter(done.values()))
+    row = {k: v for k, v in first.items() if not k.endswith(("_mean", "_err", "_converged"))}
+    for name, _ in OBSERVABLES:
+        # over the replicas that recorded it (mu_M and the aspect-ratio deviation were added to
+        # the compact series after some runs had finished)
+        have = [r for r in done.values() if f"{name}_mean" in r]
+        if len(have) == 1:
+            for key in ("mean", "err", "converged"):
+                row[f"{name}_{key}"] = have[0][f"{name}_{key}"]
+        elif have:
+            w = np.array([len(r["_series"][name][0]) for r in have], dtype=float)
             w /= w.sum()
-            row[f"{name}_mean"] = float(sum(wk * r[f"{name}_mean"] for wk, r in zip(w, done.values())))
-            row[f"{name}_err"] = float(math.sqrt(sum((wk * r[f"{name}_err"]) ** 2 for wk, r in zip(w, done.values()))))
-            row[f"{name}_converged"] = int(all(r[f"{name}_converged"] for r in done.values()))
+            row[f"{name}_mean"] = float(sum(wk * r[f"{name}_mean"] for wk, r in zip(w, have)))
+            row[f"{name}_err"] = float(math.sqrt(sum((wk * r[f"{name}_err"]) ** 2 for wk, r in zip(w, have))))
+            row[f"{name}_converged"] = int(all(r[f"{name}_converged"] for r in have))
     row["replicas"] = len(done)
     row["_replicas"] = done
     return row
@@ -1292,8 +1301,7 @@ def markdown(rows, vel_table, plan: Plan, header: str, left: list | None = None,
         out += work_left_markdown(left)
     for point in sorted({r["point"] for r in rows}, key=lambda s: [p.name for p in plan.points].index(s)):
         pr = [r for r in rows if r["point"] == point]
-        dimer = any("lambda1_mean" in r for r in pr)
-        names = [n for n, _ in OBSERVABLES if dimer or n != "lambda1"]
+        names = [n for n, _ in OBSERVABLES if any(f"{n}_mean" in r for r in pr)]
         titles = dict(OBSERVABLES)
         out += [f"#### {point}", ""]
         out.append("| setting | wall s per strain | cost s per strain | steps per strain | CG it. per solve | "

@@ -29,9 +29,10 @@ class TestCompactSeries(unittest.TestCase):
                        "values": {"wall_seconds": 10.0, "strain": 10.0, "seconds_per_strain": 1.0,
                                   "steps_per_strain": 2000.0, "cg_iterations_per_solve": 30.0}}
             write_run(out, rng=rng, n_records=300, summary=summary,
-                      dimers={"lambda1": 0.2 + 0.01 * rng.standard_normal(300)})
+                      dimers={"lambda1": 0.2 + 0.01 * rng.standard_normal(300),
+                              "aspect_ratio_max_relative_deviation": 0.01 + 0.001 * rng.random(300)})
             from_h5 = acc.run_series(out)
-            self.assertEqual(sorted(from_h5), ["N1_eta", "N2_eta", "eta_r", "lambda1"])
+            self.assertEqual(sorted(from_h5), ["N1_eta", "N2_eta", "aspect_dev", "eta_r", "lambda1", "mu_M"])
             before = acc.analyse_run(out, transient=1.0)
             job = acc.Job(acc.Point("dimer", 0.5, 1.0), acc.Setting("baseline", "baseline", {}), out, [])
             acc.write_compact_series([job], log=lambda _: None)
@@ -420,3 +421,9 @@ class TestReplicas(unittest.TestCase):
         # compared over the reference's replicas only
         self.assertEqual(acc.merge_replicas({1: one, 2: rep(13.0, 0.6, 200)}, keep={1})["eta_r_mean"], 10.0)
         self.assertIsNone(acc.merge_replicas({2: rep(13.0, 0.6, 200)}, keep={1}))
+        # an observable that only a later replica recorded comes from that replica alone
+        later = dict(rep(13.0, 0.6, 200), mu_M_mean=0.4, mu_M_err=0.01, mu_M_converged=1)
+        later["_series"] = dict(later["_series"], mu_M=(np.linspace(1, 10, 200), np.full(200, 0.4)))
+        merged = acc.merge_replicas({1: one, 2: later})
+        self.assertEqual((merged["mu_M_mean"], merged["mu_M_err"]), (0.4, 0.01))
+        self.assertAlmostEqual(merged["eta_r_mean"], (10.0 + 2 * 13.0) / 3)
