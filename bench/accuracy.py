@@ -312,6 +312,21 @@ def plan_jobs(plan: Plan, args, backend_keys: set) -> tuple:
     return jobs, skipped
 
 
+def parse_replicas(text: str, points: list) -> dict:
+    """'NAME=K,NAME=K' -> {NAME: K} for points of the plan, K >= 1; ValueError naming what is wrong."""
+    out = {}
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        name, sep, count = item.partition("=")
+        if not sep:
+            raise ValueError(f"'{item}' is not NAME=K (e.g. {points[0] if points else 'sphere_phi0.45_tau1'}=2)")
+        if name not in points:
+            raise ValueError(f"'{name}' is not a point of this plan ({', '.join(points)})")
+        if not count.isdigit() or int(count) < 1:
+            raise ValueError(f"{name}={count}: the number of starts is a whole number of at least 1")
+        out[name] = int(count)
+    return out
+
+
 def replica_dir(point: Point, replica: int) -> str:
     """A replica's folder beside the point's own (two levels, as the device scripts expect)."""
     return point.name if replica == 1 else f"{point.name}_r{replica}"
@@ -355,7 +370,8 @@ def completed(out: Path) -> bool:
 
 
 def run_jobs(jobs: list, parallel: int, log) -> None:
-    """Runs the jobs, at most `parallel` at a time, preshear runs first; completed ones are kept."""
+    """Runs the jobs, at most `parallel` at a time, preshear runs first (replica by replica);
+    completed ones are kept."""
     done = {id(j): completed(j.out) for j in jobs}
 
     def run(job: Job) -> None:
@@ -384,8 +400,9 @@ def run_jobs(jobs: list, parallel: int, log) -> None:
     rest = [j for j in jobs if j.setting is not None]
     # Longest first (the reference and the small-epsilon runs), so that the pool drains evenly.
     rest.sort(key=lambda j: -cost_weight(j.setting))
-    with ThreadPoolExecutor(max_workers=parallel) as pool:
-        list(pool.map(run, first))
+    for replica in sorted({j.replica for j in first}):  # a further replica's start shears on from the one before
+        with ThreadPoolExecutor(max_workers=parallel) as pool:
+            list(pool.map(run, [j for j in first if j.replica == replica]))
     with ThreadPoolExecutor(max_workers=parallel) as pool:
         list(pool.map(run, rest))
 
@@ -1468,6 +1485,8 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=None, help="run directories (default runs/accuracy_<mode>_<backend>)")
     p.add_argument("--points", default=None, help="comma-separated state point names to keep (e.g. "
                    "sphere_phi0.45_tau1)")
+    p.add_argument("--replicas", default=None, help="independent starts per point, replacing the plan's: "
+                   "comma-separated NAME=K (e.g. sphere_phi0.45_tau1=2); '' for one start everywhere")
     p.add_argument("--count", type=int, default=None, help="override the number of particles "
                    "(spheres; dimers get half)")
     p.add_argument("--strain", type=float, default=None, help="override the strain of the measured runs")
@@ -1502,7 +1521,18 @@ def main(argv=None) -> int:
     if args.points:
         keep = args.points.split(",")
         known = {q.name: q for q in ALL_POINTS + FULL_POINTS}
-        plan.points = [known[name] for name in keep if name in known]
+        unknown = [name for name in keep if name not in known]
+        if unknown:
+            print(f"accuracy.py: error: --points: no state point {', '.join(unknown)} (known: "
+                  f"{', '.join(sorted(known))})", file=sys.stderr)
+            return 2
+        plan.points = [known[name] for name in keep]
+    if args.replicas is not None:
+        try:
+            plan.replicas = parse_replicas(args.replicas, [q.name for q in plan.points])
+        except ValueError as e:
+            print(f"accuracy.py: error: --replicas: {e}", file=sys.stderr)
+            return 2
     if args.count:
         plan.count_spheres, plan.count_dimers = args.count, max(1, args.count // 2)
     for name in ("strain", "preshear", "transient"):

@@ -427,3 +427,17 @@ class TestReplicas(unittest.TestCase):
         merged = acc.merge_replicas({1: one, 2: later})
         self.assertEqual((merged["mu_M_mean"], merged["mu_M_err"]), (0.4, 0.01))
         self.assertAlmostEqual(merged["eta_r_mean"], (10.0 + 2 * 13.0) / 3)
+
+
+class TestReplicasOption(unittest.TestCase):
+    def test_replicas_name_points_of_the_plan_and_whole_counts(self):
+        acc = load_driver()
+        points = ["sphere_phi0.45_tau1", "dimer_phi0.45_tau1"]
+        self.assertEqual(acc.parse_replicas("sphere_phi0.45_tau1=3, dimer_phi0.45_tau1=1", points),
+                         {"sphere_phi0.45_tau1": 3, "dimer_phi0.45_tau1": 1})
+        self.assertEqual(acc.parse_replicas("", points), {})
+        for bad, says in (("sphere_phi0.45_tau1", "NAME=K"), ("sphere_phi0.56_tau1=2", "not a point"),
+                          ("sphere_phi0.45_tau1=0", "at least 1"), ("sphere_phi0.45_tau1=1.5", "whole number")):
+            with self.assertRaises(ValueError) as caught:
+                acc.parse_replicas(bad, points)
+            self.assertIn(says, str(caught.exception))
