@@ -466,7 +466,7 @@ OBSERVABLES = [("eta_r", "η_r"), ("N1_eta", "N1/(η_f γ̇)"), ("N2_eta", "N2/(
 # relative deviation of a dimer's aspect ratio from its rest value, per record.
 DIMER_SERIES = {"lambda1": "dimers/lambda1", "aspect_dev": "dimers/aspect_ratio_max_relative_deviation"}
 SIGNIFICANCE = 2.0  # |difference| > 2 combined error bars: an effect; otherwise noise
-# Over a setting's comparisons at every point (13 points x 3-4 observables), one at two error bars
+# Over a setting's comparisons at every point (13 points x 4-6 observables), one at two error bars
 # is expected by chance in about 1 of 22: a knob's verdict counts only the differences that
 # Holm's step-down test keeps at this family-wise error rate (valid however the observables
 # correlate), so that "keep the default" rests on an effect, not on the number of comparisons.
