@@ -413,8 +413,8 @@ def export_run_dirs(jobs: list, out: Path, log) -> None:
     same command continues them). The start configuration is written relative to the scene
     (../start/final.conf: it need not exist yet, and the folder can move between machines).
     The directories not yet completed are listed, relative to the repository root, in
-    run_dirs_start.txt (the preshear runs, first) and run_dirs_settings.txt under `out` (the
-    longest first)."""
+    run_dirs_start.txt (the preshear runs, first) and run_dirs_settings.txt under `out` (in
+    pool_order)."""
     lists = {"start": [], "settings": []}
     for job in jobs:
         if completed(job.out):
@@ -440,16 +440,32 @@ def export_run_dirs(jobs: list, out: Path, log) -> None:
         job.out.mkdir(parents=True, exist_ok=True)
         (job.out / "scene.toml").write_text(text)
         lists["start" if job.setting is None else "settings"].append(job)
-    # The pool takes the settings in this order: the longest first (the point's start's steps
-    # per strain unit times the setting's epsilon ratio), so that the last calls are not left
-    # with a few long runs on a card that would hold sixteen.
     rate = {j.point: run_progress(j.out)[2] or 0.0 for j in jobs if j.setting is None and j.replica == 1}
-    lists["settings"].sort(key=lambda j: -rate.get(j.point, 0.0) * cost_weight(j.setting))
+    lists["settings"] = pool_order(lists["settings"], lambda j: rate.get(j.point, 0.0) * cost_weight(j.setting))
     lists = {name: [str(j.out) for j in js] for name, js in lists.items()}
     for name, dirs in lists.items():
         (out / f"run_dirs_{name}.txt").write_text("".join(d + "\n" for d in dirs))
     log(f"# wrote the scenes of {sum(map(len, lists.values()))} runs not yet completed "
         f"({len(lists['start'])} preshear) and {out}/run_dirs_{{start,settings}}.txt")
+
+
+def pool_order(jobs: list, steps, critical: float = 1.5) -> list:
+    """The order in which a pool of concurrent runs takes the settings (`steps(job)`: its
+    expected steps per strain unit). First the map's critical path: runs longer than `critical`
+    times the longest point's median run (the tight reference of the dearest point runs for
+    days of a shared card and must start at once), longest first; then the points by what they
+    need in all, cheapest first, so that calls deliver whole points (and their resolution)
+    early instead of a share of every point; within a point, longest first."""
+    by_point = {}
+    for j in jobs:
+        by_point.setdefault(j.point, []).append(j)
+    if not jobs:
+        return []
+    median = max(float(np.median([steps(j) for j in js])) for js in by_point.values())
+    first = sorted((j for j in jobs if steps(j) > critical * median), key=lambda j: -steps(j))
+    total = {p: sum(steps(j) for j in js if j not in first) for p, js in by_point.items()}
+    rest = sorted((j for j in jobs if j not in first), key=lambda j: (total[j.point], -steps(j)))
+    return first + rest
 
 
 def cost_weight(s: Setting) -> float:

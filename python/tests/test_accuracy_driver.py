@@ -441,3 +441,28 @@ class TestReplicasOption(unittest.TestCase):
             with self.assertRaises(ValueError) as caught:
                 acc.parse_replicas(bad, points)
             self.assertIn(says, str(caught.exception))
+
+
+class TestPoolOrder(unittest.TestCase):
+    def test_the_critical_path_first_then_whole_points_cheapest_first(self):
+        from types import SimpleNamespace
+        acc = load_driver()
+        cheap, mid, dear = (acc.Point("sphere", 0.45, 1.0), acc.Point("dimer", 0.5, 1.0),
+                            acc.Point("dimer", 0.5, 100.0, 2.0))
+        expected = {}
+
+        def job(point, label, n):
+            j = SimpleNamespace(point=point, label=label)
+            expected[id(j)] = n
+            return j
+        jobs = [job(dear, "reference", 400), job(dear, "eps=5e-4", 200), job(dear, "baseline", 100),
+                job(dear, "tol", 100), job(dear, "delta", 90), job(mid, "reference", 40), job(mid, "baseline", 10),
+                job(cheap, "reference", 8), job(cheap, "baseline", 2), job(cheap, "tol", 2)]
+        order = [(j.point, j.label) for j in acc.pool_order(jobs, lambda j: expected[id(j)])]
+        # 400 and 200 exceed 1.5 x the dearest point's median run (100): they start at once
+        self.assertEqual(order[:2], [(dear, "reference"), (dear, "eps=5e-4")])
+        # then whole points by what is left of them, cheapest first, longest run first within
+        self.assertEqual(order[2:], [(cheap, "reference"), (cheap, "baseline"), (cheap, "tol"),
+                                     (mid, "reference"), (mid, "baseline"), (dear, "baseline"), (dear, "tol"),
+                                     (dear, "delta")])
+        self.assertEqual(acc.pool_order([], lambda j: 0), [])
