@@ -297,13 +297,15 @@ def plan_jobs(plan: Plan, args, backend_keys: set) -> tuple:
                 if not s.overrides:  # nothing but dimer keys: the spheres' baseline is the check
                     continue
             if s.cuda_only and args.backend != "cuda":
-                skipped.append((point, s, "CUDA backend only"))
+                if replica == 1:  # said once per point, not per replica
+                    skipped.append((point, s, "CUDA backend only"))
                 continue
             if s.dimer_only and point.shape != "dimer":
                 continue
             missing = [k for k in s.overrides if k not in backend_keys]
             if missing:
-                skipped.append((point, s, f"scene key {', '.join(missing)} not in this densus build"))
+                if replica == 1:
+                    skipped.append((point, s, f"scene key {', '.join(missing)} not in this densus build"))
                 continue
             sets = {**base, **s.overrides, "integrator.end_strain": plan.strain,
                     "particles.configuration": str(start / "final.conf")}
