@@ -10,12 +10,12 @@ Usage: /usr/bin/python3 bench/defaults_before_after.py OUT [--backend cpu|cuda] 
          [--transient 1] [--densus build/densus] [--force]
 Writes OUT/before, OUT/after (the runs) and OUT/before_after.md (the table, also printed).
 Exit 0 once both runs have finished and the table is written (its last line says whether the
-rheology agrees), 2 for bad input (nothing run), 1 if a run failed.
+rheology agrees), 2 for bad input (every field checked by `densus check` first; nothing run),
+1 if a run failed.
 """
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import subprocess
 import sys
@@ -25,8 +25,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "python"))
 sys.path.insert(0, str(ROOT / "bench"))
 
-OBSERVABLES = [("eta_r", "η_r"), ("N1_eta", "N1/(η_f γ̇)"), ("N2_eta", "N2/(η_f γ̇)"), ("mu_M", "μ_M")]
-SIGNIFICANCE = 2.0  # combined error bars: a larger difference is called one
+import accuracy  # noqa: E402  (the map's baseline, observables, significance and run analysis)
+
+SIGNIFICANCE = accuracy.SIGNIFICANCE
 
 
 def key_values(items, field: str) -> dict:
@@ -41,8 +42,6 @@ def key_values(items, field: str) -> dict:
 
 def before_sets(shape: str) -> dict:
     """The map's baseline as explicit fields (dimer fields only for a dimer scene)."""
-    import accuracy
-
     return {k: accuracy.toml_value(v) for k, v in accuracy.BASELINE.items()
             if shape == "dimer" or k not in accuracy.DIMER_KEYS}
 
@@ -54,12 +53,23 @@ def scene_shape(scene: Path) -> str:
         return tomllib.load(f).get("particles", {}).get("shape", "sphere")
 
 
+def set_args(sets: dict) -> list:
+    return [a for k, v in sets.items() for a in ("--set", f"{k}={v}")]
+
+
+def check(args, name: str, sets: dict) -> None:
+    """`densus check` of a run's fields before anything runs: a bad field fails with densus's
+    own message (naming it) and nothing written."""
+    done = subprocess.run([args.densus, "check", str(args.scene), "--set", f"backend.name={args.backend}"]
+                          + set_args(sets), capture_output=True, text=True)
+    if done.returncode != 0:
+        raise ValueError(f"the {name} run's fields: {done.stderr.strip()}")
+
+
 def run(args, name: str, sets: dict) -> Path:
     out = Path(args.out) / name
     argv = [args.densus, "run", str(args.scene), "--out", str(out), "--backend", args.backend,
-            "--threads", str(args.threads)]
-    for k, v in sets.items():
-        argv += ["--set", f"{k}={v}"]
+            "--threads", str(args.threads)] + set_args(sets)
     if args.force:
         argv.append("--force")
     print("#", " ".join(argv), flush=True)
@@ -70,30 +80,29 @@ def run(args, name: str, sets: dict) -> Path:
 
 
 def measure(run_dir: Path, transient: float) -> dict:
-    from densus_analysis.reader import load_run
-    from densus_analysis.statistics import describe, steady_mask
-
-    r = load_run(run_dir)
-    mask = steady_mask(r.strain, transient)
-    values = json.loads((run_dir / "summary.json").read_text())["values"]
-    row = {"seconds_per_strain": values["seconds_per_strain"], "steps_per_strain": values["steps_per_strain"],
-           "cg_iterations_per_solve": values["cg_iterations_per_solve"]}
-    for name, _ in OBSERVABLES:
-        s = describe(r.observables[name][mask])
-        row[name] = (s.mean, s.err)
+    """The driver's analysis of one run (accuracy.analyse_run): cost columns and, per observable
+    the run has, (mean, error bar)."""
+    r = accuracy.analyse_run(run_dir, transient)
+    if r is None:
+        raise RuntimeError(f"{run_dir}: not a completed run")
+    row = {k: r[k] for k in ("seconds_per_strain", "steps_per_strain", "cg_iterations_per_solve")}
+    for name, _ in accuracy.OBSERVABLES:
+        if f"{name}_mean" in r:
+            row[name] = (r[f"{name}_mean"], r[f"{name}_err"])
     return row
 
 
 def table(before: dict, after: dict, header: str) -> tuple[list, bool]:
+    names = [(n, t) for n, t in accuracy.OBSERVABLES if n in before and n in after]
     lines = [header, "", "| | s per strain | steps per strain | CG it. per solve | "
-             + " | ".join(f"⟨{t}⟩" for _, t in OBSERVABLES) + " |", "|---" * (4 + len(OBSERVABLES)) + "|"]
+             + " | ".join(f"⟨{t}⟩" for _, t in names) + " |", "|---" * (4 + len(names)) + "|"]
     for label, r in (("before", before), ("after", after)):
         lines.append(f"| {label} | {r['seconds_per_strain']:.4g} | {r['steps_per_strain']:.0f} | "
                      f"{r['cg_iterations_per_solve']:.1f} | "
-                     + " | ".join(f"{r[n][0]:.4g} ± {r[n][1]:.2g}" for n, _ in OBSERVABLES) + " |")
+                     + " | ".join(f"{r[n][0]:.4g} ± {r[n][1]:.2g}" for n, _ in names) + " |")
     agree = True
     cells = []
-    for n, _ in OBSERVABLES:
+    for n, _ in names:
         d = after[n][0] - before[n][0]
         comb = math.hypot(after[n][1], before[n][1])
         within = abs(d) <= SIGNIFICANCE * comb
@@ -137,6 +146,12 @@ def main(argv=None) -> int:
         print(f"defaults_before_after.py: error: {e}", file=sys.stderr)
         return 2
     before = {**before_sets(scene_shape(args.scene)), **common}
+    try:
+        check(args, "before", before)
+        check(args, "after", {**common, **after})
+    except ValueError as e:
+        print(f"defaults_before_after.py: error: {e}", file=sys.stderr)
+        return 2
     try:
         dirs = {"before": run(args, "before", before), "after": run(args, "after", {**common, **after})}
     except RuntimeError as e:

@@ -50,6 +50,13 @@ with tempfile.TemporaryDirectory() as tmp:
     check(bad.returncode == 2 and "--after" in bad.stderr and "KEY=VALUE" in bad.stderr,
           "a field without a value is named")
     check(not (Path(tmp) / "other").exists(), "bad input writes nothing")
+    unknown = subprocess.run(script + [str(Path(tmp) / "other"), "--densus", densus, "--after",
+                                       "solver.tolerence=1e-4"], capture_output=True, text=True)
+    check(unknown.returncode == 2 and "tolerence" in unknown.stderr, f"an unknown field is named ({unknown.stderr[-200:]})")
+    outside = subprocess.run(script + [str(Path(tmp) / "other"), "--densus", densus, "--after",
+                                       "solver.tolerance=-1"], capture_output=True, text=True)
+    check(outside.returncode == 2 and "tolerance" in outside.stderr, "a value outside its range is named")
+    check(not (Path(tmp) / "other").exists(), "neither ran the before run")
     check((out / "before_after.md").stat().st_mtime_ns == stamp, "the refused calls changed nothing")
 
 sys.exit(1 if failures else 0)
