@@ -43,6 +43,7 @@ import os
 import platform
 import re
 import shlex
+import shutil
 import subprocess
 import sys
 import time
@@ -130,6 +131,23 @@ class Plan:
     # from replica k-1's start, and every setting runs again from it. Where one start's strain
     # does not resolve what the map is to resolve ("What the map resolves").
     replicas: dict = field(default_factory=dict)
+    # A point where the whole list costs more than it can tell (point name -> DearPoint): a
+    # reference of its own and only the settings that could become a cheaper default.
+    dear: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class DearPoint:
+    reference: dict  # the reference's overrides at this point, in place of Plan.reference
+    settings: tuple  # the labels run here besides the reference and the baseline
+    why: str  # one line for the report
+
+
+# The settings that could become a cheaper default: those that cost less than the baseline (the
+# CG tolerances above it, the larger epsilons, mixed precision, the softer stiffnesses: every
+# point measured so far, bench/ACCURACY.md) and the bond model a user of dimers picks.
+CHEAPER_SETTINGS = ("tol=1e-03", "tol=1e-04", "tol=1e-05", "tol=1e-06", "eps=0.005", "eps=0.002",
+                    "k_contact x0.5", "k_dimer x0.5", "bond=rigid", "precision=mixed")
 
 
 def make_plan(mode: str) -> Plan:
@@ -155,6 +173,17 @@ def make_plan(mode: str) -> Plan:
             # exceeded 3 % (bench/ACCURACY.md), the replicas that bring them under it.
             replicas={"sphere_phi0.45_tau30": 2, "sphere_phi0.50_tau3": 2, "sphere_phi0.50_tau30": 3,
                       "sphere_phi0.56_tau3": 4},
+            # 168 000 steps per strain unit at the baseline (4-5 times the next point), 60 % of the
+            # map's card time, and 2 combined error bars of about 15 % in eta_r from one start: here
+            # the map only checks that no cheaper default breaks the hardest case. epsilon = 5e-4
+            # as its reference: noise against 2.5e-4 at all eight sphere points, and half the
+            # steps of the run every other run of the point waits for.
+            dear={"dimer2_phi0.50_tau100": DearPoint(
+                reference={"solver.tolerance": 1e-10, "integrator.epsilon": 5e-4},
+                settings=CHEAPER_SETTINGS,
+                why="the dearest point (168 000 steps per strain unit at the baseline) resolves about "
+                    "15 % in eta_r per start: only the settings cheaper than the baseline, against a "
+                    "reference at epsilon = 5e-4")},
         )
     if mode == "reduced":
         return Plan(
@@ -178,9 +207,19 @@ def make_plan(mode: str) -> Plan:
     raise ValueError(mode)
 
 
-def settings_of(plan: Plan, candidate: dict | None = None) -> list:
-    """The settings of every point; `candidate`: the overrides of the chosen defaults together
-    (candidate_defaults, saved as CANDIDATE_FILE), run once per point as the setting 'candidate'."""
+def settings_of(plan: Plan, candidate: dict | None = None, point: str | None = None) -> list:
+    """The settings of a point (of every point where `point` is None or not one of plan.dear);
+    `candidate`: the overrides of the chosen defaults together (candidate_defaults, saved as
+    CANDIDATE_FILE), run once per point as the setting 'candidate'."""
+    s = all_settings(plan, candidate)
+    dear = plan.dear.get(point)
+    if dear is None:
+        return s
+    kept = [x for x in s if x.label in dear.settings or x.knob in ("baseline", "candidate")]
+    return [Setting("reference", "reference", dict(dear.reference))] + kept
+
+
+def all_settings(plan: Plan, candidate: dict | None) -> list:
     s = [Setting("reference", "reference", dict(plan.reference)), Setting("baseline", "baseline", {})]
     for t in plan.tolerances:
         s.append(Setting("tolerance", f"tol={t:.0e}", {"solver.tolerance": t}))
@@ -290,7 +329,7 @@ def plan_jobs(plan: Plan, args, backend_keys: set) -> tuple:
         pre = Job(point, None, start, densus_argv(args.densus, point, pre_sets, start, args.threads), after,
                   replica)
         jobs.append(pre)
-        for s in settings_of(plan, saved_candidate(out)):
+        for s in settings_of(plan, saved_candidate(out), point.name):
             if s.knob == "candidate" and point.shape != "dimer":  # the dimer keys are the dimers' only
                 s = Setting(s.knob, s.label, {k: v for k, v in s.overrides.items() if k not in DIMER_KEYS},
                             s.cuda_only)
@@ -442,6 +481,7 @@ def export_run_dirs(jobs: list, out: Path, log) -> None:
         job.out.mkdir(parents=True, exist_ok=True)
         (job.out / "scene.toml").write_text(text)
         lists["start" if job.setting is None else "settings"].append(job)
+    remove_unplanned_run_dirs(jobs, log)
     rate = {j.point: run_progress(j.out)[2] or 0.0 for j in jobs if j.setting is None and j.replica == 1}
     lists["settings"] = pool_order(lists["settings"], lambda j: rate.get(j.point, 0.0) * cost_weight(j.setting))
     lists = {name: [str(j.out) for j in js] for name, js in lists.items()}
@@ -449,6 +489,25 @@ def export_run_dirs(jobs: list, out: Path, log) -> None:
         (out / f"run_dirs_{name}.txt").write_text("".join(d + "\n" for d in dirs))
     log(f"# wrote the scenes of {sum(map(len, lists.values()))} runs not yet completed "
         f"({len(lists['start'])} preshear) and {out}/run_dirs_{{start,settings}}.txt")
+
+
+def unplanned_run_dirs(jobs: list) -> list:
+    """Run folders beside the planned ones (in the points' and replicas' folders) that no job
+    names: settings a plan has dropped since an earlier export."""
+    planned = {j.out for j in jobs}
+    return sorted(d for parent in {j.out.parent for j in jobs} if parent.is_dir()
+                  for d in parent.iterdir() if d.is_dir() and d not in planned)
+
+
+def remove_unplanned_run_dirs(jobs: list, log) -> None:
+    """Removes what an earlier export wrote for a setting the plan no longer has, if it never
+    started (nothing but its scene.toml); one that has run is kept and said."""
+    for stale in unplanned_run_dirs(jobs):
+        if [f.name for f in stale.iterdir()] == ["scene.toml"]:
+            shutil.rmtree(stale)
+            log(f"# removed {stale}: no longer planned, never started")
+        else:
+            log(f"# kept {stale}: no longer planned, but it has run (the analysis leaves it out)")
 
 
 def pool_order(jobs: list, steps, critical: float = 1.5) -> list:
@@ -1611,7 +1670,9 @@ def main(argv=None) -> int:
         + f"\n\nN = {plan.count_spheres} spheres / {plan.count_dimers} dimers; each point sheared "
         f"{plan.preshear:g} strain units at the baseline, then every setting runs {plan.strain:g} strain units "
         f"from that configuration; the first {plan.transient:g} are discarded; records every {plan.interval:g}. "
-        f"Reference: {', '.join(f'{k} = {v:g}' for k, v in plan.reference.items())}. Cells: difference from the "
+        f"Reference: {', '.join(f'{k} = {v:g}' for k, v in plan.reference.items())}"
+        + "".join(f" ({name}: {', '.join(f'{k} = {v:g}' for k, v in d.reference.items())}; {d.why})"
+                  for name, d in plan.dear.items()) + ". Cells: difference from the "
         f"reference ± combined error bar (paired error in brackets); **effect** if |Δ| > {SIGNIFICANCE:g} × "
         f"combined, else noise († noise by the combined error bar but resolved by the paired one: a real "
         f"change of this trajectory segment). Cost for the Pareto plots and 'dominated by': {cost_label}. CSV `{data.relative_to(ROOT)}`, figures "

@@ -403,6 +403,53 @@ class TestReplicas(unittest.TestCase):
             self.assertEqual(ref3.after, [starts[3]])
             self.assertIn(f'particles.configuration="{starts[3].out / "final.conf"}"', ref3.argv)
 
+    def test_a_dear_point_runs_its_own_reference_and_only_the_cheaper_settings(self):
+        from types import SimpleNamespace
+        acc = load_driver()
+        plan = acc.make_plan("full")
+        dear = "dimer2_phi0.50_tau100"
+        self.assertIn(dear, plan.dear)
+        keys = set(acc.BASELINE) | {"solver.precision"}
+        with tempfile.TemporaryDirectory() as tmp:
+            args = SimpleNamespace(out=tmp, backend="cuda", densus="densus", threads=1)
+            jobs, _ = acc.plan_jobs(plan, args, keys)
+        labels = {p: {j.setting.label for j in jobs if j.point.name == p and j.setting}
+                  for p in (dear, "dimer2_phi0.50_tau1")}
+        # The full list at its neighbour; here the reference, the baseline and the ten cheaper ones.
+        self.assertEqual(len(labels["dimer2_phi0.50_tau1"]), 23)
+        self.assertEqual(labels[dear], {"reference", "baseline", *acc.CHEAPER_SETTINGS})
+        self.assertTrue(all(label in labels["dimer2_phi0.50_tau1"] for label in acc.CHEAPER_SETTINGS))
+        ref = next(j for j in jobs if j.point.name == dear and j.setting and j.setting.label == "reference")
+        self.assertIn("--set", ref.argv)
+        self.assertIn("integrator.epsilon=0.0005", ref.argv)
+        self.assertIn("solver.tolerance=1e-10", ref.argv)
+        other = next(j for j in jobs if j.point.name == "dimer2_phi0.50_tau1" and j.setting
+                     and j.setting.label == "reference")
+        self.assertIn("integrator.epsilon=0.00025", other.argv)
+        # Every setting kept here is cheaper than the baseline by its epsilon or its knob.
+        self.assertFalse({"tol=1e-08", "eps=0.0005", "warm_start=off", "resistance=recompute"} & labels[dear])
+
+    def test_an_export_removes_a_dropped_setting_that_never_started_and_keeps_one_that_ran(self):
+        acc = load_driver()
+        with tempfile.TemporaryDirectory() as tmp:
+            point = Path(tmp) / "dimer2_phi0.50_tau100"
+            kept, never, ran = point / "baseline", point / "tol_1e-08", point / "h_lub_0.05"
+            for d in (kept, never, ran, point / "start"):
+                d.mkdir(parents=True)
+                (d / "scene.toml").write_text("# scene\n")
+            (ran / "summary.json").write_text("{}")
+            (point / "tol_1e-08.log").write_text("a log beside the folders is not a run folder")
+            p = acc.Point("dimer", 0.5, 100, 2.0)
+            start = acc.Job(p, None, point / "start", [])
+            jobs = [start, acc.Job(p, acc.Setting("baseline", "baseline", {}), kept, [], [start])]
+            said = []
+            self.assertEqual(acc.unplanned_run_dirs(jobs), [ran, never])
+            acc.remove_unplanned_run_dirs(jobs, said.append)
+            self.assertFalse(never.exists())
+            self.assertTrue((ran / "summary.json").exists())
+            self.assertTrue((kept / "scene.toml").exists() and (point / "tol_1e-08.log").exists())
+            self.assertEqual([line.split()[1] for line in said], ["kept", "removed"])
+
     def test_replicas_merge_by_their_measured_strain_and_compare_over_those_both_have(self):
         acc = load_driver()
 
