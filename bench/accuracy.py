@@ -141,6 +141,7 @@ class DearPoint:
     reference: dict  # the reference's overrides at this point, in place of Plan.reference
     settings: tuple  # the labels run here besides the reference and the baseline
     why: str  # one line for the report
+    strain: float | None = None  # of every measured run here, in place of Plan.strain
 
 
 # The settings that could become a cheaper default: those that cost less than the baseline (the
@@ -174,16 +175,17 @@ def make_plan(mode: str) -> Plan:
             replicas={"sphere_phi0.45_tau30": 2, "sphere_phi0.50_tau3": 2, "sphere_phi0.50_tau30": 3,
                       "sphere_phi0.56_tau3": 4},
             # 168 000 steps per strain unit at the baseline (4-5 times the next point), 60 % of the
-            # map's card time, and 2 combined error bars of about 15 % in eta_r from one start: here
-            # the map only checks that no cheaper default breaks the hardest case. epsilon = 5e-4
-            # as its reference: noise against 2.5e-4 at all eight sphere points, and half the
-            # steps of the run every other run of the point waits for.
+            # map's card time, and 2 combined error bars of about 15 % in eta_r from one start of 10
+            # strain units (22 % from 5): here the map only checks that no cheaper default breaks
+            # the hardest case, for which 5 strain units do (the paired error, of the same start,
+            # is smallest early). epsilon = 5e-4 as its reference: noise against 2.5e-4 at all
+            # eight sphere points, and half the steps of the run every other run waits for.
             dear={"dimer2_phi0.50_tau100": DearPoint(
                 reference={"solver.tolerance": 1e-10, "integrator.epsilon": 5e-4},
-                settings=CHEAPER_SETTINGS,
-                why="the dearest point (168 000 steps per strain unit at the baseline) resolves about "
-                    "15 % in eta_r per start: only the settings cheaper than the baseline, against a "
-                    "reference at epsilon = 5e-4")},
+                settings=CHEAPER_SETTINGS, strain=5.0,
+                why="the dearest point (168 000 steps per strain unit at the baseline; about 22 % in "
+                    "eta_r resolved per start of 5 strain units) runs 5 strain units of the settings "
+                    "cheaper than the baseline, against a reference at epsilon = 5e-4")},
         )
     if mode == "reduced":
         return Plan(
@@ -205,6 +207,12 @@ def make_plan(mode: str) -> Plan:
             velocity_samples=5,
         )
     raise ValueError(mode)
+
+
+def strain_at(plan: Plan, point: str) -> float:
+    """The strain of a measured run at the point (a dear point's own, else the plan's)."""
+    dear = plan.dear.get(point)
+    return dear.strain if dear is not None and dear.strain is not None else plan.strain
 
 
 def settings_of(plan: Plan, candidate: dict | None = None, point: str | None = None) -> list:
@@ -346,7 +354,7 @@ def plan_jobs(plan: Plan, args, backend_keys: set) -> tuple:
                 if replica == 1:
                     skipped.append((point, s, f"scene key {', '.join(missing)} not in this densus build"))
                 continue
-            sets = {**base, **s.overrides, "integrator.end_strain": plan.strain,
+            sets = {**base, **s.overrides, "integrator.end_strain": strain_at(plan, point.name),
                     "particles.configuration": str(start / "final.conf")}
             d = pdir / slug(s.label)
             jobs.append(Job(point, s, d, densus_argv(args.densus, point, sets, d, args.threads), [pre], replica))
@@ -1185,16 +1193,17 @@ def reference_offsets(rows, min_settings: int = 5) -> list:
 RESOLVE = {"eta_r": ("relative", 0.03), "lambda1": ("absolute", 0.02)}
 
 
-def resolution(rows, strain: float, transient: float) -> list:
+def resolution(rows, strain: float, transient: float, strain_of: dict | None = None) -> list:
     """Per point and RESOLVE observable: the smallest difference the map calls an effect,
     SIGNIFICANCE times the median over the compared settings of the combined error bar and of
     the paired one, against the target; and the strain per run at which the combined error
     would reach it (the measured strain, past `transient`, grows by (error / target)^2: error
     bars shrink as 1/sqrt(strain) once past the correlation strain; every setting and the
-    reference alike)."""
+    reference alike). strain_of: a point's own strain where it is not `strain`."""
     ref = {r["point"]: r for r in rows if r["setting"] == "reference" and r["status"] == "completed"}
     out = []
     for point, rr in ref.items():
+        here = (strain_of or {}).get(point, strain)
         for n, (kind, target) in RESOLVE.items():
             if f"{n}_mean" not in rr:
                 continue
@@ -1209,14 +1218,14 @@ def resolution(rows, strain: float, transient: float) -> list:
             out.append({"point": point, "observable": n, "kind": kind, "target": target, "settings": len(pr),
                         "combined": comb, "paired": pair, "by_combined": comb <= target,
                         "by_paired": pair <= target,
-                        "strain_for_target": transient + (strain - transient) * (comb / target) ** 2,
+                        "strain_for_target": transient + (here - transient) * (comb / target) ** 2,
                         "replicas": rr.get("replicas", 1),
                         "replicas_for_target": math.ceil(rr.get("replicas", 1) * (comb / target) ** 2 - 1e-9)})
     return out
 
 
-def resolution_markdown(rows, strain: float, transient: float) -> list:
-    res = resolution(rows, strain, transient)
+def resolution_markdown(rows, strain: float, transient: float, strain_of: dict | None = None) -> list:
+    res = resolution(rows, strain, transient, strain_of)
     if not res:
         return []
     titles = dict(OBSERVABLES)
@@ -1228,7 +1237,9 @@ def resolution_markdown(rows, strain: float, transient: float) -> list:
            f"The smallest difference called an effect at each point: {SIGNIFICANCE:g} × the median over the "
            "compared settings of the combined error bar (and of the paired one), against what the map is "
            "to resolve (3 % of ⟨η_r⟩, 0.02 in ⟨λ1⟩); and the strain per run (every setting and the "
-           f"reference; now {strain:g}, the first {transient:g} discarded) at which the combined error bar "
+           f"reference; now {strain:g}"
+           + "".join(f", {p}: {v:g}" for p, v in (strain_of or {}).items() if v != strain)
+           + f", the first {transient:g} discarded) at which the combined error bar "
            "would reach it, error bars shrinking as 1/√(measured strain), or the number of independent "
            "starts (replicas, `Plan.replicas`) of the plan's strain that would.", "",
            "| point | observable | settings | replicas | smallest effect (combined) | (paired) | target | resolved by | "
@@ -1351,7 +1362,7 @@ def work_left(plan: Plan, jobs: list, card_ms_per_step: float = CARD_MS_PER_STEP
             if finished:
                 done += 1
                 continue
-            left = max(0.0, (plan.preshear if j.setting is None else plan.strain) - reached)
+            left = max(0.0, (plan.preshear if j.setting is None else strain_at(plan, j.point.name)) - reached)
             strain += left
             weight = cost_weight(j.setting) if isinstance(j.setting, Setting) else 1.0  # epsilon's steps
             rate = rate or own.get(getattr(j.setting, "label", j.setting)) or (start_rate and start_rate * weight)
@@ -1388,7 +1399,8 @@ def markdown(rows, vel_table, plan: Plan, header: str, left: list | None = None,
     out = [header, ""]
     out += knob_markdown(rows)
     if any(r["knob"] in CHOSEN_KNOBS for r in rows):
-        out += resolution_markdown(rows, plan.strain, plan.transient)
+        out += resolution_markdown(rows, plan.strain, plan.transient,
+                                   {name: strain_at(plan, name) for name in plan.dear})
         out += reference_offsets_markdown(rows)
         out += candidate_markdown(rows, candidate)
     if left:
@@ -1669,7 +1681,8 @@ def main(argv=None) -> int:
                                if not args.analyse_only else ".")
         + f"\n\nN = {plan.count_spheres} spheres / {plan.count_dimers} dimers; each point sheared "
         f"{plan.preshear:g} strain units at the baseline, then every setting runs {plan.strain:g} strain units "
-        f"from that configuration; the first {plan.transient:g} are discarded; records every {plan.interval:g}. "
+        + "".join(f"({name}: {strain_at(plan, name):g}) " for name in plan.dear if strain_at(plan, name) != plan.strain)
+        + f"from that configuration; the first {plan.transient:g} are discarded; records every {plan.interval:g}. "
         f"Reference: {', '.join(f'{k} = {v:g}' for k, v in plan.reference.items())}"
         + "".join(f" ({name}: {', '.join(f'{k} = {v:g}' for k, v in d.reference.items())}; {d.why})"
                   for name, d in plan.dear.items()) + ". Cells: difference from the "

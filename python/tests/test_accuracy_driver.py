@@ -290,7 +290,7 @@ class TestWhatTheMapStillNeeds(unittest.TestCase):
             self.summary(d / "partial", "interrupted", 4.0, 2000.0)  # 6 left at its own 2000 per unit
             jobs = [acc.Job(point, None, d / "start", []), acc.Job(point, "a", d / "done", []),
                     acc.Job(point, "b", d / "partial", []), acc.Job(point, "c", d / "absent", [])]
-            plan = SimpleNamespace(points=[point], preshear=3.0, strain=10.0)
+            plan = SimpleNamespace(points=[point], preshear=3.0, strain=10.0, dear={})
             left = acc.work_left(plan, jobs, card_ms_per_step=0.5)
         self.assertEqual(len(left), 1)
         r = left[0]
@@ -308,7 +308,7 @@ class TestWhatTheMapStillNeeds(unittest.TestCase):
         with tempfile.TemporaryDirectory() as tmp:
             d = Path(tmp)
             jobs = [acc.Job(point, None, d / "start", []), acc.Job(point, "a", d / "a", [])]
-            left = acc.work_left(SimpleNamespace(points=[point], preshear=3.0, strain=10.0), jobs)
+            left = acc.work_left(SimpleNamespace(points=[point], preshear=3.0, strain=10.0, dear={}), jobs)
         self.assertIsNone(left[0]["card_hours"])
         self.assertAlmostEqual(left[0]["strain_left"], 13.0)
         self.assertIn("no step rate yet", "\n".join(acc.work_left_markdown(left)))
@@ -376,6 +376,10 @@ class TestResolution(unittest.TestCase):
         self.assertEqual(res["b"]["replicas_for_target"], 16)
         self.assertEqual(res["a"]["replicas_for_target"], 1)
         self.assertNotIn("lambda1", {r["observable"] for r in acc.resolution(rows, 10.0, 1.0)})
+        # A point of its own strain (5, 4 measured): 16 times its own 4 measured strain units.
+        short = {r["point"]: r for r in acc.resolution(rows, 10.0, 1.0, {"b": 5.0})}
+        self.assertAlmostEqual(short["b"]["strain_for_target"], 1.0 + 4.0 * 16)
+        self.assertAlmostEqual(short["a"]["strain_for_target"], res["a"]["strain_for_target"])
 
 
 class TestReplicas(unittest.TestCase):
@@ -426,6 +430,11 @@ class TestReplicas(unittest.TestCase):
         other = next(j for j in jobs if j.point.name == "dimer2_phi0.50_tau1" and j.setting
                      and j.setting.label == "reference")
         self.assertIn("integrator.epsilon=0.00025", other.argv)
+        # Five strain units of every run there, ten at its neighbour; the starts alike.
+        self.assertIn("integrator.end_strain=5.0", ref.argv)
+        self.assertIn("integrator.end_strain=10.0", other.argv)
+        self.assertEqual(acc.strain_at(plan, dear), 5.0)
+        self.assertEqual(acc.strain_at(plan, "dimer2_phi0.50_tau1"), plan.strain)
         # Every setting kept here is cheaper than the baseline by its epsilon or its knob.
         self.assertFalse({"tol=1e-08", "eps=0.0005", "warm_start=off", "resistance=recompute"} & labels[dear])
 
