@@ -2,12 +2,15 @@
 # scripts/bundle_binaries.sh), the card and the host, the steady N = 1000 start, and a
 # bench_throughput with a time limit.
 # The tree and the binaries together exceed what a call carries, so the binaries travel packed
-# (.device.tar.xz, written by scripts/bundle_binaries.sh) and are unpacked here. BUNDLE names
-# another bundle: .device_pool (densus and bench_throughput alone, 8.3 against 12.8 MB packed:
-# what the map's pooled calls and its costs need) leaves the tree room to grow.
+# (.device.tar.xz, written by scripts/bundle_binaries.sh) and are unpacked here. An exported
+# BUNDLE names another bundle (`export BUNDLE=.device_pool;` first in the call, so that the
+# scripts that source this file again see it; a `BUNDLE=... source` prefix does not reach them):
+# .device_pool holds densus and bench_throughput alone (8.3 against 12.8 MB packed), what the
+# map's pooled calls and its costs need, and leaves the tree room to grow.
 bundle=${BUNDLE:-.device}
 [ -d "$bundle" ] || { [ -f "$bundle.tar.xz" ] && tar -xJf "$bundle.tar.xz"; }
-[ -x "$bundle/bin/densus" ] || { echo "no $bundle/bin/densus: carry $bundle.tar.xz (scripts/bundle_binaries.sh)" >&2; return 2 2>/dev/null || exit 2; }
+# Without its programs nothing after this can run: the whole call stops here.
+[ -x "$bundle/bin/densus" ] || { echo "no $bundle/bin/densus: carry $bundle.tar.xz (scripts/bundle_binaries.sh), and export BUNDLE if it is not .device" >&2; exit 2; }
 export LD_LIBRARY_PATH=$PWD/$bundle/lib
 B=$PWD/$bundle/bin
 { nvidia-smi -L; nvidia-smi --query-gpu=driver_version --format=csv,noheader; nproc; date -u; } > "$out/gpu.txt" 2>&1
