@@ -254,12 +254,22 @@ def all_settings(plan: Plan, candidate: dict | None) -> list:
     return s
 
 
-CANDIDATE_FILE = "candidate.json"  # in the map's run folder: the chosen defaults' overrides
+# In the map's run folder: the chosen defaults' overrides, one set per shape ({"sphere":
+# {"overrides": ..., "choices": ...}, "dimer": ...}), since each shape's scene has its own.
+CANDIDATE_FILE = "candidate.json"
+SHAPES = ("sphere", "dimer")
 
 
 def saved_candidate(out: Path) -> dict | None:
+    """{shape: overrides} of the saved candidate, None without one; a file of one set for every
+    shape ({"overrides": ...}) gives it to both."""
     f = Path(out) / CANDIDATE_FILE
-    return json.loads(f.read_text())["overrides"] if f.exists() else None
+    if not f.exists():
+        return None
+    saved = json.loads(f.read_text())
+    if "overrides" in saved:
+        return {shape: saved["overrides"] for shape in SHAPES}
+    return {shape: v["overrides"] for shape, v in saved.items()}
 
 
 # --------------------------------------------------------------------------------------------
@@ -337,7 +347,7 @@ def plan_jobs(plan: Plan, args, backend_keys: set) -> tuple:
         pre = Job(point, None, start, densus_argv(args.densus, point, pre_sets, start, args.threads), after,
                   replica)
         jobs.append(pre)
-        for s in settings_of(plan, saved_candidate(out), point.name):
+        for s in settings_of(plan, (saved_candidate(out) or {}).get(point.shape), point.name):
             if s.knob == "candidate" and point.shape != "dimer":  # the dimer keys are the dimers' only
                 s = Setting(s.knob, s.label, {k: v for k, v in s.overrides.items() if k not in DIMER_KEYS},
                             s.cuda_only)
@@ -1276,13 +1286,16 @@ CHOSEN_KNOBS = ("tolerance", "warm_start", "epsilon", "contact_stiffness", "dime
                 "preconditioner", "precision")
 
 
-def candidate_defaults(rows) -> dict:
+def candidate_defaults(rows, shape: str | None = None) -> dict:
     """The defaults the map allows: for each knob of CHOSEN_KNOBS, the cheapest setting that is
     noise at every point it is planned for and cheaper than the baseline at every one of them
     (cost measured alone at each), else the baseline's value. A knob is undecided while one of
-    its settings is not compared at every planned point or lacks a cost there. Returns
-    {"overrides": the chosen settings' overrides together, "choices": [(knob, label or None,
-    why)], "undecided": [(knob, why)]}."""
+    its settings is not compared at every planned point or lacks a cost there. `shape`: over
+    that shape's points alone (its scene's defaults: a knob cheap for spheres may not be for
+    dimers). Returns {"overrides": the chosen settings' overrides together, "choices": [(knob,
+    label or None, why)], "undecided": [(knob, why)]}."""
+    if shape is not None:
+        rows = [r for r in rows if r.get("shape") == shape]
     overrides_of = {r["setting"]: r.get("overrides", "") for r in rows}
     by_knob = {}
     for e in knob_summary(rows):
@@ -1315,16 +1328,56 @@ def candidate_defaults(rows) -> dict:
 
 
 def candidate_markdown(rows, saved: dict | None) -> list:
-    c = candidate_defaults(rows)
     out = ["#### Candidate defaults", "",
-           "From the knobs' verdicts above (`accuracy.py --choose-candidate` saves them once no knob is "
-           f"undecided, as `{CANDIDATE_FILE}` in the map's folder; the next `--export` adds one run of them "
-           "together, 'candidate', at every point).", "",
-           "| knob | choice | why |", "|---|---|---|"]
-    out += [f"| {k} | {label or 'baseline'} | {why} |" for k, label, why in c["choices"]]
-    out += [f"| {k} | undecided | {why} |" for k, why in c["undecided"]]
-    out += ["", "Saved candidate: " + (", ".join(f"{k} = {v}" for k, v in saved.items()) if saved else "none yet") + "."]
-    return out + [""]
+           "From the knobs' verdicts above, per shape, since the spheres' and the dimers' scenes have "
+           "their own defaults (`accuracy.py --choose-candidate` saves a shape's once none of its knobs "
+           f"is undecided, as `{CANDIDATE_FILE}` in the map's folder; the next `--export` adds one run of "
+           "them together, 'candidate', at every point of the shape).", ""]
+    for shape in SHAPES:
+        c = candidate_defaults(rows, shape)
+        if not c["choices"] and not c["undecided"]:
+            continue
+        out += [f"{shape.capitalize()}s:", "", "| knob | choice | why |", "|---|---|---|"]
+        out += [f"| {k} | {label or 'baseline'} | {why} |" for k, label, why in c["choices"]]
+        out += [f"| {k} | undecided | {why} |" for k, why in c["undecided"]]
+        mine = (saved or {}).get(shape)
+        out += ["", "Saved candidate: " + (", ".join(f"{k} = {v}" for k, v in mine.items()) if mine
+                                           else "none yet") + ".", ""]
+    return out
+
+
+def choose_candidates(rows, out: Path, log) -> int:
+    """Saves each shape's candidate once none of its knobs is undecided and one of them moves;
+    a shape already saved is kept (its candidate runs may have started: to choose again, remove
+    its entry from CANDIDATE_FILE and its 'candidate' runs). Returns 0 if a shape's candidate
+    is saved (now or before), else 1."""
+    f = Path(out) / CANDIDATE_FILE
+    saved = json.loads(f.read_text()) if f.exists() else {}
+    if "overrides" in saved:  # one set for both shapes
+        saved = {shape: saved for shape in SHAPES}
+    for shape in SHAPES:
+        c = candidate_defaults(rows, shape)
+        if not c["choices"] and not c["undecided"]:
+            continue
+        for knob, why in c["undecided"]:
+            log(f"# {shape}: undecided: {knob}: {why}")
+        if shape in saved:
+            if saved[shape]["overrides"] != c["overrides"] and not c["undecided"]:
+                log(f"# {shape}: kept the saved candidate {saved[shape]['overrides']}; the map now allows "
+                    f"{c['overrides']} (remove the entry and the '{shape}' candidate runs to choose again)")
+            continue
+        if c["undecided"] or not c["overrides"]:
+            log(f"# {shape}: no candidate saved: " + ("knobs are undecided" if c["undecided"] else
+                                                      "every knob keeps the baseline"))
+            continue
+        saved[shape] = {"overrides": c["overrides"], "choices": c["choices"]}
+        log(f"# {shape}: saved {f}: {c['overrides']}")
+    if not saved:
+        return 1
+    tmp = f.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(saved, indent=1) + "\n")
+    tmp.replace(f)
+    return 0
 
 
 # What the map still needs, per point, in card time: each unfinished run's strain left at its own
@@ -1692,21 +1745,11 @@ def main(argv=None) -> int:
         + ", ".join(f"`{f.relative_to(ROOT)}`" for f in figs) + "."
     )
     left = work_left(plan, jobs) if args.backend == "cuda" else None
-    if args.choose_candidate:
-        c = candidate_defaults(rows)
-        for knob, why in c["undecided"]:
-            log(f"# undecided: {knob}: {why}")
-        if c["undecided"] or not c["overrides"]:
-            log("# no candidate saved: " + ("knobs are undecided" if c["undecided"] else
-                                            "every knob keeps the baseline"))
-            return 1
-        (Path(args.out) / CANDIDATE_FILE).write_text(json.dumps(
-            {"overrides": c["overrides"], "choices": c["choices"]}, indent=1) + "\n")
-        log(f"# saved {Path(args.out) / CANDIDATE_FILE}: {c['overrides']}")
+    chosen = choose_candidates(rows, Path(args.out), log) if args.choose_candidate else 0
     replace_section(ROOT / "bench" / "ACCURACY.md", f"accuracy {tag}",
                     markdown(rows, vel_table, plan, header, left, saved_candidate(Path(args.out))))
     log(f"# wrote {data.relative_to(ROOT)}, {len(figs)} figures, bench/ACCURACY.md section 'accuracy {tag}'")
-    return 0
+    return chosen
 
 
 if __name__ == "__main__":

@@ -239,6 +239,57 @@ class TestKnobsOverAllPoints(unittest.TestCase):
         self.assertIn("warm_start=off (not cheaper)", why["warm_start"])
         self.assertIn("0.55", why["epsilon"])
 
+    def test_each_shape_gets_the_candidate_of_its_own_points_and_a_saved_one_is_kept(self):
+        acc = load_driver()
+
+        def setting(p, shape, label, knob, overrides, cost):
+            r = self.row(p, label, knob, "noise", cost=cost)
+            r.update(shape=shape, overrides=overrides)
+            return r
+
+        def rows_with(dimer_tol_cost):
+            rows = []
+            for p, shape in (("s1", "sphere"), ("s2", "sphere"), ("d1", "dimer")):
+                rows += [dict(self.row(p, "reference", "reference", "reference"), shape=shape),
+                         dict(self.row(p, "baseline", "baseline", "noise"), shape=shape)]
+                # eps=0.005 is a quarter of the spheres' cost, but the dimers' step is not set by
+                # epsilon: there it costs as much as the baseline.
+                rows += [setting(p, shape, "eps=0.005", "epsilon", "integrator.epsilon=0.005",
+                                 2.5 if shape == "sphere" else 10.0),
+                         setting(p, shape, "tol=1e-04", "tolerance", "solver.tolerance=0.0001",
+                                 5.0 if shape == "sphere" else dimer_tol_cost)]
+            return rows
+
+        rows = rows_with(dimer_tol_cost=6.0)
+        self.assertEqual(acc.candidate_defaults(rows, "sphere")["overrides"],
+                         {"integrator.epsilon": 0.005, "solver.tolerance": 0.0001})
+        dimer = acc.candidate_defaults(rows, "dimer")
+        self.assertEqual(dimer["overrides"], {"solver.tolerance": 0.0001})
+        self.assertIn("eps=0.005 (not cheaper)", dict((k, w) for k, _, w in dimer["choices"])["epsilon"])
+        # Over all points together the epsilon would be forbidden for both.
+        self.assertNotIn("integrator.epsilon", acc.candidate_defaults(rows)["overrides"])
+        with tempfile.TemporaryDirectory() as tmp:
+            said = []
+            self.assertEqual(acc.choose_candidates(rows, Path(tmp), said.append), 0)
+            self.assertEqual(acc.saved_candidate(Path(tmp)),
+                             {"sphere": {"integrator.epsilon": 0.005, "solver.tolerance": 0.0001},
+                              "dimer": {"solver.tolerance": 0.0001}})
+            # More data that would change the dimers' choice: the saved one stays, and is said.
+            said.clear()
+            self.assertEqual(acc.choose_candidates(rows_with(dimer_tol_cost=12.0), Path(tmp), said.append), 0)
+            self.assertEqual(acc.saved_candidate(Path(tmp))["dimer"], {"solver.tolerance": 0.0001})
+            self.assertTrue(any(line.startswith("# dimer: kept the saved candidate") for line in said), said)
+            table = "\n".join(acc.candidate_markdown(rows, acc.saved_candidate(Path(tmp))))
+            self.assertIn("Spheres:", table)
+            self.assertIn("Dimers:", table)
+            self.assertIn("Saved candidate: solver.tolerance = 0.0001.", table)
+        with tempfile.TemporaryDirectory() as tmp:  # nothing decided: nothing written
+            undecided = [r for r in rows if not (r["point"] == "d1" and r["setting"] == "tol=1e-04")]
+            undecided.append(dict(self.row("d1", "tol=1e-04", "tolerance", status="missing"), shape="dimer"))
+            undecided = [r for r in undecided if r["shape"] == "dimer"]
+            self.assertEqual(acc.choose_candidates(undecided, Path(tmp), lambda _: None), 1)
+            self.assertFalse((Path(tmp) / acc.CANDIDATE_FILE).exists())
+
     def test_a_saved_candidate_is_one_more_setting_at_every_point(self):
         acc = load_driver()
         plan = acc.make_plan("reduced")
@@ -251,7 +302,8 @@ class TestKnobsOverAllPoints(unittest.TestCase):
         with tempfile.TemporaryDirectory() as tmp:
             self.assertIsNone(acc.saved_candidate(Path(tmp)))
             (Path(tmp) / acc.CANDIDATE_FILE).write_text(json.dumps({"overrides": {"integrator.epsilon": 0.002}}))
-            self.assertEqual(acc.saved_candidate(Path(tmp)), {"integrator.epsilon": 0.002})
+            self.assertEqual(acc.saved_candidate(Path(tmp)),  # one set for every shape
+                             {"sphere": {"integrator.epsilon": 0.002}, "dimer": {"integrator.epsilon": 0.002}})
             # planned: the spheres' candidate run leaves the dimer keys out, the dimers' keeps them
             from types import SimpleNamespace
             (Path(tmp) / acc.CANDIDATE_FILE).write_text(json.dumps(
