@@ -131,14 +131,13 @@ class Plan:
     # from replica k-1's start, and every setting runs again from it. Where one start's strain
     # does not resolve what the map is to resolve ("What the map resolves").
     replicas: dict = field(default_factory=dict)
-    # A point where the whole list costs more than it can tell (point name -> DearPoint): a
-    # reference of its own and only the settings that could become a cheaper default.
+    # A point where the whole list costs more than it can tell (point name -> DearPoint): only
+    # the settings that could become a cheaper default, for a strain of its own.
     dear: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
 class DearPoint:
-    reference: dict  # the reference's overrides at this point, in place of Plan.reference
     settings: tuple  # the labels run here besides the reference and the baseline
     why: str  # one line for the report
     strain: float | None = None  # of every measured run here, in place of Plan.strain
@@ -178,14 +177,12 @@ def make_plan(mode: str) -> Plan:
             # map's card time, and 2 combined error bars of about 15 % in eta_r from one start of 10
             # strain units (22 % from 5): here the map only checks that no cheaper default breaks
             # the hardest case, for which 5 strain units do (the paired error, of the same start,
-            # is smallest early). epsilon = 5e-4 as its reference: noise against 2.5e-4 at all
-            # eight sphere points, and half the steps of the run every other run waits for.
+            # is smallest early).
             dear={"dimer2_phi0.50_tau100": DearPoint(
-                reference={"solver.tolerance": 1e-10, "integrator.epsilon": 5e-4},
                 settings=CHEAPER_SETTINGS, strain=5.0,
                 why="the dearest point (168 000 steps per strain unit at the baseline; about 22 % in "
-                    "eta_r resolved per start of 5 strain units) runs 5 strain units of the settings "
-                    "cheaper than the baseline, against a reference at epsilon = 5e-4")},
+                    "eta_r resolved per start of 5 strain units) runs 5 strain units of the reference, "
+                    "the baseline and the settings cheaper than the baseline")},
         )
     if mode == "reduced":
         return Plan(
@@ -223,8 +220,7 @@ def settings_of(plan: Plan, candidate: dict | None = None, point: str | None = N
     dear = plan.dear.get(point)
     if dear is None:
         return s
-    kept = [x for x in s if x.label in dear.settings or x.knob in ("baseline", "candidate")]
-    return [Setting("reference", "reference", dict(dear.reference))] + kept
+    return [x for x in s if x.label in dear.settings or x.knob in ("reference", "baseline", "candidate")]
 
 
 def all_settings(plan: Plan, candidate: dict | None) -> list:
@@ -496,6 +492,7 @@ def export_run_dirs(jobs: list, out: Path, log) -> None:
             if text.count(empty) != 1:
                 raise RuntimeError(f"{job.out}: densus check printed no single empty configuration line")
             text = text.replace(empty, f'configuration = "{os.path.relpath(conf, job.out)}"\n')
+        refuse_changed_scene_of_started_run(job.out, text)
         job.out.mkdir(parents=True, exist_ok=True)
         (job.out / "scene.toml").write_text(text)
         lists["start" if job.setting is None else "settings"].append(job)
@@ -507,6 +504,16 @@ def export_run_dirs(jobs: list, out: Path, log) -> None:
         (out / f"run_dirs_{name}.txt").write_text("".join(d + "\n" for d in dirs))
     log(f"# wrote the scenes of {sum(map(len, lists.values()))} runs not yet completed "
         f"({len(lists['start'])} preshear) and {out}/run_dirs_{{start,settings}}.txt")
+
+
+def refuse_changed_scene_of_started_run(out: Path, text: str) -> None:
+    """A run that has started (a checkpoint or a summary beside its scene) continues from its
+    checkpoint: a plan that has changed its scene since must not rewrite it under the run."""
+    scene = out / "scene.toml"
+    started = (out / "checkpoint.bin").exists() or (out / "summary.json").exists()
+    if started and scene.exists() and scene.read_text() != text:
+        raise SystemExit(f"{out}: started with another scene than the plan's now; remove the folder to "
+                         "run it again from its start with the plan's")
 
 
 def unplanned_run_dirs(jobs: list) -> list:
@@ -1737,8 +1744,7 @@ def main(argv=None) -> int:
         + "".join(f"({name}: {strain_at(plan, name):g}) " for name in plan.dear if strain_at(plan, name) != plan.strain)
         + f"from that configuration; the first {plan.transient:g} are discarded; records every {plan.interval:g}. "
         f"Reference: {', '.join(f'{k} = {v:g}' for k, v in plan.reference.items())}"
-        + "".join(f" ({name}: {', '.join(f'{k} = {v:g}' for k, v in d.reference.items())}; {d.why})"
-                  for name, d in plan.dear.items()) + ". Cells: difference from the "
+        + "".join(f" ({name}: {d.why})" for name, d in plan.dear.items()) + ". Cells: difference from the "
         f"reference ± combined error bar (paired error in brackets); **effect** if |Δ| > {SIGNIFICANCE:g} × "
         f"combined, else noise († noise by the combined error bar but resolved by the paired one: a real "
         f"change of this trajectory segment). Cost for the Pareto plots and 'dominated by': {cost_label}. CSV `{data.relative_to(ROOT)}`, figures "

@@ -459,7 +459,7 @@ class TestReplicas(unittest.TestCase):
             self.assertEqual(ref3.after, [starts[3]])
             self.assertIn(f'particles.configuration="{starts[3].out / "final.conf"}"', ref3.argv)
 
-    def test_a_dear_point_runs_its_own_reference_and_only_the_cheaper_settings(self):
+    def test_a_dear_point_runs_only_the_cheaper_settings_for_its_own_strain(self):
         from types import SimpleNamespace
         acc = load_driver()
         plan = acc.make_plan("full")
@@ -476,12 +476,11 @@ class TestReplicas(unittest.TestCase):
         self.assertEqual(labels[dear], {"reference", "baseline", *acc.CHEAPER_SETTINGS})
         self.assertTrue(all(label in labels["dimer2_phi0.50_tau1"] for label in acc.CHEAPER_SETTINGS))
         ref = next(j for j in jobs if j.point.name == dear and j.setting and j.setting.label == "reference")
-        self.assertIn("--set", ref.argv)
-        self.assertIn("integrator.epsilon=0.0005", ref.argv)
-        self.assertIn("solver.tolerance=1e-10", ref.argv)
         other = next(j for j in jobs if j.point.name == "dimer2_phi0.50_tau1" and j.setting
                      and j.setting.label == "reference")
-        self.assertIn("integrator.epsilon=0.00025", other.argv)
+        for j in (ref, other):  # the same reference
+            self.assertIn("integrator.epsilon=0.00025", j.argv)
+            self.assertIn("solver.tolerance=1e-10", j.argv)
         # Five strain units of every run there, ten at its neighbour; the starts alike.
         self.assertIn("integrator.end_strain=5.0", ref.argv)
         self.assertIn("integrator.end_strain=10.0", other.argv)
@@ -510,6 +509,19 @@ class TestReplicas(unittest.TestCase):
             self.assertTrue((ran / "summary.json").exists())
             self.assertTrue((kept / "scene.toml").exists() and (point / "tol_1e-08.log").exists())
             self.assertEqual([line.split()[1] for line in said], ["kept", "removed"])
+
+    def test_an_export_does_not_rewrite_the_scene_of_a_started_run(self):
+        acc = load_driver()
+        with tempfile.TemporaryDirectory() as tmp:
+            run = Path(tmp) / "reference"
+            run.mkdir()
+            (run / "scene.toml").write_text("epsilon = 5e-4\n")
+            acc.refuse_changed_scene_of_started_run(run, "epsilon = 2.5e-4\n")  # not started: rewritten
+            (run / "checkpoint.bin").write_bytes(b"\0")
+            acc.refuse_changed_scene_of_started_run(run, "epsilon = 5e-4\n")  # the same scene: fine
+            with self.assertRaises(SystemExit) as e:
+                acc.refuse_changed_scene_of_started_run(run, "epsilon = 2.5e-4\n")
+            self.assertIn("remove the folder", str(e.exception))
 
     def test_replicas_merge_by_their_measured_strain_and_compare_over_those_both_have(self):
         acc = load_driver()
