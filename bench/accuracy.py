@@ -471,6 +471,7 @@ def export_run_dirs(jobs: list, out: Path, log) -> None:
     run_dirs_start.txt (the preshear runs, first) and run_dirs_settings.txt under `out` (in
     pool_order)."""
     lists = {"start": [], "settings": []}
+    scenes = []
     for job in jobs:
         if completed(job.out):
             continue
@@ -493,6 +494,8 @@ def export_run_dirs(jobs: list, out: Path, log) -> None:
                 raise RuntimeError(f"{job.out}: densus check printed no single empty configuration line")
             text = text.replace(empty, f'configuration = "{os.path.relpath(conf, job.out)}"\n')
         refuse_changed_scene_of_started_run(job.out, text)
+        scenes.append((job, text))
+    for job, text in scenes:  # every scene checked first: a refusal leaves nothing rewritten
         job.out.mkdir(parents=True, exist_ok=True)
         (job.out / "scene.toml").write_text(text)
         lists["start" if job.setting is None else "settings"].append(job)
