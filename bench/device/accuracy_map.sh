@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The full accuracy map (bench/accuracy.py --full --backend cuda: 13 state points at the paper's
-# size, 432 runs with the replicas of four points) on one GPU, continued from the committed state bench/data/accuracy_full_cuda.tar.xz:
+# size, 421 runs with the replicas of four points and the dearest point's shorter list) on one GPU, continued from the committed state bench/data/accuracy_full_cuda.tar.xz:
 # the run folders that `accuracy.py --full --backend cuda --export` wrote (each run's scene; the
 # sheared starts, summaries and series.npz of finished runs; checkpoints and trajectories of
 # unfinished ones). The preshear runs first, then every setting whose start has finished, 16 at
@@ -13,7 +13,7 @@
 #   /usr/bin/python3 bench/accuracy.py --full --backend cuda --compact      # series.npz
 #   bash bench/device/accuracy_map.sh --pack                                 # the state to commit
 #   /usr/bin/python3 bench/accuracy.py --full --backend cuda --analyse-only --no-velocity
-# Usage (device): bash bench/device/accuracy_map.sh OUT LIMIT   (binaries in .device)
+# Usage (device): bash bench/device/accuracy_map.sh OUT LIMIT   (binaries in .device, or the exported BUNDLE)
 #   MAP=NAME: another exported map (runs/NAME, bench/data/NAME.tar.xz), e.g. a small CPU one.
 #   POOL_WITH=FILE: other run folders (one per line, e.g. paper_size_sweeps.sh's PHASE=list) that
 #   run first in the same pool: one densus sweep per card (two processes time-slice it).
