@@ -544,7 +544,9 @@ def pool_order(jobs: list, steps, critical: float = 1.5) -> list:
     times the longest point's median run (the tight reference of the dearest point runs for
     days of a shared card and must start at once), longest first; then the points by what they
     need in all, cheapest first, so that calls deliver whole points (and their resolution)
-    early instead of a share of every point; within a point, longest first."""
+    early instead of a share of every point; the spheres' points before the dimers' (the
+    defaults are chosen per shape, and the default scene is of spheres: its choice comes first);
+    within a point, longest first."""
     by_point = {}
     for j in jobs:
         by_point.setdefault(j.point, []).append(j)
@@ -553,7 +555,8 @@ def pool_order(jobs: list, steps, critical: float = 1.5) -> list:
     median = max(float(np.median([steps(j) for j in js])) for js in by_point.values())
     first = sorted((j for j in jobs if steps(j) > critical * median), key=lambda j: -steps(j))
     total = {p: sum(steps(j) for j in js if j not in first) for p, js in by_point.items()}
-    rest = sorted((j for j in jobs if j not in first), key=lambda j: (total[j.point], -steps(j)))
+    rest = sorted((j for j in jobs if j not in first),
+                  key=lambda j: (j.point.shape != "sphere", total[j.point], -steps(j)))
     return first + rest
 
 

@@ -564,11 +564,12 @@ class TestReplicasOption(unittest.TestCase):
 
 
 class TestPoolOrder(unittest.TestCase):
-    def test_the_critical_path_first_then_whole_points_cheapest_first(self):
+    def test_the_critical_path_first_then_whole_points_cheapest_first_spheres_before_dimers(self):
         from types import SimpleNamespace
         acc = load_driver()
         cheap, mid, dear = (acc.Point("sphere", 0.45, 1.0), acc.Point("dimer", 0.5, 1.0),
                             acc.Point("dimer", 0.5, 100.0, 2.0))
+        slow = acc.Point("sphere", 0.56, 3.0)  # a sphere point dearer than the cheaper dimer one
         expected = {}
 
         def job(point, label, n):
@@ -577,12 +578,15 @@ class TestPoolOrder(unittest.TestCase):
             return j
         jobs = [job(dear, "reference", 400), job(dear, "eps=5e-4", 200), job(dear, "baseline", 100),
                 job(dear, "tol", 100), job(dear, "delta", 90), job(mid, "reference", 40), job(mid, "baseline", 10),
-                job(cheap, "reference", 8), job(cheap, "baseline", 2), job(cheap, "tol", 2)]
+                job(cheap, "reference", 8), job(cheap, "baseline", 2), job(cheap, "tol", 2),
+                job(slow, "reference", 60), job(slow, "baseline", 15)]
         order = [(j.point, j.label) for j in acc.pool_order(jobs, lambda j: expected[id(j)])]
         # 400 and 200 exceed 1.5 x the dearest point's median run (100): they start at once
         self.assertEqual(order[:2], [(dear, "reference"), (dear, "eps=5e-4")])
-        # then whole points by what is left of them, cheapest first, longest run first within
+        # then whole points by what is left of them, cheapest first, longest run first within,
+        # the spheres' (75 left at the slow one) before the dimers' (50 at mid)
         self.assertEqual(order[2:], [(cheap, "reference"), (cheap, "baseline"), (cheap, "tol"),
+                                     (slow, "reference"), (slow, "baseline"),
                                      (mid, "reference"), (mid, "baseline"), (dear, "baseline"), (dear, "tol"),
                                      (dear, "delta")])
         self.assertEqual(acc.pool_order([], lambda j: 0), [])
