@@ -94,10 +94,11 @@ BASELINE = {
     "contact.kt": 2500.0,
     "dimer.stiffness": 1e4,
     "dimer.bond": "spring",
+    "dimer.relaxation_time": 0.0,
     "solver.resistance": "stored",
     "solver.preconditioner": "block_jacobi",
 }
-DIMER_KEYS = ("dimer.stiffness", "dimer.bond")
+DIMER_KEYS = ("dimer.stiffness", "dimer.bond", "dimer.relaxation_time")
 
 
 @dataclass
@@ -131,6 +132,9 @@ class Plan:
     # from replica k-1's start, and every setting runs again from it. Where one start's strain
     # does not resolve what the map is to resolve ("What the map resolves").
     replicas: dict = field(default_factory=dict)
+    # Spring dimers' bond dashpot relaxation times t_D (dimer.relaxation_time, t0): the paper's way
+    # to keep a stiff bond from setting the step (its springs' explicit stable step, ACCURACY.md).
+    dashpots: list = field(default_factory=list)
     # A point where the whole list costs more than it can tell (point name -> DearPoint): only
     # the settings that could become a cheaper default, for a strain of its own.
     dear: dict = field(default_factory=dict)
@@ -147,7 +151,8 @@ class DearPoint:
 # CG tolerances above it, the larger epsilons, mixed precision, the softer stiffnesses: every
 # point measured so far, bench/ACCURACY.md) and the bond model a user of dimers picks.
 CHEAPER_SETTINGS = ("tol=1e-03", "tol=1e-04", "tol=1e-05", "tol=1e-06", "eps=0.005", "eps=0.002",
-                    "k_contact x0.5", "k_dimer x0.5", "bond=rigid", "precision=mixed")
+                    "k_contact x0.5", "k_dimer x0.5", "t_D=0.001", "t_D=0.01", "bond=rigid",
+                    "precision=mixed")
 
 
 def make_plan(mode: str) -> Plan:
@@ -166,6 +171,9 @@ def make_plan(mode: str) -> Plan:
             ranges=[0.05, 0.5],
             roughness=[0.005, 0.02],
             stiffness_factors=[0.5, 2.0],
+            # 2-6x fewer steps than t_D = 0 at alpha = 1.5, tau/sigma_r = 1 and alpha = 2,
+            # tau/sigma_r = 100 in short CPU runs, eta_r unchanged there (ACCURACY.md).
+            dashpots=[1e-3, 1e-2],
             points=list(FULL_POINTS),
             velocity_tolerances=[1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-10],
             velocity_samples=10,
@@ -240,6 +248,8 @@ def all_settings(plan: Plan, candidate: dict | None) -> list:
     for f in plan.stiffness_factors:
         s.append(Setting("dimer_stiffness", f"k_dimer x{f:g}", {"dimer.stiffness": BASELINE["dimer.stiffness"] * f},
                          dimer_only=True))
+    for t in plan.dashpots:
+        s.append(Setting("dimer_dashpot", f"t_D={t:g}", {"dimer.relaxation_time": t}, dimer_only=True))
     s.append(Setting("resistance", "resistance=recompute", {"solver.resistance": "recompute"}))
     s.append(Setting("preconditioner", "preconditioner=jacobi", {"solver.preconditioner": "jacobi"}))
     s.append(Setting("bond", "bond=rigid", {"dimer.bond": "rigid"}, dimer_only=True))
@@ -962,7 +972,7 @@ KNOB_STYLE = {
     "reference": ("black", "*"), "baseline": ("black", "o"), "tolerance": ("tab:blue", "v"),
     "warm_start": ("tab:cyan", "X"), "epsilon": ("tab:red", "s"), "h_lub": ("tab:green", "^"),
     "delta": ("tab:olive", "D"), "contact_stiffness": ("tab:purple", "P"),
-    "dimer_stiffness": ("tab:pink", "h"), "resistance": ("tab:orange", "<"), "precision": ("tab:brown", ">"),
+    "dimer_stiffness": ("tab:pink", "h"), "dimer_dashpot": ("tab:gray", "d"), "resistance": ("tab:orange", "<"), "precision": ("tab:brown", ">"),
 }
 
 
@@ -1295,8 +1305,8 @@ def reference_offsets_markdown(rows) -> list:
 
 
 # The numerical knobs a default may be chosen from (the model's h_lub, δ and bond are reported).
-CHOSEN_KNOBS = ("tolerance", "warm_start", "epsilon", "contact_stiffness", "dimer_stiffness", "resistance",
-                "preconditioner", "precision")
+CHOSEN_KNOBS = ("tolerance", "warm_start", "epsilon", "contact_stiffness", "dimer_stiffness", "dimer_dashpot",
+                "resistance", "preconditioner", "precision")
 
 
 def candidate_defaults(rows, shape: str | None = None) -> dict:

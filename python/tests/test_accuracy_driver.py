@@ -471,8 +471,8 @@ class TestReplicas(unittest.TestCase):
             jobs, _ = acc.plan_jobs(plan, args, keys)
         labels = {p: {j.setting.label for j in jobs if j.point.name == p and j.setting}
                   for p in (dear, "dimer2_phi0.50_tau1")}
-        # The full list at its neighbour; here the reference, the baseline and the ten cheaper ones.
-        self.assertEqual(len(labels["dimer2_phi0.50_tau1"]), 23)
+        # The full list at its neighbour; here the reference, the baseline and the twelve cheaper ones.
+        self.assertEqual(len(labels["dimer2_phi0.50_tau1"]), 25)
         self.assertEqual(labels[dear], {"reference", "baseline", *acc.CHEAPER_SETTINGS})
         self.assertTrue(all(label in labels["dimer2_phi0.50_tau1"] for label in acc.CHEAPER_SETTINGS))
         ref = next(j for j in jobs if j.point.name == dear and j.setting and j.setting.label == "reference")
@@ -486,6 +486,15 @@ class TestReplicas(unittest.TestCase):
         self.assertIn("integrator.end_strain=10.0", other.argv)
         self.assertEqual(acc.strain_at(plan, dear), 5.0)
         self.assertEqual(acc.strain_at(plan, "dimer2_phi0.50_tau1"), plan.strain)
+        # The bond dashpot at the dimer points only, and t_D = 0 in every other dimer run.
+        dashpot = next(j for j in jobs if j.point.name == "dimer2_phi0.50_tau1" and j.setting
+                       and j.setting.label == "t_D=0.001")
+        self.assertIn("dimer.relaxation_time=0.001", dashpot.argv)
+        self.assertIn("dimer.relaxation_time=0.0", other.argv)
+        self.assertFalse(any(j.setting and j.setting.knob == "dimer_dashpot" for j in jobs
+                             if j.point.shape == "sphere"))
+        self.assertFalse(any("dimer.relaxation_time" in a for j in jobs if j.point.shape == "sphere"
+                             for a in j.argv))
         # Every setting kept here is cheaper than the baseline by its epsilon or its knob.
         self.assertFalse({"tol=1e-08", "eps=0.0005", "warm_start=off", "resistance=recompute"} & labels[dear])
 
