@@ -35,6 +35,11 @@ if(DENSUS_PYTHON)
            COMMAND ${DENSUS_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/bench_scripts/defaults_before_after_test.py
                    $<TARGET_FILE:densus>)
   set_tests_properties(defaults_before_after PROPERTIES TIMEOUT 300)
+  # What sets a spring dimer's step (bench/spring_dimer_step.py), 30 dimers.
+  add_test(NAME spring_dimer_step
+           COMMAND ${DENSUS_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/bench_scripts/spring_dimer_step_test.py
+                   $<TARGET_FILE:densus>)
+  set_tests_properties(spring_dimer_step PROPERTIES TIMEOUT 300)
 endif()
 
 # The Slurm job array on a real one-node cluster on localhost (needs root and Debian's slurm-wlm
