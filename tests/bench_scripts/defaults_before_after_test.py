@@ -11,17 +11,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "python"))
 from densus_analysis.reader import load_run  # noqa: E402
+from script_checks import check, exit_code  # noqa: E402  (beside this file)
 
 densus = sys.argv[1]
 script = [sys.executable, str(ROOT / "bench" / "defaults_before_after.py")]
 tiny = ["--set", "particles.count=60", "integrator.end_strain=0.3", "output.interval=0.01"]
-failures = []
-
-
-def check(ok, what):
-    print(("ok   " if ok else "FAIL ") + what)
-    if not ok:
-        failures.append(what)
 
 
 with tempfile.TemporaryDirectory() as tmp:
@@ -59,4 +53,4 @@ with tempfile.TemporaryDirectory() as tmp:
     check(not (Path(tmp) / "other").exists(), "neither ran the before run")
     check((out / "before_after.md").stat().st_mtime_ns == stamp, "the refused calls changed nothing")
 
-sys.exit(1 if failures else 0)
+sys.exit(exit_code())

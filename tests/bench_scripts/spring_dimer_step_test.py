@@ -13,19 +13,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "python"))
 from densus_analysis.reader import load_run  # noqa: E402
+from script_checks import check, exit_code  # noqa: E402  (beside this file)
 
 densus = sys.argv[1]
 script = [sys.executable, str(ROOT / "bench" / "spring_dimer_step.py"),
           str(ROOT / "scenes" / "dimers_alpha15_phi050.toml")]
 tiny = ["--strain", "0.05", "--threads", "1", "--set", "particles.count=30", "--densus", densus]
 env = {**os.environ, "OMP_NUM_THREADS": "1"}
-failures = []
-
-
-def check(ok, what):
-    print(("ok   " if ok else "FAIL ") + what)
-    if not ok:
-        failures.append(what)
 
 
 with tempfile.TemporaryDirectory() as tmp:
@@ -56,4 +50,4 @@ with tempfile.TemporaryDirectory() as tmp:
         check(refused.returncode == 2 and says in refused.stderr, f"{bad[1]} refused, naming {says}")
         check(not other.exists(), f"{bad[1]}: nothing written")
 
-sys.exit(1 if failures else 0)
+sys.exit(exit_code())
