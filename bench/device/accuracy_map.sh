@@ -94,6 +94,8 @@ esac
 for s in "$work"/*/*/summary.json; do
   [ -n "$cost_here" ] || break
   d=${s%/summary.json}
+  # a setting's cost is its first start's (accuracy.py's merge_replicas): none for replicas
+  case "${d%/*}" in *_r[0-9]*) continue ;; esac
   [ "${d##*/}" != start ] && finished "$d" && [ ! -f "$d/cost_gpu.txt" ] || continue
   [ "$(left)" -gt 30 ] || break
   ms=$(timeout 60 "$B/bench_throughput" "$d/scene.toml" --threads 1 --warmup 20 --steps 200 \
