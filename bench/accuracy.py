@@ -791,29 +791,39 @@ def analyse(plan: Plan, jobs: list, velocity: dict, cost_key: str) -> list:
                 row["cost_measured"] = c == c
                 row["cost"] = c if c == c else row["seconds_per_strain"]
             rows.append(row)
-    one_cost_card(rows)
+    cards = one_cost_card(rows)
+    for r in rows:
+        r["cost_card"] = cards.get(r["point"], "")
     for point in by_point:
         mark_dominated([r for r in rows if r["point"] == point.name and r["status"] == "completed"])
     return rows
 
 
-def one_cost_card(rows) -> str:
-    """Costs alone on the GPU compare only when they are of one kind of card: the map's card is
-    the one most of them name (a cost written before cards were named counts as that card);
-    a cost on another card is demoted to a stand-in (`cost_measured` false), said on stderr.
-    Returns the map's card ('' when none is named)."""
-    named = [r["gpu_card"] for r in rows if r.get("cost_measured") and r.get("gpu_card")]
-    if not named:
-        return ""
-    card = max(sorted(set(named)), key=named.count)
-    for r in rows:
-        other = r.get("gpu_card")
-        if r.get("cost_measured") and other and other != card:
-            r["cost_measured"] = False
-            r["cost"] = r["seconds_per_strain"]
-            print(f"# {r['point']} {r['setting']}: its cost alone was measured on '{other}', the map's "
-                  f"costs on '{card}': used as a stand-in", file=sys.stderr)
-    return card
+# The card of the costs alone written before cost_gpu.txt named its card (all on H200s).
+LEGACY_COST_CARD = "NVIDIA H200"
+
+
+def one_cost_card(rows) -> dict:
+    """Costs alone on the GPU compare only when they are of one kind of card, and they are compared
+    within a point (a setting against its point's baseline and settings): a point's card is the one
+    most of its costs name (a cost written before cards were named was of the map's first card,
+    LEGACY_COST_CARD); a cost on another card is demoted to a stand-in (`cost_measured` false),
+    said on stderr. Returns point -> card, for the points with a cost alone."""
+    cards = {}
+    for point in sorted({r["point"] for r in rows}):
+        pr = [r for r in rows if r["point"] == point and r.get("cost_measured")]
+        named = [r.get("gpu_card") or LEGACY_COST_CARD for r in pr]
+        if not named:
+            continue
+        card = cards[point] = max(sorted(set(named)), key=named.count)
+        for r in pr:
+            other = r.get("gpu_card") or LEGACY_COST_CARD
+            if other != card:
+                r["cost_measured"] = False
+                r["cost"] = r["seconds_per_strain"]
+                print(f"# {point} {r['setting']}: its cost alone was measured on '{other}', the point's "
+                      f"other costs on '{card}': used as a stand-in", file=sys.stderr)
+    return cards
 
 
 def error_score(row, name):
@@ -1486,6 +1496,8 @@ def markdown(rows, vel_table, plan: Plan, header: str, left: list | None = None,
         names = [n for n, _ in OBSERVABLES if any(f"{n}_mean" in r for r in pr)]
         titles = dict(OBSERVABLES)
         out += [f"#### {point}", ""]
+        if pr[0].get("cost_card"):
+            out += [f"Costs alone on an {pr[0]['cost_card']}.", ""]
         out.append("| setting | wall s per strain | cost s per strain | steps per strain | CG it. per solve | "
                    "velocity error (median) | " + " | ".join(f"Δ⟨{titles[n]}⟩" for n in names) + " | dominated by |")
         out.append("|---|---|---|---|---|---|" + "---|" * len(names) + "---|")
@@ -1741,7 +1753,8 @@ def main(argv=None) -> int:
     t_all = time.time() - t0
     cost_key = "cpu_seconds_per_strain" if args.backend == "cpu" else "gpu_seconds_per_strain"
     cost_label = ("CPU time per strain unit (s, 1 thread)" if args.backend == "cpu"
-                  else "GPU time per strain unit of one run alone on the card (s; in brackets where not "
+                  else "GPU time per strain unit of one run alone on the card (s; a point's costs are of one "
+                       "kind of card, named with its table; in brackets where not "
                        "measured yet: the run's wall time among up to 15 others, left out of 'dominated by')")
     rows = analyse(plan, jobs, velocity, cost_key)
     data = ROOT / "bench" / "data" / f"accuracy_{tag}.csv"

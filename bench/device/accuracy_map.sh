@@ -18,8 +18,8 @@
 #   POOL_WITH=FILE: other run folders (one per line, e.g. paper_size_sweeps.sh's PHASE=list) that
 #   run first in the same pool: one densus sweep per card (two processes time-slice it).
 #   COST_ONLY=1: no sweep, only the cost alone on the card of the finished settings that have
-#   none yet (about 5 s each): the runs' own wall times are those of a shared card. Costs are
-#   measured only on a COST_CARD (default H200; ask for that kind of machine).
+#   none yet (about 5 s each): the runs' own wall times are those of a shared card. A point's
+#   costs are all of one kind of card (below).
 set -u
 map=${MAP:-accuracy_full_cuda}
 work=runs/$map
@@ -82,21 +82,32 @@ while [ -z "${COST_ONLY:-}" ] && [ "$(left)" -gt 60 ]; do
 done
 # The cost of each finished setting on a card of its own (the runs above share it): ms per step
 # of bench_throughput from the run's own scene and start, alone, into cost_gpu.txt; accuracy.py
-# multiplies it by the run's steps per strain unit. The map's costs are of one kind of card
-# (COST_CARD, default H200: every cost so far, bench/ACCURACY.md), so that they compare: on another card the runs
-# go on (their observables do not depend on it) and the costs wait. The card's name follows the
+# multiplies it by the run's steps per strain unit. A setting's cost is compared with its point's
+# (baseline, other settings), so each point's costs are of one kind of card: the one its first
+# cost names (a cost without a card name is of the map's first card, an H200), else this one; on
+# another card its costs wait (the runs go on: their observables do not depend on the card).
+# COST_CARD=NAME: measure only on a card whose name contains NAME. The card's name follows the
 # figure on the line (accuracy.py reads the first word).
 card=$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1)
-case "$card" in
-  *"${COST_CARD:-H200}"*) cost_here=1 ;;
-  *) cost_here=; echo "# costs alone not measured: card '$card' is not COST_CARD=${COST_CARD:-H200}" >> "$out/map.log" ;;
-esac
+point_card() {  # the card of a point's costs so far, empty if none
+  local f w
+  for f in "$1"/*/cost_gpu.txt; do
+    [ -f "$f" ] || continue
+    w=$(cut -s -d' ' -f2- "$f"); echo "${w:-NVIDIA H200}"; return 0
+  done
+  return 0
+}
+cost_here=1
+case "$card" in "") cost_here= ;; *"${COST_CARD:-}"*) ;; *) cost_here= ;; esac
+[ -n "$cost_here" ] || echo "# costs alone not measured: card '$card', COST_CARD='${COST_CARD:-}'" >> "$out/map.log"
 for s in "$work"/*/*/summary.json; do
   [ -n "$cost_here" ] || break
   d=${s%/summary.json}
   # a setting's cost is its first start's (accuracy.py's merge_replicas): none for replicas
   case "${d%/*}" in *_r[0-9]*) continue ;; esac
   [ "${d##*/}" != start ] && finished "$d" && [ ! -f "$d/cost_gpu.txt" ] || continue
+  pc=$(point_card "${d%/*}")
+  [ -z "$pc" ] || [ "$pc" = "$card" ] || continue
   [ "$(left)" -gt 30 ] || break
   ms=$(timeout 60 "$B/bench_throughput" "$d/scene.toml" --threads 1 --warmup 20 --steps 200 \
        --no-phase-timing 2>/dev/null | awk -F'|' '/^\| *[0-9]/ {gsub(/ /, "", $3); print $3; exit}')

@@ -2,7 +2,8 @@
 # One device call of the accuracy map, the whole command in one place (a call's command line is
 # easy to get wrong: a BUNDLE that is set but not exported leaves the scripts without binaries).
 # Runs the map's pool for LIMIT seconds (pooled_sweeps.sh, no paper-size sweep) or, with
-# COST_ONLY=1, only the costs alone of the finished settings (accuracy_map.sh; on a COST_CARD);
+# COST_ONLY=1, only the costs alone of the finished settings (accuracy_map.sh: each point's on one
+# kind of card);
 # then packs the card's description and the logs into OUT/small.tgz, beside the map's archive,
 # so that at most 8 files come back. Then, here, on the last call of a row:
 #   scripts/take_in_pooled_call.sh FILES_AT/pool

@@ -100,10 +100,19 @@ class TestCostOfASharedCard(unittest.TestCase):
                     "seconds_per_strain": 99.0}
         rows = [row("a", "NVIDIA H200", 1.0), row("b", "NVIDIA H200", 2.0), row("c", "NVIDIA H100", 3.0),
                 row("d", "", 4.0)]
-        self.assertEqual(acc.one_cost_card(rows), "NVIDIA H200")
+        self.assertEqual(acc.one_cost_card(rows), {"p": "NVIDIA H200"})
         self.assertEqual([r["cost_measured"] for r in rows], [True, True, False, True])
         self.assertEqual([r["cost"] for r in rows], [1.0, 2.0, 99.0, 4.0])  # c: its shared-card wall time
-        self.assertEqual(acc.one_cost_card([row("a", "", 1.0)]), "")
+        # a cost without a card is of the map's first card (H200), so it outvotes an H100 alone
+        rows = [row("a", "", 1.0), row("b", "", 2.0), row("c", "NVIDIA H100", 3.0)]
+        self.assertEqual(acc.one_cost_card(rows), {"p": "NVIDIA H200"})
+        self.assertEqual([r["cost_measured"] for r in rows], [True, True, False])
+        # each point has its own card: a point costed on H100s keeps them
+        rows = [row("a", "NVIDIA H200", 1.0), dict(row("a", "NVIDIA H100", 2.0), point="q"),
+                dict(row("b", "NVIDIA H100", 3.0), point="q")]
+        self.assertEqual(acc.one_cost_card(rows), {"p": "NVIDIA H200", "q": "NVIDIA H100"})
+        self.assertEqual([r["cost_measured"] for r in rows], [True, True, True])
+        self.assertEqual(acc.one_cost_card([dict(row("a", "", 1.0), cost_measured=False)]), {})
 
 
 class TestKnobsOverAllPoints(unittest.TestCase):
