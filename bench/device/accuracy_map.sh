@@ -69,12 +69,13 @@ left() { echo $(( limit - (SECONDS - t0) )); }
 # In rounds of at most CHUNK seconds, so that the settings of a point whose start has finished
 # join the pool while a slower point's start still runs (a round's stop checkpoints its runs,
 # the next resumes them): the unfinished starts and the ready settings, starts first.
-while [ -z "${COST_ONLY:-}" ] && [ "$(left)" -gt 60 ]; do
+# COST_RESERVE: seconds kept for the costs alone after the pool (default 60).
+while [ -z "${COST_ONLY:-}" ] && [ "$(left)" -gt "${COST_RESERVE:-60}" ]; do
   mapfile -t todo < <([ -n "${POOL_WITH:-}" ] && while read -r d; do finished "$d" || echo "$d"; done < "$POOL_WITH"
     while read -r d; do finished "$d" || ! start_ready "$d" || echo "$d"; done < "$work/run_dirs_start.txt"
     while read -r d; do [ -f "$d/../start/final.conf" ] && ! finished "$d" && echo "$d"; done < "$work/run_dirs_settings.txt")
   [ ${#todo[@]} -gt 0 ] || break
-  round=$(left); [ "$round" -gt "${CHUNK:-300}" ] && round=${CHUNK:-300}
+  round=$(( $(left) - ${COST_RESERVE:-60} + 60 )); [ "$round" -gt "${CHUNK:-300}" ] && round=${CHUNK:-300}
   { echo "## ${#todo[@]} runs, at most $round s"; date -u; } >> "$out/map.log"
   timeout -s TERM -k 60 "$round" "$B/densus" sweep --run-dirs "${todo[@]}" --runs-per-gpu "${RUNS_PER_GPU:-16}" >> "$out/map.log" 2>&1
   echo "rc=$?" >> "$out/map.log"
