@@ -124,8 +124,10 @@ def main(argv=None) -> int:
     p.add_argument("--backend", default="cpu", choices=["cpu", "cuda"])
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--scene", type=Path, default=ROOT / "scenes" / "default.toml")
-    p.add_argument("--set", nargs="*", default=[], dest="common", help="fields of both runs")
-    p.add_argument("--after", nargs="*", default=[], help="the new defaults not yet in the scene")
+    # extend, not store: a repeated flag adds its fields (`--after a=1 --after b=2` keeps both)
+    p.add_argument("--set", nargs="+", action="extend", default=[], dest="common", help="fields of both runs")
+    p.add_argument("--after", nargs="+", action="extend", default=[],
+                   help="the new defaults not yet in the scene")
     p.add_argument("--transient", type=float, default=1.0, help="strain discarded at the start")
     p.add_argument("--densus", default=str(ROOT / "build" / "densus"))
     p.add_argument("--force", action="store_true", help="replace OUT/before and OUT/after")

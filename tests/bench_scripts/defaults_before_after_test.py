@@ -21,13 +21,15 @@ tiny = ["--set", "particles.count=60", "integrator.end_strain=0.3", "output.inte
 with tempfile.TemporaryDirectory() as tmp:
     out = Path(tmp) / "cmp"
     argv = script + [str(out), "--densus", densus, "--threads", "1", "--transient", "0.05"] + tiny
-    done = subprocess.run(argv + ["--after", "solver.tolerance=1e-4"], capture_output=True, text=True,
+    done = subprocess.run(argv + ["--after", "solver.tolerance=1e-4", "--after", "integrator.epsilon=2e-3"],
+                          capture_output=True, text=True,
                           env={**os.environ, "OMP_NUM_THREADS": "1"})
     check(done.returncode == 0, f"runs and compares (exit {done.returncode}: {done.stderr[-400:]})")
     before, after = load_run(out / "before"), load_run(out / "after")
     check(before.scene_value("solver.tolerance") == 1e-7, "before: the baseline tolerance 1e-7")
     check(before.scene_value("integrator.epsilon") == 1e-3, "before: the baseline epsilon 1e-3")
     check(after.scene_value("solver.tolerance") == 1e-4, "after: the new tolerance")
+    check(after.scene_value("integrator.epsilon") == 2e-3, "after: a second --after adds its field")
     check(after.scene_value("particles.count") == 60 and before.scene_value("particles.count") == 60,
           "--set reaches both runs")
     table = (out / "before_after.md").read_text()
