@@ -132,6 +132,10 @@ class Plan:
     # from replica k-1's start, and every setting runs again from it. Where one start's strain
     # does not resolve what the map is to resolve ("What the map resolves").
     replicas: dict = field(default_factory=dict)
+    # Where a point's further starts run a shorter list (point name -> labels besides the
+    # reference, the baseline and the candidate): the settings a default may be chosen from,
+    # where resolving every knob would take many more starts than the defaults need.
+    replica_settings: dict = field(default_factory=dict)
     # Spring dimers' bond dashpot relaxation times t_D (dimer.relaxation_time, t0): the paper's way
     # to keep a stiff bond from setting the step (its springs' explicit stable step, ACCURACY.md).
     dashpots: list = field(default_factory=list)
@@ -180,7 +184,11 @@ def make_plan(mode: str) -> Plan:
             # From "What the map resolves" after one start: where 2 combined error bars of eta_r
             # exceeded 3 % (bench/ACCURACY.md), the replicas that bring them under it.
             replicas={"sphere_phi0.45_tau30": 2, "sphere_phi0.50_tau3": 2, "sphere_phi0.50_tau30": 3,
-                      "sphere_phi0.56_tau3": 4},
+                      "sphere_phi0.56_tau3": 4, "sphere_phi0.56_tau30": 9},
+            # phi = 0.56, tau/sigma_r = 30 (eta_r = 230, thickened) resolves 8.9 % in eta_r per start:
+            # nine starts of the whole list would be 3.3 card-hours, so its further starts run only the
+            # settings a default may be chosen from (1.0 card-hour).
+            replica_settings={"sphere_phi0.56_tau30": CHEAPER_SETTINGS},
             # 168 000 steps per strain unit at the baseline (4-5 times the next point), 60 % of the
             # map's card time, and 2 combined error bars of about 15 % in eta_r from one start of 10
             # strain units (22 % from 5): here the map only checks that no cheaper default breaks
@@ -220,15 +228,17 @@ def strain_at(plan: Plan, point: str) -> float:
     return dear.strain if dear is not None and dear.strain is not None else plan.strain
 
 
-def settings_of(plan: Plan, candidate: dict | None = None, point: str | None = None) -> list:
-    """The settings of a point (of every point where `point` is None or not one of plan.dear);
+def settings_of(plan: Plan, candidate: dict | None = None, point: str | None = None, replica: int = 1) -> list:
+    """The settings of a point (of every point where `point` is None or not one of plan.dear),
+    in its start `replica` (a further start of a point in plan.replica_settings: that list);
     `candidate`: the overrides of the chosen defaults together (candidate_defaults, saved as
     CANDIDATE_FILE), run once per point as the setting 'candidate'."""
     s = all_settings(plan, candidate)
-    dear = plan.dear.get(point)
-    if dear is None:
-        return s
-    return [x for x in s if x.label in dear.settings or x.knob in ("reference", "baseline", "candidate")]
+    for keep in (getattr(plan.dear.get(point), "settings", None),
+                 plan.replica_settings.get(point) if replica > 1 else None):
+        if keep is not None:
+            s = [x for x in s if x.label in keep or x.knob in ("reference", "baseline", "candidate")]
+    return s
 
 
 def all_settings(plan: Plan, candidate: dict | None) -> list:
@@ -353,7 +363,7 @@ def plan_jobs(plan: Plan, args, backend_keys: set) -> tuple:
         pre = Job(point, None, start, densus_argv(args.densus, point, pre_sets, start, args.threads), after,
                   replica)
         jobs.append(pre)
-        for s in settings_of(plan, (saved_candidate(out) or {}).get(point.shape), point.name):
+        for s in settings_of(plan, (saved_candidate(out) or {}).get(point.shape), point.name, replica):
             if s.knob == "candidate" and point.shape != "dimer":  # the dimer keys are the dimers' only
                 s = Setting(s.knob, s.label, {k: v for k, v in s.overrides.items() if k not in DIMER_KEYS},
                             s.cuda_only)
@@ -623,10 +633,12 @@ def run_series(out: Path) -> dict:
 
 def write_compact_series(jobs: list, log) -> None:
     """series.npz beside each completed run's trajectory.h5: the observables this driver reads,
-    a few kilobytes, so that a long map can keep its finished runs without their trajectories."""
+    a few kilobytes, so that a long map can keep its finished runs without their trajectories
+    (the starts' too: the settings need only a start's final configuration; its series still
+    shows the preshear reaching the steady state)."""
     written = 0
     for job in jobs:
-        if job.setting is None or not completed(job.out) or not (job.out / "trajectory.h5").exists():
+        if not completed(job.out) or not (job.out / "trajectory.h5").exists():
             continue
         arrays = {}
         for name, (strain, values) in run_series(job.out).items():
@@ -760,6 +772,7 @@ def analyse(plan: Plan, jobs: list, velocity: dict, cost_key: str) -> list:
                 "setting": setting.label,
                 "overrides": " ".join(f"{k}={toml_value(v)}" for k, v in setting.overrides.items()),
                 "status": "completed" if r else "missing",
+                "replicas_planned": len(reps[label]),
             }
             if r:
                 row.update({k: v for k, v in r.items() if not k.startswith("_")})
@@ -1129,7 +1142,8 @@ def holm_rejected(p_values, alpha=FAMILY_ALPHA) -> list:
 
 def knob_summary(rows) -> list:
     """One entry per setting (not the reference or the baseline), over every point of the map:
-    the points planned and those compared so far (completed, with their reference), each effect
+    the points planned and those compared so far (completed, with their reference, in every
+    planned start; 'partly': those compared over the starts finished so far), each effect
     (point, observable, difference ± combined error) that Holm's test keeps over all of the
     setting's comparisons (FAMILY_ALPHA), the number of comparisons and of those beyond two
     combined error bars taken one by one ('flagged'), and the setting's steps per strain, CG
@@ -1149,7 +1163,11 @@ def knob_summary(rows) -> list:
         e["planned"] += 1
         if r["status"] != "completed" or not any(f"{n}_verdict" in r for n in names):
             continue
-        e["compared"] += 1
+        # over the starts finished so far; the point counts as compared once all of them have
+        if r.get("replicas", 1) < r.get("replicas_planned", 1):
+            e["partly"] = e.get("partly", 0) + 1
+        else:
+            e["compared"] += 1
         for n in names:
             if f"{n}_verdict" not in r:
                 continue
@@ -1169,7 +1187,7 @@ def knob_summary(rows) -> list:
         e["effects"] = [cmp for cmp, kept in zip(e["comparisons"], holm_rejected(p)) if kept]
         if e["effects"]:
             e["verdict"] = "effect"
-        elif e["compared"] == 0:
+        elif e["compared"] == 0 and not e.get("partly"):
             e["verdict"] = "not run"
         else:
             e["verdict"] = "noise" if e["compared"] == e["planned"] else "noise so far"
@@ -1183,7 +1201,8 @@ def knob_markdown(rows) -> list:
     if not entries:
         return []
     out = ["#### Knobs over all points (conclusions so far)", "",
-           "Each setting against the reference at every point where both have finished; against the "
+           "Each setting against the reference at every point where both have finished (over the starts "
+           "both have finished; a point counts as compared once all its planned starts have); against the "
            "baseline (today's defaults) of the same point for its steps per strain unit, CG iterations "
            "per solve and cost (cost only where both were measured alone on the card). Effects are the "
            f"differences that Holm's test keeps over all of a setting's comparisons at a family-wise "
@@ -1200,7 +1219,8 @@ def knob_markdown(rows) -> list:
             by_point.setdefault(p, []).append(f"{titles[n]} {d:+.2g} ± {c:.2g}")
         effects = "; ".join(f"{p}: " + ", ".join(v) for p, v in by_point.items()) or "–"
         verdict = e["verdict"] + (" (model parameter)" if e["knob"] in MODEL_KNOBS else "")
-        out.append(f"| {e['knob']} | {e['setting']} | {e['compared']} of {e['planned']} | "
+        partly = f" (+{e['partly']} with starts still running)" if e.get("partly") else ""
+        out.append(f"| {e['knob']} | {e['setting']} | {e['compared']} of {e['planned']}{partly} | "
                    f"{_ratio_range(e['steps'])} | {_ratio_range(e['cg'])} | {_ratio_range(e['cost'])} | "
                    f"{e['flagged']} of {len(e['comparisons'])} | {effects} | {verdict} |")
     return out + [""]
@@ -1252,6 +1272,9 @@ def resolution(rows, strain: float, transient: float, strain_of: dict | None = N
                 continue
             pr = [r for r in rows if r["point"] == point and r["setting"] != "reference"
                   and r["status"] == "completed" and f"{n}_comb_err" in r]
+            # where only some settings run in the further starts (Plan.replica_settings), those
+            most = max((r.get("replicas", 1) for r in pr), default=1)
+            pr = [r for r in pr if r.get("replicas", 1) == most]
             if not pr:
                 continue
             scale = abs(rr[f"{n}_mean"]) if kind == "relative" else 1.0

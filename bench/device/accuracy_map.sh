@@ -101,7 +101,8 @@ point_card() {  # the card of a point's costs so far, empty if none
 cost_here=1
 case "$card" in "") cost_here= ;; *"${COST_CARD:-}"*) ;; *) cost_here= ;; esac
 [ -n "$cost_here" ] || echo "# costs alone not measured: card '$card', COST_CARD='${COST_CARD:-}'" >> "$out/map.log"
-for s in "$work"/*/*/summary.json; do
+# the spheres' points first: their defaults are chosen first (bench/ACCURACY.md)
+for s in "$work"/sphere*/*/summary.json "$work"/[!s]*/*/summary.json; do
   [ -n "$cost_here" ] || break
   d=${s%/summary.json}
   # a setting's cost is its first start's (accuracy.py's merge_replicas): none for replicas

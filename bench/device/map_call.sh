@@ -7,6 +7,7 @@
 # then packs the card's description and the logs into OUT/small.tgz, beside the map's archive,
 # so that at most 8 files come back. Then, here, on the last call of a row:
 #   scripts/take_in_pooled_call.sh FILES_AT/pool
+# COST_RESERVE=SECONDS: of LIMIT, kept for the costs alone after the pool (accuracy_map.sh, default 60).
 # Usage (device): bash bench/device/map_call.sh OUT LIMIT
 #   carry [".device_pool.tar.xz"] (scripts/bundle_binaries.sh build .device_pool densus
 #   bench_throughput), or [".device.tar.xz"] with BUNDLE=.device exported.

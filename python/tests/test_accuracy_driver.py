@@ -46,6 +46,20 @@ class TestCompactSeries(unittest.TestCase):
                 if key != "_series":
                     self.assertEqual(json.dumps(value), json.dumps(after[key]), key)
 
+    def test_a_finished_start_is_compacted_too(self):
+        acc = load_driver()
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "sphere_phi0.50_tau3" / "start"
+            summary = {"info": {"status": "completed"},
+                       "values": {"wall_seconds": 3.0, "strain": 3.0, "seconds_per_strain": 1.0,
+                                  "steps_per_strain": 2000.0, "cg_iterations_per_solve": 30.0}}
+            write_run(out, rng=np.random.default_rng(4), n_records=150, summary=summary)
+            from_h5 = acc.run_series(out)
+            job = acc.Job(acc.Point("sphere", 0.5, 3.0), None, out, [])
+            acc.write_compact_series([job], log=lambda _: None)
+            (out / "trajectory.h5").unlink()
+            np.testing.assert_array_equal(acc.run_series(out)["eta_r"][1], from_h5["eta_r"][1])
+
     def test_a_run_without_either_file_is_not_read(self):
         acc = load_driver()
         with tempfile.TemporaryDirectory() as tmp:
@@ -151,6 +165,26 @@ class TestKnobsOverAllPoints(unittest.TestCase):
         self.assertIn("| h_lub | h_lub=0.5 | 2 of 2 |", table)
         self.assertIn("effect (model parameter) |", table)
 
+
+    def test_a_point_counts_as_compared_once_all_its_starts_have_finished(self):
+        acc = load_driver()
+        rows = []
+        for p in ("a", "b"):
+            rows += [self.row(p, "reference", "reference", "reference"), self.row(p, "baseline", "baseline", "noise")]
+        rows += [self.row("a", "tol=1e-04", "tolerance", "noise"),
+                 dict(self.row("b", "tol=1e-04", "tolerance", "noise"), replicas=2, replicas_planned=4)]
+        got = {e["setting"]: e for e in acc.knob_summary(rows)}["tol=1e-04"]
+        self.assertEqual((got["compared"], got["partly"], got["planned"]), (1, 1, 2))
+        self.assertEqual(got["verdict"], "noise so far")
+        self.assertEqual(len(got["comparisons"]), 2)  # its finished starts still enter Holm's test
+        self.assertIn("| tolerance | tol=1e-04 | 1 of 2 (+1 with starts still running) |",
+                      "\n".join(acc.knob_markdown(rows)))
+        rows[-1]["replicas"] = 4
+        self.assertEqual({e["setting"]: e for e in acc.knob_summary(rows)}["tol=1e-04"]["verdict"], "noise")
+        # a setting whose only point is still running is not 'not run'
+        only = [self.row("a", "reference", "reference", "reference"),
+                dict(self.row("a", "eps=0.005", "epsilon", "noise"), replicas=1, replicas_planned=2)]
+        self.assertEqual(acc.knob_summary(only)[0]["verdict"], "noise so far")
 
     def test_holm_keeps_what_a_family_of_comparisons_still_supports(self):
         acc = load_driver()
@@ -441,6 +475,13 @@ class TestResolution(unittest.TestCase):
         short = {r["point"]: r for r in acc.resolution(rows, 10.0, 1.0, {"b": 5.0})}
         self.assertAlmostEqual(short["b"]["strain_for_target"], 1.0 + 4.0 * 16)
         self.assertAlmostEqual(short["a"]["strain_for_target"], res["a"]["strain_for_target"])
+        # Where only some settings run in the further starts, the point resolves what those do.
+        few = [dict(row("c", "reference", 0.0, 0.0), replicas=3), dict(row("c", "s1", 1.0, 0.2), replicas=3),
+               dict(row("c", "s2", 1.5, 0.2), replicas=3), row("c", "s3", 4.0, 0.4), row("c", "s4", 4.0, 0.4),
+               row("c", "s5", 4.0, 0.4)]
+        c = acc.resolution(few, 10.0, 1.0)[0]
+        self.assertEqual((c["settings"], c["replicas"]), (2, 3))
+        self.assertAlmostEqual(c["combined"], 2 * 1.25 / 100)
 
 
 class TestReplicas(unittest.TestCase):
@@ -467,6 +508,31 @@ class TestReplicas(unittest.TestCase):
             ref3 = next(j for j in mine if j.replica == 3 and j.setting and j.setting.label == "reference")
             self.assertEqual(ref3.after, [starts[3]])
             self.assertIn(f'particles.configuration="{starts[3].out / "final.conf"}"', ref3.argv)
+
+    def test_further_starts_of_a_point_with_a_replica_list_run_that_list(self):
+        from types import SimpleNamespace
+        acc = load_driver()
+        plan = acc.make_plan("full")
+        name = "sphere_phi0.56_tau30"
+        self.assertIn(name, plan.replica_settings)
+        keys = set(acc.BASELINE) | {"solver.precision"}
+        with tempfile.TemporaryDirectory() as tmp:
+            args = SimpleNamespace(out=tmp, backend="cuda", densus="densus", threads=1)
+            jobs, _ = acc.plan_jobs(plan, args, keys)
+        by_replica = {}
+        for j in jobs:
+            if j.point.name == name and j.setting:
+                by_replica.setdefault(j.replica, set()).add(j.setting.label)
+        self.assertEqual(sorted(by_replica), list(range(1, plan.replicas[name] + 1)))
+        sphere_cheaper = {s.label for s in acc.all_settings(plan, None)
+                          if s.label in acc.CHEAPER_SETTINGS and not s.dimer_only}
+        self.assertIn("tol=1e-08", by_replica[1])  # the first start runs the whole list
+        self.assertEqual(len(by_replica[1]), len([s for s in acc.all_settings(plan, None) if not s.dimer_only]))
+        for k in range(2, plan.replicas[name] + 1):
+            self.assertEqual(by_replica[k], {"reference", "baseline", *sphere_cheaper})
+        # another point's replicas keep the whole list
+        other = {j.setting.label for j in jobs if j.point.name == "sphere_phi0.56_tau3" and j.replica == 2 and j.setting}
+        self.assertEqual(other, by_replica[1])
 
     def test_a_dear_point_runs_only_the_cheaper_settings_for_its_own_strain(self):
         from types import SimpleNamespace
