@@ -111,9 +111,11 @@ for s in "$work"/sphere*/*/summary.json "$work"/[!s]*/*/summary.json; do
   pc=$(point_card "${d%/*}")
   [ -z "$pc" ] || [ "$pc" = "$card" ] || continue
   [ "$(left)" -gt 30 ] || break
+  t_cost=$SECONDS
   ms=$(timeout 60 "$B/bench_throughput" "$d/scene.toml" --threads 1 --warmup 20 --steps 200 \
        --no-phase-timing 2>/dev/null | awk -F'|' '/^\| *[0-9]/ {gsub(/ /, "", $3); print $3; exit}')
   [ -n "$ms" ] && echo "$ms $card" > "$d/cost_gpu.txt"
+  echo "# cost alone ${d#"$work"/}: ${ms:-none} ms per step, $((SECONDS - t_cost)) s to measure" >> "$out/map.log"
 done
 pack_state "$out/$map.tar.xz"
 bash "$(dirname "$0")/split_for_return.sh" "$out/$map.tar.xz"
