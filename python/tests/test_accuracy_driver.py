@@ -509,16 +509,21 @@ class TestReplicas(unittest.TestCase):
             self.assertEqual(ref3.after, [starts[3]])
             self.assertIn(f'particles.configuration="{starts[3].out / "final.conf"}"', ref3.argv)
 
-    def test_further_starts_of_a_point_with_a_replica_list_run_that_list(self):
+    @staticmethod
+    def full_plan_jobs():
+        """The full plan's jobs on the GPU backend, with every scene key the plan uses."""
         from types import SimpleNamespace
         acc = load_driver()
         plan = acc.make_plan("full")
-        name = "sphere_phi0.56_tau30"
-        self.assertIn(name, plan.replica_settings)
-        keys = set(acc.BASELINE) | {"solver.precision"}
         with tempfile.TemporaryDirectory() as tmp:
             args = SimpleNamespace(out=tmp, backend="cuda", densus="densus", threads=1)
-            jobs, _ = acc.plan_jobs(plan, args, keys)
+            jobs, _ = acc.plan_jobs(plan, args, set(acc.BASELINE) | {"solver.precision"})
+        return acc, plan, jobs
+
+    def test_further_starts_of_a_point_with_a_replica_list_run_that_list(self):
+        acc, plan, jobs = self.full_plan_jobs()
+        name = "sphere_phi0.56_tau30"
+        self.assertIn(name, plan.replica_settings)
         by_replica = {}
         for j in jobs:
             if j.point.name == name and j.setting:
@@ -535,15 +540,9 @@ class TestReplicas(unittest.TestCase):
         self.assertEqual(other, by_replica[1])
 
     def test_a_dear_point_runs_only_the_cheaper_settings_for_its_own_strain(self):
-        from types import SimpleNamespace
-        acc = load_driver()
-        plan = acc.make_plan("full")
+        acc, plan, jobs = self.full_plan_jobs()
         dear = "dimer2_phi0.50_tau100"
         self.assertIn(dear, plan.dear)
-        keys = set(acc.BASELINE) | {"solver.precision"}
-        with tempfile.TemporaryDirectory() as tmp:
-            args = SimpleNamespace(out=tmp, backend="cuda", densus="densus", threads=1)
-            jobs, _ = acc.plan_jobs(plan, args, keys)
         labels = {p: {j.setting.label for j in jobs if j.point.name == p and j.setting}
                   for p in (dear, "dimer2_phi0.50_tau1")}
         # The full list at its neighbour; here the reference, the baseline and the twelve cheaper ones.
