@@ -538,6 +538,9 @@ class TestReplicas(unittest.TestCase):
         # another point's replicas keep the whole list
         other = {j.setting.label for j in jobs if j.point.name == "sphere_phi0.56_tau3" and j.replica == 2 and j.setting}
         self.assertEqual(other, by_replica[1])
+        # the combined check runs in every start, the shorter list's too
+        with_candidate = acc.settings_of(plan, {"solver.tolerance": 1e-3}, name, replica=2)
+        self.assertIn("candidate", [x.label for x in with_candidate])
 
     def test_a_dear_point_runs_only_the_cheaper_settings_for_its_own_strain(self):
         acc, plan, jobs = self.full_plan_jobs()
