@@ -106,7 +106,7 @@ for s in "$work"/sphere*/*/summary.json "$work"/[!s]*/*/summary.json; do
   [ -n "$cost_here" ] || break
   d=${s%/summary.json}
   # a setting's cost is its first start's (accuracy.py's merge_replicas): none for replicas
-  case "${d%/*}" in *_r[0-9]*) continue ;; esac
+  pt=${d%/*}; case "${pt##*/}" in *_r[0-9]*) continue ;; esac
   [ "${d##*/}" != start ] && finished "$d" && [ ! -f "$d/cost_gpu.txt" ] || continue
   pc=$(point_card "${d%/*}")
   [ -z "$pc" ] || [ "$pc" = "$card" ] || continue
