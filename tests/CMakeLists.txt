@@ -40,6 +40,10 @@ if(DENSUS_PYTHON)
            COMMAND ${DENSUS_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/bench_scripts/spring_dimer_step_test.py
                    $<TARGET_FILE:densus>)
   set_tests_properties(spring_dimer_step PROPERTIES TIMEOUT 300)
+  # Which finished settings a device call costs alone, on which card (bench/device/accuracy_map.sh).
+  add_test(NAME accuracy_map_costs
+           COMMAND ${DENSUS_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/bench_scripts/accuracy_map_costs_test.py)
+  set_tests_properties(accuracy_map_costs PROPERTIES TIMEOUT 120)
 endif()
 
 # The Slurm job array on a real one-node cluster on localhost (needs root and Debian's slurm-wlm
