@@ -35,6 +35,11 @@ def run_folder(work: Path, point: str, setting: str, status="completed", cost=No
     return d
 
 
+def cost_of(d: Path) -> str:
+    f = d / "cost_gpu.txt"
+    return f.read_text().strip() if f.exists() else ""
+
+
 def call(tmp: Path, card: str) -> tuple:
     bin_dir = tmp / "path"
     executable(bin_dir / "nvidia-smi", f'echo "{card}"\n')
@@ -66,7 +71,7 @@ with tempfile.TemporaryDirectory() as name:
     check(done.returncode == 0, f"a cost-only call on an H100 runs (exit {done.returncode}: {done.stderr[-300:]})")
     check(not (legacy_next / "cost_gpu.txt").exists(),
           "a point costed on an H200 (a cost without a card name) waits for an H200")
-    check((fresh / "cost_gpu.txt").read_text().strip() == "2.50 NVIDIA H100 80GB HBM3",
+    check(cost_of(fresh) == "2.50 NVIDIA H100 80GB HBM3",
           "a point without costs is costed on this card, the card named after the figure")
     check((dimer / "cost_gpu.txt").exists(), "the dimers' points are costed too")
     check(not any((d / "cost_gpu.txt").exists() for d in (start, running, replica)),
@@ -77,8 +82,8 @@ with tempfile.TemporaryDirectory() as name:
 
     done, _ = call(tmp, "NVIDIA H200")
     check(done.returncode == 0, "a cost-only call on an H200 runs")
-    check((legacy_next / "cost_gpu.txt").read_text().strip() == "2.50 NVIDIA H200",
+    check(cost_of(legacy_next) == "2.50 NVIDIA H200",
           "on an H200 the H200 point's other settings are costed")
-    check((legacy / "cost_gpu.txt").read_text().strip() == "1.48", "a cost already there is kept")
+    check(cost_of(legacy) == "1.48", "a cost already there is kept")
 
 sys.exit(exit_code())
