@@ -276,16 +276,18 @@ CANDIDATE_FILE = "candidate.json"
 SHAPES = ("sphere", "dimer")
 
 
-def saved_candidate(out: Path) -> dict | None:
-    """{shape: overrides} of the saved candidate, None without one; a file of one set for every
-    shape ({"overrides": ...}) gives it to both."""
+def saved_candidates(out: Path) -> dict:
+    """{shape: {"overrides": ..., "choices": ...}} of CANDIDATE_FILE, {} without one; a file of
+    one set for every shape ({"overrides": ...}, the first format) gives it to both."""
     f = Path(out) / CANDIDATE_FILE
-    if not f.exists():
-        return None
-    saved = json.loads(f.read_text())
-    if "overrides" in saved:
-        return {shape: saved["overrides"] for shape in SHAPES}
-    return {shape: v["overrides"] for shape, v in saved.items()}
+    saved = json.loads(f.read_text()) if f.exists() else {}
+    return {shape: saved for shape in SHAPES} if "overrides" in saved else saved
+
+
+def saved_candidate(out: Path) -> dict | None:
+    """{shape: overrides} of the saved candidate, None without one."""
+    saved = saved_candidates(out)
+    return {shape: v["overrides"] for shape, v in saved.items()} if saved else None
 
 
 # --------------------------------------------------------------------------------------------
@@ -1408,9 +1410,7 @@ def choose_candidates(rows, out: Path, log) -> int:
     its entry from CANDIDATE_FILE and its 'candidate' runs). Returns 0 if a shape's candidate
     is saved (now or before), else 1."""
     f = Path(out) / CANDIDATE_FILE
-    saved = json.loads(f.read_text()) if f.exists() else {}
-    if "overrides" in saved:  # one set for both shapes
-        saved = {shape: saved for shape in SHAPES}
+    saved = saved_candidates(out)
     for shape in SHAPES:
         c = candidate_defaults(rows, shape)
         if not c["choices"] and not c["undecided"]:

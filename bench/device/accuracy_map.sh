@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # The full accuracy map (bench/accuracy.py --full --backend cuda: 13 state points at the paper's
-# size, 421 runs with the replicas of four points and the dearest point's shorter list) on one GPU, continued from the committed state bench/data/accuracy_full_cuda.tar.xz:
+# size, 517 runs with the replicas of five points, the dearest point's shorter list and the
+# further starts' shorter list at phi = 0.56, tau/sigma_r = 30) on one GPU, continued from the
+# committed state bench/data/accuracy_full_cuda.tar.xz:
 # the run folders that `accuracy.py --full --backend cuda --export` wrote (each run's scene; the
 # sheared starts, summaries and series.npz of finished runs; checkpoints and trajectories of
 # unfinished ones). The preshear runs first, then every setting whose start has finished, 16 at
@@ -18,7 +20,7 @@
 #   POOL_WITH=FILE: other run folders (one per line, e.g. paper_size_sweeps.sh's PHASE=list) that
 #   run first in the same pool: one densus sweep per card (two processes time-slice it).
 #   COST_ONLY=1: no sweep, only the cost alone on the card of the finished settings that have
-#   none yet (about 5 s each): the runs' own wall times are those of a shared card. A point's
+#   none yet (5-10 s each, the log says): the runs' own wall times are those of a shared card. A point's
 #   costs are all of one kind of card (below).
 set -u
 map=${MAP:-accuracy_full_cuda}
