@@ -37,7 +37,7 @@ for sweep in "$RUNS"/*/; do
   [ -f "$sweep/sweep.json" ] || continue
   mapfile -t dirs < <(finished "$sweep")
   [ ${#dirs[@]} -gt 0 ] || { rm -f "$DATA/$name.csv"; continue; }
-  $A summarize "${dirs[@]}" --transient $TRANSIENT --csv "$DATA/$name.csv"
+  $A summarize --force "${dirs[@]}" --transient $TRANSIENT --csv "$DATA/$name.csv"
   csvs+=("$DATA/$name.csv")
   if [ "${1:-}" = --pack ]; then
     # A finished point needs no checkpoint; a stopped one keeps its own, to continue from.
@@ -50,7 +50,7 @@ done
 # Committed paper-size runs made for other questions: the spring seeds at alpha = 1.5,
 # tau/sigma_r = 100 (bench/RESULTS.md, the two bond models).
 for sweep in bench/data/spring_tau100_seeds; do
-  $A summarize "$sweep" --transient $TRANSIENT --csv "$DATA/$(basename "$sweep").csv"
+  $A summarize --force "$sweep" --transient $TRANSIENT --csv "$DATA/$(basename "$sweep").csv"
   csvs+=("$DATA/$(basename "$sweep").csv")
 done
 [ ${#csvs[@]} -gt 0 ] || { echo "no paper-size sweep with runs under $RUNS" >&2; exit 2; }
@@ -91,15 +91,15 @@ draw() {
   why=$("$@" 2>&1 > /dev/null) || echo "skipped ${*: -1}: ${why##*$'\n'}" >&2
 }
 paper=(--where compat.dimer_stress_double_count=0 --where dimer.bond=spring)
-draw $A plot-flow-curve "${csvs[@]}" "${paper[@]}" --out $FIG/paper_size_fig1_flow_curves.png
+draw $A plot-flow-curve --force "${csvs[@]}" "${paper[@]}" --out $FIG/paper_size_fig1_flow_curves.png
 # The jamming fits and mu_M(J) on the two branches of the findings (tau/sigma_r = 0.2 and 100):
 # the dense fractions ran at the low stress only, and must not stand in for an eta_max.
-draw $A plot-jamming "${csvs[@]}" "${paper[@]}" --low-max 0.2 --high-min 100 --out $FIG/paper_size_fig2_jamming.png
-draw $A plot-normal-stress-alpha "${csvs[@]}" "${paper[@]}" --phi 0.5 --tau 0.2 --tau 100 --out $FIG/paper_size_fig4_N_alpha.png
-draw $A plot-mu-stress "${csvs[@]}" "${paper[@]}" --out $FIG/paper_size_fig6_mu_stress.png
-draw $A plot-mu-J "${csvs[@]}" "${paper[@]}" --low-max 0.2 --high-min 100 --out $FIG/paper_size_fig7_mu_J.png
-draw $A plot-order "${csvs[@]}" "${paper[@]}" --out $FIG/paper_size_fig8_lambda1.png
-draw $A plot-director "${csvs[@]}" "${paper[@]}" --phi 0.5 --theta axial --out $FIG/paper_size_fig9_director.png
+draw $A plot-jamming --force "${csvs[@]}" "${paper[@]}" --low-max 0.2 --high-min 100 --out $FIG/paper_size_fig2_jamming.png
+draw $A plot-normal-stress-alpha --force "${csvs[@]}" "${paper[@]}" --phi 0.5 --tau 0.2 --tau 100 --out $FIG/paper_size_fig4_N_alpha.png
+draw $A plot-mu-stress --force "${csvs[@]}" "${paper[@]}" --out $FIG/paper_size_fig6_mu_stress.png
+draw $A plot-mu-J --force "${csvs[@]}" "${paper[@]}" --low-max 0.2 --high-min 100 --out $FIG/paper_size_fig7_mu_J.png
+draw $A plot-order --force "${csvs[@]}" "${paper[@]}" --out $FIG/paper_size_fig8_lambda1.png
+draw $A plot-director --force "${csvs[@]}" "${paper[@]}" --phi 0.5 --theta axial --out $FIG/paper_size_fig9_director.png
 echo "docs/paper.md: findings rewritten from ${csvs[*]}" >&2
 # The GPU sweeps' points that a committed run has already made, which the device script leaves
 # out (bench/device/paper_size_run_elsewhere.txt; needs the build's densus to resolve scenes).

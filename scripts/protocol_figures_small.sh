@@ -25,7 +25,7 @@ for a in $AMPLITUDES; do
   osc+=($R/oscillation_g$a)
 done
 A="/usr/bin/python3 -m densus_analysis"
-(cd python && $A plot-reversal ../$R/reversal --out ../$F/reversal_small.png)
-(cd python && $A plot-oscillation-amplitude "${osc[@]/#/../}" --out ../$F/oscillation_amplitude_small.png)
-(cd python && $A oscillation "${osc[@]/#/../}" --csv ../$R/oscillation_cycles.csv)
-[ -d $R/oscillation_g1.0 ] && (cd python && $A plot-oscillation ../$R/oscillation_g1.0 --out ../$F/oscillation_small.png)
+(cd python && $A plot-reversal --force ../$R/reversal --out ../$F/reversal_small.png)
+(cd python && $A plot-oscillation-amplitude --force "${osc[@]/#/../}" --out ../$F/oscillation_amplitude_small.png)
+(cd python && $A oscillation --force "${osc[@]/#/../}" --csv ../$R/oscillation_cycles.csv)
+[ -d $R/oscillation_g1.0 ] && (cd python && $A plot-oscillation --force ../$R/oscillation_g1.0 --out ../$F/oscillation_small.png)

@@ -18,6 +18,7 @@ import argparse
 import csv
 import io
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -207,15 +208,12 @@ def _summarize(args) -> int:
     if not run_dirs:
         raise ValueError("no run with a trajectory.h5 to summarize")
     rows = [summarize_run(load_run(d), args.transient, args.method) for d in run_dirs]
+    buffer = io.StringIO()
+    write_csv(rows, buffer)
     if args.csv:
-        path = Path(args.csv)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "w", newline="", encoding="utf-8") as stream:
-            write_csv(rows, stream)
-        print(f"wrote {path} ({len(rows)} run{'s' if len(rows) != 1 else ''})", file=sys.stderr)
+        write_text(args.csv, buffer.getvalue())
+        print(f"wrote {args.csv} ({len(rows)} run{'s' if len(rows) != 1 else ''})", file=sys.stderr)
     else:
-        buffer = io.StringIO()
-        write_csv(rows, buffer)
         sys.stdout.write(buffer.getvalue())
     jammed = [r["run"] for r in rows if r["status"] == JAMMED]
     if jammed:
@@ -269,12 +267,8 @@ def _findings(args) -> int:
               f"(one realisation; the longer counts), left out: {', '.join(table.duplicates)}",
               file=sys.stderr)
     if args.out:
-        path = Path(args.out)
-        if path.exists() and not args.force:
-            raise ValueError(f"{path}: exists (pass --force to overwrite)")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text, encoding="utf-8")
-        print(f"wrote {path}", file=sys.stderr)
+        write_text(args.out, text)
+        print(f"wrote {args.out}", file=sys.stderr)
     else:
         sys.stdout.write(text)
     return 0
@@ -296,6 +290,40 @@ def _table_rows(args) -> list:
     for path in args.csv:
         rows += tables.read_rows(path)
     return tables.select(rows, args.where or [])
+
+
+def write_text(path, text: str) -> None:
+    """Write a text output whole or not at all: a temporary file beside it, then a rename, so a
+    failure (a full disk) leaves the previous file as it was."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(f".{path.name}.tmp")
+    try:
+        temporary.write_text(text, encoding="utf-8")
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
+
+
+def output_paths(args) -> list:
+    """The files the command would write: its output options (`outputs`) that are set, and the
+    PNG that goes beside a PDF figure."""
+    paths = []
+    for name in getattr(args, "outputs", ()):
+        value = getattr(args, name, None)
+        if value:
+            paths.append(Path(value))
+            if name == "out" and paths[-1].suffix.lower() == ".pdf":
+                paths.append(paths[-1].with_suffix(".png"))
+    return paths
+
+
+def refuse_overwrite(args) -> None:
+    """An existing output is replaced only with --force, checked before anything is read."""
+    if not getattr(args, "force", False):
+        for path in output_paths(args):
+            if path.exists():
+                raise ValueError(f"{path}: exists (pass --force to overwrite)")
 
 
 def _save(fig, out) -> int:
@@ -362,8 +390,7 @@ def _plot_jamming(args) -> int:
         for row in table:
             writer.writerow({k: _format(v) for k, v in row.items()})
     if args.fits_csv:
-        Path(args.fits_csv).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.fits_csv).write_text(buffer.getvalue(), encoding="utf-8")
+        write_text(args.fits_csv, buffer.getvalue())
         print(f"wrote {args.fits_csv}", file=sys.stderr)
     sys.stdout.write(buffer.getvalue())
     return _save(fig, args.out)
@@ -433,16 +460,16 @@ def _oscillation(args) -> int:
     rows = []
     for run, osc in _load_oscillations(args.run_dirs):
         rows += cycle_rows(run, osc)
-    stream = open(args.csv, "w", newline="", encoding="utf-8") if args.csv else sys.stdout
-    try:
-        writer = csv.writer(stream, lineterminator="\n")
-        writer.writerow(CYCLE_COLUMNS)
-        for row in rows:
-            writer.writerow([_format(row[c]) for c in CYCLE_COLUMNS])
-    finally:
-        if args.csv:
-            stream.close()
-            print(f"wrote {args.csv} ({len(rows)} cycles)", file=sys.stderr)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(CYCLE_COLUMNS)
+    for row in rows:
+        writer.writerow([_format(row[c]) for c in CYCLE_COLUMNS])
+    if args.csv:
+        write_text(args.csv, buffer.getvalue())
+        print(f"wrote {args.csv} ({len(rows)} cycles)", file=sys.stderr)
+    else:
+        sys.stdout.write(buffer.getvalue())
     return 0
 
 
@@ -486,6 +513,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     commands = parser.add_subparsers(dest="command", required=True)
 
+    def writes(sub, *options):
+        """The options that name files the command writes; --force lets it replace them."""
+        sub.add_argument("--force", action="store_true",
+                         help="overwrite the output file(s) if they exist")
+        sub.set_defaults(outputs=options)
+
+    def figure_out(sub):
+        sub.add_argument("--out", required=True, help="output .png (or .pdf: PDF and PNG)")
+        writes(sub, "out")
+
     summarize = commands.add_parser(
         "summarize", help="steady-state statistics of runs, one CSV row per run"
     )
@@ -495,6 +532,7 @@ def build_parser() -> argparse.ArgumentParser:
     summarize.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT,
                            help="strain discarded at the start (default %(default)s)")
     summarize.add_argument("--csv", metavar="FILE", help="write the CSV here instead of stdout")
+    writes(summarize, "csv")
     summarize.add_argument("--method", choices=("blocking", "tau"), default="blocking",
                            help="error-bar estimator (default %(default)s)")
     summarize.set_defaults(handler=_summarize)
@@ -518,12 +556,12 @@ def build_parser() -> argparse.ArgumentParser:
     found.add_argument("--bond", choices=("spring", "rigid"), default="spring",
                        help="dimer.bond of the dimer rows to use (default %(default)s, the paper's)")
     found.add_argument("--out", metavar="FILE", help="write the table here instead of stdout")
-    found.add_argument("--force", action="store_true", help="overwrite --out if it exists")
+    writes(found, "out")
     found.set_defaults(handler=_findings)
 
     series = commands.add_parser("plot-series", help="eta_r, N1, N2 against strain")
     series.add_argument("run_dir", metavar="RUN_DIR")
-    series.add_argument("--out", required=True, help="output .png (or .pdf: PDF and PNG)")
+    figure_out(series)
     series.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT,
                         help="strain shaded as transient (default %(default)s)")
     series.set_defaults(handler=_plot_series)
@@ -534,7 +572,7 @@ def build_parser() -> argparse.ArgumentParser:
             description=f"{help_text}. Reproduces {figure} of the paper (docs/analysis.md).")
         sub.add_argument("csv", nargs="+", metavar="CSV",
                          help="CSV files written by `summarize --csv` (rows concatenated)")
-        sub.add_argument("--out", required=True, help="output .png (or .pdf: PDF and PNG)")
+        figure_out(sub)
         sub.add_argument("--where", action="append", metavar="COLUMN=VALUE",
                          help="keep only rows with this column value (numbers compared as "
                               "numbers; `alpha` is the aspect ratio, 1 for spheres); repeatable")
@@ -595,6 +633,7 @@ def build_parser() -> argparse.ArgumentParser:
                   "fractions ran at low stress only)")
     jam.add_argument("--fits-csv", metavar="FILE",
                      help="also write the phi_J^0, phi_J^1 table here (it goes to stdout anyway)")
+    jam.set_defaults(outputs=("out", "fits_csv"))
 
     table_command("plot-order", "nematic order lambda1 against tau/sigma_r", "Fig. 8",
                   _plot_order)
@@ -624,7 +663,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "records of each run. Reproduces Fig. 11 of the paper (docs/analysis.md).")
     beta.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
                       help="dimer run directories, or a sweep directory for all its points")
-    beta.add_argument("--out", required=True, help="output .png (or .pdf: PDF and PNG)")
+    figure_out(beta)
     beta.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT,
                       help="strain discarded at the start (default %(default)s)")
     beta.set_defaults(handler=_plot_cos_beta)
@@ -634,7 +673,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="The strain series of a run with [[stages]] (a stress switch), the stage "
                     "changes marked. Reproduces Fig. 12 of the paper (docs/analysis.md).")
     switch.add_argument("run_dir", metavar="RUN_DIR")
-    switch.add_argument("--out", required=True, help="output .png (or .pdf: PDF and PNG)")
+    figure_out(switch)
     switch.set_defaults(handler=_plot_switch)
 
     osc = commands.add_parser(
@@ -646,12 +685,13 @@ def build_parser() -> argparse.ArgumentParser:
     osc.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
                      help="run directories, or a sweep directory for all its points")
     osc.add_argument("--csv", metavar="FILE", help="write the CSV here instead of stdout")
+    writes(osc, "csv")
     osc.set_defaults(handler=_oscillation)
 
     plot_osc = commands.add_parser(
         "plot-oscillation", help="G', G'' against cycle and the Lissajous curves of one run")
     plot_osc.add_argument("run_dir", metavar="RUN_DIR")
-    plot_osc.add_argument("--out", required=True, help="output .png (or .pdf: PDF and PNG)")
+    figure_out(plot_osc)
     plot_osc.add_argument("--cycle", type=int, default=-1,
                           help="cycle of the Lissajous curves (default: the last)")
     plot_osc.set_defaults(handler=_plot_oscillation)
@@ -661,7 +701,7 @@ def build_parser() -> argparse.ArgumentParser:
     amp.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
                      help="oscillatory runs (or a sweep directory) at one state point, "
                           "differing in oscillation.amplitude")
-    amp.add_argument("--out", required=True, help="output .png (or .pdf: PDF and PNG)")
+    figure_out(amp)
     amp.add_argument("--skip-cycles", type=int, default=1,
                      help="cycles left out at the start of each run (default %(default)s)")
     amp.set_defaults(handler=_plot_oscillation_amplitude)
@@ -672,7 +712,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "(docs/physics/shear_reversal.md): eta_r before the reversal against the "
                     "strain to it, and after it against the strain since it.")
     rev.add_argument("run_dir", metavar="RUN_DIR")
-    rev.add_argument("--out", required=True, help="output .png (or .pdf: PDF and PNG)")
+    figure_out(rev)
     rev.set_defaults(handler=_plot_reversal)
     return parser
 
@@ -684,6 +724,7 @@ def main(argv=None) -> int:
         print("densus_analysis: error: --transient must be >= 0", file=sys.stderr)
         return 2
     try:
+        refuse_overwrite(args)
         return args.handler(args)
     except (OSError, ValueError, KeyError) as error:
         message = error.args[0] if isinstance(error, KeyError) and error.args else error

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import matplotlib
@@ -49,8 +50,13 @@ def save_figure(fig, out) -> list:
         raise ValueError(f"{out}: the output name must end in .png or .pdf")
     out.parent.mkdir(parents=True, exist_ok=True)
     readable_log_axes(fig)
-    for path in paths:
-        fig.savefig(path, dpi=150, bbox_inches="tight")
+    for path in paths:  # whole or not at all: a temporary file of the same format, renamed
+        temporary = path.with_name(f".{path.stem}.tmp{path.suffix}")
+        try:
+            fig.savefig(temporary, dpi=150, bbox_inches="tight")
+            os.replace(temporary, path)
+        finally:
+            temporary.unlink(missing_ok=True)
     plt.close(fig)
     return paths
 

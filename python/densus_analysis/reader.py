@@ -153,6 +153,8 @@ def _check_components(path: Path, name: str, dataset) -> None:
 
 def _read(path: Path) -> Run:
     with _open(path) as f:
+        if "h5md" not in f:  # densus creates it with the file (docs/output.md)
+            raise OSError("no /h5md group: not an H5MD trajectory written by densus")
         elements = _elements(f["observables"], "") if "observables" in f else {}
         record_set = {k: e for k, e in elements.items() if _in_record_set(k)}
         lengths = [
@@ -209,15 +211,19 @@ def load_run(run_dir, retries: int = 3, retry_delay: float = 0.5) -> Run:
     path = Path(run_dir)
     if path.is_dir():
         path = path / TRAJECTORY
+    elif path.is_file() and path.name != TRAJECTORY:
+        # A run is its directory: its summary, and what other readers open beside the file.
+        raise ValueError(f"{path}: not a run directory (expected a directory holding {TRAJECTORY}, "
+                         "or that file)")
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file (expected a run directory with {TRAJECTORY})")
     for attempt in range(retries + 1):
         try:
             run = _read(path)
             break
-        except OSError:
-            if attempt == retries:
-                raise
+        except OSError as error:
+            if attempt == retries:  # h5py's message does not name the file
+                raise OSError(f"{path}: not a readable densus trajectory ({error})") from None
             time.sleep(retry_delay)
     summary_path = path.parent / SUMMARY
     if summary_path.is_file():

@@ -26,10 +26,15 @@ def number(text) -> float:
 def read_rows(path) -> list:
     """The rows of a CSV written by `summarize --csv`, as dicts of strings."""
     path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(f"{path}: a directory, not a CSV from `summarize --csv` (summarize it first)")
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file (a CSV from `summarize --csv`)")
-    with open(path, newline="", encoding="utf-8") as stream:
-        return list(csv.DictReader(stream))
+    try:
+        with open(path, newline="", encoding="utf-8") as stream:
+            return list(csv.DictReader(stream))
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not a CSV from `summarize --csv` (not UTF-8 text)") from None
 
 
 def require(rows, columns, what: str = "this figure") -> None:

@@ -82,13 +82,75 @@ class TestCli(unittest.TestCase):
         code, _, err = run_cli("summarize", self.runs[0], "--transient", "-1")
         self.assertEqual(code, 2)
 
+    def test_an_existing_output_is_replaced_only_with_force(self):
+        table = self.root / "runs.csv"
+        self.assertEqual(run_cli("summarize", *self.runs, "--csv", table)[0], 0)
+        table.write_text("kept\n")
+        code, _, err = run_cli("summarize", *self.runs, "--csv", table)
+        self.assertEqual(code, 2)
+        self.assertEqual(err, f"densus_analysis: error: {table}: exists (pass --force to overwrite)\n")
+        self.assertEqual(table.read_text(), "kept\n")
+        code, _, err = run_cli("summarize", *self.runs, "--csv", table, "--force")
+        self.assertEqual(code, 0, err)
+        self.assertEqual(len(list(csv.DictReader(io.StringIO(table.read_text())))), 4)
+        figure = self.root / "flow.png"
+        figure.write_bytes(b"kept")
+        code, _, err = run_cli("plot-flow-curve", table, "--out", figure)
+        self.assertEqual((code, figure.read_bytes()), (2, b"kept"))
+        code, _, err = run_cli("plot-flow-curve", table, "--out", figure, "--force")
+        self.assertEqual(code, 0, err)
+        self.assertEqual(figure.read_bytes()[:8], PNG_SIGNATURE)
+        # a refused run reads nothing first: the check comes before the inputs (here missing)
+        code, _, err = run_cli("plot-flow-curve", self.root / "missing.csv", "--out", figure)
+        self.assertIn("exists (pass --force", err)
+        # no temporary file is left beside the outputs
+        self.assertEqual(sorted(p.name for p in self.root.iterdir() if p.name.startswith(".")), [])
+
+    def test_inputs_that_are_not_runs_or_tables_are_named_in_the_error(self):
+        import h5py
+
+        cases = {}
+        text_file = self.root / "notes.txt"
+        text_file.write_text("not a run\n")
+        cases["summarize", text_file] = f"{text_file}: not a run directory"
+        not_hdf5 = self.root / "not_hdf5"
+        not_hdf5.mkdir()
+        (not_hdf5 / "trajectory.h5").write_text("not HDF5\n")
+        cases["summarize", not_hdf5] = f"{not_hdf5 / 'trajectory.h5'}: not a readable densus trajectory"
+        truncated = self.root / "truncated"
+        truncated.mkdir()
+        (truncated / "trajectory.h5").write_bytes((self.runs[0] / "trajectory.h5").read_bytes()[:4000])
+        cases["summarize", truncated] = f"{truncated / 'trajectory.h5'}: not a readable densus trajectory"
+        foreign = self.root / "foreign"
+        foreign.mkdir()
+        with h5py.File(foreign / "trajectory.h5", "w") as f:
+            f["x"] = [1.0, 2.0]
+        cases["summarize", foreign] = "no /h5md group"
+        cases["plot-order", self.runs[0]] = f"{self.runs[0]}: a directory, not a CSV"
+        cases["plot-order", self.runs[0] / "trajectory.h5"] = "not a CSV from `summarize --csv` (not UTF-8 text)"
+        for (command, path), message in cases.items():
+            extra = ("--out", self.root / "o.png") if command.startswith("plot") else ()
+            code, out, err = run_cli(command, path, *extra)
+            self.assertEqual(code, 2, (command, path))
+            self.assertIn(message, err, (command, path))
+            self.assertEqual(err.count("\n"), 1, err)
+            self.assertEqual(out, "")
+        self.assertFalse((self.root / "o.png").exists())
+
     def test_plot_series(self):
         png = self.root / "series.png"
         code, _, err = run_cli("plot-series", self.runs[0], "--out", png)
         self.assertEqual(code, 0, err)
         self.assertEqual(png.read_bytes()[:8], PNG_SIGNATURE)
         pdf = self.root / "series.pdf"
+        # the PDF's PNG would replace series.png: refused without --force, the PNG untouched
+        before = png.read_bytes()
         code, _, err = run_cli("plot-series", self.runs[0], "--out", pdf)
+        self.assertEqual(code, 2)
+        self.assertIn("series.png: exists (pass --force to overwrite)", err)
+        self.assertFalse(pdf.exists())
+        self.assertEqual(png.read_bytes(), before)
+        code, _, err = run_cli("plot-series", self.runs[0], "--out", pdf, "--force")
         self.assertEqual(code, 0, err)
         self.assertEqual(pdf.read_bytes()[:5], b"%PDF-")
         self.assertEqual(pdf.with_suffix(".png").read_bytes()[:8], PNG_SIGNATURE)

@@ -99,6 +99,20 @@ class TestRunInProgress(unittest.TestCase):
         with self.assertRaises(FileNotFoundError):
             load_run(self.root / "nothing")
 
+    def test_unreadable_and_foreign_files_are_errors_naming_the_file(self):
+        path = self.root / "trajectory.h5"
+        path.write_bytes(b"\x89HDF\r\n\x1a\n" + bytes(100))  # a signature, then nothing
+        with self.assertRaisesRegex(OSError, f"^{path}: not a readable densus trajectory"):
+            load_run(self.root, retries=0)
+        with h5py.File(path, "w") as f:  # HDF5, but not H5MD: not written by densus
+            f["positions"] = np.zeros(3)
+        with self.assertRaisesRegex(OSError, "no /h5md group"):
+            load_run(self.root, retries=0)
+        other = self.root / "copy.h5"  # a run is its directory, whatever its file is called
+        other.write_bytes(b"")
+        with self.assertRaisesRegex(ValueError, "not a run directory"):
+            load_run(other)
+
     def test_series_with_their_own_cadence(self):
         write_run(self.root, n_records=40)
         with h5py.File(self.root / "trajectory.h5", "a") as f:
