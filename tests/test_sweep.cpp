@@ -137,6 +137,8 @@ TEST_F(SweepTest, BadSweepsAreOneLineInputErrorsAndCreateNothing) {
       {"no_vary", head, "[sweep.vary]"},
       {"missing_base", "[sweep]\nbase = \"nowhere.toml\"\n[sweep.vary]\n\"particles.phi\" = [0.4]\n", "nowhere.toml"},
       {"vary_and_set", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.set]\n\"particles.phi\" = 0.3\n", "both"},
+      {"name_too_long", head + "name = \"" + std::string(300, 'n') + "\"\n[sweep.vary]\n\"particles.phi\" = [0.4]\n",
+       "(300 characters): at most 200"},
   };
   for (const Case& c : cases) {
     const fs::path file = write(std::string(c.name) + ".toml", c.body);

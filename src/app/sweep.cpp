@@ -266,6 +266,9 @@ SweepSpec parseSweep(const std::string& tomlText, const std::string& path) {
   if (spec.name.empty() || spec.name == "." || spec.name == ".." || filesystemSafe(spec.name) != spec.name)
     fail(path, "sweep.name = " + tomlString(spec.name) +
                    ": must be a non-empty directory name of letters, digits and . _ - + =");
+  if (spec.name.size() > kMaxDirectoryName)  // the file system's limit is 255 bytes
+    fail(path, "sweep.name = " + tomlString(spec.name.substr(0, 20)) + "... (" + std::to_string(spec.name.size()) +
+                   " characters): at most " + std::to_string(kMaxDirectoryName) + " (it names the sweep's directory)");
 
   const toml::node* vary = sweep->get("vary");
   if (!vary || !vary->is_table() || vary->as_table()->empty())
