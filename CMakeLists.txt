@@ -41,6 +41,15 @@ target_link_libraries(densus_core PUBLIC densus_physics OpenMP::OpenMP_CXX Eigen
 target_compile_options(densus_core PRIVATE ${DENSUS_WARNINGS})
 target_compile_definitions(densus_core PUBLIC DENSUS_VERSION="${PROJECT_VERSION}"
                            TOML_EXCEPTIONS=1)
+# The source revision a binary was built from (summary.json, `densus version`), rewritten at
+# every build only when it changes.
+set(DENSUS_REVISION_HEADER ${PROJECT_BINARY_DIR}/generated/densus/source_revision.hpp)
+add_custom_target(densus_source_revision
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DOUT=${DENSUS_REVISION_HEADER}
+          -P ${PROJECT_SOURCE_DIR}/cmake/source_revision.cmake
+  BYPRODUCTS ${DENSUS_REVISION_HEADER} VERBATIM)
+add_dependencies(densus_core densus_source_revision)
+target_include_directories(densus_core PUBLIC ${PROJECT_BINARY_DIR}/generated)
 
 file(GLOB_RECURSE DENSUS_CPU_SOURCES CONFIGURE_DEPENDS src/backends/cpu/*.cpp)
 add_library(densus_cpu STATIC ${DENSUS_CPU_SOURCES})

@@ -71,6 +71,12 @@ TEST_F(CliTest, RunsASceneAndWritesTrajectorySummaryAndFinalConfiguration) {
   EXPECT_NEAR(s["values"]["strain"].get<double>(), 0.02, 1e-9);
   // Every effect of the default physics ran (so the zero-call checks below can fail).
   for (const char* effect : {"lubrication", "contact", "repulsion"}) EXPECT_GT(calls(s, effect), 0) << effect;
+  // The run names the source its binary was built from, as `densus version` does.
+  const std::string revision = s["info"]["source_revision"].get<std::string>();
+  EXPECT_FALSE(revision.empty());
+  const Result version = run("version");
+  EXPECT_EQ(version.code, 0);
+  EXPECT_EQ(version.output, "densus " + s["info"]["version"].get<std::string>() + " (source " + revision + ")\n");
 }
 
 // --time-phases sets backend.time_phases (what a CUDA run needs to time its phases; the CPU

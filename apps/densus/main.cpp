@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <iostream>
 
+#include "densus/source_revision.hpp"
 #include "app/messages.hpp"
 #include "app/gpu_placement.hpp"
 #include "app/progress.hpp"
@@ -191,7 +192,7 @@ int main(int argc, char** argv) {
 
   try {
     if (app.got_subcommand("version")) {
-      std::cout << "densus " << DENSUS_VERSION << "\n";
+      std::cout << "densus " << DENSUS_VERSION << " (source " << DENSUS_SOURCE_REVISION << ")\n";
       return 0;
     }
     if (app.got_subcommand("export")) {

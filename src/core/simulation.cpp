@@ -13,6 +13,7 @@
 #include <limits>
 #include <sstream>
 
+#include "densus/source_revision.hpp"
 #include "host_threads.hpp"
 #include "initial_state.hpp"
 #include "order_parameter.hpp"
@@ -371,6 +372,7 @@ void Run::writeRunSummary(const std::string& status, const std::string& failure)
   for (const auto& [key, value] : backend_->deviceInfo()) summary.info[key] = value;
   summary.info["scene"] = options_.scenePath;
   summary.info["version"] = DENSUS_VERSION;
+  summary.info["source_revision"] = DENSUS_SOURCE_REVISION;
   summary.info["status"] = status;
   if (!failure.empty()) summary.info["failure"] = failure;
   std::map<std::string, double> statusValues;
