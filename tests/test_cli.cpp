@@ -144,6 +144,7 @@ TEST_F(CliTest, BadInputExitsWithTwoNamesTheFieldAndWritesNothing) {
       {"oscillation_with_stages", base + "[oscillation]\nenabled = true\n[[stages]]\nvalue = 1.0\nend_strain = 1.0\n",
        "", "oscillation.enabled"},
       {"out_under_a_file", base, " --out-under-file", "not a directory"},
+      {"too_many_threads", base, " --threads 99999", "backend.threads = 99999: must be in [0, 1024]"},
   };
   // Two dimers at alpha = 1.6 and one of unequal spheres, for a scene that says alpha = 1.5.
   std::ofstream(dir_ / "stretched.conf") << "# two dimers\n4 12 12 12 0\n1 1 1 1 1\n2.2 1 1 1 0\n5 5 5 1 3\n7 5 5 1 2\n";
@@ -162,6 +163,18 @@ TEST_F(CliTest, BadInputExitsWithTwoNamesTheFieldAndWritesNothing) {
     EXPECT_FALSE(fs::exists(out)) << c.name;
   }
   EXPECT_EQ(run("run " + (dir_ / "absent.toml").string()).code, 2);
+  // The same for OMP_NUM_THREADS, which a scene at backend.threads = 0 follows (it crashed the
+  // OpenMP runtime at 10^5).
+  const char* saved = std::getenv("OMP_NUM_THREADS");
+  const std::string previous = saved ? saved : "";
+  ::setenv("OMP_NUM_THREADS", "5000", 1);
+  const fs::path ompOut = dir_ / "out_omp";
+  const Result omp = run("run " + scene("omp.toml", base) + " --out " + ompOut.string());
+  if (saved) ::setenv("OMP_NUM_THREADS", previous.c_str(), 1); else ::unsetenv("OMP_NUM_THREADS");
+  EXPECT_EQ(omp.code, 2) << omp.output;
+  EXPECT_NE(omp.output.find("OMP_NUM_THREADS=5000: at most 1024 threads"), std::string::npos) << omp.output;
+  EXPECT_EQ(std::count(omp.output.begin(), omp.output.end(), '\n'), 1) << omp.output;
+  EXPECT_FALSE(fs::exists(ompOut));
 }
 
 TEST_F(CliTest, ConfigurationOutsideTheBoxIsRejected) {

@@ -10,6 +10,8 @@
 #include <thread>
 #include <vector>
 
+#include "scene.hpp"
+
 namespace densus {
 
 int otherRunnableFromLoadavg(const std::string& text) {
@@ -54,7 +56,11 @@ ThreadChoice defaultThreadCount() {
   ThreadChoice c;
   c.cores = affinityCores();
   if (const char* env = std::getenv("OMP_NUM_THREADS"); env != nullptr && *env != '\0') {
-    c.threads = std::max(1, std::atoi(env));
+    const long requested = std::strtol(env, nullptr, 10);  // "8" or the first of a list "8,2"
+    if (requested > kMaxThreads)
+      throw InputError("OMP_NUM_THREADS=" + std::string(env) + ": at most " + std::to_string(kMaxThreads) +
+                       " threads (set it lower, or backend.threads / --threads)");
+    c.threads = static_cast<int>(std::max(1L, requested));
     c.reason = "OMP_NUM_THREADS=" + std::string(env);
     return c;
   }

@@ -7,6 +7,10 @@
 
 namespace densus {
 
+// The most threads a run takes (backend.threads, OMP_NUM_THREADS): above the logical CPUs of any
+// node; tens of thousands of threads failed to start or crashed the OpenMP runtime.
+constexpr int kMaxThreads = 1024;
+
 struct ThreadChoice {
   int threads = 1;
   int cores = 1;          // the cores this process may run on (its affinity mask)
@@ -15,6 +19,7 @@ struct ThreadChoice {
 };
 
 // OMP_NUM_THREADS, when the user set it, wins (reason says so); otherwise max(1, cores - others).
+// Throws InputError for an OMP_NUM_THREADS above kMaxThreads.
 ThreadChoice defaultThreadCount();
 
 // Parses the 4th field of /proc/loadavg ("running/total") and returns running - 1 (this reader

@@ -7,7 +7,7 @@
 #include "scene.hpp"
 
 #include "accuracy_presets.hpp"
-
+#include "host_threads.hpp"
 #include "initial_state.hpp"
 
 #include <toml++/toml.h>
@@ -231,7 +231,7 @@ std::vector<Field> fieldsOf(Scene& s) {
       real("output", "checkpoint_interval", o.checkpoint_interval, atLeast(0)),  // and checkOutput
 
       text("backend", "name", s.backend.name, {"cpu", "cuda"}),
-      integer("backend", "threads", s.backend.threads, intAtLeast(0)),
+      integer("backend", "threads", s.backend.threads, closedRange(0, kMaxThreads)),
       flag("backend", "time_phases", s.backend.time_phases),
 
       real("neighbours", "skin", s.neighbours.skin, openClosed(0, 2)),
