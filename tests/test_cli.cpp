@@ -177,6 +177,35 @@ TEST_F(CliTest, BadInputExitsWithTwoNamesTheFieldAndWritesNothing) {
   EXPECT_FALSE(fs::exists(ompOut));
 }
 
+// An empty value (`--out "$DIR"` with DIR unset) is refused, naming the option, instead of
+// standing for the default (it ran the scene into runs/<scene>, or a fresh run for --resume '').
+TEST_F(CliTest, EmptyOptionValuesAreRefusedNamingTheOption) {
+  const std::string s = smallScene();
+  const std::pair<std::string, std::string> cases[] = {
+      {"run " + s + " --out ''", "--out"},          {"run " + s + " --backend ''", "--backend"},
+      {"run --resume ''", "--resume"},              {"run ''", "scene"},
+      {"check ''", "scene"},                        {"sweep ''", "sweep"},
+      {"sweep x.toml --out ''", "--out"},           {"sweep x.toml --gres ''", "--gres"},
+      {"export '' --out x.conf", "run"},            {"export run_dir --out ''", "--out"},
+  };
+  const fs::path cwd = fs::current_path();
+  fs::current_path(dir_);  // where a default output would have gone
+  for (const auto& [args, option] : cases) {
+    const Result r = run(args);
+    EXPECT_EQ(r.code, 2) << args << ": " << r.output;
+    EXPECT_EQ(r.output.rfind("densus: error: " + option, 0), 0u) << args << ": " << r.output;
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << args << ": " << r.output;
+  }
+  // CLI11's own parse errors are one line of the same form.
+  const Result unknown = run("run " + s + " --bogus");
+  EXPECT_EQ(unknown.code, 2);
+  EXPECT_EQ(unknown.output.rfind("densus: error: ", 0), 0u) << unknown.output;
+  EXPECT_NE(unknown.output.find("--bogus"), std::string::npos) << unknown.output;
+  EXPECT_EQ(std::count(unknown.output.begin(), unknown.output.end(), '\n'), 1) << unknown.output;
+  EXPECT_FALSE(fs::exists(dir_ / "runs"));
+  fs::current_path(cwd);
+}
+
 TEST_F(CliTest, ConfigurationOutsideTheBoxIsRejected) {
   const fs::path conf = dir_ / "bad.conf";
   std::ofstream(conf) << "# two spheres\n2 10 10 10 0\n1 1 1 1 -1\n11 2 2 1 -1\n";

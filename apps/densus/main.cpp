@@ -120,6 +120,14 @@ int report(const densus::RunOutcome& outcome, const std::string& outDir) {
 int main(int argc, char** argv) {
   CLI::App app{"densus: dense suspensions of spheres and dimers under shear (LF-DEM)"};
   app.require_subcommand(1);
+  // A parse error is one line, like every other input error (CLI11's own adds a second).
+  app.failure_message([](const CLI::App*, const CLI::Error& e) {
+    return std::string("densus: error: ") + e.what() + " (see `densus --help`, `densus COMMAND --help`)\n";
+  });
+  // An option given an empty value (`--out "$DIR"` with DIR unset) is an error, not the default.
+  const CLI::Validator nonEmpty(
+      [](std::string& value) { return value.empty() ? std::string("an empty value (give one, or leave the option out)") : std::string(); },
+      "NONEMPTY");
 
   std::string scenePath, outDir, backend;
   std::vector<std::string> overrides;
@@ -129,9 +137,9 @@ int main(int argc, char** argv) {
 
   std::string resumeDir;
   CLI::App* run = app.add_subcommand("run", "run a scene, or continue a stopped run (--resume)");
-  run->add_option("scene", scenePath, "scene file (TOML)");
-  run->add_option("--resume", resumeDir, "continue the run in this output directory from its checkpoint");
-  run->add_option("--backend", backend, "cpu or cuda (overrides backend.name)");
+  run->add_option("scene", scenePath, "scene file (TOML)")->check(nonEmpty);
+  run->add_option("--resume", resumeDir, "continue the run in this output directory from its checkpoint")->check(nonEmpty);
+  run->add_option("--backend", backend, "cpu or cuda (overrides backend.name)")->check(nonEmpty);
   run->add_option("--threads", threads, "threads of the CPU backend (overrides backend.threads); 0: OMP_NUM_THREADS when set, else the cores no other process is using")
       ->check(CLI::Validator(
           [](std::string& value) {
@@ -141,7 +149,7 @@ int main(int argc, char** argv) {
                        : value + ": must be an integer >= 0 (0: OMP_NUM_THREADS when set, else the free cores)";
           },
           "INT>=0"));
-  run->add_option("--out", outDir, "output directory (default runs/<scene name>)");
+  run->add_option("--out", outDir, "output directory (default runs/<scene name>)")->check(nonEmpty);
   run->add_option("--set", overrides, "override a scene field: key=value (repeatable)");
   run->add_flag("--force", force, "overwrite an existing run in the output directory");
   run->add_flag("--time-phases", timePhases,
@@ -149,20 +157,20 @@ int main(int argc, char** argv) {
                 "then waits for the card at every phase); --time-phases=false turns it off");
 
   CLI::App* check = app.add_subcommand("check", "validate a scene and print it resolved");
-  check->add_option("scene", scenePath, "scene file (TOML)")->required();
+  check->add_option("scene", scenePath, "scene file (TOML)")->required()->check(nonEmpty);
   check->add_option("--set", overrides, "override a scene field: key=value (repeatable)");
 
   densus::SweepOptions sweepOptions;
   CLI::App* sweep = app.add_subcommand("sweep", "run a parameter sweep (docs/sweeps.md)");
   std::string runsPerGpu, pointsPerTask, gres;
-  sweep->add_option("sweep", sweepOptions.sweepPath, "sweep file (TOML)");
-  sweep->add_option("--out", sweepOptions.outDir, "parent directory of the sweep (default runs)");
+  sweep->add_option("sweep", sweepOptions.sweepPath, "sweep file (TOML)")->check(nonEmpty);
+  sweep->add_option("--out", sweepOptions.outDir, "parent directory of the sweep (default runs)")->check(nonEmpty);
   sweep->add_option("--jobs", sweepOptions.jobs, "concurrent CPU points (default 1)")->check(CLI::PositiveNumber);
   sweep->add_option("--runs-per-gpu", runsPerGpu,
                     "cuda points at once on each visible GPU (default min(16, host cores / GPUs))");
   sweep->add_option("--points-per-task", pointsPerTask,
                     "with --slurm: cuda points per task of the GPU job array (default 16)");
-  sweep->add_option("--gres", gres, "with --slurm: GRES request of each GPU task (default gpu:1)");
+  sweep->add_option("--gres", gres, "with --slurm: GRES request of each GPU task (default gpu:1)")->check(nonEmpty);
   sweep->add_option("--run-dirs", sweepOptions.runDirs,
                     "run these point directories (written by densus sweep) instead of a sweep file; "
                     "what a task of sweep_gpu.slurm runs")
@@ -177,8 +185,8 @@ int main(int argc, char** argv) {
   bool exportForce = false;
   CLI::App* exportCmd = app.add_subcommand(
       "export", "write the state of a run's checkpoint as a text configuration (particles.configuration)");
-  exportCmd->add_option("run", exportDir, "run directory holding checkpoint.bin")->required();
-  exportCmd->add_option("--out", exportOut, "configuration file to write")->required();
+  exportCmd->add_option("run", exportDir, "run directory holding checkpoint.bin")->required()->check(nonEmpty);
+  exportCmd->add_option("--out", exportOut, "configuration file to write")->required()->check(nonEmpty);
   exportCmd->add_flag("--force", exportForce, "overwrite an existing file");
 
   app.add_subcommand("version", "print the version");
