@@ -59,7 +59,7 @@ ThreadChoice defaultThreadCount() {
     const long requested = std::strtol(env, nullptr, 10);  // "8" or the first of a list "8,2"
     if (requested > kMaxThreads)
       throw InputError("OMP_NUM_THREADS=" + std::string(env) + ": at most " + std::to_string(kMaxThreads) +
-                       " threads (set it lower, or backend.threads / --threads)");
+                       " threads (set it lower, or set backend.threads)");
     c.threads = static_cast<int>(std::max(1L, requested));
     c.reason = "OMP_NUM_THREADS=" + std::string(env);
     return c;
