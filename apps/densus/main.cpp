@@ -10,7 +10,6 @@
 #include <filesystem>
 #include <iostream>
 
-#include "densus/source_revision.hpp"
 #include "app/messages.hpp"
 #include "app/gpu_placement.hpp"
 #include "app/progress.hpp"
@@ -19,6 +18,7 @@
 #include "core/scene.hpp"
 #include "core/simulation.hpp"
 #include "core/stepper.hpp"
+#include "densus/source_revision.hpp"
 
 namespace {
 
@@ -126,7 +126,9 @@ int main(int argc, char** argv) {
   });
   // An option given an empty value (`--out "$DIR"` with DIR unset) is an error, not the default.
   const CLI::Validator nonEmpty(
-      [](std::string& value) { return value.empty() ? std::string("an empty value (give one, or leave the option out)") : std::string(); },
+      [](std::string& value) {
+        return value.empty() ? std::string("an empty value (give one, or leave the option out)") : std::string();
+      },
       "NONEMPTY");
 
   std::string scenePath, outDir, backend;
