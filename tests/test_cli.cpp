@@ -196,6 +196,10 @@ TEST_F(CliTest, EmptyOptionValuesAreRefusedNamingTheOption) {
     EXPECT_EQ(r.output.rfind("densus: error: " + option, 0), 0u) << args << ": " << r.output;
     EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << args << ": " << r.output;
   }
+  // A word that is no command says so, with the commands there are.
+  const Result typo = run("rn " + s);
+  EXPECT_EQ(typo.code, 2);
+  EXPECT_EQ(typo.output, "densus: error: \"rn\": not a command (allowed: run, check, sweep, export, version)\n");
   // CLI11's own parse errors are one line of the same form.
   const Result unknown = run("run " + s + " --bogus");
   EXPECT_EQ(unknown.code, 2);

@@ -193,6 +193,19 @@ int main(int argc, char** argv) {
 
   app.add_subcommand("version", "print the version");
 
+  // A word that names no command (`densus rn`): CLI11 would only say that one is required.
+  if (argc > 1 && argv[1][0] != '-') {
+    std::string names;
+    bool known = false;
+    for (const CLI::App* sub : app.get_subcommands({})) {
+      known = known || sub->get_name() == argv[1];
+      names += (names.empty() ? "" : ", ") + sub->get_name();
+    }
+    if (!known) {
+      std::cerr << "densus: error: \"" << densus::quotedExcerpt(argv[1]) << "\": not a command (allowed: " << names << ")\n";
+      return kExitBadInput;
+    }
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
