@@ -617,10 +617,12 @@ TEST_F(SweepTest, CudaPointsWithNoVisibleGpuAreRefusedBeforeAnyStarts) {
   EXPECT_FALSE(fs::exists(out));
 }
 
-TEST_F(SweepTest, BadGpuOptionsAreOneLineNamingTheOptionAndWriteNothing) {
+TEST_F(SweepTest, BadSweepOptionsAreOneLineNamingTheOptionAndWriteNothing) {
   const fs::path file = sweep("\"particles.seed\" = [1, 2]\n");
   struct Case { std::string args; const char* mustMention; };
   const Case cases[] = {
+      {"--jobs 0", "--jobs 0: must be a whole number >= 1"},
+      {"--jobs two", "--jobs two: must be a whole number >= 1"},
       {"--runs-per-gpu 0", "--runs-per-gpu 0: must be a whole number >= 1"},
       {"--runs-per-gpu -2", "--runs-per-gpu -2: must be a whole number >= 1"},
       {"--runs-per-gpu many", "--runs-per-gpu many: must be a whole number >= 1"},

@@ -164,10 +164,10 @@ int main(int argc, char** argv) {
 
   densus::SweepOptions sweepOptions;
   CLI::App* sweep = app.add_subcommand("sweep", "run a parameter sweep (docs/sweeps.md)");
-  std::string runsPerGpu, pointsPerTask, gres;
+  std::string jobs, runsPerGpu, pointsPerTask, gres;
   sweep->add_option("sweep", sweepOptions.sweepPath, "sweep file (TOML)")->check(nonEmpty);
   sweep->add_option("--out", sweepOptions.outDir, "parent directory of the sweep (default runs)")->check(nonEmpty);
-  sweep->add_option("--jobs", sweepOptions.jobs, "concurrent CPU points (default 1)")->check(CLI::PositiveNumber);
+  sweep->add_option("--jobs", jobs, "concurrent CPU points (default 1)");
   sweep->add_option("--runs-per-gpu", runsPerGpu,
                     "cuda points at once on each visible GPU (default min(16, host cores / GPUs))");
   sweep->add_option("--points-per-task", pointsPerTask,
@@ -226,6 +226,8 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (app.got_subcommand("sweep")) {
+      if (sweep->count("--jobs"))
+        sweepOptions.jobs = densus::parseCountOption("--jobs", jobs, "the CPU points that run at once; default 1");
       if (sweep->count("--runs-per-gpu"))
         sweepOptions.runsPerGpu = densus::parseCountOption(
             "--runs-per-gpu", runsPerGpu, "the cuda points that run at once on each GPU; default min(16, host cores / GPUs)");
