@@ -77,6 +77,10 @@ TEST_F(CliTest, RunsASceneAndWritesTrajectorySummaryAndFinalConfiguration) {
   const Result version = run("version");
   EXPECT_EQ(version.code, 0);
   EXPECT_EQ(version.output, "densus " + s["info"]["version"].get<std::string>() + " (source " + revision + ")\n");
+  // ...and so does the trajectory, in its H5MD creator's version (a string attribute, stored as is).
+  std::ifstream h5(out / "trajectory.h5", std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(h5)), std::istreambuf_iterator<char>());
+  EXPECT_NE(bytes.find(s["info"]["version"].get<std::string>() + " (source " + revision + ")"), std::string::npos);
 }
 
 // --time-phases sets backend.time_phases (what a CUDA run needs to time its phases; the CPU

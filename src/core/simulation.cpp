@@ -557,7 +557,7 @@ RunOutcome Run::execute(Checkpoint* from) {
     if (options_.overwrite)  // a stale checkpoint or summary must not outlive the run it belonged to
       for (const char* name : {kCheckpointFile, kSummary, "final.conf"}) fs::remove(file(name));
     H5mdStatic info;
-    info.creator_version = DENSUS_VERSION;
+    info.creator_version = DENSUS_VERSION " (source " DENSUS_SOURCE_REVISION ")";
     info.resolved_scene_toml = sceneToToml(scene_);
     info.radius = state_.radius;
     for (double a : state_.radius) info.species.push_back(a > 1.0 ? 1 : 0);
