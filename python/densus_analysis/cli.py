@@ -74,6 +74,10 @@ JAMMED = "jammed"
 # value over the steady records (the paper's check that its springs keep dimers rigid, within
 # 3 % at tau/sigma_r = 100). Empty for spheres and rigid dimers, which do not record it.
 DEFORMATION_COLUMNS = ("aspect_deviation_max",)
+# Provenance, from summary.json's info: the backend that ran the run (the last stretch of a
+# resumed one) and the source revision of its binary; empty where the summary has none (a run
+# in progress, or written before densus recorded the revision).
+PROVENANCE_COLUMNS = ("backend", "source_revision")
 ASPECT_DEVIATION_SERIES = "dimers/aspect_ratio_max_relative_deviation"
 
 
@@ -83,7 +87,7 @@ def summary_columns() -> list:
                *STATE_COLUMNS, *DERIVED_COLUMNS, *DEFORMATION_COLUMNS]
     for name in SUMMARY_OBSERVABLES:
         columns += [f"{name}_{field}" for field in STAT_FIELDS]
-    return columns
+    return columns + list(PROVENANCE_COLUMNS)
 
 
 def summarize_run(run: Run, transient: float = DEFAULT_TRANSIENT, method: str = "blocking") -> dict:
@@ -125,6 +129,9 @@ def summarize_run(run: Run, transient: float = DEFAULT_TRANSIENT, method: str = 
         row[f"{name}_err"] = stats.err
         row[f"{name}_n_eff"] = stats.n_eff
         row[f"{name}_converged"] = int(stats.converged)
+    info = (run.summary or {}).get("info", {})
+    for column in PROVENANCE_COLUMNS:
+        row[column] = str(info.get(column, ""))
     return row
 
 

@@ -66,6 +66,19 @@ class TestCli(unittest.TestCase):
         self.assertAlmostEqual(float(row["eta_r_mean"]), expected.mean, places=8)
         self.assertAlmostEqual(float(row["eta_r_err"]) / expected.err, 1.0, places=8)
         self.assertGreater(float(row["eta_r_err"]), 0.0)
+        # no summary.json yet (a run in progress): no provenance
+        self.assertEqual((row["backend"], row["source_revision"]), ("", ""))
+
+    def test_summarize_names_the_backend_and_source_revision_of_each_run(self):
+        import json
+
+        info = {"backend": "cuda", "source_revision": "0123456789ab-dirty", "status": "completed"}
+        (self.runs[1] / "summary.json").write_text(json.dumps({"info": info, "values": {}}))
+        code, out, err = run_cli("summarize", self.runs[0], self.runs[1])
+        self.assertEqual(code, 0, err)
+        rows = list(csv.DictReader(io.StringIO(out)))
+        self.assertEqual([(r["backend"], r["source_revision"]) for r in rows],
+                         [("", ""), ("cuda", "0123456789ab-dirty")])
 
     def test_summarize_stdout_and_transient(self):
         code, out, _ = run_cli("summarize", self.runs[0], "--transient", "2")
