@@ -1,7 +1,7 @@
 """Command line: summarize runs into a CSV, plot a run's series, and the paper's figures.
 
     python3 -m densus_analysis summarize RUN_DIR|SWEEP_DIR ... [--transient 5] [--csv out.csv]
-    python3 -m densus_analysis ensemble RUN_DIR ... [--transient 5]   (mean over seeds)
+    python3 -m densus_analysis ensemble RUN_DIR ... [--transient 5] [--csv out.csv]   (mean over seeds)
     python3 -m densus_analysis findings runs.csv ... [--out findings.md]   (the paper's claims)
     python3 -m densus_analysis plot-series RUN_DIR --out series.png [--transient 5]
     python3 -m densus_analysis plot-flow-curve runs.csv --out flow.png
@@ -245,11 +245,17 @@ def _ensemble(args) -> int:
     rows = [summarize_run(load_run(d), args.transient, args.method) for d in run_dirs]
     observables = [o for o in SUMMARY_OBSERVABLES if o not in ("theta", "theta_axial", "varphi")]
     groups = ensemble_rows(rows, observables)
-    writer = csv.writer(sys.stdout, lineterminator="\n")
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
     columns = ensemble_columns(observables)
     writer.writerow(columns)
     for row in groups:
         writer.writerow([_format(row.get(c, "")) for c in columns])
+    if args.csv:
+        write_text(args.csv, buffer.getvalue())
+        print(f"wrote {args.csv} ({len(groups)} state point{'s' if len(groups) != 1 else ''})", file=sys.stderr)
+    else:
+        sys.stdout.write(buffer.getvalue())
     single = [r["runs"] for r in groups if r["n_runs"] < 2]
     if single:
         print(f"note: one run only (no seed error bar) for: {', '.join(single)}", file=sys.stderr)
@@ -552,6 +558,8 @@ def build_parser() -> argparse.ArgumentParser:
                           help="strain discarded at the start of each run (default %(default)s)")
     ensemble.add_argument("--method", choices=("blocking", "tau"), default="blocking",
                           help="per-run error-bar estimator (default %(default)s)")
+    ensemble.add_argument("--csv", metavar="FILE", help="write the CSV here instead of stdout")
+    writes(ensemble, "csv")
     ensemble.set_defaults(handler=_ensemble)
 
     found = commands.add_parser(

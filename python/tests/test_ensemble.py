@@ -70,6 +70,13 @@ class TestEnsembleCli(unittest.TestCase):
             self.assertAlmostEqual(float(rows[0]["eta_r_seed_err"]),
                                    float(np.std(means, ddof=1) / math.sqrt(3)), places=8)
 
+            # --csv writes the same table to a file, and replaces it only with --force
+            table = Path(tmp) / "ensemble.csv"
+            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+                self.assertEqual(main(["ensemble", *map(str, dirs), "--transient", "2", "--csv", str(table)]), 0)
+                self.assertEqual(main(["ensemble", *map(str, dirs), "--csv", str(table)]), 2)
+            self.assertEqual(table.read_text(), out.getvalue())
+
 
 if __name__ == "__main__":
     unittest.main()
