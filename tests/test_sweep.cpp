@@ -6,6 +6,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -18,6 +19,7 @@
 #include "app/gpu_placement.hpp"
 #include "app/sweep.hpp"
 #include "backends/registry.hpp"
+#include "core/io/checkpoint.hpp"
 #include "core/io/run_lock.hpp"
 #include "core/simulation.hpp"
 
@@ -359,6 +361,14 @@ TEST_F(SweepTest, KilledPointWithACheckpointIsResumed) {
   ASSERT_EQ(stopped.code, 4) << "the run finished within 1 s or did not stop cleanly: " << stopped.output;
   ASSERT_TRUE(fs::exists(point / "checkpoint.bin"));
   ASSERT_EQ(densus::pointStatus(point), densus::PointStatus::Killed);
+  // --dry-run says how far it got: the strain of its checkpoint.
+  char reached[32];
+  std::snprintf(reached, sizeof reached, "%.4g",
+                densus::readCheckpoint((point / "checkpoint.bin").string()).state.strain);
+  EXPECT_EQ(densus::pointStrain(point, densus::PointStatus::Killed), reached);
+  EXPECT_GT(std::stod(reached), 0.0);
+  const Result dry = runDensus("sweep " + file.string() + " --out " + out.string() + " --dry-run");
+  EXPECT_NE(dry.output.find(std::string("killed    000_seed=1  ") + reached), std::string::npos) << dry.output;
   std::ofstream(point / "run.log") << "the first part of the run\n";
   const Result r = runDensus("sweep " + file.string() + " --out " + out.string());
   ASSERT_EQ(r.code, 0) << r.output;
@@ -370,6 +380,11 @@ TEST_F(SweepTest, KilledPointWithACheckpointIsResumed) {
   EXPECT_EQ(densus::pointStatus(point), densus::PointStatus::Finished);
   std::ifstream in(point / "summary.json");
   EXPECT_NEAR(nlohmann::json::parse(in)["values"]["strain"].get<double>(), 3.0, 1e-9);
+  EXPECT_EQ(densus::pointStrain(point, densus::PointStatus::Finished), "3");
+  // A fresh point has reached nothing, and an unreadable checkpoint is a "?", not an error.
+  EXPECT_EQ(densus::pointStrain(out / "s" / "nowhere", densus::PointStatus::Fresh), "-");
+  std::ofstream(point / "checkpoint.bin") << "not a checkpoint";
+  EXPECT_EQ(densus::pointStrain(point, densus::PointStatus::Killed), "?");
   // The Slurm task script resumes the same way.
   std::ifstream script(out / "s" / "sweep.slurm");
   const std::string text((std::istreambuf_iterator<char>(script)), std::istreambuf_iterator<char>());

@@ -32,6 +32,7 @@
 #include <utility>
 
 #include "backends/registry.hpp"
+#include "core/io/checkpoint.hpp"
 #include "core/io/run_lock.hpp"
 #include "core/simulation.hpp"
 #include "core/stepper.hpp"
@@ -409,6 +410,27 @@ PointStatus pointStatus(const fs::path& dir) {
   if (fs::exists(dir / "trajectory.h5", ec) || fs::exists(dir / "final.conf", ec))
     return PointStatus::Killed;
   return PointStatus::Fresh;
+}
+
+// A dry run lists; it does not judge: an unreadable file is a "?", not an error.
+std::string pointStrain(const fs::path& dir, PointStatus status) {
+  double strain = 0;
+  try {
+    if (status == PointStatus::Finished || status == PointStatus::Jammed) {
+      std::ifstream in(dir / "summary.json");
+      strain = nlohmann::json::parse(in).at("values").at("strain").get<double>();
+    } else {
+      std::error_code ec;
+      const fs::path checkpoint = dir / kCheckpointFile;
+      if (status == PointStatus::Fresh || !fs::exists(checkpoint, ec)) return "-";
+      strain = readCheckpoint(checkpoint.string()).state.strain;
+    }
+  } catch (const std::exception&) {
+    return "?";
+  }
+  char text[32];
+  std::snprintf(text, sizeof text, "%.4g", strain);
+  return text;
 }
 
 const char* toString(PointStatus status) {
@@ -995,11 +1017,14 @@ int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream
     out << "sweep " << spec.name << ": " << points.size() << " state points in " << sweepDir.string() << "\n";
     std::size_t width = std::string("directory").size();
     for (const SweepPoint& p : points) width = std::max(width, p.directory.size());
-    out << "index  status    " << std::string("directory").append(width - 9, ' ') << "  values\n";
+    out << "index  status    " << std::string("directory").append(width - 9, ' ') << "  strain  values\n";
     for (const SweepPoint& p : points) {
-      char row[64];
-      std::snprintf(row, sizeof row, "%5zu  %-8s  ", p.index, toString(pointStatus(sweepDir / p.directory)));
-      out << row << std::string(p.directory).append(width - p.directory.size(), ' ') << "  "
+      const fs::path dir = sweepDir / p.directory;
+      const PointStatus status = pointStatus(dir);
+      char row[64], strain[32];
+      std::snprintf(row, sizeof row, "%5zu  %-8s  ", p.index, toString(status));
+      std::snprintf(strain, sizeof strain, "  %-6s  ", pointStrain(dir, status).c_str());
+      out << row << std::string(p.directory).append(width - p.directory.size(), ' ') << strain
           << labelsOf(spec, p.values) << "\n";
     }
     return 0;

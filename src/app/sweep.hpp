@@ -69,6 +69,10 @@ enum class PointStatus {
 };
 PointStatus pointStatus(const std::filesystem::path& dir);
 const char* toString(PointStatus status);
+// The strain a point has reached, as --dry-run shows it: its summary's (finished, jammed), its
+// last checkpoint's (killed, running), "-" with neither (fresh; killed without a checkpoint),
+// "?" where the file cannot be read.
+std::string pointStrain(const std::filesystem::path& dir, PointStatus status);
 
 // OMP threads of a point's child process: backend.threads, or 1 where it is 0 (the OpenMP
 // default would give every concurrent job all cores).
