@@ -21,6 +21,7 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "core/io/checkpoint.hpp"
@@ -523,25 +524,45 @@ TEST_F(FaultInjection, NonRegularHugeAndRandomInputsGetClearMessages) {
 
 // Memory that runs out (an address-space limit of 1 GB, 2·10^7 particles): one line saying how
 // many particles need about how much, exit 1, not "std::bad_alloc".
-TEST_F(FaultInjection, OutOfMemorySaysHowMuchTheParticlesNeed) {
-  const fs::path out = dir_ / "out";
+// The run under an address-space limit (`ulimit -v`), from a fork so that the limit is the child's.
+std::pair<int, std::string> runUnderAddressSpaceLimit(rlim_t bytes, const std::string& scene, const char* count,
+                                                      const fs::path& out, const fs::path& logFile) {
   const pid_t pid = ::fork();
   if (pid == 0) {
-    const rlimit limit{1u << 30, 1u << 30};
+    const rlimit limit{bytes, bytes};
     ::setrlimit(RLIMIT_AS, &limit);
     ::setenv("OMP_NUM_THREADS", "1", 1);
-    std::FILE* f = std::freopen(log().c_str(), "w", stdout);
+    std::FILE* f = std::freopen(logFile.c_str(), "w", stdout);
     if (f) ::dup2(::fileno(stdout), 2);
-    ::execl(DENSUS_BINARY, DENSUS_BINARY, "run", smallScene().c_str(), "--set", "particles.count=20000000", "--out",
-            out.c_str(), static_cast<char*>(nullptr));
+    ::execl(DENSUS_BINARY, DENSUS_BINARY, "run", scene.c_str(), "--set", count, "--out", out.c_str(),
+            static_cast<char*>(nullptr));
     ::_exit(127);
   }
   int status = 0;
   ::waitpid(pid, &status, 0);
-  const std::string output = readText(log());
-  ASSERT_TRUE(WIFEXITED(status)) << output;
-  EXPECT_EQ(WEXITSTATUS(status), 1) << output;
-  EXPECT_NE(output.find("out of memory: 2e+07 particles need about 80 GB"), std::string::npos) << output;
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, readText(logFile)};
+}
+
+// A count that cannot fit is refused before anything is built or written (it spent minutes
+// placing particles, then met the kernel's out-of-memory killer or a bad_alloc).
+TEST_F(FaultInjection, ParticlesThatCannotFitAreRefusedBeforeTheRunStarts) {
+  const fs::path out = dir_ / "out";
+  const auto [code, output] = runUnderAddressSpaceLimit(1u << 30, smallScene(), "particles.count=20000000", out, log());
+  EXPECT_EQ(code, 2) << output;
+  EXPECT_NE(output.find("particles.count = 20000000: 2e+07 particles need at least 40 GB on the CPU backend"),
+            std::string::npos) << output;
+  EXPECT_NE(output.find("this process may use 1.07 GB (the address-space limit, ulimit -v)"), std::string::npos)
+      << output;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+// One that passes the check but still cannot get its memory ends with the same kind of message.
+TEST_F(FaultInjection, OutOfMemorySaysHowMuchTheParticlesNeed) {
+  const fs::path out = dir_ / "out";
+  // 5e4 spheres: at least 0.1 GB by the check, about 0.2 GB in fact; the limit is 150 MB.
+  const auto [code, output] = runUnderAddressSpaceLimit(150u << 20, smallScene(), "particles.count=50000", out, log());
+  EXPECT_EQ(code, 1) << output;
+  EXPECT_NE(output.find("out of memory: 5e+04 particles need about 0.2 GB"), std::string::npos) << output;
   EXPECT_EQ(output.find("bad_alloc"), std::string::npos) << output;
 }
 

@@ -22,6 +22,7 @@
 #include "io/h5md_writer.hpp"
 #include "io/run_lock.hpp"
 #include "io/summary.hpp"
+#include "memory_budget.hpp"
 #include "oscillatory_shear.hpp"
 #include "pair_search.hpp"
 #include "shear_protocol.hpp"
@@ -759,6 +760,10 @@ double exportCheckpointConfiguration(const std::string& runDir, const std::strin
 }
 
 RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
+  if (scene.particles.configuration.empty())  // a configuration's count is its file's, bounded by its size
+    checkParticlesFitInMemory(static_cast<double>(scene.particles.count) * (scene.particles.shape == "dimer" ? 2 : 1),
+                              scene.backend.name, processMemoryLimit(),
+                              "particles.count = " + std::to_string(scene.particles.count));
   checkOutputDirectory(options.outDir, options.overwrite);
   Run run(scene, options);
   if (fs::is_directory(options.outDir)) {
@@ -797,6 +802,8 @@ RunOutcome resumeSimulation(const RunOptions& options) {
   if (options.timePhases >= 0)
     overrides.push_back(std::string("backend.time_phases=") + (options.timePhases ? "true" : "false"));
   const Scene scene = parseScene(checkpoint.sceneToml, overrides, (dir / kCheckpointFile).string() + " (scene)");
+  checkParticlesFitInMemory(static_cast<double>(checkpoint.state.size()), scene.backend.name, processMemoryLimit(),
+                            (dir / kCheckpointFile).string());
   RunOptions resumed = options;
   resumed.scenePath = checkpoint.scenePath;
   Run run(scene, resumed);
