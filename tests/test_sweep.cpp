@@ -887,3 +887,27 @@ TEST_F(SweepTest, SlurmGpuTaskRunsItsPointsOnAGpu) {
   ASSERT_EQ(again.code, 0) << again.output;
   EXPECT_NE(again.output.find("0 done, 2 skipped"), std::string::npos) << again.output;
 }
+
+// The CPU points that run at once share the machine's memory: the --jobs largest must fit
+// together (at the least need per particle, core/memory_budget.hpp), or the sweep is refused
+// before any point starts; CUDA points keep their pair data on the card and are not counted.
+TEST_F(SweepTest, CpuPointsRunTogetherMustFitInMemoryTogether) {
+  const auto points = densus::expandSweep(spec("\"particles.count\" = [1000, 3000, 2000]\n"));
+  const densus::MemoryLimit limit{9e6, "the test's limit"};  // 4500 particles at 2 kB each
+  auto message = [&](int jobs, const densus::MemoryLimit& l) -> std::string {
+    try {
+      densus::checkConcurrentPointsFitInMemory(points, jobs, l);
+    } catch (const densus::InputError& e) {
+      return e.what();
+    }
+    return "";
+  };
+  EXPECT_EQ(message(1, limit), "");  // the largest alone: 3000
+  EXPECT_EQ(message(2, limit).rfind("--jobs 2 (the 2 largest CPU points at once; fewer jobs need less): 5000 "
+                                    "particles need at least 0.01 GB on the CPU backend", 0), 0u) << message(2, limit);
+  EXPECT_NE(message(8, limit).find("6000 particles"), std::string::npos) << message(8, limit);  // all three
+  EXPECT_EQ(message(1, densus::MemoryLimit{5e6, "less"}).rfind("the sweep's largest CPU point: 3000 particles", 0), 0u);
+  const auto onCards = densus::expandSweep(spec("\"particles.count\" = [1000, 3000, 2000]\n",
+                                                "[sweep.set]\n\"backend.name\" = \"cuda\"\n"));
+  EXPECT_NO_THROW(densus::checkConcurrentPointsFitInMemory(onCards, 8, densus::MemoryLimit{1e3, "tiny"}));
+}

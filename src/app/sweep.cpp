@@ -19,6 +19,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <mutex>
 #include <optional>
@@ -410,6 +411,21 @@ PointStatus pointStatus(const fs::path& dir) {
   if (fs::exists(dir / "trajectory.h5", ec) || fs::exists(dir / "final.conf", ec))
     return PointStatus::Killed;
   return PointStatus::Fresh;
+}
+
+void checkConcurrentPointsFitInMemory(const std::vector<SweepPoint>& points, int jobs, const MemoryLimit& limit) {
+  std::vector<double> particles;
+  for (const SweepPoint& p : points)
+    if (p.scene.backend.name == "cpu" && p.scene.particles.configuration.empty())
+      particles.push_back(static_cast<double>(p.scene.particles.count) * (p.scene.particles.shape == "dimer" ? 2 : 1));
+  const std::size_t together = std::min(particles.size(), static_cast<std::size_t>(std::max(jobs, 1)));
+  std::partial_sort(particles.begin(), particles.begin() + together, particles.end(), std::greater<>());
+  double sum = 0;
+  for (std::size_t k = 0; k < together; ++k) sum += particles[k];
+  checkParticlesFitInMemory(sum, "cpu", limit,
+                            together > 1 ? "--jobs " + std::to_string(jobs) + " (the " + std::to_string(together) +
+                                               " largest CPU points at once; fewer jobs need less)"
+                                         : std::string("the sweep's largest CPU point"));
 }
 
 // A dry run lists; it does not judge: an unreadable file is a "?", not an error.
@@ -1044,6 +1060,7 @@ int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream
       }
     }
   }
+  if (!options.slurm) checkConcurrentPointsFitInMemory(points, options.jobs, processMemoryLimit());
   const GpuPool gpus = options.slurm ? GpuPool{} : gpuPoolFor(points, options.runsPerGpu);
   if (!fromDirectories) {
     checkExistingPoints(sweepDir, points, options.force);

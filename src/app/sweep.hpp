@@ -17,6 +17,7 @@
 #include <utility>
 #include <vector>
 
+#include "core/memory_budget.hpp"
 #include "core/scene.hpp"
 #include "gpu_placement.hpp"
 
@@ -44,6 +45,12 @@ struct SweepPoint {
   std::string directory;           // name of its run directory inside the sweep directory
   Scene scene;                     // the fully resolved scene of this point
 };
+
+// The CPU points that run at once (--jobs of them, the largest) share this machine's memory:
+// throws InputError naming --jobs when even their least need exceeds `limit`
+// (core/memory_budget.hpp), before any point starts. Points from a configuration file and CUDA
+// points are not counted.
+void checkConcurrentPointsFitInMemory(const std::vector<SweepPoint>& points, int jobs, const MemoryLimit& limit);
 
 // Reads a sweep file: structure and value types only (scene fields are checked by expandSweep).
 SweepSpec parseSweep(const std::string& tomlText, const std::string& path);
