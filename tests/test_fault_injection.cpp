@@ -522,11 +522,11 @@ TEST_F(FaultInjection, NonRegularHugeAndRandomInputsGetClearMessages) {
   expectRefused({"run", smallScene(), "--threads", "-1", "--out", out.string()}, "--threads: -1: must be an integer >= 0");
 }
 
-// Memory that runs out (an address-space limit of 1 GB, 2·10^7 particles): one line saying how
-// many particles need about how much, exit 1, not "std::bad_alloc".
-// The run under an address-space limit (`ulimit -v`), from a fork so that the limit is the child's.
-std::pair<int, std::string> runUnderAddressSpaceLimit(rlim_t bytes, const std::string& scene, const char* count,
-                                                      const fs::path& out, const fs::path& logFile) {
+// Memory that runs out. The run under an address-space limit (`ulimit -v`), from a fork so that
+// the limit is the child's: its exit code and what it printed.
+static std::pair<int, std::string> runUnderAddressSpaceLimit(rlim_t bytes, const std::string& scene,
+                                                             const char* count, const fs::path& out,
+                                                             const fs::path& logFile) {
   const pid_t pid = ::fork();
   if (pid == 0) {
     const rlimit limit{bytes, bytes};
@@ -556,7 +556,8 @@ TEST_F(FaultInjection, ParticlesThatCannotFitAreRefusedBeforeTheRunStarts) {
   EXPECT_FALSE(fs::exists(out));
 }
 
-// One that passes the check but still cannot get its memory ends with the same kind of message.
+// One that passes the check but still cannot get its memory: one line saying how many particles
+// need about how much, exit 1, not "std::bad_alloc".
 TEST_F(FaultInjection, OutOfMemorySaysHowMuchTheParticlesNeed) {
   const fs::path out = dir_ / "out";
   // 5e4 spheres: at least 0.1 GB by the check, about 0.2 GB in fact; the limit is 150 MB.

@@ -5,6 +5,7 @@
 #include <filesystem>
 
 #include "core/io/checkpoint.hpp"
+#include "core/memory_budget.hpp"
 #include "core/scene.hpp"
 #include "core/simulation.hpp"
 
@@ -67,7 +68,7 @@ std::string outOfMemoryMessage(const std::string& scenePath, const std::vector<s
       particles = static_cast<double>(readCheckpoint((std::filesystem::path(resumeDir) / kCheckpointFile).string()).state.size());
     } else if (!scenePath.empty()) {
       const Scene scene = loadScene(scenePath, overrides, "--set");
-      particles = static_cast<double>(scene.particles.count) * (scene.particles.shape == "dimer" ? 2 : 1);
+      particles = spheresOfScene(scene);
     }
   } catch (...) {
     particles = 0;  // the message then gives no estimate

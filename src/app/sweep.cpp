@@ -417,7 +417,7 @@ void checkConcurrentPointsFitInMemory(const std::vector<SweepPoint>& points, int
   std::vector<double> particles;
   for (const SweepPoint& p : points)
     if (p.scene.backend.name == "cpu" && p.scene.particles.configuration.empty())
-      particles.push_back(static_cast<double>(p.scene.particles.count) * (p.scene.particles.shape == "dimer" ? 2 : 1));
+      particles.push_back(spheresOfScene(p.scene));
   const std::size_t together = std::min(particles.size(), static_cast<std::size_t>(std::max(jobs, 1)));
   std::partial_sort(particles.begin(), particles.begin() + together, particles.end(), std::greater<>());
   double sum = 0;

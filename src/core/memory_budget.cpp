@@ -7,8 +7,6 @@
 #include <fstream>
 #include <string>
 
-#include "scene.hpp"
-
 namespace densus {
 namespace {
 
@@ -36,6 +34,10 @@ std::string gigabytes(double bytes) {
 }
 
 }  // namespace
+
+double spheresOfScene(const Scene& scene) {
+  return static_cast<double>(scene.particles.count) * (scene.particles.shape == "dimer" ? 2 : 1);
+}
 
 MemoryLimit processMemoryLimit() {
   MemoryLimit limit;

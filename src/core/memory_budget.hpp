@@ -3,8 +3,9 @@
 // built: a count with a few zeros too many (10^8 spheres on a workstation) would otherwise spend
 // minutes placing particles and then be killed by the kernel's out-of-memory killer, or push a
 // shared node into swap, instead of ending with a message.
-#include <cstdint>
 #include <string>
+
+#include "scene.hpp"
 
 namespace densus {
 
@@ -12,6 +13,9 @@ namespace densus {
 // spheres, 2 threads) is 3.7 kB per particle at 2·10^4 and 2.7 kB at 10^5 (fixed costs weigh
 // less as N grows); rounded down, so that the check refuses only runs that cannot fit.
 constexpr double kLeastBytesPerParticleCpu = 2e3;
+
+// The spheres a scene's particles.count stands for: two per dimer.
+double spheresOfScene(const Scene& scene);
 
 struct MemoryLimit {
   double bytes = 0;    // the smallest of the limits below that is set

@@ -761,8 +761,7 @@ double exportCheckpointConfiguration(const std::string& runDir, const std::strin
 
 RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
   if (scene.particles.configuration.empty())  // a configuration's count is its file's, bounded by its size
-    checkParticlesFitInMemory(static_cast<double>(scene.particles.count) * (scene.particles.shape == "dimer" ? 2 : 1),
-                              scene.backend.name, processMemoryLimit(),
+    checkParticlesFitInMemory(spheresOfScene(scene), scene.backend.name, processMemoryLimit(),
                               "particles.count = " + std::to_string(scene.particles.count));
   checkOutputDirectory(options.outDir, options.overwrite);
   Run run(scene, options);
