@@ -1,8 +1,6 @@
 // Dimer suspensions (PHYSICS.md §2.2, §7, §8, §11.2): initial states, the Jeffery orbit of an
 // isolated bonded dimer, the bond stress, and the operator with dashpots. The backend tests are
-// written once and run on every built backend (backend_instances.hpp), rigid dimers included: the
-// backends are built directly, so the cuda instances test the rigid code even while the registry
-// still refuses rigid scenes on cuda.
+// written once and run on every built backend (backend_instances.hpp), rigid dimers included.
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>

@@ -2,8 +2,7 @@
 // stress jumps of three decades, kissing and nearly spherical dimers, no and strong friction,
 // long runs with many Lees-Edwards wraps; and the engine's own guards (CG failures, time-step
 // collapse, the last good state after a failed step). Written once and run on every built
-// backend (backend_instances.hpp: instances .../cpu and .../cuda), rigid dimers included (built
-// directly: the cuda instances test the rigid code while the registry still refuses it).
+// backend (backend_instances.hpp: instances .../cpu and .../cuda), rigid dimers included.
 //
 // Every sheared case checks at every step: all stresses and the shear rate finite, Sigma_xy = tau
 // in stress control (the rate is solved for it, §9.3), the CG residual at its tolerance, the
