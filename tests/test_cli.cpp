@@ -9,8 +9,11 @@
 #include <fstream>
 #include <iterator>
 #include <nlohmann/json.hpp>
+#include <regex>
 #include <sstream>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "scratch_directory.hpp"
 
@@ -120,6 +123,42 @@ TEST_F(CliTest, RefusesToOverwriteWithoutForce) {
   EXPECT_EQ(run("run " + smallScene() + " --out " + out.string() + " --force").code, 0);
 }
 
+namespace {
+
+// docs/robustness.md prints the catalogue of bad input this test runs: the same cases in the same
+// order, each with the message it gives (the scratch directory left out; the gap a relaxation
+// ends at masked, since its last digits may differ between machines). It had kept a refusal
+// that no longer exists and lacked five cases.
+void expectCatalogueInDocs(const std::vector<std::pair<std::string, std::string>>& messages,
+                           const std::string& scratch) {
+  std::ifstream in(fs::path(DENSUS_SOURCE_DIR) / "docs" / "robustness.md");
+  ASSERT_TRUE(in) << "docs/robustness.md";
+  const std::regex number("min gap -?[0-9.e-]+");
+  auto comparable = [&](std::string s) {
+    for (std::size_t at; (at = s.find(scratch)) != std::string::npos;) s.erase(at, scratch.size());
+    for (std::size_t at; (at = s.find("\\|")) != std::string::npos;) s.replace(at, 2, "|");
+    return std::regex_replace(s, number, "min gap #");
+  };
+  std::vector<std::pair<std::string, std::string>> documented;
+  bool inTable = false;
+  for (std::string line; std::getline(in, line);) {
+    if (line == "| case | message (exit code 2) |") { inTable = true; continue; }
+    if (!inTable || line.rfind("|---", 0) == 0) continue;
+    if (line.rfind("| ", 0) != 0) break;
+    const std::size_t nameEnd = line.find(" | `");
+    const std::size_t messageEnd = line.find('`', nameEnd + 4);  // no message has a backtick
+    ASSERT_NE(messageEnd, std::string::npos) << line;
+    documented.emplace_back(line.substr(2, nameEnd - 2), line.substr(nameEnd + 4, messageEnd - nameEnd - 4));
+  }
+  ASSERT_EQ(documented.size(), messages.size()) << "cases in docs/robustness.md's catalogue";
+  for (std::size_t k = 0; k < messages.size(); ++k) {
+    EXPECT_EQ(documented[k].first, messages[k].first) << "catalogue row " << k;
+    EXPECT_EQ(comparable(documented[k].second), comparable(messages[k].second)) << messages[k].first;
+  }
+}
+
+}  // namespace
+
 TEST_F(CliTest, BadInputExitsWithTwoNamesTheFieldAndWritesNothing) {
   const std::string base = "[particles]\ncount = 100\nphi = 0.45\n";
   const std::string dimers = "[particles]\nshape = \"dimer\"\naspect_ratio = 1.5\n";
@@ -155,17 +194,20 @@ TEST_F(CliTest, BadInputExitsWithTwoNamesTheFieldAndWritesNothing) {
   std::ofstream(dir_ / "unequal.conf") << "# two dimers\n4 12 12 12 0\n1 1 1 1 1\n2.5 1 1 1.4 0\n5 5 5 1 3\n7 5 5 1 2\n";
   std::ofstream(dir_ / "a_file") << "not a directory\n";
   std::printf("| case | message (exit code 2) |\n|---|---|\n");
+  std::vector<std::pair<std::string, std::string>> messages;  // for the catalogue in the docs
   for (const Case& c : cases) {
     std::string extra = c.extraArgs;
     fs::path out = dir_ / (std::string("out_") + c.name);
     if (extra == " --out-under-file") extra = "", out = dir_ / "a_file" / "out";
     const Result r = run("run " + scene(std::string(c.name) + ".toml", c.body) + extra + " --out " + out.string());
     std::printf("| %s | `%s` |\n", c.name, r.output.substr(0, r.output.find('\n')).c_str());
+    messages.emplace_back(c.name, r.output.substr(0, r.output.find('\n')));
     EXPECT_EQ(r.code, 2) << c.name << ": " << r.output;
     EXPECT_NE(r.output.find(c.mustMention), std::string::npos) << c.name << ": " << r.output;
     EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << c.name << ": one line: " << r.output;
     EXPECT_FALSE(fs::exists(out)) << c.name;
   }
+  expectCatalogueInDocs(messages, dir_.string() + "/");
   EXPECT_EQ(run("run " + (dir_ / "absent.toml").string()).code, 2);
   // The same for OMP_NUM_THREADS, which a scene at backend.threads = 0 follows (it crashed the
   // OpenMP runtime at 10^5).
