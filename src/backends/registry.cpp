@@ -55,8 +55,8 @@ std::string knownNames() {
   return out;
 }
 
-// `dimer.bond = "rigid": not available with backend.name = "cuda" (allowed there: "spring"; or
-// use backend.name = "cpu")`.
+// `solver.precision = "mixed": not available with backend.name = "cpu" (allowed there: "double";
+// or use backend.name = "cuda")`.
 std::string refusal(const BackendInfo& backend, const Setting& setting) {
   std::string allowed, others;
   for (const Setting& s : kSettings)
