@@ -29,6 +29,7 @@
 
 #include "backends/cpu/cpu_backend.hpp"
 #include "backends/cuda/cuda_backend.hpp"
+#include "backends/cuda/device_memory.hpp"
 #include "backends/registry.hpp"
 #include "core/conjugate_gradient.hpp"
 #include "core/initial_state.hpp"
@@ -301,6 +302,33 @@ PhysicsParameters dimerEffects(bool dashpots) {
 
 // ---------------------------------------------------------------------------------------------
 // Neighbour list
+
+// A card whose memory is full is named with what was asked, what it had and what to change
+// (cudaMalloc's own error said "out of memory" at a line of device_support.cuh). No GPU needed.
+TEST(CudaDeviceMemory, FullMessageSaysWhatWasAskedWhatWasFreeAndWhatToChange) {
+  const std::string m = densus::cuda::deviceMemoryFullMessage(1.6e9, 2.1e8, 7.96e10, 1, "NVIDIA H100");
+  EXPECT_EQ(m.rfind("GPU out of memory: 1.6 GB more were asked of device 1 (NVIDIA H100), which had 0.21 of 79.6 GB "
+                    "free; run fewer particles, or fewer runs on one GPU (densus sweep --runs-per-gpu N",
+                    0),
+            0u)
+      << m;
+  const std::string unknown = densus::cuda::deviceMemoryFullMessage(3e9, -1, -1, 0, "");
+  EXPECT_EQ(unknown.rfind("GPU out of memory: 3 GB more were asked of device 0; run fewer particles", 0), 0u) << unknown;
+}
+
+// The allocation a run makes meets that message when the card cannot hold it (a petabyte), and
+// the card stays usable afterwards: the failed allocation's error is cleared. (The buffer asks a
+// quarter more than its size, 1.25 * 2^50 bytes = 1.41e6 GB.)
+TEST(CudaDeviceMemory, AnAllocationBeyondTheCardThrowsTheMessageAndLeavesTheCardUsable) {
+  if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";
+  try {
+    densus::cuda::allocateAndFree(std::size_t(1) << 50);
+    ADD_FAILURE() << "a petabyte was allocated";
+  } catch (const std::runtime_error& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("GPU out of memory: 1.41e+06 GB more were asked of device ", 0), 0u) << e.what();
+  }
+  EXPECT_NO_THROW(densus::cuda::allocateAndFree(std::size_t(1) << 20));
+}
 
 TEST(CudaBackend, PairListIsTheCpuListUnderAnyShift) {
   if (!densus::cuda::deviceAvailable()) GTEST_SKIP() << "no CUDA device";

@@ -27,6 +27,10 @@ namespace densus::cuda::detail {
                            file + ":" + std::to_string(line));
 }
 
+// Throws std::runtime_error with deviceMemoryFullMessage (device_memory.hpp): the card's memory
+// is full (a cudaMalloc of `requestedBytes` failed).
+[[noreturn]] void throwDeviceMemoryFull(std::size_t requestedBytes);
+
 }  // namespace densus::cuda::detail
 
 // Every CUDA runtime call goes through this: an error becomes a std::runtime_error naming it.
@@ -172,7 +176,12 @@ class DeviceBuffer {
   // Contents are not kept: every caller rewrites what it resized.
   void allocate(std::size_t elements) {
     release();
-    DENSUS_CUDA_CHECK(cudaMalloc(reinterpret_cast<void**>(&data_), elements * sizeof(T)));
+    const cudaError_t error = cudaMalloc(reinterpret_cast<void**>(&data_), elements * sizeof(T));
+    if (error != cudaSuccess) {
+      data_ = nullptr;  // the buffer stays empty and releasable
+      if (error == cudaErrorMemoryAllocation) throwDeviceMemoryFull(elements * sizeof(T));
+      throwCudaError("cudaMalloc", error, __FILE__, __LINE__);
+    }
     allocated_ = elements;
     ++deviceAllocationCount();
   }
