@@ -32,9 +32,12 @@ def read_rows(path) -> list:
         raise FileNotFoundError(f"{path}: no such file (a CSV from `summarize --csv`)")
     try:
         with open(path, newline="", encoding="utf-8") as stream:
-            return list(csv.DictReader(stream))
+            rows = list(csv.DictReader(stream))
     except UnicodeDecodeError:
         raise ValueError(f"{path}: not a CSV from `summarize --csv` (not UTF-8 text)") from None
+    if not rows:  # an empty file, or a single line: no run in it (it read as "no rows to plot")
+        raise ValueError(f"{path}: no rows (a CSV from `summarize --csv` has a header line and a line per run)")
+    return rows
 
 
 def require(rows, columns, what: str = "this figure") -> None:
@@ -97,6 +100,9 @@ def select(rows, where) -> list:
         if all(_matches(alpha(row) if key == "alpha" else row.get(key), value)
                for key, value in where):
             out.append(row)
+    if rows and where and not out:
+        shown = " ".join(f"--where {key}={value}" for key, value in where)
+        raise ValueError(f"{shown}: no row of the {len(rows)} matches")
     return out
 
 

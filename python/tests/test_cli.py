@@ -141,6 +141,11 @@ class TestCli(unittest.TestCase):
         cases["summarize", foreign] = "no /h5md group"
         cases["plot-order", self.runs[0]] = f"{self.runs[0]}: a directory, not a CSV"
         cases["plot-order", self.runs[0] / "trajectory.h5"] = "not a CSV from `summarize --csv` (not UTF-8 text)"
+        # an empty file and a single line hold no run (they read as "no rows to plot for ...")
+        for name, text in (("empty.csv", ""), ("one_line.csv", "garbage\n")):
+            (self.root / name).write_text(text)
+            cases["plot-flow-curve", self.root / name] = f"{self.root / name}: no rows (a CSV from `summarize --csv`"
+        cases["findings", self.root / "empty.csv"] = f"{self.root / 'empty.csv'}: no rows"
         for (command, path), message in cases.items():
             extra = ("--out", self.root / "o.png") if command.startswith("plot") else ()
             code, out, err = run_cli(command, path, *extra)

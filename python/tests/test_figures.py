@@ -129,6 +129,8 @@ class TestTables(unittest.TestCase):
         self.assertEqual(T.select(rows, ["control.mode=stress"]), rows)
         with self.assertRaises(ValueError):
             T.select(rows, ["nosuchcolumn=1"])
+        with self.assertRaisesRegex(ValueError, "--where alpha=7 --where particles.phi=0.45: no row of the"):
+            T.select(rows, ["alpha=7", "particles.phi=0.45"])
         with self.assertRaises(ValueError):
             T.parse_where(["phi"])
 
@@ -560,7 +562,8 @@ class TestFigureCommands(unittest.TestCase):
         out = self.root / "f.png"
         code, _, err = run_cli("plot-flow-curve", self.csv, "--out", out, "--where", "alpha=7")
         self.assertEqual(code, 2)
-        self.assertIn("no rows", err)
+        n = len(make_rows())
+        self.assertEqual(err, f"densus_analysis: error: --where alpha=7: no row of the {n} matches\n")
         code, _, err = run_cli("plot-director", self.csv, "--out", out, "--phi", "0.3")
         self.assertEqual(code, 2)
         self.assertIn("particles.phi = 0.3", err)
