@@ -305,6 +305,55 @@ TEST_F(SweepTest, SlurmScriptMapsArrayTasksToPointDirectories) {
   EXPECT_EQ(densus::pointStatus(lines[2]), densus::PointStatus::Fresh);
 }
 
+// docs/sweeps.md says to add #SBATCH lines (time, partition) by hand: writing the sweep again
+// (more points, a new --gres) refreshes a script densus wrote but keeps one that was edited,
+// writing nothing, with or without --force; a script moved away is written again.
+TEST_F(SweepTest, SlurmScriptEditedByHandIsKeptWhenTheSweepIsWrittenAgain) {
+  const fs::path out = dir_ / "out", sweepDir = out / "s", script = sweepDir / "sweep.slurm";
+  const std::string two = sweep("\"particles.seed\" = [1, 2]\n").string();
+  ASSERT_EQ(runDensus("sweep " + two + " --out " + out.string() + " --slurm").code, 0);
+  const std::string written = readText(script);
+  EXPECT_NE(written.find("\n# densus sweep wrote this script; its hash"), std::string::npos) << written;
+  // Unedited: written again, the same text; with a third point, the new array.
+  ASSERT_EQ(runDensus("sweep " + two + " --out " + out.string() + " --slurm").code, 0);
+  EXPECT_EQ(readText(script), written);
+  const std::string three = sweep("\"particles.seed\" = [1, 2, 3]\n").string();
+  ASSERT_EQ(runDensus("sweep " + three + " --out " + out.string() + " --slurm").code, 0);
+  EXPECT_NE(readText(script).find("#SBATCH --array=0-2\n"), std::string::npos);
+  EXPECT_TRUE(fs::exists(sweepDir / "002_seed=3" / "scene.toml"));
+
+  // Edited: kept, and nothing else is written (the fourth point's folder neither).
+  std::string edited = readText(script);
+  edited.insert(edited.find("#SBATCH --ntasks=1\n"), "#SBATCH --time=2:00:00\n");
+  std::ofstream(script) << edited;
+  const std::string tasks = readText(sweepDir / "tasks.txt");
+  const std::string four = sweep("\"particles.seed\" = [1, 2, 3, 4]\n").string();
+  for (const char* force : {"", " --force"}) {
+    const Result r = runDensus("sweep " + four + " --out " + out.string() + " --slurm" + force);
+    EXPECT_EQ(r.code, 2) << force << r.output;
+    EXPECT_NE(r.output.find("densus: error: " + script.string() + ": edited since densus sweep wrote it"),
+              std::string::npos)
+        << r.output;
+    EXPECT_EQ(readText(script), edited) << force;
+    EXPECT_EQ(readText(sweepDir / "tasks.txt"), tasks) << force;
+    EXPECT_FALSE(fs::exists(sweepDir / "003_seed=4")) << force;
+  }
+  // A sweep of cuda points only would remove sweep.slurm: refused the same way.
+  const std::string gpuOnly = sweep("\"particles.seed\" = [1, 2, 3]\n",
+                                    "[sweep.set]\n\"backend.name\" = \"cuda\"\n").string();
+  const Result g = runDensus("sweep " + gpuOnly + " --out " + out.string() + " --slurm --force");
+  EXPECT_EQ(g.code, 2) << g.output;
+  EXPECT_NE(g.output.find("edited since densus sweep wrote it"), std::string::npos) << g.output;
+  EXPECT_EQ(readText(script), edited);
+  EXPECT_FALSE(fs::exists(sweepDir / "sweep_gpu.slurm"));
+  // Moved away: written again.
+  fs::rename(script, sweepDir / "sweep.slurm.mine");
+  ASSERT_EQ(runDensus("sweep " + sweep("\"particles.seed\" = [1, 2, 3, 4]\n").string() + " --out " + out.string() +
+                      " --slurm").code,
+            0);
+  EXPECT_NE(readText(script).find("#SBATCH --array=0-3\n"), std::string::npos);
+}
+
 TEST_F(SweepTest, ChangedSceneInAnExistingPointIsRefusedWithoutForce) {
   const fs::path out = dir_ / "out";
   ASSERT_EQ(runDensus("sweep " + sweep("\"particles.seed\" = [1]\n").string() + " --out " + out.string() + " --slurm").code, 0);

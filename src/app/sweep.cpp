@@ -34,6 +34,7 @@
 
 #include "backends/registry.hpp"
 #include "core/io/checkpoint.hpp"
+#include "core/io/content_hash.hpp"
 #include "core/io/run_lock.hpp"
 #include "core/simulation.hpp"
 #include "core/stepper.hpp"
@@ -609,15 +610,53 @@ std::string slurmGpuScript(const fs::path& sweepDir, const std::string& name,
   return s.str();
 }
 
+namespace {
+
+// The last line of a script densus writes carries the hash of the lines above it, so that a
+// script edited since (docs/sweeps.md says to add #SBATCH lines by hand) is told from one to
+// refresh: writing the sweep again must not throw the edits away.
+constexpr const char* kScriptMark = "# densus sweep wrote this script; its hash (edited scripts are kept): ";
+
+std::string markedScript(const std::string& script) {
+  char hash[17];
+  std::snprintf(hash, sizeof hash, "%016llx", static_cast<unsigned long long>(fnv1a64(script)));
+  return script + kScriptMark + hash + "\n";
+}
+
+// True when `text` is a script as markedScript wrote it, unchanged since.
+bool unedited(const std::string& text) {
+  const std::size_t at = text.rfind(kScriptMark);
+  return at != std::string::npos && markedScript(text.substr(0, at)) == text;
+}
+
+// An existing script that was edited by hand (or written before scripts were marked) is left as
+// it is, and nothing is written: the user moves it away, or gives the options to sbatch.
+void checkScriptUnedited(const fs::path& path) {
+  std::error_code ec;
+  if (!fs::exists(path, ec) || unedited(readText(path))) return;
+  throw InputError(path.string() + ": edited since densus sweep wrote it (the hash on its last line no longer "
+                   "matches), so it is kept and nothing is written; move it away to have it written again (options "
+                   "such as a time limit can go on sbatch's command line: sbatch --time=2:00:00 " + path.string() + ")");
+}
+
+}  // namespace
+
+void checkSlurmScriptsUnedited(const fs::path& sweepDir) {
+  checkScriptUnedited(sweepDir / kSlurmFile);  // also when it is to be removed: no points of its kind
+  checkScriptUnedited(sweepDir / kGpuSlurmFile);
+}
+
 std::vector<fs::path> writeSlurmFiles(const fs::path& sweepDir, const std::string& name,
                                       const std::vector<SweepPoint>& points, const std::string& executable,
                                       bool rerunAll, const SlurmGpuOptions& gpu) {
   std::vector<SweepPoint> cpuPoints, gpuPoints;
   for (const SweepPoint& p : points) (p.scene.backend.name == "cuda" ? gpuPoints : cpuPoints).push_back(p);
   // Both scripts are made (and their options checked) before either is written.
-  const std::string cpuScript = cpuPoints.empty() ? "" : slurmScript(sweepDir, name, cpuPoints, executable, rerunAll);
+  const std::string cpuScript =
+      cpuPoints.empty() ? "" : markedScript(slurmScript(sweepDir, name, cpuPoints, executable, rerunAll));
   const std::string gpuScript =
-      gpuPoints.empty() ? "" : slurmGpuScript(sweepDir, name, gpuPoints, executable, rerunAll, gpu);
+      gpuPoints.empty() ? "" : markedScript(slurmGpuScript(sweepDir, name, gpuPoints, executable, rerunAll, gpu));
+  checkSlurmScriptsUnedited(sweepDir);
   fs::create_directories(sweepDir);
   std::vector<fs::path> scripts;
   auto write = [&](const std::vector<SweepPoint>& kind, const char* tasksFile, const char* scriptFile,
@@ -1062,6 +1101,7 @@ int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream
   }
   if (!options.slurm) checkConcurrentPointsFitInMemory(points, options.jobs, processMemoryLimit());
   const GpuPool gpus = options.slurm ? GpuPool{} : gpuPoolFor(points, options.runsPerGpu);
+  if (options.slurm) checkSlurmScriptsUnedited(sweepDir);  // before the points' files are written
   if (!fromDirectories) {
     checkExistingPoints(sweepDir, points, options.force);
     writeSweepFiles(sweepDir, spec, points);

@@ -114,9 +114,15 @@ struct SlurmGpuOptions {
 std::string slurmGpuScript(const std::filesystem::path& sweepDir, const std::string& name,
                            const std::vector<SweepPoint>& points, const std::string& executable,
                            bool rerunAll = false, const SlurmGpuOptions& gpu = {});
+// Throws InputError when a script of the sweep (sweep.slurm, sweep_gpu.slurm) was edited since
+// densus wrote it: its last line's hash no longer matches. Writing the sweep again would throw
+// the edits away, so nothing is written.
+void checkSlurmScriptsUnedited(const std::filesystem::path& sweepDir);
 // Writes tasks.txt and sweep.slurm for the CPU points (line k: absolute directory of the k-th
 // of them), gpu_tasks.txt and sweep_gpu.slurm for the cuda points, and removes the pair a sweep
-// without such points does not need (an older one would run stale lines). Returns the scripts.
+// without such points does not need (an older one would run stale lines); refuses as
+// checkSlurmScriptsUnedited does, before writing. Each script ends with the hash of its lines.
+// Returns the scripts.
 std::vector<std::filesystem::path> writeSlurmFiles(const std::filesystem::path& sweepDir, const std::string& name,
                                                    const std::vector<SweepPoint>& points,
                                                    const std::string& executable, bool rerunAll = false,

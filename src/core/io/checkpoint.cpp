@@ -10,6 +10,7 @@
 
 #include "../scene.hpp"  // InputError
 #include "configuration_io.hpp"  // writeFileAtomically
+#include "content_hash.hpp"
 
 namespace densus {
 namespace {
@@ -25,18 +26,8 @@ constexpr std::uint32_t kVersion = 4;  // 2: FNV-1a proper, strain traversed at 
                                        // strain, the oscillation (then optional rolling stretches);
                                        // 4: the wall time per backend, after the output time
 constexpr std::uint32_t kOldestVersion = 1;
-constexpr std::uint64_t kFnvOffsetBasis = 14695981039346656037ull;
 constexpr std::uint64_t kVersion1OffsetBasis = 1469598103934665603ull;
 constexpr std::uint32_t kByteOrder = 0x01020304;
-
-std::uint64_t fnv1a(const char* data, std::size_t size, std::uint64_t basis = kFnvOffsetBasis) {
-  std::uint64_t h = basis;
-  for (std::size_t k = 0; k < size; ++k) {
-    h ^= static_cast<unsigned char>(data[k]);
-    h *= 1099511628211ull;
-  }
-  return h;
-}
 
 class Writer {
  public:
@@ -230,7 +221,7 @@ void writeCheckpoint(const std::string& path, const Checkpoint& c) {
   file.put(kByteOrder);
   file.put<std::uint64_t>(payload.size());
   file.text() += payload;
-  file.put(fnv1a(payload.data(), payload.size()));
+  file.put(fnv1a64(payload.data(), payload.size()));
   writeFileAtomically(path, file.text(), /*overwrite=*/true);
 }
 
@@ -263,7 +254,7 @@ Checkpoint readCheckpoint(const std::string& path) {
                      std::to_string(header + length + sizeof(std::uint64_t)) + ")");
   std::uint64_t stored;
   std::memcpy(&stored, text.data() + header + length, sizeof stored);
-  if (stored != fnv1a(text.data() + header, length, version == 1 ? kVersion1OffsetBasis : kFnvOffsetBasis))
+  if (stored != fnv1a64(text.data() + header, length, version == 1 ? kVersion1OffsetBasis : kFnvOffsetBasis))
     throw InputError(path + ": corrupted checkpoint (checksum mismatch)");
 
   Reader r(path, text.data() + header, length);
