@@ -341,6 +341,13 @@ TEST_F(CheckpointTest, KilledRunResumedEqualsTheUninterruptedRunBitwise) {
   ASSERT_EQ(full.code, 0) << full.output;
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_FALSE(fs::exists(a / kCheckpointFile)) << "a completed run keeps no checkpoint";
+  // Its resume is refused with the way to go on, which works: a run from its final.conf.
+  const Result again = cli("run --resume " + a.string());
+  EXPECT_EQ(again.code, 2) << again.output;
+  const std::string hint = "--set particles.configuration=" + (a / "final.conf").string();
+  ASSERT_NE(again.output.find("densus run SCENE " + hint), std::string::npos) << again.output;
+  const Result further = cli("run " + sc + " " + hint + " --out " + (dir_ / "further").string());
+  EXPECT_EQ(further.code, 0) << further.output;
 
   std::random_device device;
   const unsigned seed = device();
