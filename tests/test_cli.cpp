@@ -211,16 +211,26 @@ TEST_F(CliTest, BadInputExitsWithTwoNamesTheFieldAndWritesNothing) {
   EXPECT_EQ(run("run " + (dir_ / "absent.toml").string()).code, 2);
   // The same for OMP_NUM_THREADS, which a scene at backend.threads = 0 follows (it crashed the
   // OpenMP runtime at 10^5).
+  // Not a whole number >= 1 ("abc", "0") the same way: libgomp warned and the run went on, on
+  // one thread.
   const char* saved = std::getenv("OMP_NUM_THREADS");
   const std::string previous = saved ? saved : "";
-  ::setenv("OMP_NUM_THREADS", "5000", 1);
-  const fs::path ompOut = dir_ / "out_omp";
-  const Result omp = run("run " + scene("omp.toml", base) + " --out " + ompOut.string());
+  const std::pair<const char*, const char*> values[] = {
+      {"5000", "OMP_NUM_THREADS=5000: at most 1024 threads"},
+      {"abc", "OMP_NUM_THREADS=abc: must be a whole number >= 1"},
+      {"0", "OMP_NUM_THREADS=0: must be a whole number >= 1"},
+      {"-2", "OMP_NUM_THREADS=-2: must be a whole number >= 1"},
+  };
+  for (const auto& [value, message] : values) {
+    ::setenv("OMP_NUM_THREADS", value, 1);
+    const fs::path ompOut = dir_ / "out_omp";
+    const Result omp = run("run " + scene("omp.toml", base) + " --out " + ompOut.string());
+    EXPECT_EQ(omp.code, 2) << value << ": " << omp.output;
+    EXPECT_NE(omp.output.find(std::string("densus: error: ") + message), std::string::npos) << omp.output;
+    EXPECT_EQ(omp.output.rfind("densus: error: "), omp.output.find("densus: error: ")) << "one error: " << omp.output;
+    EXPECT_FALSE(fs::exists(ompOut)) << value;
+  }
   if (saved) ::setenv("OMP_NUM_THREADS", previous.c_str(), 1); else ::unsetenv("OMP_NUM_THREADS");
-  EXPECT_EQ(omp.code, 2) << omp.output;
-  EXPECT_NE(omp.output.find("OMP_NUM_THREADS=5000: at most 1024 threads"), std::string::npos) << omp.output;
-  EXPECT_EQ(std::count(omp.output.begin(), omp.output.end(), '\n'), 1) << omp.output;
-  EXPECT_FALSE(fs::exists(ompOut));
 }
 
 // An empty value (`--out "$DIR"` with DIR unset) is refused, naming the option, instead of

@@ -3,6 +3,7 @@
 #include <sched.h>
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cstdlib>
 #include <fstream>
@@ -56,7 +57,13 @@ ThreadChoice defaultThreadCount() {
   ThreadChoice c;
   c.cores = affinityCores();
   if (const char* env = std::getenv("OMP_NUM_THREADS"); env != nullptr && *env != '\0') {
-    const long requested = std::strtol(env, nullptr, 10);  // "8" or the first of a list "8,2"
+    char* end = nullptr;
+    const long requested = std::strtol(env, &end, 10);  // "8" or the first of a list "8,2"
+    const bool whole = end != env && (*end == '\0' || *end == ',' || std::isspace(static_cast<unsigned char>(*end)));
+    if (!whole || requested < 1)  // "abc", "0": libgomp warns and the run went on on one thread
+      throw InputError("OMP_NUM_THREADS=" + std::string(env) +
+                       ": must be a whole number >= 1 (or a list such as 8,2, whose first number counts); set it so, "
+                       "unset it, or set backend.threads");
     if (requested > kMaxThreads)
       throw InputError("OMP_NUM_THREADS=" + std::string(env) + ": at most " + std::to_string(kMaxThreads) +
                        " threads (set it lower, or set backend.threads)");
