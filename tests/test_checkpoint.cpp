@@ -344,9 +344,11 @@ TEST_F(CheckpointTest, KilledRunResumedEqualsTheUninterruptedRunBitwise) {
   // Its resume is refused with the way to go on, which works: a run from its final.conf.
   const Result again = cli("run --resume " + a.string());
   EXPECT_EQ(again.code, 2) << again.output;
-  const std::string hint = "--set particles.configuration=" + (a / "final.conf").string();
-  ASSERT_NE(again.output.find("densus run SCENE " + hint), std::string::npos) << again.output;
-  const Result further = cli("run " + sc + " " + hint + " --out " + (dir_ / "further").string());
+  const std::string conf = (a / "final.conf").string();
+  ASSERT_NE(again.output.find("start a run from its last state: particles.configuration = \"" + conf + "\""),
+            std::string::npos)
+      << again.output;
+  const Result further = cli("run " + sc + " --set particles.configuration=" + conf + " --out " + (dir_ / "further").string());
   EXPECT_EQ(further.code, 0) << further.output;
 
   std::random_device device;

@@ -790,9 +790,9 @@ RunOutcome resumeSimulation(const RunOptions& options) {
       // A completed run keeps no checkpoint, but its last state is a configuration to go on from.
       throw RunDirectoryError(RunDirectoryError::Use::Resume, options.outDir,
                               "the run has completed (summary.json); nothing to continue. To shear it further, "
-                              "start a run from its last state: densus run SCENE --set particles.configuration=" +
+                              "start a run from its last state: particles.configuration = \"" +
                                   (dir / "final.conf").string() +
-                                  " (the springs of contacts and bonds start unstretched)");
+                                  "\" (the springs of contacts and bonds start unstretched)");
   }
   Checkpoint checkpoint = readCheckpoint((dir / kCheckpointFile).string());
   // Temporary files of a checkpoint write that was killed.
