@@ -200,8 +200,8 @@ TEST_F(CliTest, BadInputExitsWithTwoNamesTheFieldAndWritesNothing) {
     fs::path out = dir_ / (std::string("out_") + c.name);
     if (extra == " --out-under-file") extra = "", out = dir_ / "a_file" / "out";
     const Result r = run("run " + scene(std::string(c.name) + ".toml", c.body) + extra + " --out " + out.string());
-    std::printf("| %s | `%s` |\n", c.name, r.output.substr(0, r.output.find('\n')).c_str());
     messages.emplace_back(c.name, r.output.substr(0, r.output.find('\n')));
+    std::printf("| %s | `%s` |\n", c.name, messages.back().second.c_str());
     EXPECT_EQ(r.code, 2) << c.name << ": " << r.output;
     EXPECT_NE(r.output.find(c.mustMention), std::string::npos) << c.name << ": " << r.output;
     EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << c.name << ": one line: " << r.output;
@@ -209,10 +209,8 @@ TEST_F(CliTest, BadInputExitsWithTwoNamesTheFieldAndWritesNothing) {
   }
   expectCatalogueInDocs(messages, dir_.string() + "/");
   EXPECT_EQ(run("run " + (dir_ / "absent.toml").string()).code, 2);
-  // The same for OMP_NUM_THREADS, which a scene at backend.threads = 0 follows (it crashed the
-  // OpenMP runtime at 10^5).
-  // Not a whole number >= 1 ("abc", "0") the same way: libgomp warned and the run went on, on
-  // one thread.
+  // The same for OMP_NUM_THREADS, which a scene at backend.threads = 0 follows: 5000 crashed the
+  // OpenMP runtime at 10^5; on "abc" or "0" libgomp warned and the run went on on one thread.
   const char* saved = std::getenv("OMP_NUM_THREADS");
   const std::string previous = saved ? saved : "";
   const std::pair<const char*, const char*> values[] = {

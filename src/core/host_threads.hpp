@@ -19,7 +19,8 @@ struct ThreadChoice {
 };
 
 // OMP_NUM_THREADS, when the user set it, wins (reason says so); otherwise max(1, cores - others).
-// Throws InputError for an OMP_NUM_THREADS above kMaxThreads.
+// Throws InputError for an OMP_NUM_THREADS that is no whole number from 1 to kMaxThreads (the
+// first of a list "8,2" counts).
 ThreadChoice defaultThreadCount();
 
 // Parses the 4th field of /proc/loadavg ("running/total") and returns running - 1 (this reader
