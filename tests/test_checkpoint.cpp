@@ -127,6 +127,29 @@ std::vector<long long> steps(const Datasets& d, const std::string& path) {
   return v;
 }
 
+// The resolved scene a trajectory records (/parameters, attribute scene_toml).
+std::string recordedScene(const fs::path& trajectory) {
+  const hid_t access = H5Pcreate(H5P_FILE_ACCESS);
+  H5Pset_file_locking(access, false, true);
+  const hid_t file = H5Fopen(trajectory.c_str(), H5F_ACC_RDONLY, access);
+  H5Pclose(access);
+  if (file < 0) return "";
+  std::string text;
+  const hid_t attr = H5Aopen_by_name(file, "/parameters", "scene_toml", H5P_DEFAULT, H5P_DEFAULT);
+  if (attr >= 0) {
+    const hid_t type = H5Aget_type(attr);
+    char* value = nullptr;
+    if (H5Tis_variable_str(type) > 0 && H5Aread(attr, type, &value) >= 0 && value) {
+      text = value;
+      H5free_memory(value);
+    }
+    H5Tclose(type);
+    H5Aclose(attr);
+  }
+  H5Fclose(file);
+  return text;
+}
+
 class CheckpointTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -333,6 +356,78 @@ TEST_F(CheckpointTest, TruncatedCorruptedAndForeignFilesAreInputErrors) {
   EXPECT_THROW(readCheckpoint((dir_ / "absent.bin").string()), InputError);
 }
 
+// A completed run goes on to a larger end strain from its last checkpoint: its records and
+// frames up to the old end stay as they were, byte for byte, the new ones follow in order, and
+// the summary, final.conf and the trajectory's scene say the new end. Refused, naming the way
+// (--end-strain) or the bound, and touching nothing: a plain resume, an end strain that is not
+// beyond the old end, a run of stages; a new run given --end-strain.
+TEST_F(CheckpointTest, CompletedRunResumedToALargerEndStrainShearsOn) {
+  const std::string sc = scene();
+  const fs::path a = dir_ / "a";
+  ASSERT_EQ(cli("run " + sc + " --set integrator.end_strain=0.1 --out " + a.string()).code, 0);
+  const Datasets before = datasets(a / "trajectory.h5");
+  const std::string summaryBefore = readBytes(a / "summary.json"), confBefore = readBytes(a / "final.conf"),
+                    trajectoryBefore = readBytes(a / "trajectory.h5");
+  auto untouched = [&](const char* what) {
+    EXPECT_EQ(readBytes(a / "summary.json"), summaryBefore) << what;
+    EXPECT_EQ(readBytes(a / "final.conf"), confBefore) << what;
+    EXPECT_TRUE(readBytes(a / "trajectory.h5") == trajectoryBefore) << what;
+  };
+  Result r = cli("run --resume " + a.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("densus: error: --resume " + a.string() + ": the run has completed at strain 0.1 "
+                          "(summary.json); to shear it further, continue it to a larger integrator.end_strain "
+                          "(--resume " + a.string() + " --end-strain S)"),
+            std::string::npos)
+      << r.output;
+  untouched("plain resume");
+  r = cli("run --resume " + a.string() + " --end-strain 0.1");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("integrator.end_strain = 0.1: must be beyond the strain the run has completed at, 0.1"),
+            std::string::npos)
+      << r.output;
+  untouched("end strain not beyond");
+  r = cli("run " + sc + " --end-strain 0.2 --out " + (dir_ / "new").string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("--end-strain: only with --resume DIR"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir_ / "new"));
+
+  r = cli("run --resume " + a.string() + " --end-strain 0.2");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const Datasets after = datasets(a / "trajectory.h5");
+  const nlohmann::json summary = nlohmann::json::parse(readBytes(a / "summary.json"));
+  EXPECT_EQ(summary["info"]["status"], "completed");
+  // The last step lands on the end strain to within the stress-controlled step's rate update.
+  EXPECT_NEAR(summary["values"]["strain"].get<double>(), 0.2, 1e-5);
+  EXPECT_GT(summary["values"]["steps"].get<double>(),
+            nlohmann::json::parse(summaryBefore)["values"]["steps"].get<double>());
+  EXPECT_NE(readBytes(a / "final.conf"), confBefore);
+  for (const char* element : {"/observables/strain", "/observables/eta_r", "/particles/all/position"}) {
+    const std::string step = std::string(element) + "/step", value = std::string(element) + "/value";
+    const std::vector<long long> old = steps(before, step), now = steps(after, step);
+    ASSERT_GT(now.size(), old.size()) << element;
+    EXPECT_TRUE(std::equal(old.begin(), old.end(), now.begin())) << element;
+    EXPECT_TRUE(std::is_sorted(now.begin(), now.end()) && std::adjacent_find(now.begin(), now.end()) == now.end())
+        << element;
+    const std::string& oldBytes = before.at(value).second;
+    EXPECT_EQ(after.at(value).second.compare(0, oldBytes.size(), oldBytes), 0) << element << ": earlier values kept";
+  }
+  const std::vector<double> strain = doubles(after, "/observables/strain/value");
+  EXPECT_EQ(strain.back(), summary["values"]["strain"].get<double>());
+  const densus::Scene recorded = densus::parseScene(recordedScene(a / "trajectory.h5"));
+  EXPECT_DOUBLE_EQ(recorded.integrator.end_strain, 0.2);
+
+  // Stages each have their own end: refused.
+  const fs::path staged = dir_ / "staged";
+  ASSERT_EQ(cli("run " + scene("[[stages]]\nvalue = 1.0\nend_strain = 0.05\n") + " --out " + staged.string()).code, 0);
+  const std::string stagedSummary = readBytes(staged / "summary.json");
+  r = cli("run --resume " + staged.string() + " --end-strain 0.2");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("a resume moves the end of a run of one stage; this run has [[stages]]"), std::string::npos)
+      << r.output;
+  EXPECT_EQ(readBytes(staged / "summary.json"), stagedSummary);
+}
+
 TEST_F(CheckpointTest, KilledRunResumedEqualsTheUninterruptedRunBitwise) {
   const std::string sc = scene();
   const fs::path a = dir_ / "a", b = dir_ / "b";
@@ -340,16 +435,7 @@ TEST_F(CheckpointTest, KilledRunResumedEqualsTheUninterruptedRunBitwise) {
   const Result full = cli("run " + sc + " --out " + a.string());
   ASSERT_EQ(full.code, 0) << full.output;
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  EXPECT_FALSE(fs::exists(a / kCheckpointFile)) << "a completed run keeps no checkpoint";
-  // Its resume is refused with the way to go on, which works: a run from its final.conf.
-  const Result again = cli("run --resume " + a.string());
-  EXPECT_EQ(again.code, 2) << again.output;
-  const std::string conf = (a / "final.conf").string();
-  ASSERT_NE(again.output.find("start a run from its last state: particles.configuration = \"" + conf + "\""),
-            std::string::npos)
-      << again.output;
-  const Result further = cli("run " + sc + " --set particles.configuration=" + conf + " --out " + (dir_ / "further").string());
-  EXPECT_EQ(further.code, 0) << further.output;
+  EXPECT_TRUE(fs::exists(a / kCheckpointFile)) << "a completed run keeps its last checkpoint (--end-strain)";
 
   std::random_device device;
   const unsigned seed = device();
@@ -484,9 +570,23 @@ TEST_F(CheckpointTest, ExportWritesTheCheckpointedStateAsAConfigurationANewRunSt
           conf.string() + "\" --set integrator.end_strain=0.01");
   EXPECT_EQ(r.code, 0) << r.output;
 
-  // No checkpoint: a completed run names its final.conf; a missing directory says so.
+  // A completed run keeps its last checkpoint: its export is its final state, as final.conf
+  // (the lines after the comments alike).
   r = cli("run --resume " + b.string());
   ASSERT_EQ(r.code, 0) << r.output;
+  r = cli("export " + b.string() + " --out " + (dir_ / "final_state.conf").string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  auto body = [](const std::string& text) {
+    std::istringstream in(text);
+    std::string out;
+    for (std::string line; std::getline(in, line);)
+      if (line.rfind('#', 0) != 0) out += line + "\n";
+    return out;
+  };
+  EXPECT_EQ(body(readBytes(dir_ / "final_state.conf")), body(readBytes(b / "final.conf")));
+  // No checkpoint (a run completed by an earlier densus): it names final.conf; a missing
+  // directory says so.
+  fs::remove(b / kCheckpointFile);
   r = cli("export " + b.string() + " --out " + (dir_ / "other.conf").string());
   EXPECT_EQ(r.code, 2) << r.output;
   EXPECT_NE(r.output.find("final.conf"), std::string::npos) << r.output;
@@ -504,6 +604,16 @@ TEST_F(CheckpointTest, ResumeRefusesWhatItCannotContinue) {
   Result r = cli("run --resume " + a.string());
   EXPECT_EQ(r.code, 2) << r.output;
   EXPECT_NE(r.output.find("completed"), std::string::npos) << r.output;
+  // Completed by an earlier densus, which kept no checkpoint: its final.conf is the way on.
+  const std::string checkpoint = readBytes(a / kCheckpointFile);
+  fs::remove(a / kCheckpointFile);
+  r = cli("run --resume " + a.string() + " --end-strain 1");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("kept no checkpoint (summary.json); to shear it further, start a run from its last state: "
+                          "particles.configuration = \"" + (a / "final.conf").string() + "\""),
+            std::string::npos)
+      << r.output;
+  std::ofstream(a / kCheckpointFile, std::ios::binary) << checkpoint;
   r = cli("run --resume " + (dir_ / "nowhere").string());
   EXPECT_EQ(r.code, 2) << r.output;
   fs::create_directories(dir_ / "empty");

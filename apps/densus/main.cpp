@@ -153,6 +153,10 @@ int main(int argc, char** argv) {
           "INT>=0"));
   run->add_option("--out", outDir, "output directory (default runs/<scene name>)")->check(nonEmpty);
   run->add_option("--set", overrides, "override a scene field: key=value (repeatable)");
+  double endStrain = 0;
+  run->add_option("--end-strain", endStrain,
+                  "with --resume: shear on to this strain (integrator.end_strain), also a run that has completed")
+      ->check(CLI::PositiveNumber);
   run->add_flag("--force", force, "overwrite an existing run in the output directory");
   run->add_flag("--time-phases", timePhases,
                 "CUDA: time each phase of a step into summary.json (sets backend.time_phases; the host "
@@ -247,8 +251,10 @@ int main(int argc, char** argv) {
       if (!scenePath.empty() || !overrides.empty() || !outDir.empty() || force)
         throw densus::InputError("--resume " + resumeDir +
                                  ": takes no scene, --set, --out or --force (the run continues with the "
-                                 "scene of its checkpoint; only --threads, --backend and --time-phases may change)");
+                                 "scene of its checkpoint; only --threads, --backend, --time-phases and --end-strain "
+                                 "may change)");
       densus::RunOptions options = runOptions(resumeDir);
+      options.endStrain = endStrain;
       options.threads = threads;
       options.backend = backend;
       if (run->count("--time-phases")) options.timePhases = timePhases ? 1 : 0;
@@ -258,6 +264,8 @@ int main(int argc, char** argv) {
     }
     if (app.got_subcommand("run") && scenePath.empty())
       throw densus::InputError("run: a scene file is required (or --resume DIR)");
+    if (run->count("--end-strain"))
+      throw densus::InputError("--end-strain: only with --resume DIR (a new run takes --set integrator.end_strain=S)");
     if (!backend.empty()) overrides.push_back("backend.name=\"" + backend + "\"");
     if (threads >= 0) overrides.push_back("backend.threads=" + std::to_string(threads));
     if (run->count("--time-phases")) overrides.push_back(std::string("backend.time_phases=") + (timePhases ? "true" : "false"));

@@ -230,7 +230,7 @@ def _summarize(args) -> int:
     if unconverged:
         print(
             f"note: eta_r error bar not converged (series short for its correlation time) in: "
-            f"{', '.join(unconverged)}",
+            f"{', '.join(unconverged)} (shear them further: densus run --resume RUN --end-strain S)",
             file=sys.stderr,
         )
     return 0

@@ -19,6 +19,8 @@ std::string commandLineMessage(const std::exception& e) {
   std::string out = option + (dir.empty() ? "" : " " + dir) + ": " + directory->problem();
   if (directory->kind() == RunDirectoryError::Problem::HoldsARun)
     out += "; choose another directory, pass --force to overwrite it, or --resume " + dir + " to continue it";
+  if (directory->kind() == RunDirectoryError::Problem::Completed)
+    out += " (--resume " + dir + " --end-strain S)";
   return out;
 }
 

@@ -231,6 +231,9 @@ class Run {
   void lockDirectory(bool resume) {
     if (!lock_) lock_ = std::make_unique<RunDirectoryLock>(options_.outDir, resume);
   }
+  // The resumed run had completed: once it is going again (its backend made, its trajectory
+  // reopened), its summary and final configuration no longer describe it and are removed.
+  void continuesACompletedRun() { continuesCompleted_ = true; }
 
  private:
   fs::path file(const char* name) const { return fs::path(options_.outDir) / name; }
@@ -261,6 +264,7 @@ class Run {
   // In stress control with reversals the strain counts in the direction of each stage's shear
   // (docs/physics/shear_reversal.md); an oscillation counts the strain traversed.
   bool clockIsTraversed_ = false;
+  bool continuesCompleted_ = false;
   double strainTraversed_ = 0;
   double strainDirected_ = 0;   // the sum of direction * strain increment
   double clock() const { return clockIsTraversed_ ? strainTraversed_ : strainDirected_; }
@@ -545,6 +549,9 @@ RunOutcome Run::execute(Checkpoint* from) {
   };
   if (from) {
     writer_ = std::make_unique<H5mdWriter>(outcome.trajectoryPath, state_.size(), state_.step);
+    if (options_.endStrain > 0) writer_->setSceneToml(sceneToToml(scene_));  // the moved end strain
+    if (continuesCompleted_)  // a summary that says completed must not outlive the end it names
+      for (const char* name : {kSummary, "final.conf"}) fs::remove(file(name));
   } else {
     std::error_code ec;
     fs::create_directories(options_.outDir, ec);
@@ -718,8 +725,11 @@ RunOutcome Run::execute(Checkpoint* from) {
   totals_.outputSeconds += outputSeconds;
 
   writeFinalConfiguration();
-  writeRunSummary("completed");
-  fs::remove(file(kCheckpointFile));  // the run is complete: nothing left to resume
+  // Kept: a resume to a larger end strain continues from here as a stopped run would.
+  Checkpoint c = snapshot("completed");
+  c.solution = backend_->solution();
+  writeCheckpoint(outcome.checkpointPath, c);
+  writeRunSummary("completed");  // last: a summary that says completed has its checkpoint
 
   outcome.steps = state_.step;
   outcome.strain = state_.strain;
@@ -773,6 +783,39 @@ RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {
   return run.execute(nullptr);
 }
 
+namespace {
+
+// The end strain a resume goes on to: options.endStrain, which a completed run needs (beyond its
+// end) and a stopped one may give (beyond where it stopped). Only a run of one stage has one end
+// strain to move: stages and oscillation cycles are refused.
+double checkExtension(const Checkpoint& checkpoint, const RunOptions& options, bool completed) {
+  const Scene scene = parseScene(checkpoint.sceneToml, {}, options.outDir + "/" + kCheckpointFile + " (scene)");
+  // The run's clock (Run::clock): end strains count the strain traversed in rate control, the
+  // strain in the direction of shear in stress control.
+  const bool traversed = scene.control.mode == "rate";
+  const double clock = traversed ? checkpoint.strainTraversed : checkpoint.strainDirected;
+  char at[64], asked[64];
+  std::snprintf(at, sizeof at, "%.6g", clock);
+  std::snprintf(asked, sizeof asked, "%.6g", options.endStrain);
+  if (options.endStrain <= 0)
+    throw RunDirectoryError(RunDirectoryError::Use::Resume, options.outDir,
+                            std::string("the run has completed at strain ") + at +
+                                " (summary.json); to shear it further, continue it to a larger integrator.end_strain",
+                            RunDirectoryError::Problem::Completed);
+  if (scene.oscillation.enabled || !scene.stages.empty())
+    throw InputError(std::string("integrator.end_strain = ") + asked + ": a resume moves the end of a "
+                     "run of one stage; this run has " +
+                     (scene.oscillation.enabled ? std::string("[oscillation] (its cycles end it)")
+                                                : std::string("[[stages]] (each has its own end_strain)")));
+  if (!(options.endStrain > clock * (1 + 1e-12)))
+    throw InputError(std::string("integrator.end_strain = ") + asked + ": must be beyond the strain " +
+                     (completed ? "the run has completed at, " : "the run stopped at, ") + at +
+                     (traversed ? " (strain traversed, rate control)" : ""));
+  return options.endStrain;
+}
+
+}  // namespace
+
 RunOutcome resumeSimulation(const RunOptions& options) {
   const fs::path dir(options.outDir);
   std::error_code ec;
@@ -783,23 +826,29 @@ RunOutcome resumeSimulation(const RunOptions& options) {
   // Held from here to the end of the run: a resume of a run that is still going is refused.
   RunDirectoryLock lock(options.outDir, true);
   const std::string summaryPath = (dir / kSummary).string();
+  bool completed = false;
   if (fs::exists(summaryPath)) {
     std::ifstream in(summaryPath);
     const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    if (text.find("\"status\": \"completed\"") != std::string::npos)
-      // A completed run keeps no checkpoint, but its last state is a configuration to go on from.
-      throw RunDirectoryError(RunDirectoryError::Use::Resume, options.outDir,
-                              "the run has completed (summary.json); nothing to continue. To shear it further, "
-                              "start a run from its last state: particles.configuration = \"" +
-                                  (dir / "final.conf").string() +
-                                  "\" (the springs of contacts and bonds start unstretched)");
+    completed = text.find("\"status\": \"completed\"") != std::string::npos;
   }
+  if (completed && !fs::exists(dir / kCheckpointFile))  // completed before final checkpoints were kept
+    throw RunDirectoryError(RunDirectoryError::Use::Resume, options.outDir,
+                            "the run has completed and kept no checkpoint (summary.json); to shear it further, start "
+                            "a run from its last state: particles.configuration = \"" +
+                                (dir / "final.conf").string() + "\" (the springs of contacts and bonds start unstretched)");
   Checkpoint checkpoint = readCheckpoint((dir / kCheckpointFile).string());
   // Temporary files of a checkpoint write that was killed.
   for (const auto& entry : fs::directory_iterator(dir))
     if (entry.path().filename().string().rfind(std::string(".") + kCheckpointFile + ".tmp.", 0) == 0)
       fs::remove(entry.path());
   std::vector<std::string> overrides;
+  if (completed || options.endStrain > 0) {
+    const double end = checkExtension(checkpoint, options, completed);
+    char value[40];
+    std::snprintf(value, sizeof value, "%.17g", end);
+    overrides.push_back(std::string("integrator.end_strain=") + value);
+  }
   if (options.threads >= 0) overrides.push_back("backend.threads=" + std::to_string(options.threads));
   if (!options.backend.empty()) overrides.push_back("backend.name=\"" + options.backend + "\"");
   if (options.timePhases >= 0)
@@ -810,6 +859,7 @@ RunOutcome resumeSimulation(const RunOptions& options) {
   RunOptions resumed = options;
   resumed.scenePath = checkpoint.scenePath;
   Run run(scene, resumed);
+  if (completed) run.continuesACompletedRun();
   return run.execute(&checkpoint);
 }
 

@@ -43,6 +43,8 @@ struct RunOptions {
                                // continues on another backend; bitwise only on the same one)
   int timePhases = -1;         // resume only: replaces backend.time_phases when 0 or 1 (no
                                // effect on the physics)
+  double endStrain = 0;        // resume only: replaces integrator.end_strain when > 0, so that a
+                               // completed (or stopped) run shears on to it (plain runs only)
   // Makes the run's backend for its scene, before anything is written; it refuses a scene the
   // backend cannot run (the application passes the backend registry's makeBackendFor).
   BackendFactory makeBackend;
@@ -60,7 +62,8 @@ struct RunOptions {
 class RunDirectoryError : public InputError {
  public:
   enum class Use { NewRun, Resume };
-  enum class Problem { Unusable, HoldsARun, InUse };  // InUse: another process holds its lock
+  // InUse: another process holds its lock; Completed: a resume of a run that reached its end.
+  enum class Problem { Unusable, HoldsARun, InUse, Completed };
   RunDirectoryError(Use use, std::string directory, std::string problem, Problem kind = Problem::Unusable);
   Use use() const { return use_; }
   Problem kind() const { return kind_; }

@@ -799,4 +799,18 @@ void H5mdWriter::setRunStatus(const std::string& status, const std::map<std::str
   }
 }
 
+void H5mdWriter::setSceneToml(const std::string& sceneToml) {
+  try {
+    const Id parameters(check(H5Gopen2(impl_->file.get(), "/parameters", H5P_DEFAULT), "opening /parameters"),
+                        H5Gclose);
+    if (check(H5Aexists(parameters.get(), "scene_toml"), "looking up /parameters scene_toml") > 0)
+      check(H5Adelete(parameters.get(), "scene_toml"), "replacing /parameters scene_toml");
+    setStringAttribute(parameters.get(), "scene_toml", sceneToml);
+    impl_->flush();
+  } catch (...) {
+    impl_->failed = true;
+    rethrowWithPath(impl_->path, "cannot write the scene");
+  }
+}
+
 }  // namespace densus

@@ -56,6 +56,8 @@ class H5mdWriter {
   // The run's status ("running", "completed", "interrupted", "failed", "jammed") and numbers
   // that go with it, as the attributes of the group /parameters/run; each call replaces them all.
   void setRunStatus(const std::string& status, const std::map<std::string, double>& values = {});
+  // Replaces /parameters' scene (attribute "scene_toml"): a resume that moved the end strain.
+  void setSceneToml(const std::string& sceneToml);
 
  private:
   struct Impl;
