@@ -27,6 +27,7 @@
 #include "core/io/checkpoint.hpp"
 #include "core/io/configuration_io.hpp"
 #include "core/scene.hpp"
+#include "recorded_scene.hpp"
 
 namespace fs = std::filesystem;
 using namespace densus;
@@ -125,29 +126,6 @@ std::vector<long long> steps(const Datasets& d, const std::string& path) {
   std::vector<long long> v(bytes.size() / sizeof(long long));
   std::memcpy(v.data(), bytes.data(), bytes.size());
   return v;
-}
-
-// The resolved scene a trajectory records (/parameters, attribute scene_toml).
-std::string recordedScene(const fs::path& trajectory) {
-  const hid_t access = H5Pcreate(H5P_FILE_ACCESS);
-  H5Pset_file_locking(access, false, true);
-  const hid_t file = H5Fopen(trajectory.c_str(), H5F_ACC_RDONLY, access);
-  H5Pclose(access);
-  if (file < 0) return "";
-  std::string text;
-  const hid_t attr = H5Aopen_by_name(file, "/parameters", "scene_toml", H5P_DEFAULT, H5P_DEFAULT);
-  if (attr >= 0) {
-    const hid_t type = H5Aget_type(attr);
-    char* value = nullptr;
-    if (H5Tis_variable_str(type) > 0 && H5Aread(attr, type, &value) >= 0 && value) {
-      text = value;
-      H5free_memory(value);
-    }
-    H5Tclose(type);
-    H5Aclose(attr);
-  }
-  H5Fclose(file);
-  return text;
 }
 
 class CheckpointTest : public ::testing::Test {
@@ -414,7 +392,7 @@ TEST_F(CheckpointTest, CompletedRunResumedToALargerEndStrainShearsOn) {
   }
   const std::vector<double> strain = doubles(after, "/observables/strain/value");
   EXPECT_EQ(strain.back(), summary["values"]["strain"].get<double>());
-  const densus::Scene recorded = densus::parseScene(recordedScene(a / "trajectory.h5"));
+  const densus::Scene recorded = densus::parseScene(densus::testing::recordedSceneToml(a / "trajectory.h5"));
   EXPECT_DOUBLE_EQ(recorded.integrator.end_strain, 0.2);
 
   // Stages each have their own end: refused.

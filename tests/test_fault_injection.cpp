@@ -27,6 +27,7 @@
 #include "core/io/checkpoint.hpp"
 #include "core/io/run_lock.hpp"
 #include "core/scene.hpp"
+#include "recorded_scene.hpp"
 #include "scratch_directory.hpp"
 
 namespace fs = std::filesystem;
@@ -570,28 +571,6 @@ TEST_F(FaultInjection, OutOfMemorySaysHowMuchTheParticlesNeed) {
 // ---------------------------------------------------------------------------------------------
 // Metadata.
 
-std::string parametersToml(const fs::path& trajectory) {
-  const hid_t access = H5Pcreate(H5P_FILE_ACCESS);
-  H5Pset_file_locking(access, false, true);
-  const hid_t file = H5Fopen(trajectory.c_str(), H5F_ACC_RDONLY, access);
-  H5Pclose(access);
-  if (file < 0) return "";
-  std::string text;
-  const hid_t attr = H5Aopen_by_name(file, "/parameters", "scene_toml", H5P_DEFAULT, H5P_DEFAULT);
-  if (attr >= 0) {
-    const hid_t type = H5Aget_type(attr);
-    char* value = nullptr;
-    if (H5Tis_variable_str(type) > 0 && H5Aread(attr, type, &value) >= 0 && value) {
-      text = value;
-      H5free_memory(value);
-    }
-    H5Tclose(type);
-    H5Aclose(attr);
-  }
-  H5Fclose(file);
-  return text;
-}
-
 // A run from a configuration records the configuration's N and phi (not the scene's unused
 // particles.count and particles.phi) in /parameters and summary.json.
 TEST_F(FaultInjection, ConfigurationRunRecordsTheParticlesItUsed) {
@@ -602,7 +581,7 @@ TEST_F(FaultInjection, ConfigurationRunRecordsTheParticlesItUsed) {
                               "--set", "particles.count=5000", "--set", "particles.phi=0.3", "--out", out.string()},
                              log());
   ASSERT_EQ(r.code, 0) << r.output;
-  const densus::Scene recorded = densus::parseScene(parametersToml(out / "trajectory.h5"));
+  const densus::Scene recorded = densus::parseScene(densus::testing::recordedSceneToml(out / "trajectory.h5"));
   EXPECT_EQ(recorded.particles.count, 100);
   EXPECT_NEAR(recorded.particles.phi, 0.45, 1e-9);
   EXPECT_EQ(summaryValue(out, "particles"), 100);
