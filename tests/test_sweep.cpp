@@ -852,6 +852,73 @@ TEST_F(SweepTest, RunDirsRunsSkipsAndResumesWrittenPoints) {
   EXPECT_NE(pooled.output.find("densus sweep s + t: 2 points: 1 done, 1 skipped"), std::string::npos) << pooled.output;
 }
 
+// A sweep's integrator.end_strain raised (the runs were too short to converge): the same
+// command shears the completed points on from their last checkpoints to the new end, locally,
+// in a Slurm CPU task and in a --run-dirs task (what the GPU array runs), and skips them once
+// there; a lower end strain, or the raise together with another change, is refused, writing nothing.
+TEST_F(SweepTest, RaisedEndStrainShearsCompletedPointsOnAndALowerOneIsRefused) {
+  auto withEnd = [&](const std::string& end, const std::string& more = "") {
+    return sweep("\"particles.seed\" = [1, 2]\n", "[sweep.set]\n\"integrator.end_strain\" = " + end + "\n" + more);
+  };
+  auto reached = [](const fs::path& d) {
+    std::ifstream in(d / "summary.json");
+    return nlohmann::json::parse(in)["values"]["strain"].get<double>();
+  };
+  // Stress control: the last step ends on the end strain or just past it (a step is ~2e-4 here).
+  constexpr double kLastStep = 1e-6;
+  const fs::path out = dir_ / "out", a = out / "s" / "000_seed=1", b = out / "s" / "001_seed=2";
+  const std::string at = " --out " + out.string();
+  ASSERT_EQ(runDensus("sweep " + withEnd("0.005").string() + at).code, 0);
+  ASSERT_NEAR(reached(a), 0.005, kLastStep);
+  const auto records = [](const fs::path& d) { return densus::readCheckpoint((d / "checkpoint.bin").string()).state.strain; };
+  EXPECT_NEAR(records(a), 0.005, kLastStep);  // a completed run keeps its last checkpoint
+  std::ofstream(a / "run.log", std::ios::app) << "the first part of the run\n";
+
+  // Raised: --dry-run says which points go on, the sweep shears them on, and a second one skips them.
+  const std::string raised = withEnd("0.01").string();
+  const Result dry = runDensus("sweep " + raised + at + " --dry-run");
+  EXPECT_NE(dry.output.find("shear-on  000_seed=1  0.005"), std::string::npos) << dry.output;
+  const Result on = runDensus("sweep " + raised + at);
+  ASSERT_EQ(on.code, 0) << on.output;
+  EXPECT_NE(on.output.find("000_seed=1: completed at strain 0.005, shears on to 0.01 (integrator.end_strain)"),
+            std::string::npos) << on.output;
+  EXPECT_NE(on.output.find("2 done, 0 skipped"), std::string::npos) << on.output;
+  for (const auto& d : {a, b}) {
+    EXPECT_NEAR(reached(d), 0.01, kLastStep) << d;
+    EXPECT_EQ(densus::loadScene((d / "scene.toml").string()).integrator.end_strain, 0.01) << d;
+  }
+  const std::string log = readText(a / "run.log");
+  EXPECT_NE(log.find("the first part of the run\n"), std::string::npos) << log;  // appended to, not rewritten
+  EXPECT_NE(log.find("to strain 0.01"), std::string::npos) << log;
+  EXPECT_NE(runDensus("sweep " + raised + at).output.find("0 done, 2 skipped"), std::string::npos);
+
+  // Lowered, or raised with another field changed: exit 2, the scenes and summaries as they were.
+  const std::string scene = readText(a / "scene.toml"), summary = readText(a / "summary.json");
+  for (const auto& [more, says] :
+       {std::pair<std::string, std::string>{"", "integrator.end_strain = 0.005 of state point 0: below the 0.01 of "},
+        {"\"particles.phi\" = 0.35\n", "differs from state point 0"}}) {
+    const Result r = runDensus("sweep " + withEnd(more.empty() ? "0.005" : "0.02", more).string() + at);
+    EXPECT_EQ(r.code, 2) << r.output;
+    EXPECT_NE(r.output.find(says), std::string::npos) << r.output;
+    EXPECT_EQ(readText(a / "scene.toml"), scene);
+    EXPECT_EQ(readText(a / "summary.json"), summary);
+  }
+
+  // The Slurm CPU script does the same; a --run-dirs task (the GPU array's) too.
+  ASSERT_EQ(runDensus("sweep " + withEnd("0.02").string() + at + " --slurm").code, 0);
+  const std::string task = "SLURM_ARRAY_TASK_ID=0 bash " + (out / "s" / "sweep.slurm").string();
+  const Result slurm = runCommand(task);
+  ASSERT_EQ(slurm.code, 0) << slurm.output << readText(a / "run.log");
+  EXPECT_NE(slurm.output.find("completed at strain 0.01"), std::string::npos) << slurm.output;
+  EXPECT_NEAR(reached(a), 0.02, kLastStep);
+  EXPECT_NE(runCommand(task).output.find("already completed; skipping"), std::string::npos);
+  EXPECT_NEAR(reached(b), 0.01, kLastStep);  // task 1 not run yet
+  const Result task1 = runDensus("sweep --run-dirs " + b.string());
+  ASSERT_EQ(task1.code, 0) << task1.output;
+  EXPECT_NE(task1.output.find("shears on to 0.02"), std::string::npos) << task1.output;
+  EXPECT_NEAR(reached(b), 0.02, kLastStep);
+}
+
 // ---------------------------------------------------------------------------------------------
 // On the GPUs of this machine (skipped without them).
 

@@ -463,6 +463,55 @@ const char* toString(PointStatus status) {
 
 int pointThreads(const Scene& scene) { return scene.backend.threads > 0 ? scene.backend.threads : 1; }
 
+double movableEndStrain(const Scene& scene) {
+  return scene.stages.empty() && !scene.oscillation.enabled ? scene.integrator.end_strain : 0;
+}
+
+namespace {
+
+// The strain a completed run reached, as its clock counts it (summary.json's strain is signed: a
+// negative rate ends at -end_strain); NaN when unreadable.
+double completedAtStrain(const fs::path& dir) {
+  try {
+    std::ifstream in(dir / "summary.json");
+    return std::abs(nlohmann::json::parse(in).at("values").at("strain").get<double>());
+  } catch (const std::exception&) {
+    return std::nan("");
+  }
+}
+
+// The end strain of a point's written scene when it differs from `wanted` in that alone (a run of
+// one stage); none when anything else differs or the file does not parse.
+std::optional<double> endStrainIfOnlyItDiffers(const std::string& written, const Scene& wanted,
+                                               const fs::path& file) {
+  if (movableEndStrain(wanted) <= 0) return std::nullopt;
+  try {
+    Scene old = parseScene(written, {}, file.string());
+    const double end = old.integrator.end_strain;
+    old.integrator.end_strain = wanted.integrator.end_strain;
+    if (sceneToToml(old) == sceneToToml(wanted)) return end;
+  } catch (const InputError&) {
+    // Not a scene densus wrote: it differs.
+  }
+  return std::nullopt;
+}
+
+// Strains in messages: as short as they can be, as a user wrote them.
+std::string strainText(double strain) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.6g", strain);
+  return text;
+}
+
+}  // namespace
+
+bool completedShortOfItsScene(const fs::path& dir, const Scene& scene) {
+  const double end = movableEndStrain(scene);
+  const double reached = completedAtStrain(dir);
+  // The last step of a run lands on its end strain, up to rounding.
+  return end > 0 && std::isfinite(reached) && end > reached * (1 + 1e-9);
+}
+
 void checkExistingPoints(const fs::path& sweepDir, const std::vector<SweepPoint>& points, bool force) {
   std::error_code ec;
   if (fs::exists(sweepDir, ec) && !fs::is_directory(sweepDir, ec))
@@ -472,10 +521,20 @@ void checkExistingPoints(const fs::path& sweepDir, const std::vector<SweepPoint>
     if (fs::exists(dir, ec) && !fs::is_directory(dir, ec))
       throw InputError(dir.string() + ": exists and is not a directory");
     const fs::path scene = dir / kSceneFile;
-    if (!force && fs::exists(scene, ec) && readText(scene) != sceneToToml(point.scene))
-      throw InputError(scene.string() + ": differs from state point " + std::to_string(point.index) +
-                       " of this sweep (the sweep or its base scene changed); use another --out or "
-                       "name, or pass --force to rewrite the scenes and rerun every point");
+    if (force || !fs::exists(scene, ec)) continue;
+    const std::string written = readText(scene);
+    if (written == sceneToToml(point.scene)) continue;
+    const std::string remedy = "use another --out or name, or pass --force to rewrite the scenes and rerun every point";
+    // A larger end strain alone: the point's run shears on to it (runSweepLocally, the Slurm scripts).
+    const std::optional<double> was = endStrainIfOnlyItDiffers(written, point.scene, scene);
+    const double wanted = point.scene.integrator.end_strain;
+    if (was && *was < wanted) continue;
+    if (was)
+      throw InputError("integrator.end_strain = " + strainText(wanted) + " of state point " +
+                       std::to_string(point.index) + ": below the " + strainText(*was) + " of " + scene.string() +
+                       "; a sweep shears its points on to a larger end strain, never back; " + remedy);
+    throw InputError(scene.string() + ": differs from state point " + std::to_string(point.index) +
+                     " of this sweep (the sweep or its base scene changed); " + remedy);
   }
 }
 
@@ -510,6 +569,8 @@ std::string slurmScript(const fs::path& sweepDir, const std::string& name,
                         bool rerunAll) {
   int cpus = 1;
   for (const SweepPoint& p : points) cpus = std::max(cpus, pointThreads(p.scene));
+  const bool movable = std::all_of(points.begin(), points.end(),
+                                   [](const SweepPoint& p) { return movableEndStrain(p.scene) > 0; });
   const std::string dir = fs::absolute(sweepDir).lexically_normal().string();
   std::ostringstream s;
   s << "#!/bin/bash\n"
@@ -530,9 +591,26 @@ std::string slurmScript(const fs::path& sweepDir, const std::string& name,
     << "\" >&2; exit 2; fi\n"
     << "# summary.json is written, atomically, only when a run completes.\n"
     << "rerun_all=" << (rerunAll ? 1 : 0) << "   # 1: generated with --force, rerun every point\n"
+    << "# A resume goes on to the point's integrator.end_strain (scene.toml): a completed point whose\n"
+    << "# scene asks for more strain (the sweep's end_strain raised since) shears on from its last\n"
+    << "# checkpoint; one that has reached it is skipped.\n"
+    << "movable_end=" << (movable ? 1 : 0) << "   # 0: [[stages]] or [oscillation], whose ends a resume does not move\n"
+    << "end=\"\"\n"
+    << "if [ \"$movable_end\" = 1 ]; then\n"
+    << "  end=$(awk '/^\\[/ { table = $0 } table == \"[integrator]\" && $1 == \"end_strain\" { print $3 }' \"$dir/"
+    << kSceneFile << "\")\n"
+    << "fi\n"
+    << "shear_on=0\n"
     << "if [ \"$rerun_all\" = 0 ] && grep -qs '\"status\": *\"completed\"' \"$dir/summary.json\"; then\n"
-    << "  echo \"densus sweep: $dir is already completed; skipping\"\n"
-    << "  exit 0\n"
+    << "  # Its strain as its clock counts it (summary.json's is signed: a negative rate ends at -end_strain).\n"
+    << "  reached=$(awk -F': *' '$1 ~ /^ *\"strain\"$/ { v = $2 + 0; printf \"%.17g\", v < 0 ? -v : v; exit }' \"$dir/summary.json\")\n"
+    << "  if [ -z \"$end\" ] || [ -z \"$reached\" ] ||\n"
+    << "     awk -v e=\"$end\" -v r=\"$reached\" 'BEGIN { exit !(e <= r * (1 + 1e-9)) }'; then\n"
+    << "    echo \"densus sweep: $dir is already completed; skipping\"\n"
+    << "    exit 0\n"
+    << "  fi\n"
+    << "  echo \"densus sweep: $dir completed at strain $(printf '%.6g' \"$reached\"), shears on to $end (integrator.end_strain)\"\n"
+    << "  shear_on=1\n"
     << "fi\n"
     << "# A jammed run (the flow stopped under the applied stress) is a result too.\n"
     << "if [ \"$rerun_all\" = 0 ] && grep -qs '\"status\": *\"jammed\"' \"$dir/summary.json\"; then\n"
@@ -551,8 +629,9 @@ std::string slurmScript(const fs::path& sweepDir, const std::string& name,
     << ")\"; exit 0; fi; exit \"$1\"; }\n"
     << "# A killed run with a checkpoint continues from it (on this array's backend and threads,\n"
     << "# whatever a hand-continued run left in its checkpoint); other outputs are restarted.\n"
-    << "if [ \"$rerun_all\" = 0 ] && [ -e \"$dir/checkpoint.bin\" ]; then\n"
-    << "  rc=0; OMP_NUM_THREADS=\"${SLURM_CPUS_PER_TASK:-" << cpus << "}\" \"$densus\" run --resume \"$dir\" --backend cpu --threads 0 >> \"$dir/" << kRunLog << "\" 2>&1 || rc=$?\n"
+    << "# (A completed point to shear on goes this way too: without a checkpoint, densus says why.)\n"
+    << "if [ \"$rerun_all\" = 0 ] && { [ -e \"$dir/checkpoint.bin\" ] || [ \"$shear_on\" = 1 ]; }; then\n"
+    << "  rc=0; OMP_NUM_THREADS=\"${SLURM_CPUS_PER_TASK:-" << cpus << "}\" \"$densus\" run --resume \"$dir\" ${end:+--end-strain \"$end\"} --backend cpu --threads 0 >> \"$dir/" << kRunLog << "\" 2>&1 || rc=$?\n"
     << "  finish \"$rc\"\n"
     << "fi\n"
     << "force=\"\"\n"
@@ -755,7 +834,7 @@ std::string describeExit(int status) {
 // A point run in a thread of this process: what `densus run` would do, with its messages in
 // the point's run.log and its exit code (0 done, 2 bad input, 3 numerical failure, 4 stopped
 // with a checkpoint, 5 jammed, 1 anything else). A cuda point computes on GPU `device`.
-int runPointInThread(const fs::path& dir, const Scene& scene, bool restart, bool resume,
+int runPointInThread(const fs::path& dir, const Scene& scene, bool restart, bool resume, double endStrain,
                      const volatile std::sig_atomic_t* stop, int device) {
   std::FILE* log = std::fopen((dir / kRunLog).c_str(), resume ? "a" : "w");  // resumed: keep the earlier part
   if (log == nullptr) return 1;
@@ -775,6 +854,7 @@ int runPointInThread(const fs::path& dir, const Scene& scene, bool restart, bool
       options.backend = scene.backend.name;
       options.threads = scene.backend.threads;
       options.timePhases = scene.backend.time_phases ? 1 : 0;
+      options.endStrain = endStrain;
       outcome = resumeSimulation(options);
     } else {
       options.overwrite = restart;
@@ -817,13 +897,24 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
     bool restart;  // outputs there: start again with --force
     bool resume;   // a checkpoint there: continue it (densus run --resume)
     bool onGpu;    // backend cuda: takes a GPU slot, not a job
+    double endStrain;  // resume: the end strain it shears on to (its scene's), 0: the checkpoint's
   };
   std::vector<Pending> queue;
   for (const SweepPoint& p : points) {
     const PointStatus status = pointStatus(sweepDir / p.directory);
+    const bool onGpu = p.scene.backend.name == "cuda";
+    // A resume goes on to the scene's end strain: the sweep's, raised since the run began or ended.
+    const double endStrain = movableEndStrain(p.scene);
     if (status == PointStatus::Finished && !force) {
-      ++counts.skipped;
-      log << "densus sweep: " << p.directory << ": already completed, skipped\n";
+      if (!completedShortOfItsScene(sweepDir / p.directory, p.scene)) {
+        ++counts.skipped;
+        log << "densus sweep: " << p.directory << ": already completed, skipped\n";
+        continue;
+      }
+      log << "densus sweep: " << p.directory << ": completed at strain "
+          << strainText(completedAtStrain(sweepDir / p.directory)) << ", shears on to " << strainText(endStrain)
+          << " (integrator.end_strain)\n";
+      queue.push_back({&p, false, true, onGpu, endStrain});
       continue;
     }
     if (status == PointStatus::Jammed && !force) {
@@ -843,7 +934,7 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
     // A killed run continues from its checkpoint; without one it restarts, which needs --force.
     const bool resume = !force && status == PointStatus::Killed &&
                         fs::exists(sweepDir / p.directory / "checkpoint.bin");
-    queue.push_back({&p, !resume && (force || status != PointStatus::Fresh), resume, p.scene.backend.name == "cuda"});
+    queue.push_back({&p, !resume && (force || status != PointStatus::Fresh), resume, onGpu, resume ? endStrain : 0});
   }
   const std::size_t gpuPoints = std::count_if(queue.begin(), queue.end(), [](const Pending& q) { return q.onGpu; });
   if (gpuPoints > 0 && gpus.devices < 1)
@@ -938,7 +1029,8 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
           key = nextThreadKey--;
           const int gpu = device.value_or(0);
           threads.emplace_back([&, key, dir, job, gpu] {
-            const int code = runPointInThread(dir, job.point->scene, job.restart, job.resume, stopRequested, gpu);
+            const int code = runPointInThread(dir, job.point->scene, job.restart, job.resume, job.endStrain,
+                                              stopRequested, gpu);
             std::lock_guard<std::mutex> lock(mutex);
             finishedThreads.emplace_back(key, code);
             finishedSignal.notify_all();
@@ -946,10 +1038,16 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
         } else {
           std::vector<std::string> argv = {executable, "run", (dir / kSceneFile).string(), "--out", dir.string()};
           if (job.restart) argv.push_back("--force");
-          if (job.resume)  // on the point's backend options, as in a thread (runPointInThread)
+          if (job.resume) {  // on the point's backend options, as in a thread (runPointInThread)
             argv = {executable, "run", "--resume", dir.string(), "--backend", job.point->scene.backend.name,
                     "--threads", std::to_string(job.point->scene.backend.threads),
                     std::string("--time-phases=") + (job.point->scene.backend.time_phases ? "true" : "false")};
+            if (job.endStrain > 0) {
+              char end[40];
+              std::snprintf(end, sizeof end, "%.17g", job.endStrain);
+              argv.insert(argv.end(), {"--end-strain", end});
+            }
+          }
           key = spawnChild(argv, pointThreads(job.point->scene), (dir / kRunLog).string(), job.resume);
         }
         running[key] = {job.point, Clock::now(), device.value_or(-1)};
@@ -1076,8 +1174,10 @@ int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream
     for (const SweepPoint& p : points) {
       const fs::path dir = sweepDir / p.directory;
       const PointStatus status = pointStatus(dir);
+      // shear-on: completed short of the scene's end strain (raised since); the run goes on.
+      const bool short_ = status == PointStatus::Finished && completedShortOfItsScene(dir, p.scene);
       char row[64], strain[32];
-      std::snprintf(row, sizeof row, "%5zu  %-8s  ", p.index, toString(status));
+      std::snprintf(row, sizeof row, "%5zu  %-8s  ", p.index, short_ ? "shear-on" : toString(status));
       std::snprintf(strain, sizeof strain, "  %-6s  ", pointStrain(dir, status).c_str());
       out << row << std::string(p.directory).append(width - p.directory.size(), ' ') << strain
           << labelsOf(spec, p.values) << "\n";

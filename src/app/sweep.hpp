@@ -81,12 +81,22 @@ const char* toString(PointStatus status);
 // "?" where the file cannot be read.
 std::string pointStrain(const std::filesystem::path& dir, PointStatus status);
 
+// The end strain a resume can move a point's run to (integrator.end_strain), 0 where the scene
+// has [[stages]] or [oscillation], whose ends a resume does not move.
+double movableEndStrain(const Scene& scene);
+// True when a finished point's run completed short of its scene's end strain (the sweep's
+// end_strain raised since): the sweep shears it on from its last checkpoint. False when its
+// summary.json cannot tell (no strain there).
+bool completedShortOfItsScene(const std::filesystem::path& dir, const Scene& scene);
+
 // OMP threads of a point's child process: backend.threads, or 1 where it is 0 (the OpenMP
 // default would give every concurrent job all cores).
 int pointThreads(const Scene& scene);
 
 // Refuses (InputError) a point directory whose scene.toml differs from the expansion, unless
-// `force`: its outputs would not belong to this sweep. Reads only.
+// `force`: its outputs would not belong to this sweep. A larger integrator.end_strain (a run of
+// one stage) is the one difference allowed: its run shears on to it; a smaller one is refused.
+// Reads only.
 void checkExistingPoints(const std::filesystem::path& sweepDir,
                          const std::vector<SweepPoint>& points, bool force);
 

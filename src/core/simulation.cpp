@@ -807,6 +807,10 @@ double checkExtension(const Checkpoint& checkpoint, const RunOptions& options, b
                      "run of one stage; this run has " +
                      (scene.oscillation.enabled ? std::string("[oscillation] (its cycles end it)")
                                                 : std::string("[[stages]] (each has its own end_strain)")));
+  // A stopped run sent on to the end it already has (a sweep resumes every point to its scene's end
+  // strain): a plain resume, even where it stopped at that end.
+  const double own = scene.integrator.end_strain;
+  if (!completed && std::abs(options.endStrain - own) <= 1e-12 * own) return own;
   if (!(options.endStrain > clock * (1 + 1e-12)))
     throw InputError(std::string("integrator.end_strain = ") + asked + ": must be beyond the strain " +
                      (completed ? "the run has completed at, " : "the run stopped at, ") + at +
