@@ -346,6 +346,13 @@ TEST_F(SweepTest, SlurmScriptEditedByHandIsKeptWhenTheSweepIsWrittenAgain) {
   EXPECT_NE(g.output.find("edited since densus sweep wrote it"), std::string::npos) << g.output;
   EXPECT_EQ(readText(script), edited);
   EXPECT_FALSE(fs::exists(sweepDir / "sweep_gpu.slurm"));
+  // A script without the mark (by hand, or by an older densus) is kept the same way, saying so.
+  std::ofstream(script) << edited.substr(0, edited.find("# densus sweep wrote this script"));
+  const Result unmarked = runDensus("sweep " + four + " --out " + out.string() + " --slurm");
+  EXPECT_EQ(unmarked.code, 2) << unmarked.output;
+  EXPECT_NE(unmarked.output.find(script.string() + ": not marked as densus sweep's (no hash line"), std::string::npos)
+      << unmarked.output;
+  EXPECT_FALSE(fs::exists(sweepDir / "003_seed=4"));
   // Moved away: written again.
   fs::rename(script, sweepDir / "sweep.slurm.mine");
   ASSERT_EQ(runDensus("sweep " + sweep("\"particles.seed\" = [1, 2, 3, 4]\n").string() + " --out " + out.string() +

@@ -712,9 +712,15 @@ bool unedited(const std::string& text) {
 // it is, and nothing is written: the user moves it away, or gives the options to sbatch.
 void checkScriptUnedited(const fs::path& path) {
   std::error_code ec;
-  if (!fs::exists(path, ec) || unedited(readText(path))) return;
-  throw InputError(path.string() + ": edited since densus sweep wrote it (the hash on its last line no longer "
-                   "matches), so it is kept and nothing is written; move it away to have it written again (options "
+  if (!fs::exists(path, ec)) return;
+  const std::string text = readText(path);
+  if (unedited(text)) return;
+  const bool marked = text.find(kScriptMark) != std::string::npos;
+  throw InputError(path.string() + (marked ? ": edited since densus sweep wrote it (the hash on its last line no "
+                                             "longer matches)"
+                                           : ": not marked as densus sweep's (no hash line: written by hand, or by "
+                                             "a densus older than the mark)") +
+                   ", so it is kept and nothing is written; move it away to have it written again (options "
                    "such as a time limit can go on sbatch's command line: sbatch --time=2:00:00 " + path.string() + ")");
 }
 
