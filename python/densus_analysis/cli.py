@@ -230,7 +230,8 @@ def _summarize(args) -> int:
     if unconverged:
         print(
             f"note: eta_r error bar not converged (series short for its correlation time) in: "
-            f"{', '.join(unconverged)} (shear them further: densus run --resume RUN --end-strain S)",
+            f"{', '.join(unconverged)} (shear them further: densus run --resume RUN --end-strain S, or for a sweep's points "
+            f"a larger integrator.end_strain in the sweep file and the same densus sweep, docs/sweeps.md)",
             file=sys.stderr,
         )
     return 0
