@@ -211,6 +211,54 @@ TEST_F(SweepTest, StatusOfHandMadeDirectories) {
   EXPECT_EQ(densus::pointStatus(killed), densus::PointStatus::Killed);
 }
 
+// The table of docs/sweeps.md ("Resuming"), directory by directory: what the same command does.
+TEST_F(SweepTest, PlanOfHandMadeDirectoriesFollowsTheResumingTable) {
+  using densus::PointAction;
+  const densus::Scene scene = densus::parseScene(kTinyScene);  // end_strain 0.005
+  const densus::Scene staged =
+      densus::parseScene(std::string(kTinyScene) + "[[stages]]\nvalue = 1\nend_strain = 0.002\n"
+                                                   "[[stages]]\nvalue = 2\nend_strain = 0.004\n");
+  auto make = [&](const std::string& name, std::initializer_list<std::pair<const char*, std::string>> files) {
+    const fs::path d = dir_ / name;
+    fs::create_directories(d);
+    for (const auto& [file, text] : files) std::ofstream(d / file) << text;
+    return d;
+  };
+  auto completedAt = [](const std::string& strain) {
+    return R"({"info": {"status": "completed"}, "values": {"strain": )" + strain + "}}";
+  };
+  const fs::path fresh = make("fresh", {{"scene.toml", kTinyScene}}),
+                 killed = make("killed", {{"trajectory.h5", "partial"}}),
+                 stopped = make("stopped", {{"trajectory.h5", "partial"}, {"checkpoint.bin", "state"}}),
+                 done = make("done", {{"summary.json", completedAt("0.005")}, {"checkpoint.bin", "state"}}),
+                 backwards = make("backwards", {{"summary.json", completedAt("-0.005")}}),
+                 shorter = make("shorter", {{"summary.json", completedAt("0.0025")}, {"checkpoint.bin", "state"}}),
+                 untold = make("untold", {{"summary.json", R"({"info": {"status": "completed"}})"}}),
+                 jammed = make("jammed", {{"summary.json", R"({"info": {"status": "jammed"}})"}});
+  auto plan = [&](const fs::path& d, const densus::Scene& s = densus::parseScene(kTinyScene), bool force = false) {
+    return densus::planPoint(d, s, force);
+  };
+  EXPECT_EQ(plan(fresh).action, PointAction::Run);
+  EXPECT_EQ(plan(dir_ / "absent").action, PointAction::Run);
+  EXPECT_EQ(plan(killed).action, PointAction::Restart);
+  EXPECT_EQ(plan(stopped).action, PointAction::Resume);
+  EXPECT_EQ(plan(stopped).endStrain, 0.005);        // to the scene's end strain
+  EXPECT_EQ(plan(stopped, staged).endStrain, 0.0);  // stages end where their checkpoint says
+  EXPECT_EQ(plan(done).action, PointAction::Skip);
+  EXPECT_EQ(plan(backwards).action, PointAction::Skip);  // a negative rate ends at -end_strain
+  EXPECT_EQ(plan(shorter).action, PointAction::ShearOn);
+  EXPECT_EQ(plan(shorter).endStrain, 0.005);
+  EXPECT_EQ(plan(shorter, staged).action, PointAction::Skip);  // no end strain to move
+  EXPECT_EQ(plan(untold).action, PointAction::Skip);           // no strain to compare: as completed
+  EXPECT_EQ(plan(jammed).action, PointAction::SkipJammed);
+  for (const auto& d : {fresh, killed, stopped, done, shorter, jammed})
+    EXPECT_EQ(plan(d, scene, true).action, PointAction::Restart) << d;
+  // Another process's run is left to it, with --force too.
+  const densus::RunDirectoryLock live(stopped.string(), false);
+  EXPECT_EQ(plan(stopped).action, PointAction::LeaveRunning);
+  EXPECT_EQ(plan(stopped, scene, true).action, PointAction::LeaveRunning);
+}
+
 // A point whose directory another process holds (its run lock) is neither restarted nor counted
 // as failed: restarting would truncate the live run's log before the lock refused the child.
 TEST_F(SweepTest, PointRunByAnotherProcessIsLeftAloneAndTakenUpAfterwards) {

@@ -512,6 +512,26 @@ bool completedShortOfItsScene(const fs::path& dir, const Scene& scene) {
   return end > 0 && std::isfinite(reached) && end > reached * (1 + 1e-9);
 }
 
+PointPlan planPoint(const fs::path& dir, const Scene& scene, bool force) {
+  const PointStatus status = pointStatus(dir);
+  // A resume goes on to the scene's end strain: the sweep's, raised since the run began or ended.
+  const double end = movableEndStrain(scene);
+  // Even with --force: restarting would truncate the live run's log before its lock refused us.
+  if (status == PointStatus::Running) return {PointAction::LeaveRunning};
+  if (force) return {PointAction::Restart};
+  switch (status) {
+    case PointStatus::Fresh: return {PointAction::Run};
+    case PointStatus::Finished:
+      return completedShortOfItsScene(dir, scene) ? PointPlan{PointAction::ShearOn, end} : PointPlan{PointAction::Skip};
+    case PointStatus::Jammed: return {PointAction::SkipJammed};
+    default: break;
+  }
+  // Killed: it continues from its checkpoint; without one it restarts.
+  std::error_code ec;
+  if (fs::exists(dir / kCheckpointFile, ec)) return {PointAction::Resume, end};
+  return {PointAction::Restart};
+}
+
 void checkExistingPoints(const fs::path& sweepDir, const std::vector<SweepPoint>& points, bool force) {
   std::error_code ec;
   if (fs::exists(sweepDir, ec) && !fs::is_directory(sweepDir, ec))
@@ -907,40 +927,32 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
   };
   std::vector<Pending> queue;
   for (const SweepPoint& p : points) {
-    const PointStatus status = pointStatus(sweepDir / p.directory);
-    const bool onGpu = p.scene.backend.name == "cuda";
-    // A resume goes on to the scene's end strain: the sweep's, raised since the run began or ended.
-    const double endStrain = movableEndStrain(p.scene);
-    if (status == PointStatus::Finished && !force) {
-      if (!completedShortOfItsScene(sweepDir / p.directory, p.scene)) {
+    const fs::path dir = sweepDir / p.directory;
+    const PointPlan plan = planPoint(dir, p.scene, force);
+    switch (plan.action) {
+      case PointAction::Skip:
         ++counts.skipped;
         log << "densus sweep: " << p.directory << ": already completed, skipped\n";
         continue;
+      case PointAction::SkipJammed:
+        counts.jammed.emplace_back(dir.string(), jammedAtStrain(dir));
+        log << "densus sweep: " << p.directory << ": already jammed, skipped\n";
+        continue;
+      case PointAction::LeaveRunning: {
+        ++counts.runningElsewhere;
+        const std::string holder = runDirectoryHolder(dir.string());
+        log << "densus sweep: " << p.directory << ": running in another process ("
+            << (holder.empty() ? "it has just ended" : holder) << "), left alone\n";
+        continue;
       }
-      log << "densus sweep: " << p.directory << ": completed at strain "
-          << strainText(completedAtStrain(sweepDir / p.directory)) << ", shears on to " << strainText(endStrain)
-          << " (integrator.end_strain)\n";
-      queue.push_back({&p, false, true, onGpu, endStrain});
-      continue;
+      case PointAction::ShearOn:
+        log << "densus sweep: " << p.directory << ": completed at strain " << strainText(completedAtStrain(dir))
+            << ", shears on to " << strainText(plan.endStrain) << " (integrator.end_strain)\n";
+        break;
+      default: break;
     }
-    if (status == PointStatus::Jammed && !force) {
-      const fs::path dir = sweepDir / p.directory;
-      counts.jammed.emplace_back(dir.string(), jammedAtStrain(dir));
-      log << "densus sweep: " << p.directory << ": already jammed, skipped\n";
-      continue;
-    }
-    // Even with --force: restarting would truncate the live run's log before its lock refused us.
-    if (status == PointStatus::Running) {
-      ++counts.runningElsewhere;
-      const std::string holder = runDirectoryHolder((sweepDir / p.directory).string());
-      log << "densus sweep: " << p.directory << ": running in another process ("
-          << (holder.empty() ? "it has just ended" : holder) << "), left alone\n";
-      continue;
-    }
-    // A killed run continues from its checkpoint; without one it restarts, which needs --force.
-    const bool resume = !force && status == PointStatus::Killed &&
-                        fs::exists(sweepDir / p.directory / "checkpoint.bin");
-    queue.push_back({&p, !resume && (force || status != PointStatus::Fresh), resume, onGpu, resume ? endStrain : 0});
+    const bool resume = plan.action == PointAction::Resume || plan.action == PointAction::ShearOn;
+    queue.push_back({&p, plan.action == PointAction::Restart, resume, p.scene.backend.name == "cuda", plan.endStrain});
   }
   const std::size_t gpuPoints = std::count_if(queue.begin(), queue.end(), [](const Pending& q) { return q.onGpu; });
   if (gpuPoints > 0 && gpus.devices < 1)
@@ -1181,7 +1193,7 @@ int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream
       const fs::path dir = sweepDir / p.directory;
       const PointStatus status = pointStatus(dir);
       // shear-on: completed short of the scene's end strain (raised since); the run goes on.
-      const bool short_ = status == PointStatus::Finished && completedShortOfItsScene(dir, p.scene);
+      const bool short_ = planPoint(dir, p.scene, false).action == PointAction::ShearOn;
       char row[64], strain[32];
       std::snprintf(row, sizeof row, "%5zu  %-8s  ", p.index, short_ ? "shear-on" : toString(status));
       std::snprintf(strain, sizeof strain, "  %-6s  ", pointStrain(dir, status).c_str());

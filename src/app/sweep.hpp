@@ -89,6 +89,26 @@ double movableEndStrain(const Scene& scene);
 // summary.json cannot tell (no strain there).
 bool completedShortOfItsScene(const std::filesystem::path& dir, const Scene& scene);
 
+// What the same `densus sweep` does with a point, decided from its directory alone
+// (docs/sweeps.md, "Resuming").
+enum class PointAction {
+  Run,           // fresh: its first run
+  Restart,       // outputs but no checkpoint to go on from, or --force: densus run --force
+  Resume,        // stopped with a checkpoint: densus run --resume, to endStrain
+  ShearOn,       // completed short of its scene's end strain: resumed from its last checkpoint
+  Skip,          // completed (at its scene's end strain)
+  SkipJammed,    // jammed: a result
+  LeaveRunning,  // another process holds its run lock (also with --force)
+};
+struct PointPlan {
+  PointAction action = PointAction::Run;
+  // Resume, ShearOn: the end strain it goes on to (--end-strain), the scene's; 0 (with [[stages]]
+  // or [oscillation]): the checkpoint's.
+  double endStrain = 0;
+};
+// `force` reruns every point but one another process runs.
+PointPlan planPoint(const std::filesystem::path& dir, const Scene& scene, bool force);
+
 // OMP threads of a point's child process: backend.threads, or 1 where it is 0 (the OpenMP
 // default would give every concurrent job all cores).
 int pointThreads(const Scene& scene);
