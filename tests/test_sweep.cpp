@@ -259,6 +259,26 @@ TEST_F(SweepTest, PlanOfHandMadeDirectoriesFollowsTheResumingTable) {
   EXPECT_EQ(plan(stopped, scene, true).action, PointAction::LeaveRunning);
 }
 
+// What a child process is started with for each plan: the point's scene.toml for a first run or
+// a restart; the point's backend options (not its checkpoint's) and the end strain bit for bit
+// for a resume.
+TEST_F(SweepTest, PointCommandLineCarriesOutThePlan) {
+  using densus::PointAction;
+  densus::Scene scene = densus::parseScene(std::string(kTinyScene) + "[backend]\nthreads = 3\n");
+  const fs::path d = dir_ / "p";
+  const std::string dir = d.string(), toml = (d / "scene.toml").string();
+  using Args = std::vector<std::string>;
+  EXPECT_EQ(densus::pointCommandLine("densus", d, scene, {PointAction::Run}), (Args{"densus", "run", toml, "--out", dir}));
+  EXPECT_EQ(densus::pointCommandLine("densus", d, scene, {PointAction::Restart}),
+            (Args{"densus", "run", toml, "--out", dir, "--force"}));
+  const Args resume = {"densus", "run", "--resume", dir, "--backend", "cpu", "--threads", "3", "--time-phases=false"};
+  EXPECT_EQ(densus::pointCommandLine("densus", d, scene, {PointAction::Resume, 0.0}), resume);
+  Args shearOn = resume;
+  shearOn.insert(shearOn.end(), {"--end-strain", "0.10000000000000001"});  // 0.1 as the scene holds it
+  EXPECT_EQ(densus::pointCommandLine("densus", d, scene, {PointAction::ShearOn, 0.1}), shearOn);
+  EXPECT_EQ(std::stod(shearOn.back()), 0.1);
+}
+
 // A point whose directory another process holds (its run lock) is neither restarted nor counted
 // as failed: restarting would truncate the live run's log before the lock refused the child.
 TEST_F(SweepTest, PointRunByAnotherProcessIsLeftAloneAndTakenUpAfterwards) {

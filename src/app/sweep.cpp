@@ -532,6 +532,25 @@ PointPlan planPoint(const fs::path& dir, const Scene& scene, bool force) {
   return {PointAction::Restart};
 }
 
+std::vector<std::string> pointCommandLine(const std::string& executable, const fs::path& dir, const Scene& scene,
+                                          const PointPlan& plan) {
+  if (plan.action != PointAction::Resume && plan.action != PointAction::ShearOn) {
+    std::vector<std::string> argv = {executable, "run", (dir / kSceneFile).string(), "--out", dir.string()};
+    if (plan.action == PointAction::Restart) argv.push_back("--force");
+    return argv;
+  }
+  // On the point's backend options, as in a thread (runPointInThread), not its checkpoint's.
+  std::vector<std::string> argv = {executable, "run", "--resume", dir.string(), "--backend", scene.backend.name,
+                                   "--threads", std::to_string(scene.backend.threads),
+                                   std::string("--time-phases=") + (scene.backend.time_phases ? "true" : "false")};
+  if (plan.endStrain > 0) {
+    char end[40];
+    std::snprintf(end, sizeof end, "%.17g", plan.endStrain);  // the scene's value, bit for bit
+    argv.insert(argv.end(), {"--end-strain", end});
+  }
+  return argv;
+}
+
 void checkExistingPoints(const fs::path& sweepDir, const std::vector<SweepPoint>& points, bool force) {
   std::error_code ec;
   if (fs::exists(sweepDir, ec) && !fs::is_directory(sweepDir, ec))
@@ -860,8 +879,9 @@ std::string describeExit(int status) {
 // A point run in a thread of this process: what `densus run` would do, with its messages in
 // the point's run.log and its exit code (0 done, 2 bad input, 3 numerical failure, 4 stopped
 // with a checkpoint, 5 jammed, 1 anything else). A cuda point computes on GPU `device`.
-int runPointInThread(const fs::path& dir, const Scene& scene, bool restart, bool resume, double endStrain,
+int runPointInThread(const fs::path& dir, const Scene& scene, const PointPlan& plan,
                      const volatile std::sig_atomic_t* stop, int device) {
+  const bool resume = plan.action == PointAction::Resume || plan.action == PointAction::ShearOn;
   std::FILE* log = std::fopen((dir / kRunLog).c_str(), resume ? "a" : "w");  // resumed: keep the earlier part
   if (log == nullptr) return 1;
   int code = 1;
@@ -880,10 +900,10 @@ int runPointInThread(const fs::path& dir, const Scene& scene, bool restart, bool
       options.backend = scene.backend.name;
       options.threads = scene.backend.threads;
       options.timePhases = scene.backend.time_phases ? 1 : 0;
-      options.endStrain = endStrain;
+      options.endStrain = plan.endStrain;
       outcome = resumeSimulation(options);
     } else {
-      options.overwrite = restart;
+      options.overwrite = plan.action == PointAction::Restart;
       options.scenePath = (dir / kSceneFile).string();
       outcome = runSimulation(loadScene(options.scenePath, {}), options);
     }
@@ -920,10 +940,9 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
   LocalRunCounts counts;
   struct Pending {
     const SweepPoint* point;
-    bool restart;  // outputs there: start again with --force
-    bool resume;   // a checkpoint there: continue it (densus run --resume)
-    bool onGpu;    // backend cuda: takes a GPU slot, not a job
-    double endStrain;  // resume: the end strain it shears on to (its scene's), 0: the checkpoint's
+    PointPlan plan;  // Run, Restart, Resume or ShearOn
+    bool onGpu;      // backend cuda: takes a GPU slot, not a job
+    bool resume() const { return plan.action == PointAction::Resume || plan.action == PointAction::ShearOn; }
   };
   std::vector<Pending> queue;
   for (const SweepPoint& p : points) {
@@ -951,8 +970,7 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
         break;
       default: break;
     }
-    const bool resume = plan.action == PointAction::Resume || plan.action == PointAction::ShearOn;
-    queue.push_back({&p, plan.action == PointAction::Restart, resume, p.scene.backend.name == "cuda", plan.endStrain});
+    queue.push_back({&p, plan, p.scene.backend.name == "cuda"});
   }
   const std::size_t gpuPoints = std::count_if(queue.begin(), queue.end(), [](const Pending& q) { return q.onGpu; });
   if (gpuPoints > 0 && gpus.devices < 1)
@@ -1047,30 +1065,19 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
           key = nextThreadKey--;
           const int gpu = device.value_or(0);
           threads.emplace_back([&, key, dir, job, gpu] {
-            const int code = runPointInThread(dir, job.point->scene, job.restart, job.resume, job.endStrain,
-                                              stopRequested, gpu);
+            const int code = runPointInThread(dir, job.point->scene, job.plan, stopRequested, gpu);
             std::lock_guard<std::mutex> lock(mutex);
             finishedThreads.emplace_back(key, code);
             finishedSignal.notify_all();
           });
         } else {
-          std::vector<std::string> argv = {executable, "run", (dir / kSceneFile).string(), "--out", dir.string()};
-          if (job.restart) argv.push_back("--force");
-          if (job.resume) {  // on the point's backend options, as in a thread (runPointInThread)
-            argv = {executable, "run", "--resume", dir.string(), "--backend", job.point->scene.backend.name,
-                    "--threads", std::to_string(job.point->scene.backend.threads),
-                    std::string("--time-phases=") + (job.point->scene.backend.time_phases ? "true" : "false")};
-            if (job.endStrain > 0) {
-              char end[40];
-              std::snprintf(end, sizeof end, "%.17g", job.endStrain);
-              argv.insert(argv.end(), {"--end-strain", end});
-            }
-          }
-          key = spawnChild(argv, pointThreads(job.point->scene), (dir / kRunLog).string(), job.resume);
+          key = spawnChild(pointCommandLine(executable, dir, job.point->scene, job.plan),
+                           pointThreads(job.point->scene), (dir / kRunLog).string(), job.resume());
         }
         running[key] = {job.point, Clock::now(), device.value_or(-1)};
         log << "densus sweep: [" << started << "/" << queue.size() << "] "
-            << (job.resume ? "resuming " : job.restart ? "restarting " : "running ") << dir.string()
+            << (job.resume() ? "resuming " : job.plan.action == PointAction::Restart ? "restarting " : "running ")
+            << dir.string()
             << (device ? " (in this process, " + gpuLabel(*device, visibleDevices) + ")"
                        : asThread ? std::string(" (in this process)") : std::string())
             << "\n";

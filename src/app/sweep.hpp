@@ -108,6 +108,11 @@ struct PointPlan {
 };
 // `force` reruns every point but one another process runs.
 PointPlan planPoint(const std::filesystem::path& dir, const Scene& scene, bool force);
+// The command line of the child process that carries out `plan` (Run, Restart, Resume, ShearOn):
+// `densus run DIR/scene.toml --out DIR [--force]`, or `densus run --resume DIR` with the scene's
+// backend options and, where the plan has one, `--end-strain`.
+std::vector<std::string> pointCommandLine(const std::string& executable, const std::filesystem::path& dir,
+                                          const Scene& scene, const PointPlan& plan);
 
 // OMP threads of a point's child process: backend.threads, or 1 where it is 0 (the OpenMP
 // default would give every concurrent job all cores).
