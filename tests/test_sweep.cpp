@@ -141,6 +141,22 @@ TEST_F(SweepTest, BadSweepsAreOneLineInputErrorsAndCreateNothing) {
       {"vary_and_set", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.set]\n\"particles.phi\" = 0.3\n", "both"},
       {"name_too_long", head + "name = \"" + std::string(300, 'n') + "\"\n[sweep.vary]\n\"particles.phi\" = [0.4]\n",
        "(300 characters): at most 200"},
+      {"sbatch_own_option", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\nsbatch = [\"--array=0-99\"]\n",
+       "sweep.slurm.sbatch: \"--array=0-99\": densus sweep writes --array itself"},
+      {"sbatch_own_short", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\nsbatch_gpu = [\"-c 8\"]\n",
+       "writes --cpus-per-task itself"},
+      {"sbatch_gres", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\nsbatch = [\"--gres=gpu:2\"]\n",
+       "densus sweep --gres"},
+      {"sbatch_not_option", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\nsbatch_cpu = [\"time=1\"]\n",
+       "sweep.slurm.sbatch_cpu: \"time=1\": expected an sbatch option on one line"},
+      {"sbatch_two_lines", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\nsbatch = [\"--time=1\\nrm -rf x\"]\n",
+       "expected an sbatch option on one line"},
+      {"sbatch_string", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\nsbatch = \"--time=1\"\n",
+       "sbatch = [\"--time=1\"]"},
+      {"sbatch_number", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\nsbatch = [60]\n",
+       "expected strings (sbatch options)"},
+      {"slurm_unknown", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\ntime = \"1:00:00\"\n",
+       "unknown key 'sweep.slurm.time' (allowed in [sweep.slurm]: sbatch, sbatch_cpu, sbatch_gpu)"},
   };
   for (const Case& c : cases) {
     const fs::path file = write(std::string(c.name) + ".toml", c.body);
@@ -373,7 +389,38 @@ TEST_F(SweepTest, SlurmScriptMapsArrayTasksToPointDirectories) {
   EXPECT_EQ(densus::pointStatus(lines[2]), densus::PointStatus::Fresh);
 }
 
-// docs/sweeps.md says to add #SBATCH lines (time, partition) by hand: writing the sweep again
+// [sweep.slurm]: sbatch options for both arrays, then those for one, as #SBATCH lines after
+// densus's own (where sbatch reads them: before the first command), in the order given; writing
+// the sweep again with other options refreshes the scripts, since densus wrote those lines too.
+TEST_F(SweepTest, SweepFileSbatchOptionsGoOnTheScriptsOwnLines) {
+  const std::string slurm = "[sweep.slurm]\nsbatch = [\"--time=2:00:00\", \"-A proj\"]\n"
+                            "sbatch_cpu = [\"--partition=cpu\"]\nsbatch_gpu = [\"--partition=gpu\"]\n";
+  const fs::path out = dir_ / "out", sweepDir = out / "s";
+  const fs::path mixed = sweep("\"backend.name\" = [\"cpu\", \"cuda\"]\n", slurm);
+  ASSERT_EQ(runDensus("sweep " + mixed.string() + " --out " + out.string() + " --slurm").code, 0);
+  const std::string cpu = readText(sweepDir / "sweep.slurm"), gpu = readText(sweepDir / "sweep_gpu.slurm");
+  EXPECT_NE(cpu.find("/slurm-%A_%a.out\n# from the sweep file's [sweep.slurm]\n#SBATCH --time=2:00:00\n"
+                     "#SBATCH -A proj\n#SBATCH --partition=cpu\nset -euo pipefail\n"), std::string::npos) << cpu;
+  EXPECT_NE(gpu.find("/slurm-gpu-%A_%a.out\n# from the sweep file's [sweep.slurm]\n#SBATCH --time=2:00:00\n"
+                     "#SBATCH -A proj\n#SBATCH --partition=gpu\nset -euo pipefail\n"), std::string::npos) << gpu;
+  EXPECT_EQ(cpu.find("--partition=gpu"), std::string::npos);
+  EXPECT_EQ(gpu.find("--partition=cpu"), std::string::npos);
+  // sbatch reads #SBATCH lines only before the first command: none may follow it.
+  for (const std::string& script : {cpu, gpu})
+    EXPECT_EQ(script.find("#SBATCH", script.find("set -euo pipefail")), std::string::npos) << script;
+  // Other options: the unedited scripts are written again with them.
+  const fs::path longer = sweep("\"backend.name\" = [\"cpu\", \"cuda\"]\n", "[sweep.slurm]\nsbatch = [\"--time=8:00:00\"]\n");
+  const Result again = runDensus("sweep " + longer.string() + " --out " + out.string() + " --slurm");
+  ASSERT_EQ(again.code, 0) << again.output;
+  for (const char* file : {"sweep.slurm", "sweep_gpu.slurm"}) {
+    const std::string text = readText(sweepDir / file);
+    EXPECT_NE(text.find("#SBATCH --time=8:00:00\n"), std::string::npos) << text;
+    EXPECT_EQ(text.find("--time=2:00:00"), std::string::npos) << text;
+    EXPECT_EQ(text.find("--partition"), std::string::npos) << text;
+  }
+}
+
+// Users add #SBATCH lines (time, partition) by hand: writing the sweep again
 // (more points, a new --gres) refreshes a script densus wrote but keeps one that was edited,
 // writing nothing, with or without --force; a script moved away is written again.
 TEST_F(SweepTest, SlurmScriptEditedByHandIsKeptWhenTheSweepIsWrittenAgain) {

@@ -235,6 +235,72 @@ std::string shellQuote(const std::string& s) {
 // ---------------------------------------------------------------------------------------------
 // Sweep file.
 
+namespace {
+
+// The sbatch options densus sweep writes itself, and where each comes from.
+constexpr std::pair<const char*, const char*> kOwnSbatchOptions[] = {
+    {"--array", "one task per point (per --points-per-task points on the GPU array)"},
+    {"--output", "the sweep directory's slurm-%A_%a.out"},
+    {"--job-name", "densus-<sweep name>"},
+    {"--ntasks", "one task per array element"},
+    {"--cpus-per-task", "the largest backend.threads of the points"},
+    {"--gres", "densus sweep --gres (the GPU array)"},
+};
+constexpr std::pair<char, const char*> kOwnSbatchShortOptions[] = {
+    {'a', "--array"}, {'o', "--output"}, {'J', "--job-name"}, {'n', "--ntasks"}, {'c', "--cpus-per-task"}};
+
+// One sbatch option of [sweep.slurm] as it goes on an #SBATCH line: "--time=2:00:00", "-p gpu".
+void checkSbatchOption(const std::string& option, const std::string& path, const std::string& field) {
+  const std::string shown = field + ": " + tomlString(option);
+  const bool printable = std::all_of(option.begin(), option.end(), [](unsigned char c) { return c >= 0x20 && c != 0x7f; });
+  if (option.size() < 2 || option[0] != '-' || !printable || option.find('#') != std::string::npos)
+    fail(path, shown + ": expected an sbatch option on one line, e.g. \"--time=2:00:00\", \"--partition=gpu\" "
+               "or \"--account=NAME\"");
+  std::string name = option.substr(0, option.find_first_of("= "));
+  if (name.size() == 2 && name[1] != '-')
+    for (const auto& [letter, longName] : kOwnSbatchShortOptions)
+      if (name[1] == letter) name = longName;
+  for (const auto& [own, from] : kOwnSbatchOptions)
+    if (name == own)
+      fail(path, shown + ": densus sweep writes " + own + " itself (" + from + "); give other sbatch options here");
+}
+
+void readSbatchOptions(const toml::node& slurm, const std::string& path, SweepSpec& spec) {
+  const toml::table* table = slurm.as_table();
+  if (!table) fail(path, "sweep.slurm: expected a table [sweep.slurm] with sbatch = [\"--time=2:00:00\", ...]");
+  std::vector<std::string> both, cpu, gpu;
+  for (const auto& [k, v] : *table) {
+    const std::string key(k.str()), field = "sweep.slurm." + key;
+    std::vector<std::string>* into = key == "sbatch" ? &both : key == "sbatch_cpu" ? &cpu : key == "sbatch_gpu" ? &gpu : nullptr;
+    if (!into) fail(path, "unknown key '" + field + "' (allowed in [sweep.slurm]: sbatch, sbatch_cpu, sbatch_gpu)");
+    const toml::array* array = v.as_array();
+    if (const auto* one = v.as_string())
+      fail(path, field + " = " + tomlString(one->get()) + ": expected an array of sbatch options: " + key + " = [" +
+                     tomlString(one->get()) + "]");
+    if (!array) fail(path, field + ": expected an array of sbatch options, e.g. [\"--time=2:00:00\"], got " + describe(v));
+    for (const toml::node& element : *array) {
+      const auto* option = element.as_string();
+      if (!option) fail(path, field + ": expected strings (sbatch options), got " + describe(element));
+      checkSbatchOption(option->get(), path, field);
+      into->push_back(option->get());
+    }
+  }
+  spec.sbatchCpu = both;
+  spec.sbatchCpu.insert(spec.sbatchCpu.end(), cpu.begin(), cpu.end());
+  spec.sbatchGpu = both;
+  spec.sbatchGpu.insert(spec.sbatchGpu.end(), gpu.begin(), gpu.end());
+}
+
+// The sweep file's own #SBATCH lines, after those densus writes.
+std::string sbatchLines(const std::vector<std::string>& options) {
+  if (options.empty()) return "";
+  std::string out = "# from the sweep file's [sweep.slurm]\n";
+  for (const std::string& o : options) out += "#SBATCH " + o + "\n";
+  return out;
+}
+
+}  // namespace
+
 SweepSpec parseSweep(const std::string& tomlText, const std::string& path) {
   toml::table doc;
   try {
@@ -249,8 +315,8 @@ SweepSpec parseSweep(const std::string& tomlText, const std::string& path) {
   if (!sweep) fail(path, "missing table [sweep] (with base = \"scene.toml\" and [sweep.vary])");
   for (const auto& [k, v] : *sweep) {
     const std::string key(k.str());
-    if (key != "base" && key != "name" && key != "vary" && key != "set")
-      fail(path, "unknown key 'sweep." + key + "' (allowed in [sweep]: base, name, vary, set)");
+    if (key != "base" && key != "name" && key != "vary" && key != "set" && key != "slurm")
+      fail(path, "unknown key 'sweep." + key + "' (allowed in [sweep]: base, name, vary, set, slurm)");
   }
 
   SweepSpec spec;
@@ -300,6 +366,7 @@ SweepSpec parseSweep(const std::string& tomlText, const std::string& path) {
       spec.fixed.push_back(leaf.key + "=" + value->toml);
     }
   }
+  if (const toml::node* slurm = sweep->get("slurm")) readSbatchOptions(*slurm, path, spec);
   return spec;
 }
 
@@ -605,7 +672,7 @@ void writeSweepFiles(const fs::path& sweepDir, const SweepSpec& spec, const std:
 
 std::string slurmScript(const fs::path& sweepDir, const std::string& name,
                         const std::vector<SweepPoint>& points, const std::string& executable,
-                        bool rerunAll) {
+                        bool rerunAll, const std::vector<std::string>& sbatch) {
   int cpus = 1;
   for (const SweepPoint& p : points) cpus = std::max(cpus, pointThreads(p.scene));
   const bool movable = std::all_of(points.begin(), points.end(),
@@ -620,6 +687,7 @@ std::string slurmScript(const fs::path& sweepDir, const std::string& name,
     << "#SBATCH --ntasks=1\n"
     << "#SBATCH --cpus-per-task=" << cpus << "\n"
     << "#SBATCH --output=" << dir << "/slurm-%A_%a.out\n"
+    << sbatchLines(sbatch)
     << "set -euo pipefail\n"
     << "sweep_dir=" << shellQuote(dir) << "\n"
     << "densus=" << shellQuote(executable) << "\n"
@@ -709,6 +777,7 @@ std::string slurmGpuScript(const fs::path& sweepDir, const std::string& name,
     << "#SBATCH --gres=" << gpu.gres << "\n"
     << "#SBATCH --cpus-per-task=" << cpus << "\n"
     << "#SBATCH --output=" << dir << "/slurm-gpu-%A_%a.out\n"
+    << sbatchLines(gpu.sbatch)
     << "set -euo pipefail\n"
     << "sweep_dir=" << shellQuote(dir) << "\n"
     << "densus=" << shellQuote(executable) << "\n"
@@ -731,8 +800,8 @@ std::string slurmGpuScript(const fs::path& sweepDir, const std::string& name,
 namespace {
 
 // The last line of a script densus writes carries the hash of the lines above it, so that a
-// script edited since (docs/sweeps.md says to add #SBATCH lines by hand) is told from one to
-// refresh: writing the sweep again must not throw the edits away.
+// script edited since (#SBATCH lines added by hand) is told from one to refresh: writing the
+// sweep again must not throw the edits away.
 constexpr const char* kScriptMark = "# densus sweep wrote this script; its hash (edited scripts are kept): ";
 
 std::string markedScript(const std::string& script) {
@@ -760,7 +829,8 @@ void checkScriptUnedited(const fs::path& path) {
                                            : ": not marked as densus sweep's (no hash line: written by hand, or by "
                                              "a densus older than the mark)") +
                    ", so it is kept and nothing is written; move it away to have it written again (options "
-                   "such as a time limit can go on sbatch's command line: sbatch --time=2:00:00 " + path.string() + ")");
+                   "such as a time limit can go in the sweep file, [sweep.slurm] sbatch = [\"--time=2:00:00\"], or on "
+                   "sbatch's command line: sbatch --time=2:00:00 " + path.string() + ")");
 }
 
 }  // namespace
@@ -772,12 +842,13 @@ void checkSlurmScriptsUnedited(const fs::path& sweepDir) {
 
 std::vector<fs::path> writeSlurmFiles(const fs::path& sweepDir, const std::string& name,
                                       const std::vector<SweepPoint>& points, const std::string& executable,
-                                      bool rerunAll, const SlurmGpuOptions& gpu) {
+                                      bool rerunAll, const SlurmGpuOptions& gpu,
+                                      const std::vector<std::string>& cpuSbatch) {
   std::vector<SweepPoint> cpuPoints, gpuPoints;
   for (const SweepPoint& p : points) (p.scene.backend.name == "cuda" ? gpuPoints : cpuPoints).push_back(p);
   // Both scripts are made (and their options checked) before either is written.
   const std::string cpuScript =
-      cpuPoints.empty() ? "" : markedScript(slurmScript(sweepDir, name, cpuPoints, executable, rerunAll));
+      cpuPoints.empty() ? "" : markedScript(slurmScript(sweepDir, name, cpuPoints, executable, rerunAll, cpuSbatch));
   const std::string gpuScript =
       gpuPoints.empty() ? "" : markedScript(slurmGpuScript(sweepDir, name, gpuPoints, executable, rerunAll, gpu));
   checkSlurmScriptsUnedited(sweepDir);
@@ -1236,8 +1307,9 @@ int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream
     if (options.gres) gpu.gres = *options.gres;
     if (options.pointsPerTask) gpu.pointsPerTask = *options.pointsPerTask;
     gpu.runsPerGpu = options.runsPerGpu;
+    gpu.sbatch = spec.sbatchGpu;
     const std::vector<fs::path> scripts = writeSlurmFiles(sweepDir, spec.name, points, options.executable,
-                                                          options.force, gpu);
+                                                          options.force, gpu, spec.sbatchCpu);
     log << "densus sweep: " << points.size() << " state points in " << sweepDir.string() << "; submit with: ";
     for (std::size_t k = 0; k < scripts.size(); ++k) log << (k ? " and " : "") << "sbatch " << scripts[k].string();
     log << "\n";

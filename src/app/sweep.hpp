@@ -37,6 +37,9 @@ struct SweepSpec {
   std::vector<std::string> keys;                // [sweep.vary] keys, in file order
   std::vector<std::vector<SweepValue>> values;  // values[k]: the array of keys[k]
   std::vector<std::string> fixed;               // [sweep.set] as `key=literal`, file order
+  // [sweep.slurm]: sbatch options (`--time=2:00:00`) that --slurm writes as #SBATCH lines of
+  // the CPU array (sbatch, then sbatch_cpu) and of the GPU array (sbatch, then sbatch_gpu).
+  std::vector<std::string> sbatchCpu, sbatchGpu;
 };
 
 struct SweepPoint {
@@ -134,13 +137,14 @@ void writeSweepFiles(const std::filesystem::path& sweepDir, const SweepSpec& spe
 // With `rerunAll` every task reruns its point from scratch (densus sweep --slurm --force).
 std::string slurmScript(const std::filesystem::path& sweepDir, const std::string& name,
                         const std::vector<SweepPoint>& points, const std::string& executable,
-                        bool rerunAll = false);
+                        bool rerunAll = false, const std::vector<std::string>& sbatch = {});
 
 // How the job array of cuda points asks for its GPUs.
 struct SlurmGpuOptions {
   std::string gres = kDefaultGres;            // #SBATCH --gres of every task (--gres)
   int pointsPerTask = kDefaultPointsPerTask;  // --points-per-task
   std::optional<int> runsPerGpu;              // --runs-per-gpu in the tasks; default pointsPerTask
+  std::vector<std::string> sbatch;            // further #SBATCH lines (SweepSpec::sbatchGpu)
 };
 // The Slurm job-array script of cuda points: task k asks for `gres` and runs the directories on
 // lines k*P+1 to (k+1)*P of gpu_tasks.txt (P = pointsPerTask) as one `densus sweep --run-dirs`,
@@ -161,7 +165,8 @@ void checkSlurmScriptsUnedited(const std::filesystem::path& sweepDir);
 std::vector<std::filesystem::path> writeSlurmFiles(const std::filesystem::path& sweepDir, const std::string& name,
                                                    const std::vector<SweepPoint>& points,
                                                    const std::string& executable, bool rerunAll = false,
-                                                   const SlurmGpuOptions& gpu = {});
+                                                   const SlurmGpuOptions& gpu = {},
+                                                   const std::vector<std::string>& cpuSbatch = {});
 
 // The points of `densus sweep --run-dirs`: each directory (as written by densus sweep) with the
 // scene of its scene.toml, in the order given; directory is the absolute path. InputError for a
