@@ -395,6 +395,17 @@ TEST_F(CheckpointTest, CompletedRunResumedToALargerEndStrainShearsOn) {
   const densus::Scene recorded = densus::parseScene(densus::testing::recordedSceneToml(a / "trajectory.h5"));
   EXPECT_DOUBLE_EQ(recorded.integrator.end_strain, 0.2);
 
+  // A stopped run sent on to the end it already has is a plain resume (a sweep resumes each point
+  // to its scene's end strain); here it stopped at that end (summary gone), so it ends there again.
+  fs::remove(a / "summary.json");
+  r = cli("run --resume " + a.string() + " --end-strain 0.2");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const nlohmann::json again = nlohmann::json::parse(readBytes(a / "summary.json"));
+  EXPECT_EQ(again["info"]["status"], "completed");
+  EXPECT_EQ(again["values"]["strain"], summary["values"]["strain"]);
+  EXPECT_EQ(again["values"]["steps"], summary["values"]["steps"]);
+  EXPECT_EQ(doubles(datasets(a / "trajectory.h5"), "/observables/strain/value"), strain);
+
   // Stages each have their own end: refused.
   const fs::path staged = dir_ / "staged";
   ASSERT_EQ(cli("run " + scene("[[stages]]\nvalue = 1.0\nend_strain = 0.05\n") + " --out " + staged.string()).code, 0);
