@@ -403,6 +403,11 @@ TEST_F(SweepTest, SweepFileSbatchOptionsGoOnTheScriptsOwnLines) {
                      "#SBATCH -A proj\n#SBATCH --partition=cpu\nset -euo pipefail\n"), std::string::npos) << cpu;
   EXPECT_NE(gpu.find("/slurm-gpu-%A_%a.out\n# from the sweep file's [sweep.slurm]\n#SBATCH --time=2:00:00\n"
                      "#SBATCH -A proj\n#SBATCH --partition=gpu\nset -euo pipefail\n"), std::string::npos) << gpu;
+  // sweep.json records them, each array's list resolved.
+  std::ifstream in(sweepDir / "sweep.json");
+  const auto json = nlohmann::json::parse(in);
+  EXPECT_EQ(json["slurm"]["sbatch_cpu"], nlohmann::json({"--time=2:00:00", "-A proj", "--partition=cpu"}));
+  EXPECT_EQ(json["slurm"]["sbatch_gpu"], nlohmann::json({"--time=2:00:00", "-A proj", "--partition=gpu"}));
   EXPECT_EQ(cpu.find("--partition=gpu"), std::string::npos);
   EXPECT_EQ(gpu.find("--partition=cpu"), std::string::npos);
   // sbatch reads #SBATCH lines only before the first command: none may follow it.

@@ -663,6 +663,9 @@ void writeSweepFiles(const fs::path& sweepDir, const SweepSpec& spec, const std:
   json["base"] = fs::absolute(spec.basePath).lexically_normal().string();
   json["keys"] = spec.keys;
   json["set"] = spec.fixed;
+  // The sbatch options of [sweep.slurm], where the sweep file has them (both arrays' lists, resolved).
+  if (!spec.sbatchCpu.empty() || !spec.sbatchGpu.empty())
+    json["slurm"] = {{"sbatch_cpu", spec.sbatchCpu}, {"sbatch_gpu", spec.sbatchGpu}};
   json["points"] = list;
   writeFileAtomically(sweepDir / kSweepJson, json.dump(2) + "\n");
 }
