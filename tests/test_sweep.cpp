@@ -295,6 +295,61 @@ TEST_F(SweepTest, PointCommandLineCarriesOutThePlan) {
   EXPECT_EQ(std::stod(shearOn.back()), 0.1);
 }
 
+// A value added to [sweep.vary] renumbers the points after it (000_..._seed=2 would run again as
+// 001_..._seed=2): the sweep moves their runs to the new names, runs only the new points, and
+// says so; --dry-run shows where each run lies and moves nothing; a run that another process
+// holds is not moved (exit 2, nothing moved); values removed move the runs back.
+TEST_F(SweepTest, NewValuesRenumberThePointsAndTheirRunsMoveInsteadOfRunningAgain) {
+  const fs::path out = dir_ / "out", s = out / "s";
+  auto seeds = [&](const std::string& list) { return sweep("\"particles.phi\" = [0.4, 0.45]\n\"particles.seed\" = " + list + "\n"); };
+  const std::string at = " --out " + out.string();
+  ASSERT_EQ(runDensus("sweep " + seeds("[1, 2]").string() + at).code, 0);
+  const std::string summary = readText(s / "003_phi=0.45_seed=2" / "summary.json");
+
+  const std::string three = seeds("[1, 2, 3]").string();
+  const Result dry = runDensus("sweep " + three + at + " --dry-run");
+  ASSERT_EQ(dry.code, 0) << dry.output;
+  EXPECT_NE(dry.output.find("    4  finished  004_phi=0.45_seed=2  0.005   particles.phi=0.45, particles.seed=2  "
+                            "(its run is in 003_phi=0.45_seed=2, moved when the sweep runs)"), std::string::npos)
+      << dry.output;
+  EXPECT_TRUE(fs::exists(s / "003_phi=0.45_seed=2"));
+  EXPECT_FALSE(fs::exists(s / "004_phi=0.45_seed=2"));
+
+  const Result r = runDensus("sweep " + three + at);
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("densus sweep: 003_phi=0.45_seed=2 is now 004_phi=0.45_seed=2 (the same state point, "
+                          "renumbered: the sweep has new values)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("6 points: 2 done, 4 skipped"), std::string::npos) << r.output;
+  EXPECT_EQ(readText(s / "004_phi=0.45_seed=2" / "summary.json"), summary);
+  std::ifstream in(s / "sweep.json");
+  const auto json = nlohmann::json::parse(in);
+  std::vector<std::string> listed, onDisk;
+  for (const auto& p : json["points"]) listed.push_back(p["directory"]);
+  for (const auto& e : fs::directory_iterator(s))
+    if (e.is_directory()) onDisk.push_back(e.path().filename().string());
+  std::sort(onDisk.begin(), onDisk.end());
+  EXPECT_EQ(listed, onDisk);  // no stray directory left behind
+
+  // Back to two seeds, while another process holds one of the runs to move: refused, nothing moved.
+  const std::string two = seeds("[1, 2]").string();
+  {
+    const densus::RunDirectoryLock live((s / "004_phi=0.45_seed=2").string(), false);
+    const Result held = runDensus("sweep " + two + at);
+    EXPECT_EQ(held.code, 2) << held.output;
+    EXPECT_NE(held.output.find("004_phi=0.45_seed=2: holds state point 3 of this sweep, now 003_phi=0.45_seed=2"),
+              std::string::npos) << held.output;
+    EXPECT_NE(held.output.find("is running in another process"), std::string::npos) << held.output;
+    EXPECT_TRUE(fs::exists(s / "003_phi=0.45_seed=1"));
+    EXPECT_TRUE(fs::exists(s / "004_phi=0.45_seed=2"));
+    EXPECT_FALSE(fs::exists(s / "002_phi=0.45_seed=1"));
+  }
+  const Result back = runDensus("sweep " + two + at);
+  ASSERT_EQ(back.code, 0) << back.output;
+  EXPECT_NE(back.output.find("4 points: 0 done, 4 skipped"), std::string::npos) << back.output;
+  EXPECT_EQ(readText(s / "003_phi=0.45_seed=2" / "summary.json"), summary);
+  EXPECT_TRUE(fs::exists(s / "002_phi=0.4_seed=3"));  // a point the sweep no longer has: left alone
+}
+
 // A point whose directory another process holds (its run lock) is neither restarted nor counted
 // as failed: restarting would truncate the live run's log before the lock refused the child.
 TEST_F(SweepTest, PointRunByAnotherProcessIsLeftAloneAndTakenUpAfterwards) {

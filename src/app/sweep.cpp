@@ -618,6 +618,72 @@ std::vector<std::string> pointCommandLine(const std::string& executable, const f
   return argv;
 }
 
+namespace {
+
+// A scene as renumberedPoints matches it: its text with the end strain left out where a resume can
+// move it (a run of one stage), the whole text otherwise.
+std::string matchKey(Scene scene) {
+  if (movableEndStrain(scene) > 0) scene.integrator.end_strain = 1;
+  return sceneToToml(scene);
+}
+
+}  // namespace
+
+std::vector<RenumberedPoint> renumberedPoints(const fs::path& sweepDir, const std::vector<SweepPoint>& points) {
+  std::vector<RenumberedPoint> moves;
+  std::error_code ec;
+  if (!fs::is_directory(sweepDir, ec)) return moves;
+  std::set<std::string> names;
+  for (const SweepPoint& p : points) names.insert(p.directory);
+  // Directories of an earlier expansion that no point of this one names, by their scenes (parsed
+  // once each: a sweep of thousands of points may be renumbered whole).
+  std::vector<fs::path> earlier;
+  for (const auto& entry : fs::directory_iterator(sweepDir, ec))
+    if (entry.is_directory(ec) && !names.count(entry.path().filename().string()) &&
+        fs::is_regular_file(entry.path() / kSceneFile, ec))
+      earlier.push_back(entry.path());
+  std::sort(earlier.begin(), earlier.end());  // the order of a listing is the file system's
+  std::multimap<std::string, std::pair<fs::path, double>> byScene;  // key -> (directory, end strain)
+  for (const fs::path& dir : earlier) {
+    try {
+      const Scene scene = parseScene(readText(dir / kSceneFile), {}, (dir / kSceneFile).string());
+      byScene.emplace(matchKey(scene), std::make_pair(dir, scene.integrator.end_strain));
+    } catch (const InputError&) {
+      // Not a scene densus wrote: no point's run.
+    }
+  }
+  for (const SweepPoint& p : points) {
+    if (byScene.empty()) break;
+    const fs::path to = sweepDir / p.directory;
+    if (fs::exists(to, ec)) continue;
+    // The same scene, or the same with a smaller end strain (it shears on once moved).
+    const auto [first, last] = byScene.equal_range(matchKey(p.scene));
+    for (auto it = first; it != last; ++it) {
+      if (it->second.second > p.scene.integrator.end_strain) continue;
+      moves.push_back({p.index, it->second.first, to});
+      byScene.erase(it);
+      break;
+    }
+  }
+  return moves;
+}
+
+void renamePoints(const std::vector<RenumberedPoint>& moves, std::ostream& log) {
+  // All checked before any is moved: a live run's directory must not move under it.
+  for (const RenumberedPoint& m : moves) {
+    const std::string holder = runDirectoryHolder(m.from.string());
+    if (!holder.empty())
+      throw InputError(m.from.string() + ": holds state point " + std::to_string(m.index) + " of this sweep, now " +
+                       m.to.filename().string() + " (the points renumbered: the sweep has new values), and is "
+                       "running in another process (" + holder + "); run the sweep again once it has ended");
+  }
+  for (const RenumberedPoint& m : moves) {
+    fs::rename(m.from, m.to);
+    log << "densus sweep: " << m.from.filename().string() << " is now " << m.to.filename().string()
+        << " (the same state point, renumbered: the sweep has new values)\n";
+  }
+}
+
 void checkExistingPoints(const fs::path& sweepDir, const std::vector<SweepPoint>& points, bool force) {
   std::error_code ec;
   if (fs::exists(sweepDir, ec) && !fs::is_directory(sweepDir, ec))
@@ -1270,8 +1336,12 @@ int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream
     std::size_t width = std::string("directory").size();
     for (const SweepPoint& p : points) width = std::max(width, p.directory.size());
     out << "index  status    " << std::string("directory").append(width - 9, ' ') << "  strain  values\n";
+    // A renumbered point is shown as its run stands, where it lies until the sweep moves it.
+    std::map<std::size_t, fs::path> lies;
+    for (const RenumberedPoint& m : renumberedPoints(sweepDir, points)) lies[m.index] = m.from;
     for (const SweepPoint& p : points) {
-      const fs::path dir = sweepDir / p.directory;
+      const auto moved = lies.find(p.index);
+      const fs::path dir = moved != lies.end() ? moved->second : sweepDir / p.directory;
       const PointStatus status = pointStatus(dir);
       // shear-on: completed short of the scene's end strain (raised since); the run goes on.
       const bool short_ = planPoint(dir, p.scene, false).action == PointAction::ShearOn;
@@ -1279,7 +1349,10 @@ int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream
       std::snprintf(row, sizeof row, "%5zu  %-8s  ", p.index, short_ ? "shear-on" : toString(status));
       std::snprintf(strain, sizeof strain, "  %-6s  ", pointStrain(dir, status).c_str());
       out << row << std::string(p.directory).append(width - p.directory.size(), ' ') << strain
-          << labelsOf(spec, p.values) << "\n";
+          << labelsOf(spec, p.values)
+          << (moved != lies.end() ? "  (its run is in " + moved->second.filename().string() + ", moved when the sweep runs)"
+                                  : std::string())
+          << "\n";
     }
     return 0;
   }
@@ -1302,7 +1375,13 @@ int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream
   const GpuPool gpus = options.slurm ? GpuPool{} : gpuPoolFor(points, options.runsPerGpu);
   if (options.slurm) checkSlurmScriptsUnedited(sweepDir);  // before the points' files are written
   if (!fromDirectories) {
-    checkExistingPoints(sweepDir, points, options.force);
+    // New values renumber the points after them: their runs move to the new names rather than
+    // run again (checked before anything moves; then the scenes as usual).
+    const std::vector<RenumberedPoint> moves = renumberedPoints(sweepDir, points);
+    std::vector<SweepPoint> asTheyAre = points;  // checked where they are, before they move
+    for (const RenumberedPoint& m : moves) asTheyAre[m.index].directory = m.from.filename().string();
+    checkExistingPoints(sweepDir, asTheyAre, options.force);
+    renamePoints(moves, log);
     writeSweepFiles(sweepDir, spec, points);
   }
   if (options.slurm) {

@@ -128,6 +128,20 @@ int pointThreads(const Scene& scene);
 void checkExistingPoints(const std::filesystem::path& sweepDir,
                          const std::vector<SweepPoint>& points, bool force);
 
+// A point whose run lies in a directory of an earlier expansion of the sweep: new values in
+// [sweep.vary] renumber the points after them (000_phi=0.5_seed=2 becomes 001_...), and the
+// sweep moves their runs to the new names instead of running them again.
+struct RenumberedPoint {
+  std::size_t index;              // the point (SweepPoint::index)
+  std::filesystem::path from, to;  // its run's directory, and the point's
+};
+// For each point without a directory, the directory of the sweep that no point names and holds
+// its scene (or the same with a smaller end strain, which then shears on). Reads only.
+std::vector<RenumberedPoint> renumberedPoints(const std::filesystem::path& sweepDir,
+                                              const std::vector<SweepPoint>& points);
+// Moves them (InputError, nothing moved, if another process runs one), a line each to `log`.
+void renamePoints(const std::vector<RenumberedPoint>& moves, std::ostream& log);
+
 // Creates the point directories with their scene.toml and writes sweep.json (atomically).
 void writeSweepFiles(const std::filesystem::path& sweepDir, const SweepSpec& spec,
                      const std::vector<SweepPoint>& points);
