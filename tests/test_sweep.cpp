@@ -145,6 +145,8 @@ TEST_F(SweepTest, BadSweepsAreOneLineInputErrorsAndCreateNothing) {
        "sweep.slurm.sbatch: \"--array=0-99\": densus sweep writes --array itself"},
       {"sbatch_own_short", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\nsbatch_gpu = [\"-c 8\"]\n",
        "writes --cpus-per-task itself"},
+      {"sbatch_own_short_joined", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\nsbatch = [\"-a0-3\"]\n",
+       "\"-a0-3\": densus sweep writes --array itself"},
       {"sbatch_gres", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\nsbatch = [\"--gres=gpu:2\"]\n",
        "densus sweep --gres"},
       {"sbatch_not_option", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\nsbatch_cpu = [\"time=1\"]\n",
@@ -343,7 +345,16 @@ TEST_F(SweepTest, NewValuesRenumberThePointsAndTheirRunsMoveInsteadOfRunningAgai
     EXPECT_TRUE(fs::exists(s / "004_phi=0.45_seed=2"));
     EXPECT_FALSE(fs::exists(s / "002_phi=0.45_seed=1"));
   }
-  const Result back = runDensus("sweep " + two + at);
+  // A lower end strain as well: refused as for points that kept their numbers (point 0 is the
+  // first checked), and nothing moved.
+  const Result lower = runDensus("sweep " + sweep("\"particles.phi\" = [0.4, 0.45]\n\"particles.seed\" = [1, 2]\n",
+                                                  "[sweep.set]\n\"integrator.end_strain\" = 0.002\n").string() + at);
+  EXPECT_EQ(lower.code, 2) << lower.output;
+  EXPECT_NE(lower.output.find("integrator.end_strain = 0.002 of state point 0: below the 0.005 of "), std::string::npos)
+      << lower.output;
+  EXPECT_TRUE(fs::exists(s / "003_phi=0.45_seed=1"));
+  EXPECT_FALSE(fs::exists(s / "002_phi=0.45_seed=1"));
+  const Result back = runDensus("sweep " + seeds("[1, 2]").string() + at);
   ASSERT_EQ(back.code, 0) << back.output;
   EXPECT_NE(back.output.find("4 points: 0 done, 4 skipped"), std::string::npos) << back.output;
   EXPECT_EQ(readText(s / "003_phi=0.45_seed=2" / "summary.json"), summary);

@@ -256,8 +256,9 @@ void checkSbatchOption(const std::string& option, const std::string& path, const
   if (option.size() < 2 || option[0] != '-' || !printable || option.find('#') != std::string::npos)
     fail(path, shown + ": expected an sbatch option on one line, e.g. \"--time=2:00:00\", \"--partition=gpu\" "
                "or \"--account=NAME\"");
-  std::string name = option.substr(0, option.find_first_of("= "));
-  if (name.size() == 2 && name[1] != '-')
+  // A short option is its first two characters ("-c4", "-c 4"), a long one runs to '=' or a blank.
+  std::string name = option[1] == '-' ? option.substr(0, option.find_first_of("= ")) : option.substr(0, 2);
+  if (option[1] != '-')
     for (const auto& [letter, longName] : kOwnSbatchShortOptions)
       if (name[1] == letter) name = longName;
   for (const auto& [own, from] : kOwnSbatchOptions)
@@ -547,16 +548,21 @@ double completedAtStrain(const fs::path& dir) {
   }
 }
 
+// A scene as far as a point's run is concerned: its text with the end strain left out where a
+// resume can move it (a run of one stage), the whole text otherwise.
+std::string matchKey(Scene scene) {
+  if (movableEndStrain(scene) > 0) scene.integrator.end_strain = 1;
+  return sceneToToml(scene);
+}
+
 // The end strain of a point's written scene when it differs from `wanted` in that alone (a run of
 // one stage); none when anything else differs or the file does not parse.
 std::optional<double> endStrainIfOnlyItDiffers(const std::string& written, const Scene& wanted,
                                                const fs::path& file) {
   if (movableEndStrain(wanted) <= 0) return std::nullopt;
   try {
-    Scene old = parseScene(written, {}, file.string());
-    const double end = old.integrator.end_strain;
-    old.integrator.end_strain = wanted.integrator.end_strain;
-    if (sceneToToml(old) == sceneToToml(wanted)) return end;
+    const Scene old = parseScene(written, {}, file.string());
+    if (matchKey(old) == matchKey(wanted)) return old.integrator.end_strain;
   } catch (const InputError&) {
     // Not a scene densus wrote: it differs.
   }
@@ -570,14 +576,18 @@ std::string strainText(double strain) {
   return text;
 }
 
-}  // namespace
-
+// True when a finished point's run completed short of its scene's end strain (the sweep's
+// end_strain raised since); false when its summary.json cannot tell (no strain there).
 bool completedShortOfItsScene(const fs::path& dir, const Scene& scene) {
   const double end = movableEndStrain(scene);
   const double reached = completedAtStrain(dir);
   // The last step of a run lands on its end strain, up to rounding.
   return end > 0 && std::isfinite(reached) && end > reached * (1 + 1e-9);
 }
+
+}  // namespace
+
+bool resumes(const PointPlan& plan) { return plan.action == PointAction::Resume || plan.action == PointAction::ShearOn; }
 
 PointPlan planPoint(const fs::path& dir, const Scene& scene, bool force) {
   const PointStatus status = pointStatus(dir);
@@ -601,7 +611,7 @@ PointPlan planPoint(const fs::path& dir, const Scene& scene, bool force) {
 
 std::vector<std::string> pointCommandLine(const std::string& executable, const fs::path& dir, const Scene& scene,
                                           const PointPlan& plan) {
-  if (plan.action != PointAction::Resume && plan.action != PointAction::ShearOn) {
+  if (!resumes(plan)) {
     std::vector<std::string> argv = {executable, "run", (dir / kSceneFile).string(), "--out", dir.string()};
     if (plan.action == PointAction::Restart) argv.push_back("--force");
     return argv;
@@ -618,17 +628,6 @@ std::vector<std::string> pointCommandLine(const std::string& executable, const f
   return argv;
 }
 
-namespace {
-
-// A scene as renumberedPoints matches it: its text with the end strain left out where a resume can
-// move it (a run of one stage), the whole text otherwise.
-std::string matchKey(Scene scene) {
-  if (movableEndStrain(scene) > 0) scene.integrator.end_strain = 1;
-  return sceneToToml(scene);
-}
-
-}  // namespace
-
 std::vector<RenumberedPoint> renumberedPoints(const fs::path& sweepDir, const std::vector<SweepPoint>& points) {
   std::vector<RenumberedPoint> moves;
   std::error_code ec;
@@ -643,11 +642,11 @@ std::vector<RenumberedPoint> renumberedPoints(const fs::path& sweepDir, const st
         fs::is_regular_file(entry.path() / kSceneFile, ec))
       earlier.push_back(entry.path());
   std::sort(earlier.begin(), earlier.end());  // the order of a listing is the file system's
-  std::multimap<std::string, std::pair<fs::path, double>> byScene;  // key -> (directory, end strain)
+  std::multimap<std::string, fs::path> byScene;  // matchKey -> directory, the first in name order first
   for (const fs::path& dir : earlier) {
     try {
       const Scene scene = parseScene(readText(dir / kSceneFile), {}, (dir / kSceneFile).string());
-      byScene.emplace(matchKey(scene), std::make_pair(dir, scene.integrator.end_strain));
+      byScene.emplace(matchKey(scene), dir);
     } catch (const InputError&) {
       // Not a scene densus wrote: no point's run.
     }
@@ -656,14 +655,13 @@ std::vector<RenumberedPoint> renumberedPoints(const fs::path& sweepDir, const st
     if (byScene.empty()) break;
     const fs::path to = sweepDir / p.directory;
     if (fs::exists(to, ec)) continue;
-    // The same scene, or the same with a smaller end strain (it shears on once moved).
-    const auto [first, last] = byScene.equal_range(matchKey(p.scene));
-    for (auto it = first; it != last; ++it) {
-      if (it->second.second > p.scene.integrator.end_strain) continue;
-      moves.push_back({p.index, it->second.first, to});
-      byScene.erase(it);
-      break;
-    }
+    // The same scene but perhaps its end strain: a larger one shears on once moved, a smaller
+    // one is refused (checkExistingPoints), as for a point that kept its number.
+    const std::string key = matchKey(p.scene);
+    const auto found = byScene.lower_bound(key);  // the first of its equals (find may give any)
+    if (found == byScene.end() || found->first != key) continue;
+    moves.push_back({p.index, found->second, to});
+    byScene.erase(found);
   }
   return moves;
 }
@@ -1021,7 +1019,7 @@ std::string describeExit(int status) {
 // with a checkpoint, 5 jammed, 1 anything else). A cuda point computes on GPU `device`.
 int runPointInThread(const fs::path& dir, const Scene& scene, const PointPlan& plan,
                      const volatile std::sig_atomic_t* stop, int device) {
-  const bool resume = plan.action == PointAction::Resume || plan.action == PointAction::ShearOn;
+  const bool resume = resumes(plan);
   std::FILE* log = std::fopen((dir / kRunLog).c_str(), resume ? "a" : "w");  // resumed: keep the earlier part
   if (log == nullptr) return 1;
   int code = 1;
@@ -1082,7 +1080,6 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
     const SweepPoint* point;
     PointPlan plan;  // Run, Restart, Resume or ShearOn
     bool onGpu;      // backend cuda: takes a GPU slot, not a job
-    bool resume() const { return plan.action == PointAction::Resume || plan.action == PointAction::ShearOn; }
   };
   std::vector<Pending> queue;
   for (const SweepPoint& p : points) {
@@ -1212,11 +1209,11 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
           });
         } else {
           key = spawnChild(pointCommandLine(executable, dir, job.point->scene, job.plan),
-                           pointThreads(job.point->scene), (dir / kRunLog).string(), job.resume());
+                           pointThreads(job.point->scene), (dir / kRunLog).string(), resumes(job.plan));
         }
         running[key] = {job.point, Clock::now(), device.value_or(-1)};
         log << "densus sweep: [" << started << "/" << queue.size() << "] "
-            << (job.resume() ? "resuming " : job.plan.action == PointAction::Restart ? "restarting " : "running ")
+            << (resumes(job.plan) ? "resuming " : job.plan.action == PointAction::Restart ? "restarting " : "running ")
             << dir.string()
             << (device ? " (in this process, " + gpuLabel(*device, visibleDevices) + ")"
                        : asThread ? std::string(" (in this process)") : std::string())

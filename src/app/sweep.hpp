@@ -87,10 +87,6 @@ std::string pointStrain(const std::filesystem::path& dir, PointStatus status);
 // The end strain a resume can move a point's run to (integrator.end_strain), 0 where the scene
 // has [[stages]] or [oscillation], whose ends a resume does not move.
 double movableEndStrain(const Scene& scene);
-// True when a finished point's run completed short of its scene's end strain (the sweep's
-// end_strain raised since): the sweep shears it on from its last checkpoint. False when its
-// summary.json cannot tell (no strain there).
-bool completedShortOfItsScene(const std::filesystem::path& dir, const Scene& scene);
 
 // What the same `densus sweep` does with a point, decided from its directory alone
 // (docs/sweeps.md, "Resuming").
@@ -111,6 +107,8 @@ struct PointPlan {
 };
 // `force` reruns every point but one another process runs.
 PointPlan planPoint(const std::filesystem::path& dir, const Scene& scene, bool force);
+// Resume or ShearOn: the run goes on from its checkpoint (densus run --resume).
+bool resumes(const PointPlan& plan);
 // The command line of the child process that carries out `plan` (Run, Restart, Resume, ShearOn):
 // `densus run DIR/scene.toml --out DIR [--force]`, or `densus run --resume DIR` with the scene's
 // backend options and, where the plan has one, `--end-strain`.
@@ -136,7 +134,7 @@ struct RenumberedPoint {
   std::filesystem::path from, to;  // its run's directory, and the point's
 };
 // For each point without a directory, the directory of the sweep that no point names and holds
-// its scene (or the same with a smaller end strain, which then shears on). Reads only.
+// its scene, its end strain aside (checkExistingPoints then allows only a larger one). Reads only.
 std::vector<RenumberedPoint> renumberedPoints(const std::filesystem::path& sweepDir,
                                               const std::vector<SweepPoint>& points);
 // Moves them (InputError, nothing moved, if another process runs one), a line each to `log`.
