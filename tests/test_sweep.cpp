@@ -147,6 +147,12 @@ TEST_F(SweepTest, BadSweepsAreOneLineInputErrorsAndCreateNothing) {
        "writes --cpus-per-task itself"},
       {"sbatch_own_short_joined", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\nsbatch = [\"-a0-3\"]\n",
        "\"-a0-3\": densus sweep writes --array itself"},
+      {"sbatch_own_abbreviated", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\nsbatch = [\"--arr=0-3\"]\n",
+       "\"--arr=0-3\": sbatch reads --arr as the start of --array, which densus sweep writes itself"},
+      {"sbatch_own_abbreviated_blank", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\nsbatch_cpu = [\"--cpus 4\"]\n",
+       "sbatch reads --cpus as the start of --cpus-per-task"},
+      {"sbatch_bare_dashes", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\nsbatch = [\"--\"]\n",
+       "\"--\": expected an sbatch option on one line"},
       {"sbatch_gres", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\nsbatch = [\"--gres=gpu:2\"]\n",
        "densus sweep --gres"},
       {"sbatch_not_option", head + "[sweep.vary]\n\"particles.phi\" = [0.4]\n[sweep.slurm]\nsbatch_cpu = [\"time=1\"]\n",
@@ -455,12 +461,13 @@ TEST_F(SweepTest, SlurmScriptMapsArrayTasksToPointDirectories) {
   EXPECT_EQ(densus::pointStatus(lines[2]), densus::PointStatus::Fresh);
 }
 
-// [sweep.slurm]: sbatch options for both arrays, then those for one, as #SBATCH lines after
+// [sweep.slurm]: sbatch options for both arrays, then those for one (a longer name that starts
+// with one of densus's own, --gres-flags, is another option), as #SBATCH lines after
 // densus's own (where sbatch reads them: before the first command), in the order given; writing
 // the sweep again with other options refreshes the scripts, since densus wrote those lines too.
 TEST_F(SweepTest, SweepFileSbatchOptionsGoOnTheScriptsOwnLines) {
   const std::string slurm = "[sweep.slurm]\nsbatch = [\"--time=2:00:00\", \"-A proj\"]\n"
-                            "sbatch_cpu = [\"--partition=cpu\"]\nsbatch_gpu = [\"--partition=gpu\"]\n";
+                            "sbatch_cpu = [\"--partition=cpu\"]\nsbatch_gpu = [\"--partition=gpu\", \"--gres-flags=enforce-binding\"]\n";
   const fs::path out = dir_ / "out", sweepDir = out / "s";
   const fs::path mixed = sweep("\"backend.name\" = [\"cpu\", \"cuda\"]\n", slurm);
   ASSERT_EQ(runDensus("sweep " + mixed.string() + " --out " + out.string() + " --slurm").code, 0);
@@ -468,12 +475,12 @@ TEST_F(SweepTest, SweepFileSbatchOptionsGoOnTheScriptsOwnLines) {
   EXPECT_NE(cpu.find("/slurm-%A_%a.out\n# from the sweep file's [sweep.slurm]\n#SBATCH --time=2:00:00\n"
                      "#SBATCH -A proj\n#SBATCH --partition=cpu\nset -euo pipefail\n"), std::string::npos) << cpu;
   EXPECT_NE(gpu.find("/slurm-gpu-%A_%a.out\n# from the sweep file's [sweep.slurm]\n#SBATCH --time=2:00:00\n"
-                     "#SBATCH -A proj\n#SBATCH --partition=gpu\nset -euo pipefail\n"), std::string::npos) << gpu;
+                     "#SBATCH -A proj\n#SBATCH --partition=gpu\n#SBATCH --gres-flags=enforce-binding\nset -euo pipefail\n"), std::string::npos) << gpu;
   // sweep.json records them, each array's list resolved.
   std::ifstream in(sweepDir / "sweep.json");
   const auto json = nlohmann::json::parse(in);
   EXPECT_EQ(json["slurm"]["sbatch_cpu"], nlohmann::json({"--time=2:00:00", "-A proj", "--partition=cpu"}));
-  EXPECT_EQ(json["slurm"]["sbatch_gpu"], nlohmann::json({"--time=2:00:00", "-A proj", "--partition=gpu"}));
+  EXPECT_EQ(json["slurm"]["sbatch_gpu"], nlohmann::json({"--time=2:00:00", "-A proj", "--partition=gpu", "--gres-flags=enforce-binding"}));
   EXPECT_EQ(cpu.find("--partition=gpu"), std::string::npos);
   EXPECT_EQ(gpu.find("--partition=cpu"), std::string::npos);
   // sbatch reads #SBATCH lines only before the first command: none may follow it.

@@ -261,9 +261,19 @@ void checkSbatchOption(const std::string& option, const std::string& path, const
   if (option[1] != '-')
     for (const auto& [letter, longName] : kOwnSbatchShortOptions)
       if (name[1] == letter) name = longName;
-  for (const auto& [own, from] : kOwnSbatchOptions)
-    if (name == own)
-      fail(path, shown + ": densus sweep writes " + own + " itself (" + from + "); give other sbatch options here");
+  if (option[1] == '-' && name.size() < 3)
+    fail(path, shown + ": expected an sbatch option on one line, e.g. \"--time=2:00:00\", \"--partition=gpu\" "
+               "or \"--account=NAME\"");
+  // sbatch takes any unambiguous start of a long option for the whole ("--arr=0-3" is --array),
+  // so a start of one of densus's own is refused too.
+  for (const auto& [own, from] : kOwnSbatchOptions) {
+    const std::string ownName(own);
+    if (name == ownName)
+      fail(path, shown + ": densus sweep writes " + ownName + " itself (" + from + "); give other sbatch options here");
+    if (option[1] == '-' && ownName.compare(0, name.size(), name) == 0)
+      fail(path, shown + ": sbatch reads " + name + " as the start of " + ownName + ", which densus sweep writes itself (" +
+                     from + "); give other sbatch options here, each name written out");
+  }
 }
 
 void readSbatchOptions(const toml::node& slurm, const std::string& path, SweepSpec& spec) {
