@@ -67,28 +67,85 @@ INSTANTIATE_TEST_SUITE_P(Backends, DimerRigid, ::testing::ValuesIn(densus::testi
 INSTANTIATE_TEST_SUITE_P(Backends, DimerOperator, ::testing::ValuesIn(densus::testing::builtBackends()),
                          densus::testing::backendParamName);
 
+namespace {
+
+// Every pair's reduced gap above -maxOverlap and every bond at its rest separation.
+void expectRelaxed(const SimulationState& s, double maxOverlap) {
+  const auto pairs = cpu::bruteForcePairList(s.position, s.radius, s.partner, s.box, 0.0, 0.0);
+  for (std::size_t k = 0; k < pairs.size(); ++k) {
+    const Vec3 d = s.box.minimumImage(s.position[pairs.j[k]] - s.position[pairs.i[k]]);
+    const double sum = s.radius[pairs.i[k]] + s.radius[pairs.j[k]];
+    EXPECT_GT(2 * (norm(d) - sum) / sum, -maxOverlap) << pairs.i[k] << " " << pairs.j[k];
+  }
+  for (const DimerBond& b : s.bonds)
+    EXPECT_NEAR(norm(s.box.minimumImage(s.position[b.j] - s.position[b.i])), b.rest, maxOverlap);
+}
+
+}  // namespace
+
 // The initial state and the brute-force overlap check touch no backend.
 TEST(DimerInitialState, NoOverlapsBondsAtRestAndTheUnionVolumeFraction) {
   for (double alpha : {1.05, 1.5, 2.0}) {
     SimulationState s = randomDimers(150, 0.5, alpha, 1.4, 9);
     ASSERT_EQ(s.size(), 300u);
     relaxOverlaps(s, 1e-3, 200000);
-    const auto pairs = cpu::bruteForcePairList(s.position, s.radius, s.partner, s.box, 0.0, 0.0);
-    for (std::size_t k = 0; k < pairs.size(); ++k) {
-      const Vec3 d = s.box.minimumImage(s.position[pairs.j[k]] - s.position[pairs.i[k]]);
-      const double sum = s.radius[pairs.i[k]] + s.radius[pairs.j[k]];
-      EXPECT_GT(2 * (norm(d) - sum) / sum, -1e-3) << "alpha " << alpha;
-    }
+    SCOPED_TRACE("alpha " + std::to_string(alpha));
+    expectRelaxed(s, 1e-3);
     double volume = 0;
     for (const DimerBond& b : s.bonds) {
       const Vec3 r = s.box.minimumImage(s.position[b.j] - s.position[b.i]);
-      EXPECT_NEAR(norm(r), b.rest, 1e-3) << "alpha " << alpha;
       // The stretch starts as the length mismatch along the bond (§7.1).
       EXPECT_NEAR(norm(b.xiT), std::fabs(norm(r) - b.rest), 1e-12);
       volume += dimer::unionVolume(s.radius[b.i], b.rest);
     }
     EXPECT_NEAR(volume / std::pow(s.box.L, 3), 0.5, 1e-12) << "alpha " << alpha;
   }
+}
+
+namespace {
+
+// Two alpha = 2 dimers crossed in an X in the plane z = 10: each sphere of one is pushed by both
+// of the other's along its own axis, its bond pulls back, and no force leaves the plane.
+SimulationState crossedDimers() {
+  SimulationState s;
+  s.box.L = 20;
+  s.position = {{9, 10, 10}, {11, 10, 10}, {10, 9, 10}, {10, 11, 10}};
+  s.radius.assign(4, 1.0);
+  s.partner = {1, 0, 3, 2};
+  s.velocity.assign(4, Vec6{});
+  const double rest = dimer::restSeparation(1.0, 2.0);
+  s.bonds = {{0, 1, rest, {}, {}}, {2, 3, rest, {}, {}}};
+  return s;
+}
+
+}  // namespace
+
+// Steepest descent alone stalls on crossed dimers (the relaxation's iterations before it acts
+// end with the overlap); the bodies still overlapping are then placed again and it ends.
+TEST(DimerInitialState, CrossedDimersStallTheDescentAndArePlacedAgain) {
+  SimulationState stalled = crossedDimers();
+  try {
+    relaxOverlaps(stalled, 1e-3, 900, 5);
+    ADD_FAILURE() << "crossed dimers relaxed without being placed again";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("overlaps remain after relaxation"), std::string::npos) << e.what();
+  }
+  SimulationState s = crossedDimers();
+  const RelaxationReport report = relaxOverlaps(s, 1e-3, 200000, 5);
+  EXPECT_GT(report.placedAgain, 0);
+  EXPECT_GT(report.minGap, -1e-3);
+  expectRelaxed(s, 1e-3);
+}
+
+// The generated case that stalled: 2000 alpha = 2 dimers at phi = 0.5, seed 1 (half the seeds of
+// 5000 such dimers stalled too), relaxes; a relaxation that does not stall is not touched.
+TEST(DimerInitialState, GeneratedDimersThatStalledRelaxAndOthersAreUntouched) {
+  SimulationState s = randomDimers(2000, 0.5, 2.0, 1.4, 1);
+  const RelaxationReport stalledOnce = relaxOverlaps(s, 1e-3, 200000, 1);
+  EXPECT_GT(stalledOnce.placedAgain, 0);
+  expectRelaxed(s, 1e-3);
+  SimulationState plain = randomDimers(150, 0.5, 2.0, 1.4, 9);
+  EXPECT_EQ(relaxOverlaps(plain, 1e-3, 200000, 9).placedAgain, 0);
 }
 
 // An isolated dimer with Stokes drag only tumbles on a Jeffery orbit. For two point-drag spheres

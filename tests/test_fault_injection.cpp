@@ -526,8 +526,14 @@ TEST_F(FaultInjection, NonRegularHugeAndRandomInputsGetClearMessages) {
 // Memory that runs out. The run under an address-space limit (`ulimit -v`), from a fork so that
 // the limit is the child's: its exit code and what it printed.
 static std::pair<int, std::string> runUnderAddressSpaceLimit(rlim_t bytes, const std::string& scene,
-                                                             const char* count, const fs::path& out,
-                                                             const fs::path& logFile) {
+                                                             const std::vector<std::string>& sets,
+                                                             const fs::path& out, const fs::path& logFile) {
+  std::vector<std::string> args{DENSUS_BINARY, "run", scene};
+  for (const std::string& set : sets) args.insert(args.end(), {"--set", set});
+  args.insert(args.end(), {"--out", out.string()});
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
   const pid_t pid = ::fork();
   if (pid == 0) {
     const rlimit limit{bytes, bytes};
@@ -535,8 +541,7 @@ static std::pair<int, std::string> runUnderAddressSpaceLimit(rlim_t bytes, const
     ::setenv("OMP_NUM_THREADS", "1", 1);
     std::FILE* f = std::freopen(logFile.c_str(), "w", stdout);
     if (f) ::dup2(::fileno(stdout), 2);
-    ::execl(DENSUS_BINARY, DENSUS_BINARY, "run", scene.c_str(), "--set", count, "--out", out.c_str(),
-            static_cast<char*>(nullptr));
+    ::execv(DENSUS_BINARY, argv.data());
     ::_exit(127);
   }
   int status = 0;
@@ -548,13 +553,23 @@ static std::pair<int, std::string> runUnderAddressSpaceLimit(rlim_t bytes, const
 // placing particles, then met the kernel's out-of-memory killer or a bad_alloc).
 TEST_F(FaultInjection, ParticlesThatCannotFitAreRefusedBeforeTheRunStarts) {
   const fs::path out = dir_ / "out";
-  const auto [code, output] = runUnderAddressSpaceLimit(1u << 30, smallScene(), "particles.count=20000000", out, log());
+  const auto [code, output] = runUnderAddressSpaceLimit(1u << 30, smallScene(), {"particles.count=20000000"}, out, log());
   EXPECT_EQ(code, 2) << output;
   EXPECT_NE(output.find("particles.count = 20000000: 2e+07 particles need at least 40 GB on the CPU backend"),
             std::string::npos) << output;
   EXPECT_NE(output.find("this process may use 1.07 GB (the address-space limit, ulimit -v)"), std::string::npos)
       << output;
   EXPECT_FALSE(fs::exists(out));
+#ifdef DENSUS_HAVE_CUDA
+  // A GPU run is placed and relaxed on the host first: its host share is checked, before the card
+  // is asked for (so also where no card is).
+  const auto [cudaCode, cudaOutput] = runUnderAddressSpaceLimit(
+      1u << 30, smallScene(), {"particles.count=20000000", "backend.name=cuda"}, out, log());
+  EXPECT_EQ(cudaCode, 2) << cudaOutput;
+  EXPECT_NE(cudaOutput.find("2e+07 particles need at least 4 GB of host memory with the cuda backend"),
+            std::string::npos) << cudaOutput;
+  EXPECT_FALSE(fs::exists(out));
+#endif
 }
 
 // One that passes the check but still cannot get its memory: one line saying how many particles
@@ -562,7 +577,7 @@ TEST_F(FaultInjection, ParticlesThatCannotFitAreRefusedBeforeTheRunStarts) {
 TEST_F(FaultInjection, OutOfMemorySaysHowMuchTheParticlesNeed) {
   const fs::path out = dir_ / "out";
   // 5e4 spheres: at least 0.1 GB by the check, about 0.2 GB in fact; the limit is 150 MB.
-  const auto [code, output] = runUnderAddressSpaceLimit(150u << 20, smallScene(), "particles.count=50000", out, log());
+  const auto [code, output] = runUnderAddressSpaceLimit(150u << 20, smallScene(), {"particles.count=50000"}, out, log());
   EXPECT_EQ(code, 1) << output;
   EXPECT_NE(output.find("out of memory: 5e+04 particles need about 0.2 GB"), std::string::npos) << output;
   EXPECT_EQ(output.find("bad_alloc"), std::string::npos) << output;

@@ -1,6 +1,6 @@
 // The memory check a run makes before it builds its state: a count that cannot fit in what the
-// process may use is refused with the numbers, one that fits is not, and only the CPU backend is
-// judged (the CUDA backend keeps its pair data on the card).
+// process may use is refused with the numbers, one that fits is not; the CPU backend is judged by
+// all it needs, the CUDA backend by the host's share (its pair data are on the card).
 #include <gtest/gtest.h>
 
 #include <unistd.h>
@@ -28,7 +28,19 @@ TEST(MemoryBudget, ACountBeyondTheLimitIsRefusedWithTheNumbersAndOneWithinIsNot)
                  "and this process may use 1 GB (the test's limit); use fewer particles, or a machine or job "
                  "with more memory");
   }
+  // Another backend: the host's share only, 0.2 kB per particle.
   EXPECT_NO_THROW(checkParticlesFitInMemory(2e6, "cuda", limit, "particles.count = 2000000"));
+  EXPECT_NO_THROW(checkParticlesFitInMemory(5e6, "cuda", limit, "particles.count = 5000000"));
+  try {
+    checkParticlesFitInMemory(2e7, "cuda", limit, "particles.count = 20000000");
+    ADD_FAILURE() << "no error";
+  } catch (const densus::InputError& e) {
+    EXPECT_STREQ(e.what(),
+                 "particles.count = 20000000: 2e+07 particles need at least 4 GB of host memory with the cuda "
+                 "backend (placed and relaxed on the host before the card holds them, 0.2 kB each), and this "
+                 "process may use 1 GB (the test's limit); use fewer particles, or a machine or job with more "
+                 "memory");
+  }
   EXPECT_NO_THROW(checkParticlesFitInMemory(2e6, "cpu", MemoryLimit{}, "no limit known"));
 }
 

@@ -96,13 +96,64 @@ void bondPartners(SimulationState& state, double alpha) {
   resetBondStretches(state);
 }
 
-RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int maxIterations) {
+namespace {
+
+// Steepest descent on the overlap energy can stall with overlaps left: two dimers that cross
+// (one's bond through the other's waist) are pushed apart along their own axes, which their
+// bonds resist, and nothing pushes them out of the plane they share. After this many iterations
+// without the worst gap improving by kStallProgress, each body (a sphere, or a dimer's two
+// spheres) still overlapping is placed again at random, and the descent goes on. Relaxations that
+// converge (a few hundred iterations for 10^5 particles) never stall this long, so they are
+// unchanged step for step.
+constexpr int kStallIterations = 1000;
+constexpr double kStallProgress = 1e-4;
+
+// Places every body in a pair with a reduced gap below -maxOverlap at a new uniform centre (a
+// dimer with a new uniform axis, at its rest separation); returns the number of bodies placed.
+int placeOverlappingBodiesAgain(SimulationState& state, const PairList& pairs, double maxOverlap,
+                                std::mt19937_64& rng) {
+  const std::size_t n = state.size();
+  std::vector<char> overlapping(n, 0);
+  for (std::size_t k = 0; k < pairs.size(); ++k) {
+    const auto i = pairs.i[k], j = pairs.j[k];
+    const double r = norm(state.box.minimumImage(state.position[j] - state.position[i]));
+    const double contact = state.radius[i] + state.radius[j];
+    if (2 * (r - contact) / contact <= -maxOverlap) overlapping[i] = overlapping[j] = 1;
+  }
+  std::uniform_real_distribution<double> uniform(0.0, state.box.L), cosine(-1.0, 1.0),
+      azimuth(0.0, 2 * units::pi);
+  const auto centre = [&] { return Vec3{uniform(rng), uniform(rng), uniform(rng)}; };
+  int placed = 0;
+  for (const DimerBond& b : state.bonds) {
+    if (!overlapping[b.i] && !overlapping[b.j]) continue;
+    const Vec3 c = centre();
+    const double z = cosine(rng), t = azimuth(rng), sz = std::sqrt(1 - z * z);
+    state.position[b.i] = state.box.wrap(c);
+    state.position[b.j] = state.box.wrap(c + b.rest * Vec3{sz * std::cos(t), sz * std::sin(t), z});
+    overlapping[b.i] = overlapping[b.j] = 0;
+    ++placed;
+  }
+  for (std::size_t p = 0; p < n; ++p)
+    if (overlapping[p] && state.partner[p] < 0) {
+      state.position[p] = state.box.wrap(centre());
+      ++placed;
+    }
+  return placed;
+}
+
+}  // namespace
+
+RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int maxIterations,
+                               std::uint64_t seed) {
   const std::size_t n = state.size();
   const double skin = 0.5, maxMove = 0.05;
   RelaxationReport report;
   std::vector<Vec3> force(n), sinceBuild(n);
   PairList pairs;
   bool rebuild = true;
+  std::mt19937_64 rng(seed ^ 0x9e3779b97f4a7c15ull);  // not the placement's own stream
+  double bestGap = -1e300;
+  int lastProgress = 0;
   for (report.iterations = 0; report.iterations <= maxIterations; ++report.iterations) {
     if (rebuild) {
       pairs = buildPairList(state.position, state.radius, state.partner, state.box, 0.0, skin);
@@ -139,6 +190,16 @@ RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int ma
       resetBondStretches(state);
       return report;
     }
+    if (minGap > bestGap + kStallProgress) {
+      bestGap = minGap;
+      lastProgress = report.iterations;
+    } else if (report.iterations - lastProgress >= kStallIterations) {
+      report.placedAgain += placeOverlappingBodiesAgain(state, pairs, maxOverlap, rng);
+      bestGap = -1e300;
+      lastProgress = report.iterations;
+      rebuild = true;
+      continue;
+    }
     double worst = 0;
     for (std::size_t p = 0; p < n; ++p) {
       Vec3 f = force[p];
@@ -152,8 +213,9 @@ RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int ma
   }
   std::ostringstream msg;
   msg << "relaxation.max_iterations = " << maxIterations
-      << ": overlaps remain after relaxation (min gap " << report.minGap
-      << "); lower particles.phi or raise relaxation.max_iterations";
+      << ": overlaps remain after relaxation (min gap " << report.minGap;
+  if (report.placedAgain > 0) msg << "; " << report.placedAgain << " stalled bodies placed again";
+  msg << "); lower particles.phi or raise relaxation.max_iterations";
   throw InputError(msg.str());
 }
 
@@ -278,7 +340,7 @@ SimulationState initialState(const Scene& scene, RelaxationReport* report) {
     s.velocity.assign(s.size(), Vec6{});
     checkDimerPartners(s, c, scene.particles.configuration, scene.particles.aspect_ratio);
     bondPartners(s, scene.particles.aspect_ratio);
-    if (report) *report = RelaxationReport{0, 0};
+    if (report) *report = RelaxationReport{};
     return s;
   }
   if (scene.particles.shape == "dimer")
@@ -288,7 +350,7 @@ SimulationState initialState(const Scene& scene, RelaxationReport* report) {
     s = randomSpheres(scene.particles.count, scene.particles.phi, scene.particles.large_radius,
                       scene.particles.seed);
   const RelaxationReport r =
-      relaxOverlaps(s, scene.relaxation.max_overlap, scene.relaxation.max_iterations);
+      relaxOverlaps(s, scene.relaxation.max_overlap, scene.relaxation.max_iterations, scene.particles.seed);
   if (report) *report = r;
   return s;
 }

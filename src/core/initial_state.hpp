@@ -32,13 +32,17 @@ void bondPartners(SimulationState& state, double alpha);
 
 struct RelaxationReport {
   int iterations = 0;
-  double minGap = 0;   // reduced gap after relaxation
+  double minGap = 0;    // reduced gap after relaxation
+  int placedAgain = 0;  // bodies placed again at random after the descent stalled
 };
 
 // Removes overlaps by steepest descent on the harmonic overlap energy (no hydrodynamics,
 // no shear) until min h > -maxOverlap; dimer partners are held at their rest separation by a
-// harmonic bond term. Throws InputError if it cannot (phi too high).
-RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int maxIterations);
+// harmonic bond term. Where the descent stalls with overlaps left (crossed dimers), the bodies
+// still overlapping are placed again at random (from `seed`) and the descent goes on. Throws
+// InputError if it cannot end (phi too high).
+RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int maxIterations,
+                               std::uint64_t seed = 0);
 
 // The smallest box side the pair searches accept (every backend's cell list, the relaxation's and
 // the dimer statistics'): twice the largest reach 2 a_max (1 + h/2) + skin, with h the interaction

@@ -53,14 +53,20 @@ MemoryLimit processMemoryLimit() {
 
 void checkParticlesFitInMemory(double particles, const std::string& backend, const MemoryLimit& limit,
                                const std::string& what) {
-  if (backend != "cpu" || limit.bytes <= 0) return;
-  const double least = particles * kLeastBytesPerParticleCpu;
+  if (limit.bytes <= 0) return;
+  const bool cpu = backend == "cpu";
+  const double perParticle = cpu ? kLeastBytesPerParticleCpu : kLeastHostBytesPerParticle;
+  const double least = particles * perParticle;
   if (least <= limit.bytes) return;
-  char count[32];
+  char count[32], each[32];
   std::snprintf(count, sizeof count, "%.4g", particles);
-  throw InputError(what + ": " + count + " particles need at least " + gigabytes(least) + " on the CPU backend (" +
-                   std::to_string(static_cast<int>(kLeastBytesPerParticleCpu / 1e3)) +
-                   " kB each), and this process may use " + gigabytes(limit.bytes) + " (" + limit.source +
+  std::snprintf(each, sizeof each, "%g kB each", perParticle / 1e3);
+  const std::string where = cpu ? " on the CPU backend (" + std::string(each) + ")"
+                                : " of host memory with the " + backend +
+                                      " backend (placed and relaxed on the host before the card holds them, " +
+                                      each + ")";
+  throw InputError(what + ": " + count + " particles need at least " + gigabytes(least) + where +
+                   ", and this process may use " + gigabytes(limit.bytes) + " (" + limit.source +
                    "); use fewer particles, or a machine or job with more memory");
 }
 

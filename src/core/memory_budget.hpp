@@ -13,6 +13,10 @@ namespace densus {
 // spheres, 2 threads) is 3.7 kB per particle at 2·10^4 and 2.7 kB at 10^5 (fixed costs weigh
 // less as N grows); rounded down, so that the check refuses only runs that cannot fit.
 constexpr double kLeastBytesPerParticleCpu = 2e3;
+// The least any backend needs on the host: the initial state is placed and relaxed there for
+// every backend (bench/bench_host_memory: 209 bytes per particle for 10^5 spheres at φ = 0.5,
+// 226 for 5·10^4 α = 2 dimers); a GPU backend's pair data are on the card, not counted here.
+constexpr double kLeastHostBytesPerParticle = 200;
 
 // The spheres a scene's particles.count stands for: two per dimer.
 double spheresOfScene(const Scene& scene);
@@ -28,8 +32,8 @@ struct MemoryLimit {
 MemoryLimit processMemoryLimit();
 
 // Throws InputError, its message starting with `what` (the field or file the count comes from),
-// when `particles` particles need more than `limit` on the CPU backend (other backends keep their
-// pair data in device memory and are not checked here).
+// when `particles` particles need more than `limit`: on the CPU backend everything, on another
+// backend the host's share (the card's memory is the backend's to report when it runs out).
 void checkParticlesFitInMemory(double particles, const std::string& backend, const MemoryLimit& limit,
                                const std::string& what);
 
