@@ -15,7 +15,7 @@ namespace densus {
 constexpr double kLeastBytesPerParticleCpu = 2e3;
 // The least any backend needs on the host: the initial state is placed and relaxed there for
 // every backend (bench/bench_host_memory: 209 bytes per particle for 10^5 spheres at φ = 0.5,
-// 226 for 5·10^4 α = 2 dimers); a GPU backend's pair data are on the card, not counted here.
+// 226 at φ = 0.6, 251 for 5·10^4 α = 2 dimers); a GPU backend's pair data are on the card, not counted here.
 constexpr double kLeastHostBytesPerParticle = 200;
 
 // The spheres a scene's particles.count stands for: two per dimer.
