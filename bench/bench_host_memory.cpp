@@ -44,7 +44,7 @@ int main(int argc, char** argv) {
   const SimulationState state = initialState(scene, &report);
   const double after = peakResidentBytes();
   const double particles = static_cast<double>(state.size());
-  std::printf("particles %.0f  relaxation iterations %d (bodies placed again %d)  peak resident before %.1f MB, after %.1f MB  "
+  std::printf("particles %.0f  relaxation iterations %d (dimers placed again %d)  peak resident before %.1f MB, after %.1f MB  "
               "(%.0f bytes per particle)\n",
               particles, report.iterations, report.placedAgain, before / 1e6, after / 1e6, (after - before) / particles);
   return 0;

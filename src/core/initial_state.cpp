@@ -101,16 +101,16 @@ namespace {
 // Steepest descent on the overlap energy can stall with overlaps left: two dimers that cross
 // (one's bond through the other's waist) are pushed apart along their own axes, which their
 // bonds resist, and nothing pushes them out of the plane they share. After this many iterations
-// without the worst gap improving by kStallProgress, each body (a sphere, or a dimer's two
-// spheres) still overlapping is placed again at random, and the descent goes on. Relaxations that
-// converge (a few hundred iterations for 10^5 particles) never stall this long, so they are
-// unchanged step for step.
+// without the worst gap improving by kStallProgress, each dimer still overlapping is placed again
+// at random, and the descent goes on. Relaxations that converge (a few hundred iterations for 10^5
+// particles) never stall this long, so they are unchanged step for step; spheres alone cannot
+// cross, and a stall of theirs (phi beyond jamming) is left to end as it did.
 constexpr int kStallIterations = 1000;
 constexpr double kStallProgress = 1e-4;
 
-// Places every body in a pair with a reduced gap below -maxOverlap at a new uniform centre (a
-// dimer with a new uniform axis, at its rest separation); returns the number of bodies placed.
-int placeOverlappingBodiesAgain(SimulationState& state, const PairList& pairs, double maxOverlap,
+// Places every dimer with a sphere in a pair of reduced gap below -maxOverlap at a new uniform
+// centre with a new uniform axis, at its rest separation; returns the number of dimers placed.
+int placeOverlappingDimersAgain(SimulationState& state, const PairList& pairs, double maxOverlap,
                                 std::mt19937_64& rng) {
   const std::size_t n = state.size();
   std::vector<char> overlapping(n, 0);
@@ -122,22 +122,15 @@ int placeOverlappingBodiesAgain(SimulationState& state, const PairList& pairs, d
   }
   std::uniform_real_distribution<double> uniform(0.0, state.box.L), cosine(-1.0, 1.0),
       azimuth(0.0, 2 * units::pi);
-  const auto centre = [&] { return Vec3{uniform(rng), uniform(rng), uniform(rng)}; };
   int placed = 0;
   for (const DimerBond& b : state.bonds) {
     if (!overlapping[b.i] && !overlapping[b.j]) continue;
-    const Vec3 c = centre();
+    const Vec3 c{uniform(rng), uniform(rng), uniform(rng)};
     const double z = cosine(rng), t = azimuth(rng), sz = std::sqrt(1 - z * z);
     state.position[b.i] = state.box.wrap(c);
     state.position[b.j] = state.box.wrap(c + b.rest * Vec3{sz * std::cos(t), sz * std::sin(t), z});
-    overlapping[b.i] = overlapping[b.j] = 0;
     ++placed;
   }
-  for (std::size_t p = 0; p < n; ++p)
-    if (overlapping[p] && state.partner[p] < 0) {
-      state.position[p] = state.box.wrap(centre());
-      ++placed;
-    }
   return placed;
 }
 
@@ -193,8 +186,8 @@ RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int ma
     if (minGap > bestGap + kStallProgress) {
       bestGap = minGap;
       lastProgress = report.iterations;
-    } else if (report.iterations - lastProgress >= kStallIterations) {
-      report.placedAgain += placeOverlappingBodiesAgain(state, pairs, maxOverlap, rng);
+    } else if (!state.bonds.empty() && report.iterations - lastProgress >= kStallIterations) {
+      report.placedAgain += placeOverlappingDimersAgain(state, pairs, maxOverlap, rng);
       bestGap = -1e300;
       lastProgress = report.iterations;
       rebuild = true;
@@ -214,7 +207,7 @@ RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int ma
   std::ostringstream msg;
   msg << "relaxation.max_iterations = " << maxIterations
       << ": overlaps remain after relaxation (min gap " << report.minGap;
-  if (report.placedAgain > 0) msg << "; " << report.placedAgain << " stalled bodies placed again";
+  if (report.placedAgain > 0) msg << "; dimers placed again after stalls: " << report.placedAgain;
   msg << "); lower particles.phi or raise relaxation.max_iterations";
   throw InputError(msg.str());
 }

@@ -33,12 +33,12 @@ void bondPartners(SimulationState& state, double alpha);
 struct RelaxationReport {
   int iterations = 0;
   double minGap = 0;    // reduced gap after relaxation
-  int placedAgain = 0;  // bodies placed again at random after the descent stalled
+  int placedAgain = 0;  // dimers placed again at random after the descent stalled
 };
 
 // Removes overlaps by steepest descent on the harmonic overlap energy (no hydrodynamics,
 // no shear) until min h > -maxOverlap; dimer partners are held at their rest separation by a
-// harmonic bond term. Where the descent stalls with overlaps left (crossed dimers), the bodies
+// harmonic bond term. Where the descent stalls with overlaps left (crossed dimers), the dimers
 // still overlapping are placed again at random (from `seed`) and the descent goes on. Throws
 // InputError if it cannot end (phi too high).
 RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int maxIterations,
