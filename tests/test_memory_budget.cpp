@@ -15,32 +15,32 @@ namespace {
 using densus::checkParticlesFitInMemory;
 using densus::MemoryLimit;
 
+// The check's message, or "no error".
+std::string refusal(double particles, const std::string& backend, const MemoryLimit& limit, const std::string& what) {
+  try {
+    checkParticlesFitInMemory(particles, backend, limit, what);
+  } catch (const densus::InputError& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
 TEST(MemoryBudget, ACountBeyondTheLimitIsRefusedWithTheNumbersAndOneWithinIsNot) {
   const MemoryLimit limit{1e9, "the test's limit"};
   // 2 kB per particle: 5e5 particles are exactly 1 GB, one more is too many.
   EXPECT_NO_THROW(checkParticlesFitInMemory(5e5, "cpu", limit, "particles.count = 500000"));
-  try {
-    checkParticlesFitInMemory(2e6, "cpu", limit, "particles.count = 2000000");
-    ADD_FAILURE() << "no error";
-  } catch (const densus::InputError& e) {
-    EXPECT_STREQ(e.what(),
-                 "particles.count = 2000000: 2e+06 particles need at least 4 GB on the CPU backend (2 kB each), "
-                 "and this process may use 1 GB (the test's limit); use fewer particles, or a machine or job "
-                 "with more memory");
-  }
+  EXPECT_EQ(refusal(2e6, "cpu", limit, "particles.count = 2000000"),
+            "particles.count = 2000000: 2e+06 particles need at least 4 GB on the CPU backend (2 kB each), "
+            "and this process may use 1 GB (the test's limit); use fewer particles, or a machine or job "
+            "with more memory");
   // Another backend: the host's share only, 0.2 kB per particle.
   EXPECT_NO_THROW(checkParticlesFitInMemory(2e6, "cuda", limit, "particles.count = 2000000"));
   EXPECT_NO_THROW(checkParticlesFitInMemory(5e6, "cuda", limit, "particles.count = 5000000"));
-  try {
-    checkParticlesFitInMemory(2e7, "cuda", limit, "particles.count = 20000000");
-    ADD_FAILURE() << "no error";
-  } catch (const densus::InputError& e) {
-    EXPECT_STREQ(e.what(),
-                 "particles.count = 20000000: 2e+07 particles need at least 4 GB of host memory with the cuda "
-                 "backend (placed and relaxed on the host before the card holds them, 0.2 kB each), and this "
-                 "process may use 1 GB (the test's limit); use fewer particles, or a machine or job with more "
-                 "memory");
-  }
+  EXPECT_EQ(refusal(2e7, "cuda", limit, "particles.count = 20000000"),
+            "particles.count = 20000000: 2e+07 particles need at least 4 GB of host memory with the cuda "
+            "backend (placed and relaxed on the host before the card holds them, 0.2 kB each), and this "
+            "process may use 1 GB (the test's limit); use fewer particles, or a machine or job with more "
+            "memory");
   EXPECT_NO_THROW(checkParticlesFitInMemory(2e6, "cpu", MemoryLimit{}, "no limit known"));
 }
 
