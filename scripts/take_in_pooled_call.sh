@@ -48,4 +48,6 @@ for f in "$work"/*.tar.xz; do
   fi
 done
 [ "$paper" = 0 ] || OMP_NUM_THREADS=1 scripts/paper_size_report.sh --pack
+# The next call carries the grown archives: is there room? (not an error here: a lever is needed)
+[ ! -e .device_pool.tar.xz ] || scripts/carry_size.sh .device_pool.tar.xz || true
 echo "# now: the hand-written text of bench/ACCURACY.md and docs/paper.md, then commit"

@@ -61,6 +61,9 @@ set_tests_properties(slurm_local_cluster_gpu PROPERTIES LABELS slurm SKIP_RETURN
 # unpacked; archives split for the return join back whole.
 add_test(NAME device_scripts_carried_state
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/device_scripts/carried_state_test.sh)
+# What a device call would carry, counted before it is made (scripts/carry_size.sh).
+add_test(NAME device_scripts_carry_size
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/device_scripts/carry_size_test.sh)
 # A point continued outside its sweep folded back in, and what that refuses.
 add_test(NAME fold_in_continued_point
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/device_scripts/fold_in_continued_point_test.sh)
