@@ -138,7 +138,8 @@ TEST(DimerInitialState, CrossedDimersStallTheDescentAndArePlacedAgain) {
 }
 
 // The generated case that stalled: 2000 alpha = 2 dimers at phi = 0.5, seed 1 (half the seeds of
-// 5000 such dimers stalled too), relaxes; a relaxation that does not stall is not touched.
+// 5000 such dimers stalled too), relaxes; relaxations that do not stall on crossed dimers are not
+// touched.
 TEST(DimerInitialState, GeneratedDimersThatStalledRelaxAndOthersAreUntouched) {
   SimulationState s = randomDimers(2000, 0.5, 2.0, 1.4, 1);
   const RelaxationReport stalledOnce = relaxOverlaps(s, 1e-3, 200000, 1);
@@ -146,6 +147,13 @@ TEST(DimerInitialState, GeneratedDimersThatStalledRelaxAndOthersAreUntouched) {
   expectRelaxed(s, 1e-3);
   SimulationState plain = randomDimers(150, 0.5, 2.0, 1.4, 9);
   EXPECT_EQ(relaxOverlaps(plain, 1e-3, 200000, 9).placedAgain, 0);
+  // A dense packing creeps to its end through long stalls at shallow gaps (about 37 600
+  // iterations here): placing dimers again there only scattered new overlaps into it.
+  SimulationState dense = randomDimers(500, 0.69, 1.5, 1.4, 1);
+  const RelaxationReport crept = relaxOverlaps(dense, 1e-3, 200000, 1);
+  EXPECT_EQ(crept.placedAgain, 0);
+  EXPECT_GT(crept.iterations, 10000);
+  expectRelaxed(dense, 1e-3);
 }
 
 // An isolated dimer with Stokes drag only tumbles on a Jeffery orbit. For two point-drag spheres

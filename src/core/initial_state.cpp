@@ -101,16 +101,19 @@ namespace {
 // Steepest descent on the overlap energy can stall with overlaps left: two dimers that cross
 // (one's bond through the other's waist) are pushed apart along their own axes, which their
 // bonds resist, and nothing pushes them out of the plane they share. After this many iterations
-// without the worst gap improving by kStallProgress, each dimer still overlapping is placed again
-// at random, and the descent goes on. Relaxations that converge (a few hundred iterations for 10^5
-// particles) never stall this long, so they are unchanged step for step; spheres alone cannot
+// without the worst gap improving by kStallProgress, with a gap still below -kCrossedOverlap (crossed
+// dimers stall at -0.16 to -0.6), each dimer in such a pair is placed again at random, and the
+// descent goes on. Relaxations that converge (a few hundred iterations for 10^5 particles) never
+// stall this long, and a dense packing that creeps towards its end (gaps of -0.03 and above, near
+// the dimers' jamming) is not disturbed: both are unchanged step for step. Spheres alone cannot
 // cross, and a stall of theirs (phi beyond jamming) is left to end as it did.
 constexpr int kStallIterations = 1000;
 constexpr double kStallProgress = 1e-4;
+constexpr double kCrossedOverlap = 0.05;
 
-// Places every dimer with a sphere in a pair of reduced gap below -maxOverlap at a new uniform
-// centre with a new uniform axis, at its rest separation; returns the number of dimers placed.
-int placeOverlappingDimersAgain(SimulationState& state, const PairList& pairs, double maxOverlap,
+// Places every dimer with a sphere in a pair of reduced gap below -overlap at a new uniform centre
+// with a new uniform axis, at its rest separation; returns the number of dimers placed.
+int placeOverlappingDimersAgain(SimulationState& state, const PairList& pairs, double overlap,
                                 std::mt19937_64& rng) {
   const std::size_t n = state.size();
   std::vector<char> overlapping(n, 0);
@@ -118,7 +121,7 @@ int placeOverlappingDimersAgain(SimulationState& state, const PairList& pairs, d
     const auto i = pairs.i[k], j = pairs.j[k];
     const double r = norm(state.box.minimumImage(state.position[j] - state.position[i]));
     const double contact = state.radius[i] + state.radius[j];
-    if (2 * (r - contact) / contact <= -maxOverlap) overlapping[i] = overlapping[j] = 1;
+    if (2 * (r - contact) / contact <= -overlap) overlapping[i] = overlapping[j] = 1;
   }
   std::uniform_real_distribution<double> uniform(0.0, state.box.L), cosine(-1.0, 1.0),
       azimuth(0.0, 2 * units::pi);
@@ -186,8 +189,9 @@ RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int ma
     if (minGap > bestGap + kStallProgress) {
       bestGap = minGap;
       lastProgress = report.iterations;
-    } else if (!state.bonds.empty() && report.iterations - lastProgress >= kStallIterations) {
-      report.placedAgain += placeOverlappingDimersAgain(state, pairs, maxOverlap, rng);
+    } else if (report.iterations - lastProgress >= kStallIterations && !state.bonds.empty() &&
+               minGap < -kCrossedOverlap) {
+      report.placedAgain += placeOverlappingDimersAgain(state, pairs, kCrossedOverlap, rng);
       bestGap = -1e300;
       lastProgress = report.iterations;
       rebuild = true;
