@@ -707,6 +707,26 @@ TEST_F(FaultInjection, RunUnderTimeoutStopsWithACheckpoint) {
   EXPECT_NE(readText(out / "summary.json").find("\"status\": \"interrupted\""), std::string::npos);
 }
 
+// A relaxation that would take minutes (2·10^4 spheres beyond jamming, φ = 0.66: 200 000
+// iterations) ends at the first signal (it read none, and ran to its end or its failure), exit 4,
+// the run directory not made: nothing exists yet to continue from.
+TEST_F(FaultInjection, StopSignalDuringTheInitialRelaxationEndsItAndWritesNothing) {
+  if (std::system("timeout --version > /dev/null 2>&1") != 0) GTEST_SKIP() << "no GNU timeout";
+  const fs::path out = dir_ / "out";
+  const auto started = std::chrono::steady_clock::now();
+  const std::string cmd = "OMP_NUM_THREADS=1 timeout --preserve-status 0.5 " + std::string(DENSUS_BINARY) + " run " +
+                          smallScene() + " --set particles.count=20000 --set particles.phi=0.66 --out " +
+                          out.string() + " > " + log().string() + " 2>&1";
+  const int status = std::system(cmd.c_str());
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  ASSERT_TRUE(WIFEXITED(status)) << readText(log());
+  EXPECT_EQ(WEXITSTATUS(status), 4) << readText(log());
+  EXPECT_NE(readText(log()).find("densus: stopped by a signal during the initial relaxation (iteration "),
+            std::string::npos) << readText(log());
+  EXPECT_LT(seconds, 30.0) << "the signal was not read while relaxing";
+  EXPECT_FALSE(fs::exists(out));
+}
+
 TEST_F(FaultInjectionLong, RepeatedStopSignalsAtManyRandomMoments) {
   const std::string sceneFile = smallScene("checkpoint_interval = 0.002\n", 0.1);
   std::mt19937 rng(12);

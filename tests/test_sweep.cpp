@@ -752,6 +752,45 @@ TEST_F(SweepTest, StoppedInProcessSweepLeavesCheckpointsAndResumes) {
   EXPECT_NE(log.find("steps to strain", stop + 1), std::string::npos) << log;
 }
 
+// SIGTERM to the sweep alone (`kill PID`, not to its process group) while its points run as child
+// processes: the sweep passes it on, the points stop after their step with a checkpoint, exit 4
+// (they had run to their end, for as long as that took).
+TEST_F(SweepTest, StopSignalToTheSweepAloneReachesItsChildPoints) {
+  const fs::path file = sweep("\"particles.seed\" = [1, 2]\n",
+                              "[sweep.set]\n\"integrator.end_strain\" = 1.5\n\"output.checkpoint_interval\" = 0.05\n");
+  const fs::path out = dir_ / "out";
+  const Result stopped = runCommand("{ " + std::string(DENSUS_BINARY) + " sweep " + file.string() + " --out " +
+                                    out.string() + " --jobs 2 & pid=$!; sleep 1; kill -TERM $pid; wait $pid; }");
+  ASSERT_EQ(stopped.code, 4) << stopped.output;
+  EXPECT_NE(stopped.output.find("stop passed on to 2 running point(s)"), std::string::npos) << stopped.output;
+  EXPECT_EQ(stopped.output.find("FAILED"), std::string::npos) << stopped.output;
+  for (const char* point : {"000_seed=1", "001_seed=2"}) {
+    const fs::path d = out / "s" / point;
+    EXPECT_NE(stopped.output.find("stopped " + d.string() + " with a checkpoint"), std::string::npos)
+        << stopped.output;
+    EXPECT_TRUE(fs::exists(d / "checkpoint.bin")) << d;
+  }
+}
+
+// SIGTERM while a point still relaxes its initial state (2·10^4 spheres beyond jamming: minutes):
+// the point stops at once, before its first step, and says so (no checkpoint claimed); the sweep
+// exits 4, and its point is fresh, for the same command to start again.
+TEST_F(SweepTest, StopDuringAPointsRelaxationStopsItBeforeItsFirstStep) {
+  const fs::path file = sweep("\"particles.seed\" = [1]\n",
+                              "[sweep.set]\n\"particles.count\" = 20000\n\"particles.phi\" = 0.66\n");
+  const fs::path out = dir_ / "out";
+  const Result stopped = runCommand("{ " + std::string(DENSUS_BINARY) + " sweep " + file.string() + " --out " +
+                                    out.string() + " --in-process & pid=$!; sleep 1; kill -TERM $pid; wait $pid; }");
+  ASSERT_EQ(stopped.code, 4) << stopped.output;
+  const fs::path d = out / "s" / "000_seed=1";
+  EXPECT_NE(stopped.output.find("stopped " + d.string() + " before its first step"), std::string::npos)
+      << stopped.output;
+  EXPECT_EQ(stopped.output.find("FAILED"), std::string::npos) << stopped.output;
+  EXPECT_NE(readText(d / "run.log").find("densus: stopped by a signal during the initial relaxation"),
+            std::string::npos) << readText(d / "run.log");
+  EXPECT_EQ(densus::pointStatus(d), densus::PointStatus::Fresh) << d;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Placement of cuda points on the GPUs (src/app/gpu_placement.hpp).
 

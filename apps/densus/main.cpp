@@ -15,6 +15,7 @@
 #include "app/progress.hpp"
 #include "app/sweep.hpp"
 #include "backends/registry.hpp"
+#include "core/initial_state.hpp"
 #include "core/scene.hpp"
 #include "core/simulation.hpp"
 #include "core/stepper.hpp"
@@ -46,7 +47,7 @@ extern "C" void onStopSignal(int signal) {
   if (!stopRequested) {
     firstStopSignal = signal;
     firstStopTime = now;
-    stopRequested = 1;
+    stopRequested = signal;  // its number: a sweep sends the same to its child points
     return;
   }
   const double since = double(now.tv_sec - firstStopTime.tv_sec) + 1e-9 * double(now.tv_nsec - firstStopTime.tv_nsec);
@@ -284,6 +285,9 @@ int main(int argc, char** argv) {
   } catch (const densus::InputError& e) {
     std::fprintf(stderr, "densus: error: %s\n", densus::printable(densus::commandLineMessage(e)).c_str());
     return kExitBadInput;
+  } catch (const densus::RelaxationStopped& e) {
+    std::fprintf(stderr, "densus: %s\n", e.what());
+    return kExitInterrupted;
   } catch (const densus::NumericalError& e) {
     std::fprintf(stderr, "densus: numerical failure: %s\n", densus::printable(e.what()).c_str());
     if (!e.detail().empty()) std::fprintf(stderr, "%s\n", e.detail().c_str());

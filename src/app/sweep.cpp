@@ -2,6 +2,7 @@
 #include "sweep.hpp"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <omp.h>
 #include <spawn.h>
 #include <sys/stat.h>
@@ -35,6 +36,7 @@
 #include "backends/registry.hpp"
 #include "core/io/checkpoint.hpp"
 #include "core/io/content_hash.hpp"
+#include "core/initial_state.hpp"
 #include "core/io/run_lock.hpp"
 #include "core/simulation.hpp"
 #include "core/stepper.hpp"
@@ -1067,6 +1069,9 @@ int runPointInThread(const fs::path& dir, const Scene& scene, const PointPlan& p
   } catch (const InputError& e) {
     std::fprintf(log, "densus: error: %s\n", commandLineMessage(e).c_str());
     code = 2;
+  } catch (const RelaxationStopped& e) {
+    std::fprintf(log, "densus: %s\n", e.what());
+    code = kStoppedWithCheckpoint;
   } catch (const NumericalError& e) {
     std::fprintf(log, "densus: numerical failure: %s\n%s\n", e.what(), e.detail().c_str());
     code = 3;
@@ -1175,8 +1180,13 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
           << "; the flow stopped under the applied stress, see " << (dir / kRunLog).string() << ")\n";
     } else if (code == kStoppedWithCheckpoint) {
       ++counts.stopped;
-      log << "densus sweep: stopped " << dir.string() << " with a checkpoint after " << took
-          << " (the same command resumes it)\n";
+      std::error_code ec;
+      if (fs::exists(dir / kCheckpointFile, ec))
+        log << "densus sweep: stopped " << dir.string() << " with a checkpoint after " << took
+            << " (the same command resumes it)\n";
+      else  // stopped in its initial relaxation, before anything of the run was written
+        log << "densus sweep: stopped " << dir.string() << " before its first step, after " << took
+            << " (the same command starts it again)\n";
     } else {
       ++counts.failed;
       log << "densus sweep: FAILED " << dir.string() << " (" << how << " after " << took << "; see "
@@ -1188,11 +1198,20 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
     running.erase(it);
   };
 
+  bool stopPassedOn = false;
   while (!waiting.empty() || !running.empty()) {
     if (stopRequested != nullptr && *stopRequested && !waiting.empty()) {
       log << "densus sweep: stop requested: " << waiting.size() << " point(s) not started\n";
       counts.notStarted += waiting.size();
       waiting.clear();
+    }
+    if (stopRequested != nullptr && *stopRequested && !stopPassedOn) {
+      // Child points hear of the stop only from the sweep when the signal came to it alone.
+      int children = 0;
+      for (const auto& [key, run] : running)
+        if (key > 0 && ::kill(static_cast<pid_t>(key), static_cast<int>(*stopRequested)) == 0) ++children;
+      if (children > 0) log << "densus sweep: stop passed on to " << children << " running point(s)\n";
+      stopPassedOn = true;
     }
     std::vector<std::size_t> stillWaiting;
     for (const std::size_t index : waiting) {

@@ -235,7 +235,10 @@ struct SweepOptions {
   // processes without MPS time-slice the GPU: bench/RESULTS.md, concurrent runs).
   bool inProcess = false;
   std::string executable;  // the densus program the points run with
-  // Set by a signal handler: in-process runs stop after their current step with a checkpoint.
+  // Set by a signal handler to the signal's number: in-process runs stop after their current step
+  // with a checkpoint, and child-process points are sent the same signal (a signal to the sweep
+  // alone, `kill PID`, reaches no child; one to the process group reaches them twice, which a run
+  // takes as one request).
   const volatile std::sig_atomic_t* stopRequested = nullptr;
 };
 // The `densus sweep` command: returns the exit code (0, jammed points included; 1 when a point

@@ -140,7 +140,7 @@ int placeOverlappingDimersAgain(SimulationState& state, const PairList& pairs, d
 }  // namespace
 
 RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int maxIterations,
-                               std::uint64_t seed) {
+                               std::uint64_t seed, const volatile std::sig_atomic_t* stop) {
   const std::size_t n = state.size();
   const double skin = 0.5, maxMove = 0.05;
   RelaxationReport report;
@@ -151,6 +151,13 @@ RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int ma
   double bestGap = -1e300;
   int lastProgress = 0;
   for (report.iterations = 0; report.iterations <= maxIterations; ++report.iterations) {
+    if (stop && *stop) {
+      std::ostringstream msg;
+      msg << "stopped by a signal during the initial relaxation (iteration " << report.iterations << " of at most "
+          << maxIterations << ", min gap " << report.minGap
+          << "); nothing was written: run it again to start over";
+      throw RelaxationStopped(msg.str());
+    }
     if (rebuild) {
       pairs = buildPairList(state.position, state.radius, state.partner, state.box, 0.0, skin);
       std::fill(sinceBuild.begin(), sinceBuild.end(), Vec3{});
@@ -316,7 +323,7 @@ double volumeFraction(const SimulationState& state, double alpha) {
   return volume / (state.box.L * state.box.L * state.box.L);
 }
 
-SimulationState initialState(const Scene& scene, RelaxationReport* report) {
+SimulationState initialState(const Scene& scene, RelaxationReport* report, const volatile std::sig_atomic_t* stop) {
   SimulationState s;
   if (!scene.particles.configuration.empty()) {
     const TextConfiguration c = readConfiguration(scene.particles.configuration);
@@ -347,7 +354,7 @@ SimulationState initialState(const Scene& scene, RelaxationReport* report) {
     s = randomSpheres(scene.particles.count, scene.particles.phi, scene.particles.large_radius,
                       scene.particles.seed);
   const RelaxationReport r =
-      relaxOverlaps(s, scene.relaxation.max_overlap, scene.relaxation.max_iterations, scene.particles.seed);
+      relaxOverlaps(s, scene.relaxation.max_overlap, scene.relaxation.max_iterations, scene.particles.seed, stop);
   if (report) *report = r;
   return s;
 }

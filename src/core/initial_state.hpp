@@ -1,7 +1,9 @@
 #pragma once
 // Initial configurations (PHYSICS.md §2.1, §11.2): bidisperse species numbers, box size,
 // random placement and overlap removal.
+#include <csignal>
 #include <cstdint>
+#include <stdexcept>
 #include <string>
 
 #include "scene.hpp"
@@ -41,8 +43,16 @@ struct RelaxationReport {
 // harmonic bond term. Where the descent stalls with overlaps left (crossed dimers), the dimers
 // still overlapping are placed again at random (from `seed`) and the descent goes on. Throws
 // InputError if it cannot end (phi too high).
+// `stop` (a signal's flag) is read every iteration: a long relaxation (10^5 particles near
+// jamming: minutes) ends at once on SIGINT or SIGTERM, with RelaxationStopped.
 RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int maxIterations,
-                               std::uint64_t seed = 0);
+                               std::uint64_t seed = 0, const volatile std::sig_atomic_t* stop = nullptr);
+
+// A relaxation ended by `stop`: nothing of the run exists yet to continue from.
+class RelaxationStopped : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
 
 // The smallest box side the pair searches accept (every backend's cell list, the relaxation's and
 // the dimer statistics'): twice the largest reach 2 a_max (1 + h/2) + skin, with h the interaction
@@ -60,6 +70,7 @@ void checkGeneratedBox(const Scene& scene, const std::string& origin);
 double volumeFraction(const SimulationState& state, double alpha);
 
 // The initial state a scene asks for: the configuration file, or random spheres relaxed.
-SimulationState initialState(const Scene& scene, RelaxationReport* report = nullptr);
+SimulationState initialState(const Scene& scene, RelaxationReport* report = nullptr,
+                             const volatile std::sig_atomic_t* stop = nullptr);
 
 }  // namespace densus

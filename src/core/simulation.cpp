@@ -512,7 +512,7 @@ RunOutcome Run::execute(Checkpoint* from) {
                        std::to_string(stage_) + " of a scene with " + std::to_string(stages_.size()));
   } else {
     RelaxationReport relaxation;
-    state_ = initialState(scene_, &relaxation);
+    state_ = initialState(scene_, &relaxation, options_.stopRequested);
     totals_.relaxationIterations = relaxation.iterations;
     if (!scene_.particles.configuration.empty()) recordConfigurationSize();
     nextRecord_ = scene_.output.interval;
