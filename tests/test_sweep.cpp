@@ -719,6 +719,16 @@ TEST_F(SweepTest, AResumedPointRunsWithItsScenesBackendOptionsNotItsCheckpoints)
   }
 }
 
+namespace {
+
+// `densus sweep FILE --out OUT ARGS` sent SIGTERM (to its own pid only) a second after it starts.
+Result sweepSignalledAfterASecond(const fs::path& file, const fs::path& out, const std::string& args) {
+  return runCommand("{ " + std::string(DENSUS_BINARY) + " sweep " + file.string() + " --out " + out.string() + " " +
+                    args + " & pid=$!; sleep 1; kill -TERM $pid; wait $pid; }");
+}
+
+}  // namespace
+
 // SIGTERM to an in-process sweep: its running points stop after their step with a checkpoint
 // (run.log and the sweep say so, not as a failure), no new point starts, the sweep exits 4 as
 // densus run does, and the next sweep resumes them to completion.
@@ -726,8 +736,7 @@ TEST_F(SweepTest, StoppedInProcessSweepLeavesCheckpointsAndResumes) {
   const fs::path file = sweep("\"particles.seed\" = [1, 2, 3]\n",
                               "[sweep.set]\n\"integrator.end_strain\" = 1.5\n\"output.checkpoint_interval\" = 0.05\n");
   const fs::path out = dir_ / "out";
-  const Result stopped = runCommand("{ " + std::string(DENSUS_BINARY) + " sweep " + file.string() + " --out " +
-                                    out.string() + " --jobs 2 --in-process & pid=$!; sleep 1; kill -TERM $pid; wait $pid; }");
+  const Result stopped = sweepSignalledAfterASecond(file, out, "--jobs 2 --in-process");
   ASSERT_EQ(stopped.code, 4) << "stopped, nothing failed: " << stopped.output;
   EXPECT_NE(stopped.output.find("stop requested: 1 point(s) not started"), std::string::npos) << stopped.output;
   EXPECT_NE(stopped.output.find("0 failed, 2 stopped with a checkpoint, 1 not started"), std::string::npos)
@@ -759,8 +768,7 @@ TEST_F(SweepTest, StopSignalToTheSweepAloneReachesItsChildPoints) {
   const fs::path file = sweep("\"particles.seed\" = [1, 2]\n",
                               "[sweep.set]\n\"integrator.end_strain\" = 1.5\n\"output.checkpoint_interval\" = 0.05\n");
   const fs::path out = dir_ / "out";
-  const Result stopped = runCommand("{ " + std::string(DENSUS_BINARY) + " sweep " + file.string() + " --out " +
-                                    out.string() + " --jobs 2 & pid=$!; sleep 1; kill -TERM $pid; wait $pid; }");
+  const Result stopped = sweepSignalledAfterASecond(file, out, "--jobs 2");
   ASSERT_EQ(stopped.code, 4) << stopped.output;
   EXPECT_NE(stopped.output.find("stop passed on to 2 running point(s)"), std::string::npos) << stopped.output;
   EXPECT_EQ(stopped.output.find("FAILED"), std::string::npos) << stopped.output;
@@ -779,8 +787,7 @@ TEST_F(SweepTest, StopDuringAPointsRelaxationStopsItBeforeItsFirstStep) {
   const fs::path file = sweep("\"particles.seed\" = [1]\n",
                               "[sweep.set]\n\"particles.count\" = 20000\n\"particles.phi\" = 0.66\n");
   const fs::path out = dir_ / "out";
-  const Result stopped = runCommand("{ " + std::string(DENSUS_BINARY) + " sweep " + file.string() + " --out " +
-                                    out.string() + " --in-process & pid=$!; sleep 1; kill -TERM $pid; wait $pid; }");
+  const Result stopped = sweepSignalledAfterASecond(file, out, "--in-process");
   ASSERT_EQ(stopped.code, 4) << stopped.output;
   const fs::path d = out / "s" / "000_seed=1";
   EXPECT_NE(stopped.output.find("stopped " + d.string() + " before its first step"), std::string::npos)
