@@ -74,5 +74,29 @@ TEST(ProgressLine, StepsWithoutRecordsPrintOnlyAfterAQuietSpell) {
   }
 }
 
+// The initial relaxation (minutes for 10^5 particles near jamming) says where it is after a quiet
+// spell, like a crawling run; one that ends within it says nothing.
+TEST(ProgressLine, ALongRelaxationSaysWhereItIs) {
+  RunProgress p;
+  p.event = RunProgress::Event::Relaxing;
+  p.relaxationIteration = 300;
+  p.relaxationMaxIterations = 200000;
+  p.relaxationMinGap = -0.0625;
+  {
+    std::FILE* f = std::tmpfile();
+    auto line = progressLine(f, false);
+    line(p);
+    EXPECT_TRUE(linesOf(f).empty());
+    std::fclose(f);
+  }
+  std::FILE* f = std::tmpfile();
+  auto line = progressLine(f, false, 0);
+  line(p);
+  const auto lines = linesOf(f);
+  ASSERT_EQ(lines.size(), 1u);
+  EXPECT_EQ(lines[0], "relaxing the initial state: iteration 300 of at most 200000, min gap -0.0625\n");
+  std::fclose(f);
+}
+
 }  // namespace
 }  // namespace densus

@@ -23,6 +23,7 @@ class ProgressLine {
 
   void operator()(const RunProgress& p) {
     switch (p.event) {
+      case RunProgress::Event::Relaxing: return relaxing(p);
       case RunProgress::Event::Started: return start(p);
       case RunProgress::Event::Record: return update(p, false);
       case RunProgress::Event::Step: return heartbeat(p);
@@ -34,6 +35,19 @@ class ProgressLine {
   }
 
  private:
+  // The initial relaxation: a line only once it has gone on for a while (twice a second on a
+  // terminal; most take well under a second), so that minutes of it do not pass in silence.
+  void relaxing(const RunProgress& p) {
+    const double now = wallClock();
+    if (relaxStart_ == 0) relaxStart_ = now;
+    if (now - std::max(lastPrint_, relaxStart_) < (terminal_ ? 0.5 : quietSeconds_)) return;
+    lastPrint_ = now;
+    std::fprintf(out_, "%srelaxing the initial state: iteration %d of at most %d, min gap %.3g%s",
+                 terminal_ ? "\r" : "", p.relaxationIteration, p.relaxationMaxIterations, p.relaxationMinGap,
+                 terminal_ ? "   " : "\n");
+    std::fflush(out_);
+  }
+
   // Rates and the time left count from here (a resumed run: from its checkpoint).
   void start(const RunProgress& p) {
     start_ = wallClock();
@@ -86,7 +100,7 @@ class ProgressLine {
   double quietSeconds_;
   std::FILE* out_;
   double end_ = 0, logInterval_ = 0;
-  double start_ = 0, lastPrint_ = 0, nextLog_ = 0;
+  double start_ = 0, lastPrint_ = 0, nextLog_ = 0, relaxStart_ = 0;
   std::int64_t startStep_ = 0;
   double startStrain_ = 0;
 };

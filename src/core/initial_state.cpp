@@ -140,7 +140,8 @@ int placeOverlappingDimersAgain(SimulationState& state, const PairList& pairs, d
 }  // namespace
 
 RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int maxIterations,
-                               std::uint64_t seed, const volatile std::sig_atomic_t* stop) {
+                               std::uint64_t seed, const volatile std::sig_atomic_t* stop,
+                               const RelaxationProgress& progress) {
   const std::size_t n = state.size();
   const double skin = 0.5, maxMove = 0.05;
   RelaxationReport report;
@@ -189,6 +190,7 @@ RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int ma
       force[b.j] -= (0.5 * stretch) * n;
     }
     report.minGap = minGap;
+    if (progress && report.iterations % 100 == 0) progress(report.iterations, minGap);
     if (minGap > -maxOverlap && worstBond < maxOverlap) {
       resetBondStretches(state);
       return report;
@@ -323,7 +325,8 @@ double volumeFraction(const SimulationState& state, double alpha) {
   return volume / (state.box.L * state.box.L * state.box.L);
 }
 
-SimulationState initialState(const Scene& scene, RelaxationReport* report, const volatile std::sig_atomic_t* stop) {
+SimulationState initialState(const Scene& scene, RelaxationReport* report, const volatile std::sig_atomic_t* stop,
+                             const RelaxationProgress& progress) {
   SimulationState s;
   if (!scene.particles.configuration.empty()) {
     const TextConfiguration c = readConfiguration(scene.particles.configuration);
@@ -354,7 +357,8 @@ SimulationState initialState(const Scene& scene, RelaxationReport* report, const
     s = randomSpheres(scene.particles.count, scene.particles.phi, scene.particles.large_radius,
                       scene.particles.seed);
   const RelaxationReport r =
-      relaxOverlaps(s, scene.relaxation.max_overlap, scene.relaxation.max_iterations, scene.particles.seed, stop);
+      relaxOverlaps(s, scene.relaxation.max_overlap, scene.relaxation.max_iterations, scene.particles.seed, stop,
+                    progress);
   if (report) *report = r;
   return s;
 }

@@ -3,6 +3,7 @@
 // random placement and overlap removal.
 #include <csignal>
 #include <cstdint>
+#include <functional>
 #include <stdexcept>
 #include <string>
 
@@ -44,9 +45,12 @@ struct RelaxationReport {
 // still overlapping are placed again at random (from `seed`) and the descent goes on. Throws
 // InputError if it cannot end (phi too high).
 // `stop` (a signal's flag) is read every iteration: a long relaxation (10^5 particles near
-// jamming: minutes) ends at once on SIGINT or SIGTERM, with RelaxationStopped.
+// jamming: minutes) ends at once on SIGINT or SIGTERM, with RelaxationStopped. `progress` is told
+// the iteration and the worst gap every 100 iterations.
+using RelaxationProgress = std::function<void(int iteration, double minGap)>;
 RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int maxIterations,
-                               std::uint64_t seed = 0, const volatile std::sig_atomic_t* stop = nullptr);
+                               std::uint64_t seed = 0, const volatile std::sig_atomic_t* stop = nullptr,
+                               const RelaxationProgress& progress = {});
 
 // A relaxation ended by `stop`: nothing of the run exists yet to continue from.
 class RelaxationStopped : public std::runtime_error {
@@ -71,6 +75,7 @@ double volumeFraction(const SimulationState& state, double alpha);
 
 // The initial state a scene asks for: the configuration file, or random spheres relaxed.
 SimulationState initialState(const Scene& scene, RelaxationReport* report = nullptr,
-                             const volatile std::sig_atomic_t* stop = nullptr);
+                             const volatile std::sig_atomic_t* stop = nullptr,
+                             const RelaxationProgress& progress = {});
 
 }  // namespace densus

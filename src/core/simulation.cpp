@@ -512,7 +512,17 @@ RunOutcome Run::execute(Checkpoint* from) {
                        std::to_string(stage_) + " of a scene with " + std::to_string(stages_.size()));
   } else {
     RelaxationReport relaxation;
-    state_ = initialState(scene_, &relaxation, options_.stopRequested);
+    RelaxationProgress relaxing;
+    if (options_.onProgress)
+      relaxing = [this](int iteration, double minGap) {
+        RunProgress p;
+        p.event = RunProgress::Event::Relaxing;
+        p.relaxationIteration = iteration;
+        p.relaxationMaxIterations = scene_.relaxation.max_iterations;
+        p.relaxationMinGap = minGap;
+        options_.onProgress(p);
+      };
+    state_ = initialState(scene_, &relaxation, options_.stopRequested, relaxing);
     totals_.relaxationIterations = relaxation.iterations;
     if (!scene_.particles.configuration.empty()) recordConfigurationSize();
     nextRecord_ = scene_.output.interval;

@@ -20,8 +20,10 @@ namespace densus {
 // Where a run stands, for a progress display: once when the loop starts (a resumed run: at its
 // checkpoint), after every record, and once when the loop ends.
 struct RunProgress {
-  // Step: after a step that wrote no record (a crawling run writes records rarely).
-  enum class Event { Started, Record, Step, Ended };
+  // Step: after a step that wrote no record (a crawling run writes records rarely). Relaxing:
+  // every 100 iterations of the initial relaxation, before Started (10^5 particles near jamming
+  // relax for minutes).
+  enum class Event { Relaxing, Started, Record, Step, Ended };
   Event event = Event::Started;
   std::int64_t step = 0;
   double strain = 0;
@@ -30,6 +32,8 @@ struct RunProgress {
   double logInterval = 0;                  // output.log_interval
   const ObservableRecord* record = nullptr;  // the last record (Record; Step and Ended if any)
   bool completed = false;                  // Ended: reached endStrain (else stopped by a request)
+  int relaxationIteration = 0, relaxationMaxIterations = 0;  // Relaxing
+  double relaxationMinGap = 0;                               // Relaxing: the worst reduced gap
 };
 
 using BackendFactory = std::function<std::unique_ptr<Backend>(const Scene&)>;
