@@ -792,6 +792,8 @@ TEST_F(SweepTest, StopDuringAPointsRelaxationStopsItBeforeItsFirstStep) {
   const fs::path d = out / "s" / "000_seed=1";
   EXPECT_NE(stopped.output.find("stopped " + d.string() + " before its first step"), std::string::npos)
       << stopped.output;
+  EXPECT_NE(stopped.output.find("0 stopped with a checkpoint, 1 stopped before their first step, 0 not started"),
+            std::string::npos) << stopped.output;
   EXPECT_EQ(stopped.output.find("FAILED"), std::string::npos) << stopped.output;
   EXPECT_NE(readText(d / "run.log").find("densus: stopped by a signal during the initial relaxation"),
             std::string::npos) << readText(d / "run.log");

@@ -34,9 +34,9 @@
 #include <utility>
 
 #include "backends/registry.hpp"
+#include "core/initial_state.hpp"
 #include "core/io/checkpoint.hpp"
 #include "core/io/content_hash.hpp"
-#include "core/initial_state.hpp"
 #include "core/io/run_lock.hpp"
 #include "core/simulation.hpp"
 #include "core/stepper.hpp"
@@ -1179,14 +1179,16 @@ LocalRunCounts runSweepLocally(const fs::path& sweepDir, const std::vector<Sweep
       log << "densus sweep: JAMMED " << dir.string() << " at strain " << strain << " (" << took
           << "; the flow stopped under the applied stress, see " << (dir / kRunLog).string() << ")\n";
     } else if (code == kStoppedWithCheckpoint) {
-      ++counts.stopped;
       std::error_code ec;
-      if (fs::exists(dir / kCheckpointFile, ec))
+      if (fs::exists(dir / kCheckpointFile, ec)) {
+        ++counts.stopped;
         log << "densus sweep: stopped " << dir.string() << " with a checkpoint after " << took
             << " (the same command resumes it)\n";
-      else  // stopped in its initial relaxation, before anything of the run was written
+      } else {  // stopped in its initial relaxation, before anything of the run was written
+        ++counts.stoppedBeforeFirstStep;
         log << "densus sweep: stopped " << dir.string() << " before its first step, after " << took
             << " (the same command starts it again)\n";
+      }
     } else {
       ++counts.failed;
       log << "densus sweep: FAILED " << dir.string() << " (" << how << " after " << took << "; see "
@@ -1428,9 +1430,11 @@ int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream
   log << "densus sweep " << spec.name << ": " << points.size() << " points: " << c.done << " done, "
       << c.skipped << " skipped (already completed), " << c.failed << " failed";
   if (!c.jammed.empty()) log << ", " << c.jammed.size() << " jammed";
-  if (c.stopped + c.notStarted > 0)
-    log << ", " << c.stopped << " stopped with a checkpoint, " << c.notStarted
-        << " not started (the same command goes on)";
+  if (c.stopped + c.stoppedBeforeFirstStep + c.notStarted > 0) {
+    log << ", " << c.stopped << " stopped with a checkpoint, ";
+    if (c.stoppedBeforeFirstStep > 0) log << c.stoppedBeforeFirstStep << " stopped before their first step, ";
+    log << c.notStarted << " not started (the same command goes on)";
+  }
   if (c.runningElsewhere > 0)
     log << ", " << c.runningElsewhere << " running in another process (left alone; the same command "
            "takes them up once it has ended)";
@@ -1438,7 +1442,7 @@ int runSweepCommand(const SweepOptions& options, std::ostream& out, std::ostream
   for (const auto& [dir, strain] : c.jammed)
     log << "densus sweep: jammed: " << dir << " (at strain " << strain << ")\n";
   if (c.failed > 0) return 1;
-  return c.stopped + c.notStarted + c.runningElsewhere > 0 ? kStoppedWithCheckpoint : 0;
+  return c.stopped + c.stoppedBeforeFirstStep + c.notStarted + c.runningElsewhere > 0 ? kStoppedWithCheckpoint : 0;
 }
 
 }  // namespace densus

@@ -190,9 +190,10 @@ struct LocalRunCounts {
   // Points whose run jammed (exit code 5), in this sweep or before it (then skipped, like
   // completed ones): their directories and the strain each jammed at.
   std::vector<std::pair<std::string, double>> jammed;
-  // After a stop signal: points that stopped with a checkpoint (exit code 4) and points not
+  // After a stop signal: points that stopped with a checkpoint (exit code 4), that stopped in
+  // their initial relaxation with nothing written (exit code 4, no checkpoint), and points not
   // started; the same command resumes or starts them.
-  std::size_t stopped = 0, notStarted = 0;
+  std::size_t stopped = 0, stoppedBeforeFirstStep = 0, notStarted = 0;
   // Points that another process was running when this sweep looked (PointStatus::Running):
   // not touched; the same command picks them up once that process has ended.
   std::size_t runningElsewhere = 0;

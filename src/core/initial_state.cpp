@@ -155,8 +155,9 @@ RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int ma
     if (stop && *stop) {
       std::ostringstream msg;
       msg << "stopped by a signal during the initial relaxation (iteration " << report.iterations << " of at most "
-          << maxIterations << ", min gap " << report.minGap
-          << "); nothing was written: run it again to start over";
+          << maxIterations;
+      if (report.iterations > 0) msg << ", min gap " << report.minGap;  // none measured before the first
+      msg << "); nothing was written: run it again to start over";
       throw RelaxationStopped(msg.str());
     }
     if (rebuild) {
