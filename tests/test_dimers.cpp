@@ -156,6 +156,43 @@ TEST(DimerInitialState, GeneratedDimersThatStalledRelaxAndOthersAreUntouched) {
   expectRelaxed(dense, 1e-3);
 }
 
+// Beyond what the particles pack from a random start the descent is trapped: its best worst gap
+// stays deep and stops improving. It ends after 20 000 iterations of that, not at max_iterations
+// (here 10^6, minutes for a large system), naming particles.phi, for spheres and for dimers (whose
+// placements again go on there without helping).
+TEST(RelaxationTrapped, BeyondJammingItEndsEarlyNamingTheVolumeFraction) {
+  for (const char* shape : {"sphere", "dimer"}) {
+    SCOPED_TRACE(shape);
+    Scene scene;
+    scene.particles.shape = shape;
+    scene.particles.count = std::string(shape) == "dimer" ? 150 : 300;
+    scene.particles.aspect_ratio = 2.0;
+    scene.particles.phi = 0.7;
+    scene.relaxation.max_iterations = 1000000;
+    int lastIteration = 0;
+    try {
+      initialState(scene, nullptr, nullptr, [&](int iteration, double) { lastIteration = iteration; });
+      ADD_FAILURE() << "phi = 0.7 relaxed";
+    } catch (const InputError& e) {
+      const std::string message = e.what();
+      EXPECT_EQ(message.rfind("particles.phi = 0.7: the relaxation of the random start is trapped", 0), 0u)
+          << message;
+      EXPECT_NE(message.find("lower particles.phi"), std::string::npos) << message;
+    }
+    EXPECT_GE(lastIteration, 20000);
+    EXPECT_LT(lastIteration, 100000);
+  }
+}
+
+// A relaxation that ends after a long descent near the spheres' jamming (300 spheres at
+// phi = 0.64: 34 987 iterations, its worst gap below -0.05 for the first thousands) is not cut.
+TEST(RelaxationTrapped, ALongDescentThatEndsIsNotCut) {
+  SimulationState s = randomSpheres(300, 0.64, 1.4, 1);
+  const RelaxationReport report = relaxOverlaps(s, 1e-3, 200000, 1);
+  EXPECT_GT(report.iterations, 20000);
+  expectRelaxed(s, 1e-3);
+}
+
 // An isolated dimer with Stokes drag only tumbles on a Jeffery orbit. For two point-drag spheres
 // at +-q n (q = s/2) moving rigidly, the torque balance gives
 //   dn/dt = Omega x n + B (E n - (n.E.n) n),  B = zeta_t q^2 / (zeta_t q^2 + zeta_r),

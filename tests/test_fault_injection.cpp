@@ -707,9 +707,9 @@ TEST_F(FaultInjection, RunUnderTimeoutStopsWithACheckpoint) {
   EXPECT_NE(readText(out / "summary.json").find("\"status\": \"interrupted\""), std::string::npos);
 }
 
-// A relaxation that would take minutes (2·10^4 spheres beyond jamming, φ = 0.66: 200 000
-// iterations) ends at the first signal (it read none, and ran to its end or its failure), exit 4,
-// the run directory not made: nothing exists yet to continue from.
+// A relaxation that would take minutes (2·10^4 spheres beyond jamming, φ = 0.66: about 10^5
+// iterations before it is found trapped) ends at the first signal (it read none, and ran to its
+// end or its failure), exit 4, the run directory not made: nothing exists yet to continue from.
 TEST_F(FaultInjection, StopSignalDuringTheInitialRelaxationEndsItAndWritesNothing) {
   if (std::system("timeout --version > /dev/null 2>&1") != 0) GTEST_SKIP() << "no GNU timeout";
   const fs::path out = dir_ / "out";

@@ -110,6 +110,14 @@ namespace {
 constexpr int kStallIterations = 1000;
 constexpr double kStallProgress = 1e-4;
 constexpr double kCrossedOverlap = 0.05;
+// A descent whose best worst gap stays below -kCrossedOverlap and gets no closer for this long is
+// trapped (phi beyond what the particles pack from a random start: 1000 spheres at phi = 0.655
+// stop improving for 110 000 of their 200 000 iterations, at 0.70 for all but the first 400),
+// and more iterations would not help. Relaxations that end, even after 10^5 iterations near the
+// spheres' jamming (phi = 0.64), go at most 400 iterations without improving while that deep,
+// dimers the 1000 before crossed ones are placed again; a packing creeping at shallower gaps
+// (dense dimers, spheres at phi = 0.645-0.65) is never ended by this.
+constexpr int kTrappedIterations = 20000;
 
 // Places every dimer with a sphere in a pair of reduced gap below -overlap at a new uniform centre
 // with a new uniform axis, at its rest separation; returns the number of dimers placed.
@@ -149,8 +157,10 @@ RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int ma
   PairList pairs;
   bool rebuild = true;
   std::mt19937_64 rng(seed ^ 0x9e3779b97f4a7c15ull);  // not the placement's own stream
-  double bestGap = -1e300;
+  double bestGap = -1e300;  // since the last placement again
   int lastProgress = 0;
+  double bestEver = -1e300;  // over the whole descent
+  int lastProgressEver = 0;
   for (report.iterations = 0; report.iterations <= maxIterations; ++report.iterations) {
     if (stop && *stop) {
       std::ostringstream msg;
@@ -195,6 +205,20 @@ RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int ma
     if (minGap > -maxOverlap && worstBond < maxOverlap) {
       resetBondStretches(state);
       return report;
+    }
+    if (minGap > bestEver + kStallProgress) {
+      bestEver = minGap;
+      lastProgressEver = report.iterations;
+    } else if (report.iterations - lastProgressEver >= kTrappedIterations && bestEver < -kCrossedOverlap) {
+      std::ostringstream msg;
+      msg.precision(3);
+      msg << "the relaxation of the random start is trapped with overlaps: the min gap has got no better than "
+          << bestEver << " in the last " << kTrappedIterations << " iterations (iteration " << report.iterations
+          << " of at most " << maxIterations << ", min gap now " << minGap;
+      if (report.placedAgain > 0) msg << ", dimers placed again after stalls: " << report.placedAgain;
+      msg << "): these particles do not pack this densely from a random start, and more iterations would not "
+             "help";
+      throw RelaxationTrapped(msg.str());
     }
     if (minGap > bestGap + kStallProgress) {
       bestGap = minGap;
@@ -357,9 +381,15 @@ SimulationState initialState(const Scene& scene, RelaxationReport* report, const
   else
     s = randomSpheres(scene.particles.count, scene.particles.phi, scene.particles.large_radius,
                       scene.particles.seed);
-  const RelaxationReport r =
-      relaxOverlaps(s, scene.relaxation.max_overlap, scene.relaxation.max_iterations, scene.particles.seed, stop,
-                    progress);
+  RelaxationReport r;
+  try {
+    r = relaxOverlaps(s, scene.relaxation.max_overlap, scene.relaxation.max_iterations, scene.particles.seed, stop,
+                      progress);
+  } catch (const RelaxationTrapped& e) {
+    std::ostringstream msg;
+    msg << "particles.phi = " << scene.particles.phi << ": " << e.what() << "; lower particles.phi";
+    throw InputError(msg.str());
+  }
   if (report) *report = r;
   return s;
 }

@@ -43,7 +43,8 @@ struct RelaxationReport {
 // no shear) until min h > -maxOverlap; dimer partners are held at their rest separation by a
 // harmonic bond term. Where the descent stalls with overlaps left (crossed dimers), the dimers
 // still overlapping are placed again at random (from `seed`) and the descent goes on. Throws
-// InputError if it cannot end (phi too high).
+// RelaxationTrapped once the worst gap has stayed deep and got no closer for long (phi beyond what
+// the particles pack from a random start), InputError at maxIterations.
 // `stop` (a signal's flag) is read every iteration: a long relaxation (10^5 particles near
 // jamming: minutes) ends at once on SIGINT or SIGTERM, with RelaxationStopped. `progress` is told
 // the iteration and the worst gap every 100 iterations.
@@ -56,6 +57,13 @@ RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int ma
 class RelaxationStopped : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
+};
+
+// A relaxation that can no longer end: its best worst gap stayed below -0.05 and got no closer for
+// many iterations. initialState names particles.phi with it.
+class RelaxationTrapped : public InputError {
+ public:
+  using InputError::InputError;
 };
 
 // The smallest box side the pair searches accept (every backend's cell list, the relaxation's and
