@@ -74,6 +74,25 @@ TEST(ProgressLine, StepsWithoutRecordsPrintOnlyAfterAQuietSpell) {
   }
 }
 
+// The time left comes from the strain gained since the start; with none gained (the strain
+// stayed or ran backwards: a stress far below the repulsion's) it is unknown, not 0 s.
+TEST(ProgressLine, TheTimeLeftIsUnknownUntilTheStrainHasGrown) {
+  std::FILE* f = std::tmpfile();
+  auto line = progressLine(f, false, 0);
+  line(event(RunProgress::Event::Started, 0.5, 0, nullptr));
+  line(event(RunProgress::Event::Step, 0.5, 0, nullptr));
+  line(event(RunProgress::Event::Step, 0.47, -2e-5, nullptr));
+  line(event(RunProgress::Event::Step, 0.6, 1e-5, nullptr));
+  const auto lines = linesOf(f);
+  ASSERT_EQ(lines.size(), 3u);
+  EXPECT_NE(lines[0].find("left -\n"), std::string::npos) << lines[0];
+  EXPECT_NE(lines[1].find("strain 0.4700/10"), std::string::npos) << lines[1];
+  EXPECT_NE(lines[1].find("left -\n"), std::string::npos) << lines[1];
+  EXPECT_NE(lines[2].find(" s\n"), std::string::npos) << lines[2];
+  EXPECT_EQ(lines[2].find("left -"), std::string::npos) << lines[2];
+  std::fclose(f);
+}
+
 // The initial relaxation (minutes for 10^5 particles near jamming) says where it is after a quiet
 // spell, like a crawling run; one that ends within it says nothing.
 TEST(ProgressLine, ALongRelaxationSaysWhereItIs) {

@@ -87,12 +87,14 @@ class ProgressLine {
     const double elapsed = now - start_;
     const double rate = elapsed > 0 ? (p.step - startStep_) / elapsed : 0;
     const double done = p.strain - startStrain_;
-    const double left = done > 0 ? elapsed * (end_ - p.strain) / done : 0;
+    // No strain gained since the start (at a stress far below the repulsion's the strain can run
+    // backwards for long): the time left is unknown, not 0.
+    char left[32] = "-";
+    if (done > 0) std::snprintf(left, sizeof left, "%.0f s", std::max(0.0, elapsed * (end_ - p.strain) / done));
     char eta[32] = "-";  // eta_r of the last record (none yet: -)
     if (p.record) std::snprintf(eta, sizeof eta, "%.4g", p.record->rheology.eta_r);
-    std::fprintf(out_, "%sstrain %.4f/%.4g  rate %.4g  eta_r %s  %.1f steps/s  left %.0f s%s",
-                 terminal_ ? "\r" : "", p.strain, end_, shearRate, eta, rate, std::max(0.0, left),
-                 terminal_ ? "   " : "\n");
+    std::fprintf(out_, "%sstrain %.4f/%.4g  rate %.4g  eta_r %s  %.1f steps/s  left %s%s",
+                 terminal_ ? "\r" : "", p.strain, end_, shearRate, eta, rate, left, terminal_ ? "   " : "\n");
     std::fflush(out_);
   }
 
