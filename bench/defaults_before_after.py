@@ -7,8 +7,11 @@ difference against its combined error bar (blocking, python/densus_analysis).
 
 Usage: /usr/bin/python3 bench/defaults_before_after.py OUT [--backend cpu|cuda] [--threads 2]
          [--scene scenes/default.toml] [--set KEY=VALUE ...] [--after KEY=VALUE ...]
-         [--transient 1] [--densus build/densus] [--force]
+         [--transient 1] [--densus build/densus] [--force] [--run-only | --analyse-only]
 Writes OUT/before, OUT/after (the runs) and OUT/before_after.md (the table, also printed).
+--run-only runs both and writes no table (a GPU host without h5py: bench/device/
+default_scene_before_after.sh); --analyse-only then writes the table here from OUT/before and
+OUT/after, running nothing (the same --set, --after and --scene name the runs in its header).
 Exit 0 once both runs have finished and the table is written (its last line says whether the
 rheology agrees), 2 for bad input (every field checked by `densus check` first; nothing run),
 1 if a run failed.
@@ -92,6 +95,19 @@ def measure(run_dir: Path, transient: float) -> dict:
     return row
 
 
+def where_it_ran(run_dir: Path) -> str:
+    """The backend, its host threads and the card of a run, from its own summary.json (a table
+    written here of runs made on a GPU host says where they ran)."""
+    import json
+
+    summary = json.loads((run_dir / "summary.json").read_text())
+    info, threads = summary.get("info", {}), summary.get("values", {}).get("threads", "?")
+    backend = info.get("backend", "?")
+    card = f", {info['gpu_name']}" if backend == "cuda" and info.get("gpu_name") else ""
+    threads = f"{threads:g}" if isinstance(threads, (int, float)) else threads
+    return f"backend {backend} ({threads} thread(s){card})"
+
+
 def table(before: dict, after: dict, header: str) -> tuple[list, bool]:
     names = [(n, t) for n, t in accuracy.OBSERVABLES if n in before and n in after]
     lines = [header, "", "| | s per strain | steps per strain | CG it. per solve | "
@@ -131,6 +147,10 @@ def main(argv=None) -> int:
     p.add_argument("--transient", type=float, default=1.0, help="strain discarded at the start")
     p.add_argument("--densus", default=str(ROOT / "build" / "densus"))
     p.add_argument("--force", action="store_true", help="replace OUT/before and OUT/after")
+    stage = p.add_mutually_exclusive_group()
+    stage.add_argument("--run-only", action="store_true", help="run both, write no table")
+    stage.add_argument("--analyse-only", action="store_true",
+                       help="the table from OUT/before and OUT/after, run nothing")
     args = p.parse_args(argv)
     try:
         common = key_values(args.common, "--set")
@@ -141,27 +161,42 @@ def main(argv=None) -> int:
             raise ValueError(f"--threads: {args.threads}: at least 1")
         if not args.transient >= 0:
             raise ValueError(f"--transient: {args.transient}: a strain of at least 0")
-        for name in ("before", "after", "before_after.md"):
+        written = ("before_after.md",) if args.analyse_only else ("before", "after", "before_after.md")
+        for name in written:
             if (Path(args.out) / name).exists() and not args.force:
                 raise ValueError(f"{Path(args.out) / name} exists (--force replaces it)")
+        if args.analyse_only:
+            for name in ("before", "after"):
+                if not (Path(args.out) / name / "summary.json").is_file():
+                    raise ValueError(f"--analyse-only: {Path(args.out) / name}: no finished run there "
+                                     "(its summary.json is missing)")
     except ValueError as e:
         print(f"defaults_before_after.py: error: {e}", file=sys.stderr)
         return 2
     before = {**before_sets(scene_shape(args.scene)), **common}
+    dirs = {name: Path(args.out) / name for name in ("before", "after")}
+    if not args.analyse_only:
+        try:
+            check(args, "before", before)
+            check(args, "after", {**common, **after})
+        except ValueError as e:
+            print(f"defaults_before_after.py: error: {e}", file=sys.stderr)
+            return 2
+        try:
+            dirs = {"before": run(args, "before", before), "after": run(args, "after", {**common, **after})}
+        except RuntimeError as e:
+            print(f"defaults_before_after.py: {e}", file=sys.stderr)
+            return 1
+        if args.run_only:
+            print(f"# both runs finished in {args.out}; the table: the same command with --analyse-only")
+            return 0
     try:
-        check(args, "before", before)
-        check(args, "after", {**common, **after})
-    except ValueError as e:
+        rows = {k: measure(d, args.transient) for k, d in dirs.items()}
+    except RuntimeError as e:
         print(f"defaults_before_after.py: error: {e}", file=sys.stderr)
         return 2
-    try:
-        dirs = {"before": run(args, "before", before), "after": run(args, "after", {**common, **after})}
-    except RuntimeError as e:
-        print(f"defaults_before_after.py: {e}", file=sys.stderr)
-        return 1
-    rows = {k: measure(d, args.transient) for k, d in dirs.items()}
     header = (f"Default scene `{args.scene.relative_to(ROOT) if args.scene.is_relative_to(ROOT) else args.scene}`, "
-              f"backend {args.backend} ({args.threads} thread(s)), first {args.transient:g} strain units "
+              f"{where_it_ran(dirs['before'])}, first {args.transient:g} strain units "
               f"discarded. Before: " + " ".join(f"{k}={v}" for k, v in before.items())
               + ". After: the scene" + (" with " + " ".join(f"{k}={v}" for k, v in {**common, **after}.items())
                                         if common or after else "") + ".")

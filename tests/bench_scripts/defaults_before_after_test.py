@@ -55,4 +55,29 @@ with tempfile.TemporaryDirectory() as tmp:
     check(not (Path(tmp) / "other").exists(), "neither ran the before run")
     check((out / "before_after.md").stat().st_mtime_ns == stamp, "the refused calls changed nothing")
 
+    # In two stages, as on a GPU host whose python has numpy but not h5py: --run-only runs both
+    # and writes no table, needing no h5py; --analyse-only writes the table from the runs.
+    staged = Path(tmp) / "staged"
+    no_h5py = Path(tmp) / "no_h5py"
+    no_h5py.mkdir()
+    (no_h5py / "h5py.py").write_text("raise ImportError('no h5py on this host')\n")
+    first = subprocess.run(script + [str(staged), "--densus", densus, "--threads", "1", "--run-only"] + tiny
+                           + ["--after", "solver.tolerance=1e-4"], capture_output=True, text=True,
+                           env={**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(no_h5py)})
+    check(first.returncode == 0, f"--run-only runs without h5py (exit {first.returncode}: {first.stderr[-400:]})")
+    check((staged / "before" / "summary.json").is_file() and (staged / "after" / "summary.json").is_file(),
+          "--run-only: both runs finished")
+    check(not (staged / "before_after.md").exists(), "--run-only writes no table")
+    second = subprocess.run(script + [str(staged), "--analyse-only", "--transient", "0.05"] + tiny
+                            + ["--after", "solver.tolerance=1e-4"], capture_output=True, text=True)
+    check(second.returncode == 0, f"--analyse-only writes the table (exit {second.returncode}: {second.stderr[-400:]})")
+    staged_table = (staged / "before_after.md").read_text() if (staged / "before_after.md").exists() else ""
+    check("backend cpu (1 thread(s))" in staged_table, "the table says where the runs ran, from the runs")
+    check("Rheology:" in staged_table, "the staged table closes with its verdict")
+    empty = subprocess.run(script + [str(Path(tmp) / "none"), "--analyse-only"], capture_output=True, text=True)
+    check(empty.returncode == 2 and "summary.json" in empty.stderr, f"--analyse-only without runs is named ({empty.stderr[-200:]})")
+    both = subprocess.run(script + [str(Path(tmp) / "none"), "--run-only", "--analyse-only"], capture_output=True,
+                          text=True)
+    check(both.returncode == 2 and not (Path(tmp) / "none").exists(), "--run-only and --analyse-only together refused")
+
 sys.exit(exit_code())
