@@ -6,9 +6,11 @@
 #   tar xzf FILES_AT/before_after.tgz -C runs
 #   /usr/bin/python3 bench/defaults_before_after.py runs/default_scene_cuda --analyse-only [--after ...]
 # Usage (device): bash bench/device/default_scene_before_after.sh OUT [--after KEY=VALUE ...]
-#   carry [".device_pool.tar.xz"] with BUNDLE=.device_pool exported, or [".device.tar.xz"].
+#   carry [".device_pool.tar.xz"] (the default bundle here), or [".device.tar.xz"] with
+#   BUNDLE=.device exported.
 set -u
 out=${1:?out dir}; shift
+export BUNDLE=${BUNDLE:-.device_pool}
 here=$(dirname "$0")
 # shellcheck source=common.sh
 source "$here/common.sh"  # stops the call (exit 2) without the bundle's programs
