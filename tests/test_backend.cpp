@@ -313,6 +313,41 @@ TEST_P(NeighbourList, TheBruteForcePairsWithTheirGapsAndFlagsUnderAnyShift) {
   }
 }
 
+// A dilute box (1000 a a side, 400 spheres in close pairs: 1.6·10^8 cells of the interaction's
+// width) is searched with at most 8 cells per particle (cellsPerSide), and the list is still the
+// brute-force one, pairs across the y boundary included.
+TEST_P(NeighbourList, ADiluteBoxListsTheSamePairsOnAGridCappedByTheParticleCount) {
+  const double L = 1000;
+  PhysicsParameters p;
+  const double reach = 2 * 1.4 * (1 + 0.5 * p.interactionRange()) + p.skin;
+  const int m = cellsPerSide(L, reach, 400);
+  EXPECT_GE(m, 3);
+  EXPECT_LE(static_cast<double>(m) * m * m, 8.0 * 400);
+  EXPECT_GT(static_cast<double>(m + 1) * (m + 1) * (m + 1), 8.0 * 400);
+  EXPECT_EQ(cellsPerSide(16, reach, 500), static_cast<int>(std::floor(16 / reach)));  // dense: not capped
+  EXPECT_EQ(cellsPerSide(1e6, 1, 125), 10);  // 8n = 1000 exactly: the cube root's rounding either way
+  SimulationState s = densus::testing::randomDense(400, L, 8, 377.5);
+  for (int q = 1; q < 400; q += 2) {  // each odd sphere just off its even neighbour, some across y = 0
+    const Vec3 offset{0.3, q % 10 == 1 ? -2.3 : 2.3, 0.1};
+    s.position[q - 1].y = q % 10 == 1 ? 1.0 : s.position[q - 1].y;
+    s.position[q] = s.box.wrap(s.position[q - 1] + offset);
+  }
+  Rig rig = start(s, p);
+  const auto truth = cpu::bruteForcePairList(s.position, s.radius, s.partner, s.box, p.interactionRange(), p.skin);
+  ASSERT_GE(truth.size(), 200u);
+  const ListedPairs listed = rig.backend.listedPairs();
+  ASSERT_EQ(listed.size(), truth.size());
+  std::vector<std::uint32_t> stateOf(s.size());
+  for (std::size_t q = 0; q < s.size(); ++q) stateOf[rig.backend.slot(q)] = static_cast<std::uint32_t>(q);
+  std::set<std::pair<std::uint32_t, std::uint32_t>> expected, found;
+  for (std::size_t k = 0; k < truth.size(); ++k) expected.insert({truth.i[k], truth.j[k]});
+  for (std::size_t k = 0; k < listed.size(); ++k) {
+    const std::uint32_t i = stateOf[listed.i[k]], j = stateOf[listed.j[k]];
+    found.insert({std::min(i, j), std::max(i, j)});
+  }
+  EXPECT_EQ(found, expected);
+}
+
 TEST_P(StressControl, ShearStressEqualsTargetAtEveryEvaluation) {
   SimulationState s = randomSpheres(120, 0.52, 1.4, 21);
   relaxOverlaps(s, 1e-3, 100000);

@@ -583,6 +583,17 @@ TEST_F(FaultInjection, OutOfMemorySaysHowMuchTheParticlesNeed) {
   EXPECT_EQ(output.find("bad_alloc"), std::string::npos) << output;
 }
 
+// A dilute scene's box is vast (100 spheres at phi = 1e-8: 3950 a a side, 1.5·10^9 cells of the
+// interaction's width): its pair searches take memory by the particles, not by the volume, so
+// it runs within 256 MB (it was out of memory, its message blaming the particles).
+TEST_F(FaultInjection, ADiluteSceneRunsInTheMemoryOfItsParticles) {
+  const fs::path out = dir_ / "out";
+  const auto [code, output] = runUnderAddressSpaceLimit(
+      256u << 20, smallScene(), {"particles.phi=1e-8", "integrator.end_strain=0.02"}, out, log());
+  EXPECT_EQ(code, 0) << output;
+  EXPECT_TRUE(fs::exists(out / "summary.json")) << output;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Metadata.
 

@@ -33,6 +33,16 @@ PairList bruteForcePairList(const std::vector<Vec3>& position, const std::vector
   return list;
 }
 
+int cellsPerSide(double L, double reach, std::size_t n) {
+  const int fit = static_cast<int>(std::floor(L / reach));
+  const double most = std::max(27.0, 8.0 * static_cast<double>(n));
+  auto cube = [](long long m) { return static_cast<double>(m) * m * m; };
+  long long cap = static_cast<long long>(std::cbrt(most));
+  while (cube(cap + 1) <= most) ++cap;  // cbrt rounds either way
+  while (cube(cap) > most) --cap;
+  return static_cast<int>(std::min<long long>(fit, cap));
+}
+
 PairList buildPairList(const std::vector<Vec3>& position, const std::vector<double>& radius,
                        const std::vector<int>& partner, const LeesEdwardsBox& box, double hRange,
                        double skin, const ParallelRows& forEachRow) {
@@ -42,7 +52,7 @@ PairList buildPairList(const std::vector<Vec3>& position, const std::vector<doub
   if (2 * reach >= box.L)
     throw std::runtime_error("box too small for the interaction range: L = " +
                              std::to_string(box.L) + " must exceed " + std::to_string(2 * reach));
-  const int m = static_cast<int>(std::floor(box.L / reach));
+  const int m = cellsPerSide(box.L, reach, n);
   if (m < 3) return bruteForcePairList(position, radius, partner, box, hRange, skin);
   const double w = box.L / m;
 

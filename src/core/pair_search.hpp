@@ -26,6 +26,14 @@ PairList buildPairList(const std::vector<Vec3>& position, const std::vector<doub
                        const std::vector<int>& partner, const LeesEdwardsBox& box, double hRange,
                        double skin, const ParallelRows& forEachRow = {});
 
+// Cells per side of the search grid (this one and the CUDA backend's): as many cells at least
+// `reach` wide as fit in L, but at most 8 per particle in all. A dilute box would otherwise take
+// memory and time by its volume (1000 spheres at phi = 1e-6: 3·10^8 cells, 1.3 GB; at 1e-8 an
+// int overflow and out of memory); wider cells find the same pairs, and the list is sorted by
+// (i, j), so it is the same list. Scenes above phi of about 0.02 never meet the cap. Under 3,
+// the O(N^2) search.
+int cellsPerSide(double L, double reach, std::size_t n);
+
 // The same set by brute force (tests and small boxes).
 PairList bruteForcePairList(const std::vector<Vec3>& position, const std::vector<double>& radius,
                             const std::vector<int>& partner, const LeesEdwardsBox& box,

@@ -1,11 +1,12 @@
 // Neighbour search on the device, the same algorithm and the same list as core/pair_search.cpp: cells
-// at least `reach` wide, particles sorted by cell, each particle searches the 27 cells around it
-// (the y-boundary rows around x -/+ shift), count pass, exclusive scan, fill pass, then each
-// particle's j's sorted. Under 3 cells a side, the O(N^2) search.
+// at least `reach` wide (core's cellsPerSide), particles sorted by cell, each particle searches the
+// 27 cells around it (the y-boundary rows around x -/+ shift), count pass, exclusive scan, fill
+// pass, then each particle's j's sorted. Under 3 cells a side, the O(N^2) search.
 #include <cmath>
 #include <stdexcept>
 #include <string>
 
+#include "core/pair_search.hpp"
 #include "launchers.cuh"
 
 namespace densus::cuda {
@@ -202,7 +203,7 @@ void buildPairList(const Vec3* position, const double* radius, const int* partne
   if (2 * reach >= box.L)
     throw std::runtime_error("box too small for the interaction range: L = " +
                              std::to_string(box.L) + " must exceed " + std::to_string(2 * reach));
-  const int m = static_cast<int>(std::floor(box.L / reach));
+  const int m = cellsPerSide(box.L, reach, n);
   Search s{position, radius, partner, box, hRange, skin, m, box.L / m, nullptr, nullptr};
   cudaStream_t stream = ws.stream;
 
