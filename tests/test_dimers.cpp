@@ -157,9 +157,10 @@ TEST(DimerInitialState, GeneratedDimersThatStalledRelaxAndOthersAreUntouched) {
 }
 
 // Beyond what the particles pack from a random start the descent is trapped: its best worst gap
-// stays deep and stops improving. It ends after 20 000 iterations of that, not at max_iterations
-// (here 10^6, minutes for a large system), naming particles.phi, for spheres and for dimers (whose
-// placements again go on there without helping).
+// stays deep and improves too slowly to end. It ends once its pace over 20 000 iterations could not
+// end it within max_iterations (here 10^6, minutes for a large system), not at max_iterations,
+// naming particles.phi, for spheres and for dimers (whose placements again go on there without
+// helping).
 TEST(RelaxationTrapped, BeyondJammingItEndsEarlyNamingTheVolumeFraction) {
   for (const char* shape : {"sphere", "dimer"}) {
     SCOPED_TRACE(shape);

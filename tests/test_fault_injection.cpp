@@ -718,7 +718,7 @@ TEST_F(FaultInjection, RunUnderTimeoutStopsWithACheckpoint) {
   EXPECT_NE(readText(out / "summary.json").find("\"status\": \"interrupted\""), std::string::npos);
 }
 
-// A relaxation that would take minutes (2·10^4 spheres beyond jamming, φ = 0.66: about 10^5
+// A relaxation that would take a minute (2·10^4 spheres beyond jamming, φ = 0.66: 25 000
 // iterations before it is found trapped) ends at the first signal (it read none, and ran to its
 // end or its failure), exit 4, the run directory not made: nothing exists yet to continue from.
 TEST_F(FaultInjection, StopSignalDuringTheInitialRelaxationEndsItAndWritesNothing) {

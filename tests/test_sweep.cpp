@@ -780,7 +780,7 @@ TEST_F(SweepTest, StopSignalToTheSweepAloneReachesItsChildPoints) {
   }
 }
 
-// SIGTERM while a point still relaxes its initial state (2·10^4 spheres beyond jamming: minutes):
+// SIGTERM while a point still relaxes its initial state (2·10^4 spheres beyond jamming: a minute):
 // the point stops at once, before its first step, and says so (no checkpoint claimed); the sweep
 // exits 4, and its point is fresh, for the same command to start again.
 TEST_F(SweepTest, StopDuringAPointsRelaxationStopsItBeforeItsFirstStep) {

@@ -110,14 +110,51 @@ namespace {
 constexpr int kStallIterations = 1000;
 constexpr double kStallProgress = 1e-4;
 constexpr double kCrossedOverlap = 0.05;
-// A descent whose best worst gap stays below -kCrossedOverlap and gets no closer for this long is
-// trapped (phi beyond what the particles pack from a random start: 1000 spheres at phi = 0.655
-// stop improving for 110 000 of their 200 000 iterations, at 0.70 for all but the first 400),
-// and more iterations would not help. Relaxations that end, even after 10^5 iterations near the
-// spheres' jamming (phi = 0.64), go at most 400 iterations without improving while that deep,
-// dimers the 1000 before crossed ones are placed again; a packing creeping at shallower gaps
-// (dense dimers, spheres at phi = 0.645-0.65) is never ended by this.
+// A descent whose best worst gap is still below -kCrossedOverlap after kTrappedIterations, and
+// which at its pace over the last kTrappedIterations would need more iterations to end than it has
+// left and more than kTrappedSlowWindows such windows, is trapped: phi beyond what the particles
+// pack from a random start. Measured (spheres
+// 300-20 000, dimers alpha 1.5 and 2): every relaxation that ends has its best worst gap above
+// -0.05 before 20 000 iterations (300 spheres at phi = 0.64 end after 34 987 iterations,
+// 1000 after 95 660, creeping at shallower gaps), so none is ever judged; trapped ones stop
+// improving (1000 spheres at phi = 0.70: from iteration 400 on) or improve far too slowly
+// (2·10^4 spheres at phi = 0.66: 0.010 in 20 000 iterations with 0.11 to go: ended at 25 000).
 constexpr int kTrappedIterations = 20000;
+constexpr int kTrappedSample = 1000;
+constexpr double kTrappedSlowWindows = 5;  // slow: less than a fifth of the way in a window
+
+// The best worst gap of a descent, sampled every kTrappedSample iterations, and the verdict.
+class TrappedDescentCheck {
+ public:
+  // A message once the descent is trapped, else empty.
+  std::string update(int iteration, double minGap, double maxOverlap, int maxIterations) {
+    best_ = std::max(best_, minGap);
+    if (iteration % kTrappedSample != 0) return {};
+    bestAt_.push_back(best_);
+    if (iteration < kTrappedIterations || best_ >= -kCrossedOverlap) return {};
+    const double before = bestAt_[static_cast<std::size_t>((iteration - kTrappedIterations) / kTrappedSample)];
+    const double gain = best_ - before, left = static_cast<double>(maxIterations) - iteration;
+    const double need = gain > 0 ? (-maxOverlap - best_) / gain * kTrappedIterations : HUGE_VAL;
+    // Too slow for what is left, and slow in itself (a descent still gaining fast when the
+    // iterations run out ends with max_iterations' own message: raising it may help).
+    if (!(need > left && need > kTrappedSlowWindows * kTrappedIterations)) return {};
+    std::ostringstream msg;
+    msg.precision(3);
+    msg << "the relaxation of the random start is trapped with overlaps (iteration " << iteration << " of at most "
+        << maxIterations << "): ";
+    if (gain > 0)
+      msg << "its min gap went from " << before << " to " << best_ << " in the last " << kTrappedIterations
+          << " iterations, a pace at which it would need about " << need << " more to end";
+    else
+      msg << "its min gap has got no better than " << best_ << " in the last " << kTrappedIterations << " iterations";
+    msg << ": these particles do not pack this densely from a random start";
+    return msg.str();
+  }
+
+ private:
+  double best_ = -HUGE_VAL;
+  std::vector<double> bestAt_;
+};
 
 // Places every dimer with a sphere in a pair of reduced gap below -overlap at a new uniform centre
 // with a new uniform axis, at its rest separation; returns the number of dimers placed.
@@ -159,8 +196,7 @@ RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int ma
   std::mt19937_64 rng(seed ^ 0x9e3779b97f4a7c15ull);  // not the placement's own stream
   double bestGap = -1e300;  // since the last placement again
   int lastProgress = 0;
-  double bestEver = -1e300;  // over the whole descent
-  int lastProgressEver = 0;
+  TrappedDescentCheck trapped;
   for (report.iterations = 0; report.iterations <= maxIterations; ++report.iterations) {
     if (stop && *stop) {
       std::ostringstream msg;
@@ -206,18 +242,10 @@ RelaxationReport relaxOverlaps(SimulationState& state, double maxOverlap, int ma
       resetBondStretches(state);
       return report;
     }
-    if (minGap > bestEver + kStallProgress) {
-      bestEver = minGap;
-      lastProgressEver = report.iterations;
-    } else if (report.iterations - lastProgressEver >= kTrappedIterations && bestEver < -kCrossedOverlap) {
+    if (const std::string why = trapped.update(report.iterations, minGap, maxOverlap, maxIterations); !why.empty()) {
       std::ostringstream msg;
-      msg.precision(3);
-      msg << "the relaxation of the random start is trapped with overlaps: the min gap has got no better than "
-          << bestEver << " in the last " << kTrappedIterations << " iterations (iteration " << report.iterations
-          << " of at most " << maxIterations << ", min gap now " << minGap;
-      if (report.placedAgain > 0) msg << ", dimers placed again after stalls: " << report.placedAgain;
-      msg << "): these particles do not pack this densely from a random start, and more iterations would not "
-             "help";
+      msg << why;
+      if (report.placedAgain > 0) msg << " (dimers placed again after stalls: " << report.placedAgain << ")";
       throw RelaxationTrapped(msg.str());
     }
     if (minGap > bestGap + kStallProgress) {
