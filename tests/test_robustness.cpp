@@ -573,6 +573,7 @@ TEST_P(RobustnessGuards, TimeStepCollapseStopsTheRun) {
     }
   } catch (const NumericalError& e) {
     EXPECT_NE(std::string(e.what()).find("time step collapsed"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("a smaller integrator.epsilon"), std::string::npos) << e.what();
     EXPECT_TRUE(e.stateIsGood());
   }
   EXPECT_EQ(steps, 5) << "one step to learn the typical dt, then 5 small ones";

@@ -128,7 +128,9 @@ double Stepper::timeStep(double g1, double maxStrain, const TimeDependentControl
         std::ostringstream msg;
         msg << "time step collapsed: dt = " << dt << " has been below " << settings_.collapseFraction
             << " times the typical step " << t.typical << " for " << t.smallSteps
-            << " consecutive steps (v_max " << vmax << ", shear rate " << g1 << ")";
+            << " consecutive steps (v_max " << vmax << ", shear rate " << g1
+            << "); springs far stiffer than the defaults (contact.kn, dimer.stiffness) can outrun the step "
+               "and collapse it so, and a smaller integrator.epsilon follows them";
         fail(msg.str());
       }
     } else {
