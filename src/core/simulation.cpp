@@ -456,7 +456,9 @@ void Run::failure(const NumericalError& error) {
     try {
       writeCheckpoint(file(kCheckpointFile).string(), c);
       std::ostringstream line;
-      line << "the last good state (step " << state_.step << ", strain " << state_.strain
+      // The start of the failing step: finite and consistent, though after a time-step collapse
+      // it may already be far from physical.
+      line << "the state at the start of the failing step (step " << state_.step << ", strain " << state_.strain
            << ") is in " << file(kCheckpointFile).string();
       addLine(line.str());
     } catch (const std::exception& e) {
