@@ -106,18 +106,17 @@ namespace {
 // descent goes on. Relaxations that converge (a few hundred iterations for 10^5 particles) never
 // stall this long, and a dense packing that creeps towards its end (gaps of -0.03 and above, near
 // the dimers' jamming) is not disturbed: both are unchanged step for step. Spheres alone cannot
-// cross, and a stall of theirs (phi beyond jamming) is left to end as it did.
+// cross: they are never placed again (a stall of theirs, phi beyond jamming, is judged below).
 constexpr int kStallIterations = 1000;
 constexpr double kStallProgress = 1e-4;
 constexpr double kCrossedOverlap = 0.05;
 // A descent whose best worst gap is still below -kCrossedOverlap after kTrappedIterations, and
 // which at its pace over the last kTrappedIterations would need more iterations to end than it has
 // left and more than kTrappedSlowWindows such windows, is trapped: phi beyond what the particles
-// pack from a random start. Measured (spheres
-// 300-20 000, dimers alpha 1.5 and 2): every relaxation that ends has its best worst gap above
-// -0.05 before 20 000 iterations (300 spheres at phi = 0.64 end after 34 987 iterations,
-// 1000 after 95 660, creeping at shallower gaps), so none is ever judged; trapped ones stop
-// improving (1000 spheres at phi = 0.70: from iteration 400 on) or improve far too slowly
+// pack from a random start. Measured (spheres 300-20 000, dimers alpha 1.5 and 2): every
+// relaxation that ends has its best worst gap above -0.05 before 20 000 iterations (300 spheres
+// at phi = 0.64 end after 34 987 iterations, 1000 after 95 660, creeping at shallower gaps), so
+// none is ever judged; trapped ones stop improving (1000 spheres at phi = 0.70: from iteration 400 on) or improve far too slowly
 // (2·10^4 spheres at phi = 0.66: 0.010 in 20 000 iterations with 0.11 to go: ended at 25 000).
 constexpr int kTrappedIterations = 20000;
 constexpr int kTrappedSample = 1000;

@@ -43,8 +43,9 @@ struct RelaxationReport {
 // no shear) until min h > -maxOverlap; dimer partners are held at their rest separation by a
 // harmonic bond term. Where the descent stalls with overlaps left (crossed dimers), the dimers
 // still overlapping are placed again at random (from `seed`) and the descent goes on. Throws
-// RelaxationTrapped once the worst gap has stayed deep and got no closer for long (phi beyond what
-// the particles pack from a random start), InputError at maxIterations.
+// RelaxationTrapped once the worst gap, still deep after 20 000 iterations, improves too slowly to
+// end within maxIterations (phi beyond what the particles pack from a random start), InputError at
+// maxIterations.
 // `stop` (a signal's flag) is read every iteration: a long relaxation (10^5 particles near
 // jamming: minutes) ends at once on SIGINT or SIGTERM, with RelaxationStopped. `progress` is told
 // the iteration and the worst gap every 100 iterations.
@@ -59,8 +60,8 @@ class RelaxationStopped : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-// A relaxation that can no longer end: its best worst gap stayed below -0.05 and got no closer for
-// many iterations. initialState names particles.phi with it.
+// A relaxation that can no longer end: its best worst gap, below -0.05 after 20 000 iterations,
+// improves too slowly to reach the end. initialState names particles.phi with it.
 class RelaxationTrapped : public InputError {
  public:
   using InputError::InputError;
