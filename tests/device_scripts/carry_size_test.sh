@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # scripts/carry_size.sh counts what a device call copies: tracked files and untracked ones git
-# does not ignore, plus the ignored paths named; an ignored path not named does not count; over
+# does not ignore, plus the ignored paths named, each file in whole 4 KiB blocks (the 9-byte
+# .gitignore counts 4096); an ignored path not named does not count; over
 # 64 MiB is exit 1, a named path that is missing exit 2.
 set -u
 here=$(cd "$(dirname "$0")/../.." && pwd)
@@ -16,7 +17,7 @@ git -c user.name=t -c user.email=t@t commit -qm tree
 truncate -s 2M pool.bundle      # ignored: counts only when named
 truncate -s 512K untracked.txt  # untracked, not ignored: always copied
 truncate -s 70M huge.bundle
-size=$(( 1048576 + 524288 + $(stat -c %s .gitignore) ))
+size=$(( 1048576 + 524288 + 4096 ))
 tree=$(awk -v b="$size" 'BEGIN {printf "%.1f MiB", b / 1048576}')
 line=$(CARRY_REPO="$t/repo" bash "$here/scripts/carry_size.sh" pool.bundle); rc=$?
 check "tree and the named path, against 64 MiB" "$line" \
