@@ -586,6 +586,39 @@ TEST_F(CheckpointTest, ExportWritesTheCheckpointedStateAsAConfigurationANewRunSt
   EXPECT_FALSE(fs::exists(dir_ / "other.conf"));
 }
 
+// A numerical failure writes the start of its failing step as checkpoint.bin; the last periodic
+// checkpoint, which after a time-step collapse is the last physical state, stays beside it as
+// checkpoint.previous.bin, and `densus export` reads it by name. Contacts 1e12 (2·10^8 times the
+// default) in rate control collapse the step within a few hundred steps (docs/robustness.md).
+TEST_F(CheckpointTest, AFailureKeepsTheLastPeriodicCheckpointBesideItsOwn) {
+  const std::string sc = scene("[contact]\nkn = 1e12\nkt = 1e12\n");
+  const fs::path a = dir_ / "a";
+  Result r = cli("run " + sc + " --out " + a.string() + " --set control.mode=\"rate\" --set control.value=1" +
+                 " --set output.checkpoint_interval=0.0005");
+  ASSERT_EQ(r.code, 3) << r.output;
+  EXPECT_NE(r.output.find("time step collapsed"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find((a / kPreviousCheckpointFile).string()), std::string::npos) << r.output;
+  const Checkpoint failed = readCheckpoint((a / kCheckpointFile).string());
+  const Checkpoint previous = readCheckpoint((a / kPreviousCheckpointFile).string());
+  EXPECT_EQ(failed.reason, "failure");
+  EXPECT_EQ(previous.reason, "interval");
+  EXPECT_LT(previous.state.step, failed.state.step);
+
+  const fs::path conf = dir_ / "previous.conf";
+  r = cli("export " + (a / kPreviousCheckpointFile).string() + " --out " + conf.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find(kPreviousCheckpointFile), std::string::npos) << r.output;
+  const TextConfiguration t = readConfiguration(conf.string());
+  ASSERT_EQ(t.position.size(), previous.state.position.size());
+  for (std::size_t i = 0; i < t.position.size(); ++i) EXPECT_EQ(t.position[i].x, previous.state.position[i].x) << i;
+
+  // A new run over it (--force) leaves nothing of the failed one.
+  r = cli("run " + scene() + " --out " + a.string() + " --force --set integrator.end_strain=0.001");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_FALSE(fs::exists(a / kPreviousCheckpointFile));
+  EXPECT_EQ(readCheckpoint((a / kCheckpointFile).string()).reason, "completed");
+}
+
 TEST_F(CheckpointTest, ResumeRefusesWhatItCannotContinue) {
   const std::string sc = scene("");
   const fs::path a = dir_ / "a";

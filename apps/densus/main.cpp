@@ -192,7 +192,7 @@ int main(int argc, char** argv) {
   bool exportForce = false;
   CLI::App* exportCmd = app.add_subcommand(
       "export", "write the state of a run's checkpoint as a text configuration (particles.configuration)");
-  exportCmd->add_option("run", exportDir, "run directory holding checkpoint.bin")->required()->check(nonEmpty);
+  exportCmd->add_option("run", exportDir, "run directory holding checkpoint.bin, or a checkpoint file")->required()->check(nonEmpty);
   exportCmd->add_option("--out", exportOut, "configuration file to write")->required()->check(nonEmpty);
   exportCmd->add_flag("--force", exportForce, "overwrite an existing file");
 
@@ -226,8 +226,8 @@ int main(int argc, char** argv) {
     if (app.got_subcommand("export")) {
       checkExportTarget(exportOut, exportForce);
       const double strain = densus::exportCheckpointConfiguration(exportDir, exportOut, exportForce);
-      std::fprintf(stderr, "densus: wrote %s, the state of %s/checkpoint.bin at strain %.6g\n",
-                   exportOut.c_str(), exportDir.c_str(), strain);
+      std::fprintf(stderr, "densus: wrote %s, the state of %s at strain %.6g\n", exportOut.c_str(),
+                   (std::filesystem::is_regular_file(exportDir) ? exportDir : exportDir + "/checkpoint.bin").c_str(), strain);
       return 0;
     }
     if (app.got_subcommand("sweep")) {

@@ -454,6 +454,15 @@ void Run::failure(const NumericalError& error) {
   if (error.stateIsGood()) {
     Checkpoint c = snapshot("failure");  // no warm start: the failing solve left X unusable
     try {
+      // The last periodic checkpoint may be the last physical state (after a time-step collapse
+      // the failing step's start is not): kept beside the failure's, not replaced by it.
+      if (lastCheckpointStrain_ >= 0 && fs::exists(file(kCheckpointFile))) {
+        fs::rename(file(kCheckpointFile), file(kPreviousCheckpointFile));
+        std::ostringstream kept;
+        kept << "the last periodic checkpoint (strain " << lastCheckpointStrain_ << ") is kept in "
+             << file(kPreviousCheckpointFile).string() << " (densus export reads either file)";
+        addLine(kept.str());
+      }
       writeCheckpoint(file(kCheckpointFile).string(), c);
       std::ostringstream line;
       // The start of the failing step: finite and consistent, though after a time-step collapse
@@ -575,7 +584,7 @@ RunOutcome Run::execute(Checkpoint* from) {
       checkOutputDirectory(options_.outDir, options_.overwrite);
     }
     if (options_.overwrite)  // a stale checkpoint or summary must not outlive the run it belonged to
-      for (const char* name : {kCheckpointFile, kSummary, "final.conf"}) fs::remove(file(name));
+      for (const char* name : {kCheckpointFile, kPreviousCheckpointFile, kSummary, "final.conf"}) fs::remove(file(name));
     H5mdStatic info;
     info.creator_version = DENSUS_VERSION " (source " DENSUS_SOURCE_REVISION ")";
     info.resolved_scene_toml = sceneToToml(scene_);
@@ -762,11 +771,14 @@ TextConfiguration textConfiguration(const SimulationState& state) {
 }
 
 double exportCheckpointConfiguration(const std::string& runDir, const std::string& outPath, bool overwrite) {
-  const fs::path dir(runDir), checkpoint = fs::path(runDir) / kCheckpointFile;
   std::error_code ec;
-  if (!fs::is_directory(dir, ec))
+  // A checkpoint file named directly (a failed run's checkpoint.previous.bin, say), or a run's folder.
+  const bool namedFile = fs::is_regular_file(runDir, ec);
+  const fs::path dir = namedFile ? fs::path(runDir).parent_path() : fs::path(runDir);
+  const fs::path checkpoint = namedFile ? fs::path(runDir) : dir / kCheckpointFile;
+  if (!namedFile && !fs::is_directory(dir, ec))
     throw InputError("run directory " + runDir + ": no such folder (expected a run's folder holding " +
-                     std::string(kCheckpointFile) + ")");
+                     std::string(kCheckpointFile) + ", or a checkpoint file)");
   if (!fs::exists(checkpoint, ec)) {
     const bool completed = fs::exists(dir / "final.conf", ec);
     throw InputError(runDir + ": no " + std::string(kCheckpointFile) +

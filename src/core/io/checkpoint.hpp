@@ -51,6 +51,8 @@ struct Checkpoint {
 };
 
 constexpr const char* kCheckpointFile = "checkpoint.bin";
+// A failed run's last periodic checkpoint, kept beside the failure's own checkpoint.bin.
+constexpr const char* kPreviousCheckpointFile = "checkpoint.previous.bin";
 
 // Atomic: a reader (or a resumed run) sees the previous checkpoint or this one, never a mix.
 // Write failures (disk full, permissions) throw std::runtime_error naming the path; the
