@@ -1348,7 +1348,8 @@ def candidate_defaults(rows, shape: str | None = None) -> dict:
     """The defaults the map allows: for each knob of CHOSEN_KNOBS, the cheapest setting that is
     noise at every point it is planned for and cheaper than the baseline at every one of them
     (cost measured alone at each), else the baseline's value. A knob is undecided while one of
-    its settings is not compared at every planned point or lacks a cost there. `shape`: over
+    its settings is not compared at every planned point or lacks a cost there, unless that
+    setting already costs at least the baseline's at a point (then it is out). `shape`: over
     that shape's points alone (its scene's defaults: a knob cheap for spheres may not be for
     dimers). Returns {"overrides": the chosen settings' overrides together, "choices": [(knob,
     label or None, why)], "undecided": [(knob, why)]}."""
@@ -1363,9 +1364,12 @@ def candidate_defaults(rows, shape: str | None = None) -> dict:
         entries = by_knob.get(knob)
         if not entries:
             continue
+        # A setting already dearer than the baseline at one point (its cost alone is measured
+        # once) can never be chosen, whatever its runs still to come show: it waits for nothing.
         waiting = [e["setting"] for e in entries
-                   if e["verdict"] in ("noise so far", "not run")
-                   or (e["verdict"] == "noise" and len(e["cost"]) < e["planned"])]
+                   if not (e["cost"] and max(e["cost"]) >= 1.0)
+                   and (e["verdict"] in ("noise so far", "not run")
+                        or (e["verdict"] == "noise" and len(e["cost"]) < e["planned"]))]
         if waiting:
             out["undecided"].append((knob, "not every planned point has run or been costed alone: "
                                      + ", ".join(waiting)))

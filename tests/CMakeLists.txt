@@ -64,6 +64,9 @@ add_test(NAME device_scripts_carried_state
 # What a device call would carry, counted before it is made (scripts/carry_size.sh).
 add_test(NAME device_scripts_carry_size
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/device_scripts/carry_size_test.sh)
+# Committed files a device call does not read set aside and put back (scripts/set_aside_for_call.sh).
+add_test(NAME device_scripts_set_aside_for_call
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/device_scripts/set_aside_for_call_test.sh)
 # A point continued outside its sweep folded back in, and what that refuses.
 add_test(NAME fold_in_continued_point
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/device_scripts/fold_in_continued_point_test.sh)

@@ -7,8 +7,10 @@
 #   mkdir -p .device_tests && cp build/tests/densus_tests .device_tests/ \
 #     && tar -cJf .device_tests.tar.xz .device_tests
 # With the map's archive in the tree the two no longer fit (scripts/carry_size.sh says so): the
-# tests do not read it, so set it aside for this call alone and put it back after:
-#   mv bench/data/accuracy_full_cuda.tar.xz /tmp/   ...call...   mv /tmp/accuracy_full_cuda.tar.xz bench/data/
+# tests read neither it nor the paper-size archives, so set them aside for this call (committed
+# first) and put them back after:
+#   scripts/set_aside_for_call.sh bench/data/accuracy_full_cuda.tar.xz bench/data/paper_size
+#   ...call...   scripts/set_aside_for_call.sh --restore
 # Usage (device): bash bench/device/cuda_tests_with_pool.sh OUT [GTEST_FILTER]
 #   carry [".device_pool.tar.xz", ".device_tests.tar.xz"]; OUT/cuda_tests.log ends with rc=N.
 set -u

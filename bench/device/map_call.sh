@@ -8,6 +8,9 @@
 # so that at most 8 files come back. Then, here, on the last call of a row:
 #   scripts/take_in_pooled_call.sh FILES_AT/pool
 # COST_RESERVE=SECONDS: of LIMIT, kept for the costs alone after the pool (accuracy_map.sh, default 60).
+# The call reads the map's archive, not the paper-size ones: with the map's growing archive the
+# tree fits beside the bundle only without them (here, committed first):
+#   scripts/set_aside_for_call.sh bench/data/paper_size   ...calls...   scripts/set_aside_for_call.sh --restore
 # Usage (device): bash bench/device/map_call.sh OUT LIMIT
 #   carry [".device_pool.tar.xz"] (scripts/bundle_binaries.sh build .device_pool densus
 #   bench_throughput), or [".device.tar.xz"] with BUNDLE=.device exported.

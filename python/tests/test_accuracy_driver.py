@@ -282,6 +282,35 @@ class TestKnobsOverAllPoints(unittest.TestCase):
         self.assertIn("warm_start=off (not cheaper)", why["warm_start"])
         self.assertIn("0.55", why["epsilon"])
 
+    def test_a_setting_dearer_than_the_baseline_somewhere_does_not_hold_its_knob_undecided(self):
+        acc = load_driver()
+
+        def setting(p, label, knob, overrides, cost, status="completed"):
+            r = self.row(p, label, knob, "noise", cost=cost, status=status)
+            r["overrides"] = overrides
+            return r
+
+        def rows_with(eps_cost_at_b):
+            rows = []
+            for p in ("a", "b", "c"):
+                rows += [self.row(p, "reference", "reference", "reference"), self.row(p, "baseline", "baseline", "noise")]
+                # eps=0.005 has not run at c yet; at b it costs eps_cost_at_b of the baseline's 10
+                rows.append(setting(p, "eps=0.005", "epsilon", "integrator.epsilon=0.005",
+                                    cost={"a": 3.0, "b": eps_cost_at_b, "c": 3.0}[p],
+                                    status="running" if p == "c" else "completed"))
+                rows.append(setting(p, "tol=1e-03", "tolerance", "solver.tolerance=0.001", cost=4.0))
+            return rows
+
+        # Dearer at b (10.6 against 10): out whatever c shows, so epsilon keeps the baseline now.
+        c = acc.candidate_defaults(rows_with(10.6))
+        self.assertEqual(c["overrides"], {"solver.tolerance": 0.001})
+        self.assertEqual(c["undecided"], [])
+        self.assertIn("eps=0.005 (not cheaper)", dict((k, w) for k, _, w in c["choices"])["epsilon"])
+        # Cheaper where it has run: c may still decide, so epsilon waits.
+        c = acc.candidate_defaults(rows_with(3.0))
+        self.assertEqual([k for k, _ in c["undecided"]], ["epsilon"])
+        self.assertEqual(c["overrides"], {"solver.tolerance": 0.001})
+
     def test_each_shape_gets_the_candidate_of_its_own_points_and_a_saved_one_is_kept(self):
         acc = load_driver()
 
