@@ -12,6 +12,9 @@ set -euo pipefail
 in=${1:?usage: scripts/take_in_pooled_call.sh DIR (what a pooled device call brought back)}
 [ -d "$in" ] || { echo "take_in_pooled_call: $in: not a directory" >&2; exit 2; }
 cd "$(dirname "$0")/.."
+# Archives set aside for the call (scripts/set_aside_for_call.sh) come back first: the take-in
+# reads and replaces them, and one missing would leave the call's archive untaken.
+[ -z "$(git ls-files --deleted -- bench/data)" ] || scripts/set_aside_for_call.sh --restore
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 # Whole archives as they are, split ones joined (NAME.tar.xz.part-00, -01, ...).
