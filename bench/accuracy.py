@@ -365,12 +365,13 @@ def plan_jobs(plan: Plan, args, backend_keys: set) -> tuple:
         pre = Job(point, None, start, densus_argv(args.densus, point, pre_sets, start, args.threads), after,
                   replica)
         jobs.append(pre)
-        for s in settings_of(plan, (saved_candidate(out) or {}).get(point.shape), point.name, replica):
+        settings = settings_of(plan, (saved_candidate(out) or {}).get(point.shape), point.name, replica)
+        for s in settings:
             if s.knob == "candidate" and point.shape != "dimer":  # the dimer keys are the dimers' only
                 s = Setting(s.knob, s.label, {k: v for k, v in s.overrides.items() if k not in DIMER_KEYS},
                             s.cuda_only)
-                if not s.overrides:  # nothing but dimer keys: the spheres' baseline is the check
-                    continue
+            if s.knob == "candidate" and same_as_candidate(settings, s.overrides) is not None:
+                continue  # one mapped setting (the baseline, or one knob moved): its runs are the check
             if s.cuda_only and args.backend != "cuda":
                 if replica == 1:  # said once per point, not per replica
                     skipped.append((point, s, "CUDA backend only"))
@@ -387,6 +388,14 @@ def plan_jobs(plan: Plan, args, backend_keys: set) -> tuple:
             d = pdir / slug(s.label)
             jobs.append(Job(point, s, d, densus_argv(args.densus, point, sets, d, args.threads), [pre], replica))
     return jobs, skipped
+
+
+def same_as_candidate(settings: list, overrides: dict):
+    """The mapped setting (not the reference) whose overrides are the candidate's, else None: a
+    candidate that moves no knob is the baseline, one that moves a single knob is that knob's
+    setting, and their runs are then the combined check (a second run would repeat them)."""
+    return next((x for x in settings if x.knob not in ("reference", "candidate") and x.overrides == overrides),
+                None)
 
 
 def parse_replicas(text: str, points: list) -> dict:
@@ -1383,10 +1392,37 @@ def candidate_defaults(rows, shape: str | None = None) -> dict:
         best = min(cheaper, key=lambda e: max(e["cost"]))
         out["choices"].append((knob, best["setting"], f"noise at all {best['planned']} points, cost "
                                f"{_ratio_range(best['cost'])} of the baseline"))
-        for item in overrides_of.get(best["setting"], "").split():  # toml_value's key=value pairs
-            key, value = item.split("=", 1)
-            out["overrides"][key] = value == "true" if value in ("true", "false") else json.loads(value)
+        out["overrides"].update(overrides_dict(overrides_of.get(best["setting"], "")))
     return out
+
+
+def overrides_dict(text: str) -> dict:
+    """A row's overrides (toml_value's key=value pairs, space-separated) as {key: value}."""
+    out = {}
+    for item in text.split():
+        key, value = item.split("=", 1)
+        out[key] = value == "true" if value in ("true", "false") else json.loads(value)
+    return out
+
+
+def combined_check_line(rows, shape: str, overrides: dict) -> str | None:
+    """Where the saved candidate is one mapped setting (no candidate runs of its own, `export`'s
+    same_as_candidate), the line saying that setting's verdict is the combined check's."""
+    if shape != "dimer":
+        overrides = {k: v for k, v in overrides.items() if k not in DIMER_KEYS}
+    same = {r["setting"] for r in rows if r.get("shape") == shape and r["setting"] not in ("reference", "candidate")
+            and overrides_dict(r.get("overrides", "")) == overrides}
+    if not same or any(r["setting"] == "candidate" and r.get("shape") == shape for r in rows):
+        return None
+    label = same.pop()
+    if label == "baseline":
+        return "Combined check: the candidate moves no knob: it is the baseline."
+    e = next((e for e in knob_summary([r for r in rows if r.get("shape") == shape]) if e["setting"] == label), None)
+    if e is None:
+        return None
+    return (f"Combined check: the candidate moves one knob, so its runs at every point are those of {label} "
+            f"(no second run of the same scene): {e['verdict']}, {e['compared']} of {e['planned']} points "
+            f"compared, {e['flagged']} of {len(e['comparisons'])} comparisons beyond two combined error bars.")
 
 
 def candidate_markdown(rows, saved: dict | None) -> list:
@@ -1405,6 +1441,9 @@ def candidate_markdown(rows, saved: dict | None) -> list:
         mine = (saved or {}).get(shape)
         out += ["", "Saved candidate: " + (", ".join(f"{k} = {v}" for k, v in mine.items()) if mine
                                            else "none yet") + ".", ""]
+        check = combined_check_line(rows, shape, mine) if mine else None
+        if check:
+            out += [check, ""]
     return out
 
 

@@ -311,6 +311,30 @@ class TestKnobsOverAllPoints(unittest.TestCase):
         self.assertEqual([k for k, _ in c["undecided"]], ["epsilon"])
         self.assertEqual(c["overrides"], {"solver.tolerance": 0.001})
 
+    def test_a_candidate_of_one_mapped_setting_takes_that_settings_verdict_as_its_combined_check(self):
+        acc = load_driver()
+
+        def setting(p, label, knob, overrides, verdict="noise", diff=0.0):
+            r = dict(self.row(p, label, knob, verdict, diff=diff), shape="sphere")
+            r["overrides"] = overrides
+            return r
+
+        rows = []
+        for p in ("a", "b"):
+            rows += [dict(self.row(p, "reference", "reference", "reference"), shape="sphere", overrides=""),
+                     dict(self.row(p, "baseline", "baseline", "noise"), shape="sphere", overrides=""),
+                     setting(p, "tol=1e-03", "tolerance", "solver.tolerance=0.001"),
+                     setting(p, "eps=0.005", "epsilon", "integrator.epsilon=0.005")]
+        line = acc.combined_check_line(rows, "sphere", {"solver.tolerance": 0.001, "dimer.stiffness": 5e3})
+        self.assertIn("those of tol=1e-03", line)
+        self.assertIn("noise, 2 of 2 points compared", line)
+        self.assertIn("baseline", acc.combined_check_line(rows, "sphere", {"dimer.stiffness": 5e3}))
+        # two knobs moved: a run of its own, no line; nor once candidate runs exist
+        self.assertIsNone(acc.combined_check_line(rows, "sphere", {"solver.tolerance": 0.001,
+                                                                   "integrator.epsilon": 0.005}))
+        rows.append(setting("a", "candidate", "candidate", "solver.tolerance=0.001"))
+        self.assertIsNone(acc.combined_check_line(rows, "sphere", {"solver.tolerance": 0.001}))
+
     def test_each_shape_gets_the_candidate_of_its_own_points_and_a_saved_one_is_kept(self):
         acc = load_driver()
 
@@ -379,7 +403,7 @@ class TestKnobsOverAllPoints(unittest.TestCase):
             # planned: the spheres' candidate run leaves the dimer keys out, the dimers' keeps them
             from types import SimpleNamespace
             (Path(tmp) / acc.CANDIDATE_FILE).write_text(json.dumps(
-                {"overrides": {"solver.tolerance": 1e-4, "dimer.stiffness": 5e3}}))
+                {"overrides": {"solver.tolerance": 1e-4, "integrator.epsilon": 2e-3, "dimer.stiffness": 5e3}}))
             args = SimpleNamespace(out=tmp, backend="cpu", densus="densus", threads=1)
             keys = set(acc.BASELINE) | {"solver.precision"}
             jobs, _ = acc.plan_jobs(plan, args, keys)
@@ -389,8 +413,18 @@ class TestKnobsOverAllPoints(unittest.TestCase):
             self.assertIn("solver.tolerance=0.0001", candidates["sphere"])
             self.assertNotIn("dimer.stiffness", candidates["sphere"])
             self.assertIn("dimer.stiffness=5000.0", candidates["dimer"])
-            # a candidate of dimer keys alone is no run at the sphere points (their baseline is it)
-            (Path(tmp) / acc.CANDIDATE_FILE).write_text(json.dumps({"overrides": {"dimer.stiffness": 5e3}}))
+            # one knob moved (for the spheres, once the dimer keys are left out): that knob's
+            # setting is the combined run, so the spheres get no second run of it
+            (Path(tmp) / acc.CANDIDATE_FILE).write_text(json.dumps(
+                {"overrides": {"solver.tolerance": 1e-4, "dimer.stiffness": 5e3}}))
+            jobs, _ = acc.plan_jobs(plan, args, keys)
+            shapes = [j.point.shape for j in jobs if j.setting is not None and j.setting.label == "candidate"]
+            self.assertEqual(set(shapes), {"dimer"})
+            self.assertTrue(any(j.setting is not None and j.setting.label == "tol=1e-04" and j.point.shape == "sphere"
+                                for j in jobs))
+            # a candidate of dimer keys alone is no run at the sphere points (their baseline is it);
+            # a stiffness the map has not run is one at the dimer points (5e3, k_dimer x0.5, would not be)
+            (Path(tmp) / acc.CANDIDATE_FILE).write_text(json.dumps({"overrides": {"dimer.stiffness": 7e3}}))
             jobs, _ = acc.plan_jobs(plan, args, keys)
             shapes = [j.point.shape for j in jobs if j.setting is not None and j.setting.label == "candidate"]
             self.assertEqual(shapes, ["dimer"])
