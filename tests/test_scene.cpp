@@ -325,21 +325,31 @@ TEST(Scene, OverridesAreValidatedAndNamed) {
 }
 
 // Accuracy presets (docs/scenes.md, `[accuracy]`): each sets the knobs its row of the table
-// says, and a field given explicitly at the preset's level (file or override) or above wins.
-TEST(SceneAccuracyPresets, EachSetsTheKnobsItsDocumentedRowSays) {
-  struct Row { const char* name; double tolerance, epsilon; };
-  for (const Row& row : {Row{"draft", 1e-4, 1e-3}, Row{"standard", 1e-7, 1e-3},
-                         Row{"precise", 1e-10, 2.5e-4}}) {
-    const Scene s = parse("[accuracy]\npreset = \"" + std::string(row.name) + "\"\n");
+// says for the scene's particle shape, and a field given explicitly at the preset's level (file
+// or override) or above wins.
+TEST(SceneAccuracyPresets, EachSetsTheKnobsItsDocumentedRowSaysForTheShape) {
+  struct Row { const char* name; const char* shape; double tolerance, epsilon; };
+  for (const Row& row : {Row{"draft", "sphere", 1e-3, 5e-3}, Row{"standard", "sphere", 1e-3, 1e-3},
+                         Row{"precise", "sphere", 1e-10, 2.5e-4}, Row{"draft", "dimer", 1e-4, 1e-3},
+                         Row{"standard", "dimer", 1e-7, 1e-3}, Row{"precise", "dimer", 1e-10, 2.5e-4}}) {
+    const std::string shape = row.shape;
+    const std::string particles = shape == "dimer" ? "[particles]\nshape = \"dimer\"\n" : "";
+    const Scene s = parse(particles + "[accuracy]\npreset = \"" + std::string(row.name) + "\"\n");
     EXPECT_EQ(s.accuracy.preset, row.name);
-    EXPECT_EQ(s.solver.tolerance, row.tolerance) << row.name;
-    EXPECT_EQ(s.integrator.epsilon, row.epsilon) << row.name;
+    EXPECT_EQ(s.solver.tolerance, row.tolerance) << row.name << " " << shape;
+    EXPECT_EQ(s.integrator.epsilon, row.epsilon) << row.name << " " << shape;
     // Everything else stays at the field defaults.
     Scene expected;
+    expected.particles.shape = shape;
     expected.accuracy.preset = row.name;
     expected.solver.tolerance = row.tolerance;
     expected.integrator.epsilon = row.epsilon;
     expectSameScene(s, expected);
+    // The shape given as an override, with the preset in the file, picks the same values.
+    if (shape == "dimer") {
+      const Scene o = parse("[accuracy]\npreset = \"" + std::string(row.name) + "\"\n", {"particles.shape=dimer"});
+      EXPECT_EQ(o.solver.tolerance, row.tolerance) << row.name;
+    }
   }
   expectSameScene(parse("[accuracy]\npreset = \"none\"\n"), Scene{});
 }
@@ -353,8 +363,8 @@ TEST(SceneAccuracyPresets, AnExplicitFieldWins) {
   // both) and yields to the other overrides, in either order.
   const Scene mixed = parse("[integrator]\nepsilon = 2e-3\n[solver]\ntolerance = 1e-6\n",
                             {"accuracy.preset=draft"});
-  EXPECT_EQ(mixed.integrator.epsilon, 1e-3);
-  EXPECT_EQ(mixed.solver.tolerance, 1e-4);
+  EXPECT_EQ(mixed.integrator.epsilon, 5e-3);
+  EXPECT_EQ(mixed.solver.tolerance, 1e-3);
   for (const auto& overrides :
        {std::vector<std::string>{"accuracy.preset=precise", "integrator.epsilon=5e-4"},
         std::vector<std::string>{"integrator.epsilon=5e-4", "accuracy.preset=precise"}}) {
@@ -365,7 +375,7 @@ TEST(SceneAccuracyPresets, AnExplicitFieldWins) {
   // A field as an override wins over the file's preset.
   const Scene over = parse("[accuracy]\npreset = \"draft\"\n", {"solver.tolerance=1e-8"});
   EXPECT_EQ(over.solver.tolerance, 1e-8);
-  EXPECT_EQ(over.integrator.epsilon, 1e-3);
+  EXPECT_EQ(over.integrator.epsilon, 5e-3);
 }
 
 TEST(SceneAccuracyPresets, RoundTripsAndRejectsUnknownNames) {

@@ -580,6 +580,7 @@ Parsed parse(const std::string& text, const std::vector<std::string>& overrides,
   // to the other overrides only.
   const Field& preset = *findField(fields, "accuracy", "preset");
   read(preset);
+  read(*findField(fields, "particles", "shape"));  // a preset's values are per shape
   const bool presetFromOverride = origins.count(preset.name()) > 0;
   if (!presetFromOverride) applyAccuracyPreset(out.scene.accuracy.preset, out.scene);
   for (const auto& f : fields) read(f);
