@@ -1430,7 +1430,8 @@ def candidate_markdown(rows, saved: dict | None) -> list:
            "From the knobs' verdicts above, per shape, since the spheres' and the dimers' scenes have "
            "their own defaults (`accuracy.py --choose-candidate` saves a shape's once none of its knobs "
            f"is undecided, as `{CANDIDATE_FILE}` in the map's folder; the next `--export` adds one run of "
-           "them together, 'candidate', at every point of the shape).", ""]
+           "them together, 'candidate', at every point of the shape, unless they move a single knob: that "
+           "knob's setting is then the combined run).", ""]
     for shape in SHAPES:
         c = candidate_defaults(rows, shape)
         if not c["choices"] and not c["undecided"]:
