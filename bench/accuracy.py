@@ -108,6 +108,7 @@ class Setting:
     overrides: dict  # scene key -> value, on top of the baseline
     cuda_only: bool = False
     dimer_only: bool = False
+    sphere_only: bool = False
 
 
 @dataclass
@@ -264,10 +265,20 @@ def all_settings(plan: Plan, candidate: dict | None) -> list:
     s.append(Setting("preconditioner", "preconditioner=jacobi", {"solver.preconditioner": "jacobi"}))
     s.append(Setting("bond", "bond=rigid", {"dimer.bond": "rigid"}, dimer_only=True))
     s.append(Setting("precision", "precision=mixed", {"solver.precision": "mixed"}, cuda_only=True))
+    # The presets whose knobs no other setting moves together: their own run, so that the map
+    # gives each preset's cost and largest error (docs/scenes.md). Never a default (not in
+    # CHOSEN_KNOBS). The spheres' standard is tol=1e-03 and precise the reference.
+    for label, overrides in MAPPED_PRESETS["sphere"].items():
+        s.append(Setting("preset", f"preset {label}", dict(overrides), sphere_only=True))
     if candidate:
         s.append(Setting("candidate", "candidate", dict(candidate),
                          cuda_only="solver.precision" in candidate))
     return s
+
+
+# The presets of src/core/accuracy_presets.cpp that the map runs as settings of their own, per
+# shape (a ctest checks them against `densus check` of a scene naming the preset).
+MAPPED_PRESETS = {"sphere": {"draft": {"solver.tolerance": 1e-3, "integrator.epsilon": 5e-3}}}
 
 
 # In the map's run folder: the chosen defaults' overrides, one set per shape ({"sphere":
@@ -376,7 +387,7 @@ def plan_jobs(plan: Plan, args, backend_keys: set) -> tuple:
                 if replica == 1:  # said once per point, not per replica
                     skipped.append((point, s, "CUDA backend only"))
                 continue
-            if s.dimer_only and point.shape != "dimer":
+            if (s.dimer_only and point.shape != "dimer") or (s.sphere_only and point.shape == "dimer"):
                 continue
             missing = [k for k in s.overrides if k not in backend_keys]
             if missing:
@@ -1007,6 +1018,7 @@ KNOB_STYLE = {
     "warm_start": ("tab:cyan", "X"), "epsilon": ("tab:red", "s"), "h_lub": ("tab:green", "^"),
     "delta": ("tab:olive", "D"), "contact_stiffness": ("tab:purple", "P"),
     "dimer_stiffness": ("tab:pink", "h"), "dimer_dashpot": ("tab:gray", "d"), "resistance": ("tab:orange", "<"), "precision": ("tab:brown", ">"),
+    "preset": ("gold", "p"),
 }
 
 

@@ -35,6 +35,11 @@ if(DENSUS_PYTHON)
            COMMAND ${DENSUS_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/bench_scripts/defaults_before_after_test.py
                    $<TARGET_FILE:densus>)
   set_tests_properties(defaults_before_after PROPERTIES TIMEOUT 300)
+  # The presets the accuracy map runs on their own are the binary's (bench/accuracy.py MAPPED_PRESETS).
+  add_test(NAME accuracy_map_presets
+           COMMAND ${DENSUS_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/bench_scripts/accuracy_map_presets_test.py
+                   $<TARGET_FILE:densus>)
+  set_tests_properties(accuracy_map_presets PROPERTIES TIMEOUT 120)
   # What sets a spring dimer's step (bench/spring_dimer_step.py), 30 dimers.
   add_test(NAME spring_dimer_step
            COMMAND ${DENSUS_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/bench_scripts/spring_dimer_step_test.py
