@@ -1144,10 +1144,12 @@ TEST_F(SweepTest, RaisedEndStrainShearsCompletedPointsOnAndALowerOneIsRefused) {
   const std::string scene = readText(a / "scene.toml"), summary = readText(a / "summary.json");
   for (const auto& [more, says] :
        {std::pair<std::string, std::string>{"", "integrator.end_strain = 0.005 of state point 0: below the 0.01 of "},
-        {"\"particles.phi\" = 0.35\n", "differs from state point 0"}}) {
+        {"\"particles.phi\" = 0.35\n",
+         "differs from state point 0 of this sweep in integrator.end_strain (0.01 there, 0.02 now), particles.phi ("}}) {
     const Result r = runDensus("sweep " + withEnd(more.empty() ? "0.005" : "0.02", more).string() + at);
     EXPECT_EQ(r.code, 2) << r.output;
     EXPECT_NE(r.output.find(says), std::string::npos) << r.output;
+    if (!more.empty()) EXPECT_NE(r.output.find(" there, 0.35 now): "), std::string::npos) << r.output;  // the field's values named
     EXPECT_EQ(readText(a / "scene.toml"), scene);
     EXPECT_EQ(readText(a / "summary.json"), summary);
   }

@@ -581,6 +581,40 @@ std::optional<double> endStrainIfOnlyItDiffers(const std::string& written, const
   return std::nullopt;
 }
 
+// The fields in which two scenes as densus writes them (sceneToToml: `[table]` headers, then
+// `key = value` lines) differ, as "table.key (X there, Y now)", at most three and then a count;
+// empty when the texts have no such lines to compare.
+std::string differingFields(const std::string& there, const std::string& now) {
+  auto fields = [](const std::string& text) {
+    std::map<std::string, std::string> out;
+    std::istringstream in(text);
+    std::string table;
+    for (std::string line; std::getline(in, line);) {
+      if (!line.empty() && line.front() == '[') {
+        table = line.substr(line.find_first_not_of('['), line.find(']') - line.find_first_not_of('['));
+        continue;
+      }
+      const auto eq = line.find(" = ");
+      if (eq != std::string::npos && line.front() != '#')
+        out[table + "." + line.substr(0, eq)] = line.substr(eq + 3);
+    }
+    return out;
+  };
+  const auto a = fields(there), b = fields(now);
+  std::vector<std::string> diffs;
+  for (const auto& [key, value] : a) {
+    const auto it = b.find(key);
+    if (it == b.end()) diffs.push_back(key + " (" + value + " there, absent now)");
+    else if (it->second != value) diffs.push_back(key + " (" + value + " there, " + it->second + " now)");
+  }
+  for (const auto& [key, value] : b)
+    if (!a.count(key)) diffs.push_back(key + " (absent there, " + value + " now)");
+  std::string out;
+  for (std::size_t k = 0; k < diffs.size() && k < 3; ++k) out += (k ? ", " : "") + diffs[k];
+  if (diffs.size() > 3) out += " and " + std::to_string(diffs.size() - 3) + " more";
+  return out;
+}
+
 // Strains in messages: as short as they can be, as a user wrote them.
 std::string strainText(double strain) {
   char text[32];
@@ -715,8 +749,11 @@ void checkExistingPoints(const fs::path& sweepDir, const std::vector<SweepPoint>
       throw InputError("integrator.end_strain = " + strainText(wanted) + " of state point " +
                        std::to_string(point.index) + ": below the " + strainText(*was) + " of " + scene.string() +
                        "; a sweep shears its points on to a larger end strain, never back; " + remedy);
+    const std::string fields = differingFields(written, sceneToToml(point.scene));
     throw InputError(scene.string() + ": differs from state point " + std::to_string(point.index) +
-                     " of this sweep (the sweep or its base scene changed); " + remedy);
+                     " of this sweep" + (fields.empty() ? "" : " in " + fields) +
+                     ": the sweep or its base scene changed, or a newer densus's shipped scene (a "
+                     "field's old value in [sweep.set] keeps it); " + remedy);
   }
 }
 
