@@ -78,6 +78,10 @@ DEFORMATION_COLUMNS = ("aspect_deviation_max",)
 # resumed one) and the source revision of its binary; empty where the summary has none (a run
 # in progress, or written before densus recorded the revision).
 PROVENANCE_COLUMNS = ("backend", "source_revision")
+# The numerical settings a run was made with: not a state point (ensembles do not group by them),
+# but runs from before and after a default moved (scenes/default.toml's CG tolerance, 1e-7 until
+# 2026-12-24, then 1e-3) should say which they are.
+NUMERICS_COLUMNS = ("solver.tolerance", "integrator.epsilon")
 ASPECT_DEVIATION_SERIES = "dimers/aspect_ratio_max_relative_deviation"
 
 
@@ -87,7 +91,7 @@ def summary_columns() -> list:
                *STATE_COLUMNS, *DERIVED_COLUMNS, *DEFORMATION_COLUMNS]
     for name in SUMMARY_OBSERVABLES:
         columns += [f"{name}_{field}" for field in STAT_FIELDS]
-    return columns + list(PROVENANCE_COLUMNS)
+    return columns + list(NUMERICS_COLUMNS) + list(PROVENANCE_COLUMNS)
 
 
 def summarize_run(run: Run, transient: float = DEFAULT_TRANSIENT, method: str = "blocking") -> dict:
@@ -117,7 +121,7 @@ def summarize_run(run: Run, transient: float = DEFAULT_TRANSIENT, method: str = 
     row["jamming_window_rate"] = rate if jammed else ""
     # gamma_dot t0 = (gamma_dot eta_f/tau) (tau/sigma_r), PHYSICS.md §1.2
     row["jamming_shear_rate"] = rate * stress if jammed else ""
-    for column in STATE_COLUMNS:
+    for column in (*STATE_COLUMNS, *NUMERICS_COLUMNS):
         row[column] = run.scene_value(column, "")
     row["alpha"] = run_alpha(run)
     row["aspect_deviation_max"] = aspect_deviation_max(run, steady)

@@ -50,7 +50,11 @@ mode = "{mode}"
 value = {value}
 
 [integrator]
+epsilon = 0.001
 end_strain = 10.0
+
+[solver]
+tolerance = 0.001
 
 [output]
 interval = 0.05

@@ -56,6 +56,9 @@ class TestCli(unittest.TestCase):
         self.assertEqual(row["control.mode"], "stress")
         self.assertEqual(float(row["control.value"]), 1.0)
         self.assertEqual(int(row["particles.seed"]), 2)
+        # the numerical settings each run was made with, from its resolved scene
+        self.assertEqual(float(row["solver.tolerance"]), 0.001)  # synthetic.SCENE_TEMPLATE's
+        self.assertEqual(float(row["integrator.epsilon"]), 0.001)
         self.assertEqual(int(row["n_steady"]), 61)  # strain 5.00 .. 8.00 in steps of 0.05
 
         # the numbers are those of describe() on the steady part
