@@ -3,8 +3,8 @@
 # (tracked files and untracked ones git does not ignore) plus the ignored paths named, against
 # the 64 MiB a call carries. A call over it is refused, so the accuracy map's growing archive is
 # watched here (scripts/take_in_pooled_call.sh prints it after each take-in). Sizes are the disk
-# space files take (whole 4 KiB blocks), not their bytes: the call's own count is that one (63.8
-# MiB of bytes, 64.9 of blocks, was refused; 61.1 of bytes, 62.3 of blocks, went).
+# space files take (whole 4 KiB blocks), not their bytes, which is how the calls' refusals read
+# (63.8 MiB of bytes, 64.9 of blocks, was refused; 61.1 of bytes, 62.3 of blocks, went).
 # Usage: scripts/carry_size.sh [CARRIED_PATH ...]   (default: .device_pool.tar.xz)
 # Prints one line; exit 0 when it fits, 1 when it does not, 2 for a named path that is missing.
 set -euo pipefail

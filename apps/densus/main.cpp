@@ -225,9 +225,9 @@ int main(int argc, char** argv) {
     }
     if (app.got_subcommand("export")) {
       checkExportTarget(exportOut, exportForce);
-      const double strain = densus::exportCheckpointConfiguration(exportDir, exportOut, exportForce);
+      const densus::ExportedCheckpoint e = densus::exportCheckpointConfiguration(exportDir, exportOut, exportForce);
       std::fprintf(stderr, "densus: wrote %s, the state of %s at strain %.6g\n", exportOut.c_str(),
-                   (std::filesystem::is_regular_file(exportDir) ? exportDir : exportDir + "/checkpoint.bin").c_str(), strain);
+                   e.checkpoint.c_str(), e.strain);
       return 0;
     }
     if (app.got_subcommand("sweep")) {

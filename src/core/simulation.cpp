@@ -459,7 +459,7 @@ void Run::failure(const NumericalError& error) {
       if (lastCheckpointStrain_ >= 0 && fs::exists(file(kCheckpointFile))) {
         fs::rename(file(kCheckpointFile), file(kPreviousCheckpointFile));
         std::ostringstream kept;
-        kept << "the last periodic checkpoint (strain " << lastCheckpointStrain_ << ") is kept in "
+        kept << "the checkpoint before it (strain " << lastCheckpointStrain_ << ") is kept in "
              << file(kPreviousCheckpointFile).string() << " (densus export reads either file)";
         addLine(kept.str());
       }
@@ -770,7 +770,8 @@ TextConfiguration textConfiguration(const SimulationState& state) {
   return c;
 }
 
-double exportCheckpointConfiguration(const std::string& runDir, const std::string& outPath, bool overwrite) {
+ExportedCheckpoint exportCheckpointConfiguration(const std::string& runDir, const std::string& outPath,
+                                                 bool overwrite) {
   std::error_code ec;
   // A checkpoint file named directly (a failed run's checkpoint.previous.bin, say), or a run's folder.
   const bool namedFile = fs::is_regular_file(runDir, ec);
@@ -790,7 +791,7 @@ double exportCheckpointConfiguration(const std::string& runDir, const std::strin
   writeConfiguration(outPath, textConfiguration(c.state), overwrite,
                      "densus configuration of " + checkpoint.string() + " at strain " +
                          std::to_string(c.state.strain) + ", step " + std::to_string(c.state.step));
-  return c.state.strain;
+  return {checkpoint.string(), c.state.strain};
 }
 
 RunOutcome runSimulation(const Scene& scene, const RunOptions& options) {

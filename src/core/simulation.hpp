@@ -119,7 +119,13 @@ TextConfiguration textConfiguration(const SimulationState& state);
 // Writes the state of runDir's checkpoint as a text configuration to outPath (`densus export`),
 // from which a new run can start (a stopped run's state, e.g. to branch at another stress).
 // Throws InputError when runDir has no checkpoint (naming final.conf when the run completed),
-// the checkpoint is unreadable, or outPath exists and overwrite is not set. Returns its strain.
-double exportCheckpointConfiguration(const std::string& runDir, const std::string& outPath, bool overwrite);
+// the checkpoint is unreadable, or outPath exists and overwrite is not set. runDir may also name
+// a checkpoint file itself (a failed run's checkpoint.previous.bin).
+struct ExportedCheckpoint {
+  std::string checkpoint;  // the file read
+  double strain;           // its state's strain
+};
+ExportedCheckpoint exportCheckpointConfiguration(const std::string& runDir, const std::string& outPath,
+                                                 bool overwrite);
 
 }  // namespace densus
