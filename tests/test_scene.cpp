@@ -378,6 +378,20 @@ TEST(SceneAccuracyPresets, AnExplicitFieldWins) {
   EXPECT_EQ(over.integrator.epsilon, 5e-3);
 }
 
+// The shipped default scene takes its CG tolerance from the standard preset: the map's 1e-3 for
+// its spheres, and the dimers' own value when the scene is switched to dimers (an explicit
+// solver.tolerance in the file would have given dimers the spheres' 1e-3, never judged for them).
+TEST(SceneAccuracyPresets, TheDefaultSceneSwitchedToDimersGetsTheDimersTolerance) {
+  const std::string path = DENSUS_SOURCE_DIR "/scenes/default.toml";
+  const Scene spheres = loadScene(path);
+  EXPECT_EQ(spheres.accuracy.preset, "standard");
+  EXPECT_EQ(spheres.solver.tolerance, 1e-3);
+  const Scene dimers = loadScene(path, {"particles.shape=dimer"});
+  EXPECT_EQ(dimers.solver.tolerance, 1e-7);
+  EXPECT_EQ(dimers.integrator.epsilon, 1e-3);
+  EXPECT_EQ(loadScene(path, {"solver.tolerance=1e-7"}).solver.tolerance, 1e-7);
+}
+
 TEST(SceneAccuracyPresets, RoundTripsAndRejectsUnknownNames) {
   const Scene s = parse("[accuracy]\npreset = \"draft\"\n[solver]\ntolerance = 1e-6\n");
   const std::string text = sceneToToml(s);
