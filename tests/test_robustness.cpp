@@ -236,6 +236,12 @@ TEST_P(NearJamming, StaysStable) {
   const bool dimer = std::string(c.shape) == "dimer";  // spring bonds: on every backend
   const Scene scene = sceneOf(base(dimer ? 50 : 100, c.phi, c.tau, 0.01, c.shape));
   expectStable(c.name, scene, shearScene(backendName, scene), Bounds{});
+  // The spheres' standard preset (CG tolerance 1e-3, scenes/default.toml's) was chosen at
+  // phi <= 0.56; a user who raises phi on the default scene takes it to jamming.
+  if (dimer) return;
+  const Scene standard = sceneOf(base(100, c.phi, c.tau, 0.01) + "[accuracy]\npreset = \"standard\"\n");
+  ASSERT_EQ(standard.solver.tolerance, 1e-3);
+  expectStable(std::string(c.name) + ", standard preset", standard, shearScene(backendName, standard), Bounds{});
 }
 
 INSTANTIATE_TEST_SUITE_P(Backends, NearJamming,
