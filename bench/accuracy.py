@@ -670,14 +670,28 @@ def write_compact_series(jobs: list, log) -> None:
     log(f"# wrote {SERIES_FILE} of {written} completed runs")
 
 
+def finished_elsewhere(out: Path, summary: dict) -> str:
+    """The backend a run's last part ran on where it is not the one its scene names (a run
+    resumed with --backend, e.g. a map run finished on the CPU from its GPU checkpoint while no
+    card was lent: its observables count, its wall time is not the card's), else ''."""
+    ran = summary.get("info", {}).get("backend", "")
+    try:
+        named = re.search(r'^\[backend\]\s*\nname = "(\w+)"', (out / "scene.toml").read_text(), re.M)
+    except OSError:
+        return ""
+    return ran if named and ran and ran != named.group(1) else ""
+
+
 def analyse_run(out: Path, transient: float) -> dict | None:
     from densus_analysis.statistics import describe
 
     if not completed(out):
         return None
-    values = json.loads((out / "summary.json").read_text())["values"]
+    summary = json.loads((out / "summary.json").read_text())
+    values = summary["values"]
     series = run_series(out)
     row = {
+        "finished_on": finished_elsewhere(out, summary),
         "wall_seconds": values["wall_seconds"],
         "strain": values["strain"],
         "seconds_per_strain": values["seconds_per_strain"],
@@ -1586,7 +1600,8 @@ def markdown(rows, vel_table, plan: Plan, header: str, left: list | None = None,
                 continue
             ve = r.get("velocity_error_median")
             cost = f"{r['cost']:.3g}" if r.get("cost_measured", True) else f"({r['cost']:.3g})"
-            out.append(f"| {r['setting']} | {r['seconds_per_strain']:.3g} | {cost} | "
+            wall = f"{r['seconds_per_strain']:.3g}" + (f" (last part on {r['finished_on']})" if r.get("finished_on") else "")
+            out.append(f"| {r['setting']} | {wall} | {cost} | "
                        f"{r['steps_per_strain']:.0f} | "
                        f"{r['cg_iterations_per_solve']:.1f} | {'–' if ve is None else f'{ve:.1e}'} | "
                        + " | ".join(cell(r, n) for n in names) + f" | {r.get('dominated_by', '')} |")

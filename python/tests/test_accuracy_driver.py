@@ -67,6 +67,20 @@ class TestCompactSeries(unittest.TestCase):
 
 
 
+class TestARunFinishedOnAnotherBackend(unittest.TestCase):
+    def test_its_wall_time_is_marked_and_a_run_on_its_own_backend_is_not(self):
+        acc = load_driver()
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "dimer_phi0.50_tau1" / "reference"
+            out.mkdir(parents=True)
+            (out / "scene.toml").write_text('[solver]\ntolerance = 1e-10\n\n[backend]\nname = "cuda"\nthreads = 0\n')
+            self.assertEqual(acc.finished_elsewhere(out, {"info": {"backend": "cpu"}}), "cpu")
+            self.assertEqual(acc.finished_elsewhere(out, {"info": {"backend": "cuda"}}), "")
+            self.assertEqual(acc.finished_elsewhere(out, {"info": {}}), "")
+            (out / "scene.toml").write_text('[backend]\nname = "cpu"\n')
+            self.assertEqual(acc.finished_elsewhere(out, {"info": {"backend": "cpu"}}), "")
+
+
 class TestTablesOfAMapStillRunning(unittest.TestCase):
     def test_a_setting_finished_before_its_reference_shows_its_value_not_a_difference(self):
         acc = load_driver()
