@@ -1107,7 +1107,8 @@ def plot_pareto(rows, figures: Path, mode: str, cost_label: str) -> list:
                 ax.step([t for t, _ in front], [e for _, e in front], where="post", color="gray", lw=0.8, alpha=0.6)
             if ref:
                 ax.axhline(SIGNIFICANCE * math.hypot(ref[f"{n}_err"], ref[f"{n}_err"]), color="gray", ls=":", lw=0.8)
-                ax.axvline(ref["cost"], color="black", ls="--", lw=0.6)
+                if not ref.get("finished_on"):  # a time partly on another backend is no card's cost
+                    ax.axvline(ref["cost"], color="black", ls="--", lw=0.6)
             ax.set_xscale("log")
             ax.set_yscale("log")
             ax.set_ylim(bottom=0.7 * floor)
