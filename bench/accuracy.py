@@ -838,7 +838,10 @@ def analyse(plan: Plan, jobs: list, velocity: dict, cost_key: str) -> list:
             if r:
                 c = row.get(cost_key, float("nan"))
                 row["cost_measured"] = c == c
-                row["cost"] = c if c == c else row["seconds_per_strain"]
+                # The stand-in for an unmeasured cost is the run's wall time on a shared card; a
+                # run finished on another backend has none until its cost alone is measured.
+                stand_in = float("nan") if row.get("finished_on") else row["seconds_per_strain"]
+                row["cost"] = c if c == c else stand_in
             rows.append(row)
     cards = one_cost_card(rows)
     for r in rows:
@@ -1086,7 +1089,7 @@ def plot_pareto(rows, figures: Path, mode: str, cost_label: str) -> list:
             # below it sit on the floor, error bars stop there (no negative side to draw).
             floor = 0.1 * ref[f"{n}_err"] if ref and ref.get(f"{n}_err", 0) > 0 else 1e-4
             for r in pr:
-                if f"{n}_diff" not in r or r["setting"] == "reference":
+                if f"{n}_diff" not in r or r["setting"] == "reference" or r["cost"] != r["cost"]:
                     continue
                 color, marker = KNOB_STYLE.get(r["knob"], ("gray", "o"))
                 rel = max(abs(r[f"{n}_diff"]), floor)
@@ -1097,7 +1100,7 @@ def plot_pareto(rows, figures: Path, mode: str, cost_label: str) -> list:
                 labels.setdefault(ax, []).append((r["cost"], rel, label))
             # Pareto front over (time, |difference|), non-dominated settings.
             pts = sorted((r["cost"], max(abs(r[f"{n}_diff"]), floor)) for r in pr
-                         if f"{n}_diff" in r and r["setting"] != "reference")
+                         if f"{n}_diff" in r and r["setting"] != "reference" and r["cost"] == r["cost"])
             front, best = [], float("inf")
             for t, e in pts:
                 if e < best:
@@ -1600,8 +1603,9 @@ def markdown(rows, vel_table, plan: Plan, header: str, left: list | None = None,
                 out.append(f"| {r['setting']} | missing |" + " |" * (len(names) + 5))
                 continue
             ve = r.get("velocity_error_median")
-            cost = f"{r['cost']:.3g}" if r.get("cost_measured", True) else f"({r['cost']:.3g})"
-            wall = f"{r['seconds_per_strain']:.3g}" + (f" (last part on {r['finished_on']})" if r.get("finished_on") else "")
+            cost = (f"{r['cost']:.3g}" if r.get("cost_measured", True) else
+                    "– (not yet alone on a card)" if r["cost"] != r["cost"] else f"({r['cost']:.3g})")
+            wall = f"{r['seconds_per_strain']:.3g}" + (f" (finished on {r['finished_on']})" if r.get("finished_on") else "")
             out.append(f"| {r['setting']} | {wall} | {cost} | "
                        f"{r['steps_per_strain']:.0f} | "
                        f"{r['cg_iterations_per_solve']:.1f} | {'–' if ve is None else f'{ve:.1e}'} | "
