@@ -872,7 +872,7 @@ def one_cost_card(rows) -> dict:
             other = r.get("gpu_card") or LEGACY_COST_CARD
             if other != card:
                 r["cost_measured"] = False
-                r["cost"] = r["seconds_per_strain"]
+                r["cost"] = float("nan") if r.get("finished_on") else r["seconds_per_strain"]
                 print(f"# {point} {r['setting']}: its cost alone was measured on '{other}', the point's "
                       f"other costs on '{card}': used as a stand-in", file=sys.stderr)
     return cards

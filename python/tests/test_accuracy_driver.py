@@ -80,6 +80,18 @@ class TestARunFinishedOnAnotherBackend(unittest.TestCase):
             (out / "scene.toml").write_text('[backend]\nname = "cpu"\n')
             self.assertEqual(acc.finished_elsewhere(out, {"info": {"backend": "cpu"}}), "")
 
+    def test_its_cost_on_another_card_is_no_stand_in(self):
+        acc = load_driver()
+        # A cost alone on another kind of card is demoted; the stand-in, a run's wall time, is a
+        # shared card's, but not for a run finished on the CPU: none then.
+        rows = [{"point": "p", "setting": s, "gpu_card": card, "cost": 1.0, "cost_measured": True,
+                 "seconds_per_strain": 99.0, "finished_on": on}
+                for s, card, on in (("a", "NVIDIA H200", ""), ("b", "NVIDIA H200", ""), ("e", "NVIDIA H200", ""),
+                                    ("c", "NVIDIA H100", ""), ("d", "NVIDIA H100", "cpu"))]
+        acc.one_cost_card(rows)
+        self.assertEqual(rows[3]["cost"], 99.0)
+        self.assertTrue(math.isnan(rows[4]["cost"]))
+
 
 class TestTablesOfAMapStillRunning(unittest.TestCase):
     def test_a_setting_finished_before_its_reference_shows_its_value_not_a_difference(self):
