@@ -5,11 +5,14 @@
 
 #include <Eigen/Dense>
 #include <cmath>
+#include <cstdio>
 
 #include "backend_instances.hpp"
 #include "backends/cpu/cell_list.hpp"
 #include "core/conjugate_gradient.hpp"
 #include "core/initial_state.hpp"
+#include "core/io/configuration_io.hpp"
+#include "core/scene.hpp"
 #include "core/order_parameter.hpp"
 #include "physics/dimer_bond.hpp"
 #include "core/stepper.hpp"
@@ -103,6 +106,56 @@ TEST(DimerInitialState, NoOverlapsBondsAtRestAndTheUnionVolumeFraction) {
 }
 
 namespace {
+
+// A spring run's final configuration has its bonds stretched; read for rigid dimers, which keep
+// the separation they start with, each dimer is set to its rest separation about its centre and
+// along its axis (the scene's aspect ratio exactly), while spring dimers keep the file's
+// positions and start with the file's stretch. One dimer straddles the sheared boundary y = L.
+TEST(DimerInitialState, RigidDimersReadFromAFileTakeTheirRestSeparation) {
+  const double a = 1, alpha = 1.5, L = 20, rest = dimer::restSeparation(a, alpha);
+  TextConfiguration file;
+  file.Lx = file.Ly = file.Lz = L;
+  file.shift = 3.25;
+  const Vec3 axisA = (1 / std::sqrt(3.0)) * Vec3{1, 1, 1}, axisB{0, 1, 0};
+  const double stretchA = 1.004, stretchB = 0.997;  // within 0.01 of alpha, as a saved run's
+  const Vec3 centreA{5, 6, 7}, centreB{12, L - 0.1, 9};
+  file.position = {centreA - (0.5 * rest * stretchA) * axisA, centreA + (0.5 * rest * stretchA) * axisA,
+                   centreB - (0.5 * rest * stretchB) * axisB, centreB + (0.5 * rest * stretchB) * axisB};
+  file.radius = {a, a, a, a};
+  file.partner = {1, 0, 3, 2};
+  SimulationState box;
+  box.box.L = L;
+  box.box.shift = file.shift;
+  for (Vec3& r : file.position) r = box.box.wrap(r);  // the second dimer's upper sphere wraps
+  const std::string path = ::testing::TempDir() + "densus_rigid_from_file.conf";
+  writeConfiguration(path, file, true);
+  Scene scene;
+  scene.particles.shape = "dimer";
+  scene.particles.aspect_ratio = alpha;
+  scene.particles.configuration = path;
+  const std::vector<Vec3> centres{centreA, centreB}, axes{axisA, axisB};
+  const std::vector<double> stretches{stretchA, stretchB};
+  for (const std::string bond : {"rigid", "spring"}) {
+    SCOPED_TRACE("dimer.bond = " + bond);
+    scene.dimer.bond = bond;
+    const SimulationState s = initialState(scene);
+    ASSERT_EQ(s.bonds.size(), 2u);
+    for (std::size_t k = 0; k < 2; ++k) {
+      const DimerBond& b = s.bonds[k];
+      const Vec3 r = s.box.minimumImage(s.position[b.j] - s.position[b.i]);
+      const double want = bond == "rigid" ? rest : rest * stretches[k];
+      EXPECT_NEAR(norm(r), want, 1e-12) << "dimer " << k;
+      EXPECT_NEAR(norm(b.xiT), std::fabs(want - rest), 1e-12) << "dimer " << k;
+      // The axis and the centre (as an image of the file's) stay.
+      EXPECT_NEAR(dot((1 / norm(r)) * r, axes[k]), 1.0, 1e-12) << "dimer " << k;
+      const Vec3 centre = s.position[b.i] + 0.5 * r;
+      EXPECT_LT(norm(s.box.minimumImage(centre - centres[k])), 1e-12) << "dimer " << k;
+    }
+    if (bond == "spring")
+      for (std::size_t p = 0; p < 4; ++p) EXPECT_EQ(norm(s.position[p] - file.position[p]), 0.0) << p;
+  }
+  std::remove(path.c_str());
+}
 
 // Two alpha = 2 dimers crossed in an X in the plane z = 10: each sphere of one is pushed by both
 // of the other's along its own axis, its bond pulls back, and no force leaves the plane.

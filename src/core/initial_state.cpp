@@ -80,6 +80,21 @@ void resetBondStretches(SimulationState& state) {
   }
 }
 
+// Rigid dimers move by exact rotations and keep the separation they start with, but a file's
+// bonds may be stretched (a spring run's final configuration): each is set to its rest
+// separation about its centre, along its axis, so that the bodies have the scene's aspect ratio.
+void setRestSeparations(SimulationState& state) {
+  for (const DimerBond& b : state.bonds) {
+    const Vec3 r = state.box.minimumImage(state.position[b.j] - state.position[b.i]);
+    const double length = norm(r);
+    if (!(length > 0)) continue;  // coincident partners fail checkDimerPartners first
+    const Vec3 half = (0.5 * (b.rest - length) / length) * r;
+    state.position[b.i] = state.box.wrap(state.position[b.i] - half);
+    state.position[b.j] = state.box.wrap(state.position[b.j] + half);
+  }
+  resetBondStretches(state);
+}
+
 }  // namespace
 
 void bondPartners(SimulationState& state, double alpha) {
@@ -399,6 +414,7 @@ SimulationState initialState(const Scene& scene, RelaxationReport* report, const
     s.velocity.assign(s.size(), Vec6{});
     checkDimerPartners(s, c, scene.particles.configuration, scene.particles.aspect_ratio);
     bondPartners(s, scene.particles.aspect_ratio);
+    if (scene.particles.shape == "dimer" && scene.dimer.bond == "rigid") setRestSeparations(s);
     if (report) *report = RelaxationReport{};
     return s;
   }
