@@ -566,6 +566,31 @@ TEST_F(SweepTest, ChangedSceneInAnExistingPointIsRefusedWithoutForce) {
   EXPECT_EQ(densus::loadScene((out / "s" / "000_seed=1" / "scene.toml").string()).particles.phi, 0.35);
 }
 
+// A base scene of two stages whose first stage changed under its sweep: the refusal names the
+// stage that changed, numbered as the scene's errors number them, not the last stage's fields
+// (the same in both), which every stage's values had been read as.
+TEST_F(SweepTest, ChangedStageOfTheBaseSceneIsNamedInTheRefusal) {
+  const std::string stages = "[[stages]]\nvalue = 1.0\nend_strain = 0.003\n[[stages]]\nvalue = 2.0\nend_strain = 0.005\n";
+  write("base.toml", std::string(kTinyScene) + stages);
+  const fs::path out = dir_ / "out", file = sweep("\"particles.seed\" = [1]\n");
+  ASSERT_EQ(runDensus("sweep " + file.string() + " --out " + out.string() + " --slurm").code, 0);
+  const fs::path scene = out / "s" / "000_seed=1" / "scene.toml";
+  const std::string written = readText(scene);
+  write("base.toml", std::string(kTinyScene) + "[[stages]]\nvalue = 3.0\nend_strain = 0.003\n[[stages]]\nvalue = 2.0\nend_strain = 0.005\n");
+  const Result r = runDensus("sweep " + file.string() + " --out " + out.string() + " --slurm");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("differs from state point 0 of this sweep in stages[0].value (1.0 there, 3.0 now): "),
+            std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("stages[1]"), std::string::npos) << r.output;
+  EXPECT_EQ(readText(scene), written);
+  // A stage added at the end is named as the new table's fields.
+  write("base.toml", std::string(kTinyScene) + stages + "[[stages]]\nvalue = 4.0\nend_strain = 0.007\n");
+  const Result added = runDensus("sweep " + file.string() + " --out " + out.string() + " --slurm");
+  EXPECT_EQ(added.code, 2) << added.output;
+  EXPECT_NE(added.output.find("stages[2].end_strain (absent there, 0.007 now), stages[2].value (absent there, 4.0 now)"),
+            std::string::npos) << added.output;
+}
+
 TEST_F(SweepTest, LocalRunWithTwoJobsThenResumeSkipsFinishedAndRestartsKilled) {
   const fs::path file = sweep("\"particles.seed\" = [1, 2]\n");
   const fs::path out = dir_ / "out";

@@ -581,17 +581,21 @@ std::optional<double> endStrainIfOnlyItDiffers(const std::string& written, const
   return std::nullopt;
 }
 
-// The fields in which two scenes as densus writes them (sceneToToml: `[table]` headers, then
-// `key = value` lines) differ, as "table.key (X there, Y now)", at most three and then a count;
+// The fields in which two scenes as densus writes them (sceneToToml: `[table]` and `[[array]]`
+// headers, then `key = value` lines) differ, as "table.key (X there, Y now)", an array's tables
+// numbered as the scene's errors number them ("stages[1].value"), at most three and then a count;
 // empty when the texts have no such lines to compare.
 std::string differingFields(const std::string& there, const std::string& now) {
   auto fields = [](const std::string& text) {
     std::map<std::string, std::string> out;
+    std::map<std::string, int> arrayTables;
     std::istringstream in(text);
     std::string table;
     for (std::string line; std::getline(in, line);) {
       if (!line.empty() && line.front() == '[') {
-        table = line.substr(line.find_first_not_of('['), line.find(']') - line.find_first_not_of('['));
+        const auto first = line.find_first_not_of('[');
+        table = line.substr(first, line.find(']') - first);
+        if (first == 2) table += "[" + std::to_string(arrayTables[table]++) + "]";
         continue;
       }
       const auto eq = line.find(" = ");

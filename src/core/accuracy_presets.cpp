@@ -8,9 +8,9 @@ namespace densus {
 
 // From the accuracy maps (bench/ACCURACY.md). Spheres, from the full map (1000 frictional spheres,
 // phi 0.45-0.56, tau/sigma_r 0.3-30, on a GPU): standard is CG tolerance 1e-3, noise at all nine
-// points at 0.37-0.46x the cost of 1e-7 (scenes/default.toml's preset); draft adds epsilon 5e-3,
-// noise alone at every point (its last starts at the dense thickened point still run), cheaper
-// except there (1.06x alone), and together with 1e-3 nothing moved on the default scene.
+// points at 0.37-0.46x the cost of 1e-7 (scenes/default.toml's preset); draft adds epsilon 5e-3:
+// the pair is noise at all nine points by Holm's test, its largest error eta_r -3.3 % (dense,
+// tau/sigma_r 3), cheaper except at the dense points (0.98x and 1.15x standard there).
 // Dimers, from the reduced map until the full one judges them: draft tolerance 1e-4, standard
 // the code's defaults (1e-7, the dimer scenes' values). precise: the maps' reference.
 const std::vector<AccuracyPreset>& accuracyPresets() {
