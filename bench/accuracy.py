@@ -1084,9 +1084,17 @@ def plot_pareto(rows, figures: Path, mode: str, cost_label: str) -> list:
         names = [(n, t) for n, t in OBSERVABLES if any(f"{n}_diff" in r for r in pr)]
         if not names:
             continue
-        fig, axes = plt.subplots(1, len(names), figsize=(5.2 * len(names), 4.6), squeeze=False)
+        # Panels in rows of at most three (two for four), so that a page shows them at a size
+        # whose labels can be read.
+        cols = len(names) if len(names) <= 3 else (2 if len(names) == 4 else 3)
+        rows_of_panels = math.ceil(len(names) / cols)
+        height = 4.4 * rows_of_panels + 0.8
+        fig, axes = plt.subplots(rows_of_panels, cols, figsize=(5.6 * cols, height), squeeze=False)
+        panels = list(axes.flat)
+        for ax in panels[len(names):]:
+            ax.set_visible(False)
         labels = {}
-        for ax, (n, title) in zip(axes[0], names):
+        for ax, (n, title) in zip(panels, names):
             ref = next((r for r in pr if r["setting"] == "reference"), None)
             # A log axis from a floor of a tenth of the reference's error bar: |differences|
             # below it sit on the floor, error bars stop there (no negative side to draw).
@@ -1117,18 +1125,19 @@ def plot_pareto(rows, figures: Path, mode: str, cost_label: str) -> list:
                     ax.axvline(ref["cost"], color="black", ls="--", lw=0.6)
             ax.set_xscale("log")
             ax.set_yscale("log")
+            ax.margins(x=0.12)  # room for the labels of the dearest settings
             ax.set_ylim(bottom=0.7 * floor)
             ax.set_xlabel(cost_label)
             ax.set_ylabel(f"|⟨{title}⟩ − reference|")
             ax.set_title(title, fontsize=9)
         handles = [plt.Line2D([], [], color=c, marker=m, ls="", label=k) for k, (c, m) in KNOB_STYLE.items()
                    if any(r["knob"] == k for r in pr)]
-        fig.legend(handles=handles, loc="lower center", ncol=min(6, len(handles)), fontsize=7, frameon=False)
+        fig.legend(handles=handles, loc="lower center", ncol=min(7, len(handles)), fontsize=8, frameon=False)
         fig.suptitle(f"{point} ({mode}): filled = effect (> {SIGNIFICANCE:g} combined error bars), "
-                     f"open = noise; dotted: {SIGNIFICANCE:g}σ noise level of two reference-like runs; "
+                     f"open = noise; dotted: {SIGNIFICANCE:g}σ noise level of two reference-like runs;\n"
                      "dashed: reference cost; |differences| below a tenth of the reference's error bar "
-                     "on the axis' floor", fontsize=7.5)
-        fig.tight_layout(rect=(0, 0.08, 1, 0.95))
+                     "on the axis' floor", fontsize=9)
+        fig.tight_layout(rect=(0, 0.55 / height, 1, 1 - 0.5 / height))
         for ax, items in labels.items():  # after the layout: the axes' final size places them
             spread_labels(ax, items)
         path = figures / f"accuracy_{mode}_{point}.png"
