@@ -160,6 +160,13 @@ CHEAPER_SETTINGS = ("tol=1e-03", "tol=1e-04", "tol=1e-05", "tol=1e-06", "eps=0.0
                     "precision=mixed")
 
 
+# The dimers' further starts: of those, the ones that can still become a dimer default at the first
+# dimer point (alpha = 1.5, tau/sigma_r = 1, whole): epsilon buys spring dimers no steps (the bonds
+# set the step), the softer contacts and bonds moved eta_r there, so they are left out.
+DIMER_REPLICA_SETTINGS = ("tol=1e-03", "tol=1e-04", "tol=1e-05", "tol=1e-06", "t_D=0.001", "t_D=0.01",
+                          "bond=rigid", "precision=mixed")
+
+
 def make_plan(mode: str) -> Plan:
     if mode == "full":
         return Plan(
@@ -184,15 +191,17 @@ def make_plan(mode: str) -> Plan:
             velocity_samples=10,
             # From "What the map resolves" after one start: where 2 combined error bars of eta_r
             # exceeded 3 % (bench/ACCURACY.md), the replicas that bring them under it.
-            # The first dimer point (alpha = 1.5, tau/sigma_r = 1) resolves 4.9 % from one start
-            # (2.8 % by the paired error): three starts bring the combined error under 3 %.
+            # The alpha = 1.5 dimers resolve 4.9 % (tau/sigma_r = 1) and 5.1 % (100) from one start
+            # (2.7 % and 4.5 % by the paired error): three starts bring the combined error under 3 %.
             replicas={"sphere_phi0.45_tau30": 2, "sphere_phi0.50_tau3": 2, "sphere_phi0.50_tau30": 3,
-                      "sphere_phi0.56_tau3": 4, "sphere_phi0.56_tau30": 9, "dimer_phi0.50_tau1": 3},
+                      "sphere_phi0.56_tau3": 4, "sphere_phi0.56_tau30": 9, "dimer_phi0.50_tau1": 3,
+                      "dimer_phi0.50_tau100": 3},
             # phi = 0.56, tau/sigma_r = 30 (eta_r = 230, thickened) resolves 8.9 % in eta_r per start:
             # nine starts of the whole list would be 3.3 card-hours, so its further starts run only the
-            # settings a default may be chosen from (1.0 card-hour); so do the first dimer point's
-            # (0.17 card-hours for two starts, against 0.3 for the whole list).
-            replica_settings={"sphere_phi0.56_tau30": CHEAPER_SETTINGS, "dimer_phi0.50_tau1": CHEAPER_SETTINGS},
+            # settings a default may be chosen from (1.0 card-hour); so do the dimers' (0.4
+            # card-hours for two starts at each of the two points).
+            replica_settings={"sphere_phi0.56_tau30": CHEAPER_SETTINGS, "dimer_phi0.50_tau1": DIMER_REPLICA_SETTINGS,
+                              "dimer_phi0.50_tau100": DIMER_REPLICA_SETTINGS},
             # 168 000 steps per strain unit at the baseline (4-5 times the next point), 60 % of the
             # map's card time, and 2 combined error bars of about 15 % in eta_r from one start of 10
             # strain units (22 % from 5): here the map only checks that no cheaper default breaks
