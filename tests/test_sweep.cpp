@@ -576,7 +576,9 @@ TEST_F(SweepTest, ChangedStageOfTheBaseSceneIsNamedInTheRefusal) {
   ASSERT_EQ(runDensus("sweep " + file.string() + " --out " + out.string() + " --slurm").code, 0);
   const fs::path scene = out / "s" / "000_seed=1" / "scene.toml";
   const std::string written = readText(scene);
-  write("base.toml", std::string(kTinyScene) + "[[stages]]\nvalue = 3.0\nend_strain = 0.003\n[[stages]]\nvalue = 2.0\nend_strain = 0.005\n");
+  std::string edited = stages;
+  edited.replace(edited.find("value = 1.0"), 11, "value = 3.0");  // the first stage's stress
+  write("base.toml", std::string(kTinyScene) + edited);
   const Result r = runDensus("sweep " + file.string() + " --out " + out.string() + " --slurm");
   EXPECT_EQ(r.code, 2) << r.output;
   EXPECT_NE(r.output.find("differs from state point 0 of this sweep in stages[0].value (1.0 there, 3.0 now): "),

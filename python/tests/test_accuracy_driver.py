@@ -631,6 +631,15 @@ class TestReplicas(unittest.TestCase):
         with_candidate = acc.settings_of(plan, {"solver.tolerance": 1e-3}, name, replica=2)
         self.assertIn("candidate", [x.label for x in with_candidate])
 
+    def test_the_dimers_further_starts_run_each_label_of_their_list(self):
+        # A label that names no setting would drop its runs without a word: every one runs.
+        acc, plan, jobs = self.full_plan_jobs()
+        for name in ("dimer_phi0.50_tau1", "dimer_phi0.50_tau100"):
+            self.assertIs(plan.replica_settings[name], acc.DIMER_REPLICA_SETTINGS)
+            for k in range(2, plan.replicas[name] + 1):
+                labels = {j.setting.label for j in jobs if j.point.name == name and j.replica == k and j.setting}
+                self.assertEqual(labels, {"reference", "baseline", *acc.DIMER_REPLICA_SETTINGS}, (name, k))
+
     def test_a_dear_point_runs_only_the_cheaper_settings_for_its_own_strain(self):
         acc, plan, jobs = self.full_plan_jobs()
         dear = "dimer2_phi0.50_tau100"
