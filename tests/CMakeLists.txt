@@ -75,6 +75,9 @@ add_test(NAME device_scripts_set_aside_for_call
 # A point continued outside its sweep folded back in, and what that refuses.
 add_test(NAME fold_in_continued_point
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/device_scripts/fold_in_continued_point_test.sh)
+# Stopped map runs finished on the CPU from their checkpoints, nearest first, up to a deadline.
+add_test(NAME device_scripts_finish_map_runs_on_cpu
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/device_scripts/finish_map_runs_on_cpu_test.sh)
 
 # The layers: the core includes no backend and no application header, and none of its messages
 # names a command-line option (the application words those).
