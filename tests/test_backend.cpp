@@ -54,6 +54,39 @@ class ResistanceOperator : public KnownAnswers {};
 class NeighbourList : public KnownAnswers {};
 class StressControl : public KnownAnswers {};
 
+// The positions (and the box's shift, last) after `steps` stress-controlled steps of 150 frictional
+// spheres at φ = 0.5, τ/σ_r = 1, with the pair blocks stored or recomputed at every apply.
+std::vector<Vec3> stressControlledTrajectory(std::unique_ptr<Backend> backend, bool storedBlocks, int steps) {
+  SimulationState s = randomSpheres(150, 0.5, 1.4, 11);
+  relaxOverlaps(s, 1e-3, 100000);
+  PhysicsParameters p;
+  const double tau = units::stressToCode(1.0);
+  p.contactLaw.kn = 5000 * tau;
+  p.contactLaw.kt = 2500 * tau;
+  p.storedResistance = storedBlocks;
+  Rig rig(std::move(backend), s, p);
+  ControlSettings c;
+  c.stressControl = true;
+  c.target = tau;
+  c.epsilon = 1e-3;
+  c.cg.tolerance = 1e-8;
+  Stepper stepper(rig.backend, c);
+  for (int k = 0; k < steps; ++k) stepper.step(100.0, "test");
+  SimulationState out;
+  rig.backend.download(out);
+  std::vector<Vec3> r = out.position;
+  r.push_back({out.box.shift, 0, 0});
+  return r;
+}
+
+void expectBitwiseEqual(const std::vector<Vec3>& a, const std::vector<Vec3>& b, const char* what) {
+  ASSERT_EQ(a.size(), b.size());
+  int differing = 0;
+  for (std::size_t p = 0; p < a.size(); ++p)
+    if (a[p].x != b[p].x || a[p].y != b[p].y || a[p].z != b[p].z) ++differing;
+  EXPECT_EQ(differing, 0) << what << ": entries (positions, then the shift) not bitwise equal, of " << a.size();
+}
+
 }  // namespace
 
 INSTANTIATE_TEST_SUITE_P(Backends, KnownAnswers, ::testing::ValuesIn(densus::testing::builtBackends()),
@@ -273,6 +306,17 @@ TEST_P(ResistanceOperator, StoredRecomputedAndPreconditionersAgree) {
     }
 }
 
+// Stored and recomputed blocks come from one function of the same positions and flags
+// (physics/pair_terms.hpp pairResistance), in the same order: a trajectory must not depend on
+// which is chosen, to the last bit, on every backend (the map reads the recomputed operator's
+// cost against the stored one's on the same trajectory).
+TEST_P(ResistanceOperator, StoredAndRecomputedBlocksGiveTheSameTrajectoryBitwise) {
+  const int steps = 300;
+  const auto stored = stressControlledTrajectory(makeBackend(), true, steps);
+  const auto recomputed = stressControlledTrajectory(makeBackend(), false, steps);
+  expectBitwiseEqual(stored, recomputed, "recomputed blocks");
+}
+
 // The backend's pair list after a rebuild is the brute-force set (the host search is the oracle),
 // each pair with its reduced gap and the flags the gap implies on a fresh start (PHYSICS.md §2.5,
 // §5.1): in contact at h <= 0, lubricated for 0 < h <= h_lub, repulsive for h <= the cutoff.
@@ -397,42 +441,12 @@ TEST(CpuCellList, ExactlyTheBruteForcePairsUnderAnyShift) {
   }
 }
 
-namespace {
-
-// OpenMP thread counts are a property of the CPU backend.
-std::vector<Vec3> trajectory(int threads, int steps) {
-  omp_set_num_threads(threads);
-  SimulationState s = randomSpheres(150, 0.5, 1.4, 11);
-  relaxOverlaps(s, 1e-3, 100000);
-  PhysicsParameters p;
-  const double tau = units::stressToCode(1.0);
-  p.contactLaw.kn = 5000 * tau;
-  p.contactLaw.kt = 2500 * tau;
-  Rig rig(std::make_unique<cpu::CpuBackend>(), s, p);
-  ControlSettings c;
-  c.stressControl = true;
-  c.target = tau;
-  c.epsilon = 1e-3;
-  c.cg.tolerance = 1e-8;
-  Stepper stepper(rig.backend, c);
-  for (int k = 0; k < steps; ++k) stepper.step(100.0, "test");
-  SimulationState out;
-  rig.backend.download(out);
-  std::vector<Vec3> r = out.position;
-  r.push_back({out.box.shift, 0, 0});
-  return r;
-}
-
-}  // namespace
-
 TEST(Determinism, OneAndTwoThreadsGiveTheSameTrajectory) {
   const int steps = 300;
-  const auto one = trajectory(1, steps), two = trajectory(2, steps);
+  // OpenMP thread counts are a property of the CPU backend.
+  omp_set_num_threads(1);
+  const auto one = stressControlledTrajectory(std::make_unique<cpu::CpuBackend>(), true, steps);
   omp_set_num_threads(2);
-  ASSERT_EQ(one.size(), two.size());
-  for (std::size_t p = 0; p < one.size(); ++p) {
-    EXPECT_EQ(one[p].x, two[p].x) << p;  // bitwise: every reduction has a fixed order
-    EXPECT_EQ(one[p].y, two[p].y) << p;
-    EXPECT_EQ(one[p].z, two[p].z) << p;
-  }
+  const auto two = stressControlledTrajectory(std::make_unique<cpu::CpuBackend>(), true, steps);
+  expectBitwiseEqual(one, two, "two threads");
 }
