@@ -192,16 +192,20 @@ def make_plan(mode: str) -> Plan:
             # From "What the map resolves" after one start: where 2 combined error bars of eta_r
             # exceeded 3 % (bench/ACCURACY.md), the replicas that bring them under it.
             # The alpha = 1.5 dimers resolve 4.9 % (tau/sigma_r = 1) and 5.1 % (100) from one start
-            # (2.7 % and 4.5 % by the paired error): three starts bring the combined error under 3 %.
+            # (2.7 % and 4.5 % by the paired error): three starts bring the combined error under 3 %
+            # (at tau/sigma_r = 1 they did: 2.6 %). The alpha = 2 dimers at tau/sigma_r = 1 resolve
+            # 5.2 % (4.4 % paired) from one start: four.
             replicas={"sphere_phi0.45_tau30": 2, "sphere_phi0.50_tau3": 2, "sphere_phi0.50_tau30": 3,
                       "sphere_phi0.56_tau3": 4, "sphere_phi0.56_tau30": 9, "dimer_phi0.50_tau1": 3,
-                      "dimer_phi0.50_tau100": 3},
+                      "dimer_phi0.50_tau100": 3, "dimer2_phi0.50_tau1": 4},
             # phi = 0.56, tau/sigma_r = 30 (eta_r = 230, thickened) resolves 8.9 % in eta_r per start:
             # nine starts of the whole list would be 3.3 card-hours, so its further starts run only the
             # settings a default may be chosen from (1.0 card-hour); so do the dimers' (0.4
-            # card-hours for two starts at each of the two points).
+            # card-hours for two starts at each of the two alpha = 1.5 points, about 0.3 for three
+            # at alpha = 2, tau/sigma_r = 1).
             replica_settings={"sphere_phi0.56_tau30": CHEAPER_SETTINGS, "dimer_phi0.50_tau1": DIMER_REPLICA_SETTINGS,
-                              "dimer_phi0.50_tau100": DIMER_REPLICA_SETTINGS},
+                              "dimer_phi0.50_tau100": DIMER_REPLICA_SETTINGS,
+                              "dimer2_phi0.50_tau1": DIMER_REPLICA_SETTINGS},
             # 168 000 steps per strain unit at the baseline (4-5 times the next point), 60 % of the
             # map's card time, and 2 combined error bars of about 15 % in eta_r from one start of 10
             # strain units (22 % from 5): here the map only checks that no cheaper default breaks

@@ -634,7 +634,7 @@ class TestReplicas(unittest.TestCase):
     def test_the_dimers_further_starts_run_each_label_of_their_list(self):
         # A label that names no setting would drop its runs without a word: every one runs.
         acc, plan, jobs = self.full_plan_jobs()
-        for name in ("dimer_phi0.50_tau1", "dimer_phi0.50_tau100"):
+        for name in ("dimer_phi0.50_tau1", "dimer_phi0.50_tau100", "dimer2_phi0.50_tau1"):
             self.assertIs(plan.replica_settings[name], acc.DIMER_REPLICA_SETTINGS)
             for k in range(2, plan.replicas[name] + 1):
                 labels = {j.setting.label for j in jobs if j.point.name == name and j.replica == k and j.setting}
