@@ -12,10 +12,11 @@ For each state point (shape, phi, tau/sigma_r) the driver
 3. reads summary.json (wall seconds, steps, CG iterations per solve) and trajectory.h5 (eta_r,
    N1/(eta_f gamma_dot), N2/(eta_f gamma_dot), lambda1 for dimers), discards `transient`
    strain units, and takes the mean with the correlation-corrected error bar of
-   python/densus_analysis (blocking);
+   python/densus_analysis (`ERROR_METHOD`: blocking where it finds its plateau, else the larger
+   of blocking and Sokal's integrated correlation time);
 4. reports each setting's difference from the reference with the combined error bar
    sqrt(err_setting^2 + err_reference^2); |difference| <= 2 x combined is called noise. The
-   paired error (blocking of the record-by-record difference, both runs start from the same
+   paired error (the same estimator on the record-by-record difference, both runs start from the same
    configuration) is given as well;
 5. runs bench_velocity_error (per-step velocity error of the solver settings against a cold
    1e-12 solve at the same configuration);
@@ -698,6 +699,14 @@ def finished_elsewhere(out: Path, summary: dict) -> str:
     return ran if named and ran and ran != named.group(1) else ""
 
 
+# A run's 9 strain units past the transient are 451 records: blocking with at least 16 blocks
+# stops at blocks of 16 records and finds its plateau in none of the map's runs, reading low
+# where the correlation is long (a dimer's order: 1.5-2.7x below Sokal's estimate); Sokal's
+# window is found in nearly all. The starts' scatter decides between them ("The error bars
+# against the scatter between starts").
+ERROR_METHOD = "auto"
+
+
 def analyse_run(out: Path, transient: float) -> dict | None:
     from densus_analysis.statistics import describe
 
@@ -715,6 +724,7 @@ def analyse_run(out: Path, transient: float) -> dict | None:
         "cg_iterations_per_solve": values["cg_iterations_per_solve"],
         "threads": values.get("threads", float("nan")),
         "_series": {},
+        "_blocking_err": {},
     }
     try:
         cost = json.loads((out / "cost.json").read_text())
@@ -733,10 +743,11 @@ def analyse_run(out: Path, transient: float) -> dict | None:
             continue
         strain, x = s
         mask = np.abs(strain) >= transient
-        st = describe(x[mask])
+        st = describe(x[mask], method=ERROR_METHOD)
         row[f"{name}_mean"] = st.mean
         row[f"{name}_err"] = st.err
         row[f"{name}_converged"] = int(st.converged)
+        row["_blocking_err"][name] = st.err_blocking  # for the estimators' check against the starts
         row["_series"][name] = (strain[mask], x[mask])
     return row
 
@@ -751,7 +762,7 @@ def paired_error(a, b) -> float:
     if m.sum() < 8:
         return float("nan")
     d = xa[m] - np.interp(sa[m], sb, xb)
-    return describe(d).err
+    return describe(d, method=ERROR_METHOD).err
 
 
 def merge_replicas(reps: dict, keep=None) -> dict | None:
@@ -828,6 +839,7 @@ def analyse(plan: Plan, jobs: list, velocity: dict, cost_key: str) -> list:
             }
             if r:
                 row.update({k: v for k, v in r.items() if not k.startswith("_")})
+                row["_replicas"] = r["_replicas"]  # the starts' own rows (start_scatter), not for the CSV
                 for name, _ in OBSERVABLES:
                     if f"{name}_mean" not in r or not ref or f"{name}_mean" not in ref:
                         continue
@@ -1403,6 +1415,68 @@ def reference_offsets_markdown(rows) -> list:
     return out + [""]
 
 
+def _chi2_about_weighted_mean(m, err) -> float:
+    w = 1 / err ** 2
+    return float(np.sum(w * (m - np.sum(w * m) / np.sum(w)) ** 2))
+
+
+def start_scatter(rows, min_starts: int = 3) -> list:
+    """The error bars against the scatter between independent starts: per point with settings of
+    at least min_starts starts and per observable, chi^2 / dof of each setting's start means
+    about their weighted mean, sum_k (m_k - m)^2 / err_k^2 over dof = starts - 1, summed over
+    the settings, with the error bars the map uses (ERROR_METHOD) and with blocking's alone.
+    About 1 where the error bars are right, above where they read low. The settings of one start
+    share its segment, so the settings' sums are not independent: the ratio's own noise is that
+    of about (starts - 1) degrees of freedom, not of the sum."""
+    out = []
+    for point in dict.fromkeys(r["point"] for r in rows):
+        have = [r for r in rows if r["point"] == point and r["status"] == "completed"
+                and len(r.get("_replicas", {})) >= min_starts]
+        if not have:
+            continue
+        for n, _ in OBSERVABLES:
+            chi, chi_blocking, dof = 0.0, 0.0, 0
+            for r in have:
+                reps = [x for x in r["_replicas"].values() if f"{n}_mean" in x]
+                if len(reps) < min_starts:
+                    continue
+                m = np.array([x[f"{n}_mean"] for x in reps])
+                used = np.array([x[f"{n}_err"] for x in reps])
+                blocking = np.array([x.get("_blocking_err", {}).get(n, np.nan) for x in reps])
+                if not (np.all(used > 0) and np.all(blocking > 0)):
+                    continue
+                chi += _chi2_about_weighted_mean(m, used)
+                chi_blocking += _chi2_about_weighted_mean(m, blocking)
+                dof += len(m) - 1
+            if dof:
+                out.append({"point": point, "observable": n, "settings": len(have), "dof": dof,
+                            "starts": max(len(r["_replicas"]) for r in have),
+                            "chi2_used": chi / dof, "chi2_blocking": chi_blocking / dof})
+    return out
+
+
+def start_scatter_markdown(rows) -> list:
+    res = start_scatter(rows)
+    if not res:
+        return []
+    titles = dict(OBSERVABLES)
+    out = ["#### The error bars against the scatter between starts", "",
+           "Where a setting ran from three or more independent starts, its start means scatter as "
+           "their error bars say if χ²/dof (each setting's means about their weighted mean, summed over "
+           "the settings) is about 1; above 1 the error bars read low by about its square root. With "
+           f"the map's error bars (`ERROR_METHOD = \"{ERROR_METHOD}\"`: blocking where it finds its "
+           "plateau, else the larger of blocking and Sokal's integrated correlation time) and with "
+           "blocking's alone, which at "
+           "451 records a run stops at blocks of 16 records, short of a plateau. The settings of one "
+           "start share its segment, so each ratio is about as noisy as a χ² of (starts − 1) degrees "
+           "of freedom.", "",
+           "| point | observable | starts | settings | χ²/dof, map's error bars | χ²/dof, blocking alone |",
+           "|---|---|---|---|---|---|"]
+    out += [f"| {r['point']} | {titles[r['observable']]} | {r['starts']} | {r['settings']} | "
+            f"{r['chi2_used']:.2f} | {r['chi2_blocking']:.2f} |" for r in res]
+    return out + [""]
+
+
 # The numerical knobs a default may be chosen from (the model's h_lub, δ and bond are reported).
 CHOSEN_KNOBS = ("tolerance", "warm_start", "epsilon", "contact_stiffness", "dimer_stiffness", "dimer_dashpot",
                 "resistance", "preconditioner", "precision")
@@ -1610,6 +1684,7 @@ def markdown(rows, vel_table, plan: Plan, header: str, left: list | None = None,
         out += resolution_markdown(rows, plan.strain, plan.transient,
                                    {name: strain_at(plan, name) for name in plan.dear})
         out += reference_offsets_markdown(rows)
+        out += start_scatter_markdown(rows)
         out += candidate_markdown(rows, candidate)
     if left:
         out += work_left_markdown(left)

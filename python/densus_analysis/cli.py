@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .reader import TRAJECTORY, Run, load_run
-from .statistics import DEFAULT_TRANSIENT, axial_unwrap, describe, steady_mask
+from .statistics import DEFAULT_TRANSIENT, METHODS, axial_unwrap, describe, steady_mask
 
 STATE_COLUMNS = (
     "particles.phi",
@@ -551,8 +551,9 @@ def build_parser() -> argparse.ArgumentParser:
                            help="strain discarded at the start (default %(default)s)")
     summarize.add_argument("--csv", metavar="FILE", help="write the CSV here instead of stdout")
     writes(summarize, "csv")
-    summarize.add_argument("--method", choices=("blocking", "tau"), default="blocking",
-                           help="error-bar estimator (default %(default)s)")
+    summarize.add_argument("--method", choices=METHODS, default="blocking",
+                           help="error-bar estimator; auto: blocking where it finds its plateau, else the "
+                                "larger of blocking and Sokal's tau_int (default %(default)s)")
     summarize.set_defaults(handler=_summarize)
 
     ensemble = commands.add_parser(
@@ -561,8 +562,8 @@ def build_parser() -> argparse.ArgumentParser:
     ensemble.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
     ensemble.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT,
                           help="strain discarded at the start of each run (default %(default)s)")
-    ensemble.add_argument("--method", choices=("blocking", "tau"), default="blocking",
-                          help="per-run error-bar estimator (default %(default)s)")
+    ensemble.add_argument("--method", choices=METHODS, default="blocking",
+                          help="per-run error-bar estimator, as for summarize (default %(default)s)")
     ensemble.add_argument("--csv", metavar="FILE", help="write the CSV here instead of stdout")
     writes(ensemble, "csv")
     ensemble.set_defaults(handler=_ensemble)

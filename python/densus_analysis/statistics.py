@@ -227,7 +227,8 @@ def tau_error(x, c: float = DEFAULT_WINDOW_C) -> float:
 class SeriesStats:
     """Mean, spread and correlation-corrected error of one series.
 
-    `err` is `err_blocking` or `err_tau`, following `method`; n_eff = (std / err)^2 is the
+    `err` is `err_blocking` or `err_tau`, following `method` ("auto": blocking's where it found
+    its plateau, else the larger of the two, see auto_error); n_eff = (std / err)^2 is the
     number of independent samples the error corresponds to (n / (2 tau_int) for `tau`).
     `converged` says whether the chosen estimator trusted its own answer (blocking plateau
     found, or Sokal window found). Non-finite values are dropped before anything is computed.
@@ -246,6 +247,23 @@ class SeriesStats:
     block_size: int
 
 
+METHODS = ("blocking", "tau", "auto")
+
+
+def auto_error(err_blocking: float, plateau: bool, err_tau: float, window_found: bool) -> tuple:
+    """(error, converged): blocking's where it found its plateau; else the larger of blocking's
+    (still on the rise, so a lower bound) and Sokal's tau_int estimate, converged where Sokal's
+    window was found.
+
+    A series of a few hundred records blocks into at most n/16 records a block: for a slowly
+    relaxing observable (a dimer's order) the top level is still on the rise and reads low, while
+    the window M >= c tau_int is found well inside n/2.
+    """
+    if plateau:
+        return err_blocking, True
+    return max(err_blocking, err_tau), bool(window_found)
+
+
 def describe(
     x,
     method: str = "blocking",
@@ -253,8 +271,8 @@ def describe(
     c: float = DEFAULT_WINDOW_C,
 ) -> SeriesStats:
     """Mean, standard deviation (ddof=1), correlated error and n_eff of a series."""
-    if method not in ("blocking", "tau"):
-        raise ValueError(f"method = {method!r}: expected 'blocking' or 'tau'")
+    if method not in METHODS:
+        raise ValueError(f"method = {method!r}: expected one of {', '.join(map(repr, METHODS))}")
     x = np.asarray(x, dtype=float)
     x = x[np.isfinite(x)]
     n = int(x.size)
@@ -270,8 +288,10 @@ def describe(
     err_tau = std * float(np.sqrt(2.0 * tau.tau / n))
     if method == "blocking":
         err, converged = block.sem, block.plateau
-    else:
+    elif method == "tau":
         err, converged = err_tau, tau.converged
+    else:
+        err, converged = auto_error(block.sem, block.plateau, err_tau, tau.converged)
     n_eff = float(n) if err == 0.0 else (std / err) ** 2
     return SeriesStats(
         mean=mean,

@@ -273,6 +273,33 @@ class TestKnobsOverAllPoints(unittest.TestCase):
         # Too few settings compared: no verdict either way.
         self.assertEqual(acc.reference_offsets(rows_of("few", [3.0, 3.0, 3.0])), [])
 
+    def test_the_scatter_between_starts_against_their_error_bars(self):
+        acc = load_driver()
+
+        def start(mean, err, blocking):
+            return {"eta_r_mean": mean, "eta_r_err": err, "_blocking_err": {"eta_r": blocking}}
+
+        def setting(point, label, starts):
+            return {"point": point, "setting": label, "status": "completed",
+                    "_replicas": {k + 1: r for k, r in enumerate(starts)}}
+        rows = [
+            # means 1, 2, 3 about 2: chi^2 = 2 with error bars 1, 8 with blocking's 0.5
+            setting("p", "reference", [start(1.0, 1.0, 0.5), start(2.0, 1.0, 0.5), start(3.0, 1.0, 0.5)]),
+            # equal means: chi^2 = 0 whatever the error bars
+            setting("p", "baseline", [start(5.0, 1.0, 0.5)] * 3),
+            # two starts only: left out
+            setting("p", "tol=1e-03", [start(0.0, 1.0, 1.0), start(9.0, 1.0, 1.0)]),
+            setting("q", "reference", [start(1.0, 1.0, 1.0), start(4.0, 1.0, 1.0)]),
+        ]
+        got = acc.start_scatter(rows)
+        self.assertEqual(len(got), 1)  # point q has no setting of three starts
+        g = got[0]
+        self.assertEqual((g["point"], g["observable"], g["settings"], g["dof"], g["starts"]), ("p", "eta_r", 2, 4, 3))
+        self.assertAlmostEqual(g["chi2_used"], 2 / 4)
+        self.assertAlmostEqual(g["chi2_blocking"], 8 / 4)
+        table = "\n".join(acc.start_scatter_markdown(rows))
+        self.assertIn("| p | η_r | 3 | 2 | 0.50 | 2.00 |", table)
+
     def test_the_candidate_takes_each_knobs_cheapest_setting_that_is_noise_everywhere(self):
         acc = load_driver()
 

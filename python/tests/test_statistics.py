@@ -9,6 +9,7 @@ import unittest
 import numpy as np
 
 from densus_analysis.statistics import (
+    auto_error,
     autocorrelation,
     axial_unwrap,
     blocking_error,
@@ -163,6 +164,40 @@ class TestErrorBarsOnAR1(unittest.TestCase):
         x = ar1(np.random.default_rng(10), self.n, 0.9)
         t = integrated_autocorrelation_time(x)
         self.assertAlmostEqual(tau_error(x), x.std(ddof=1) * np.sqrt(2 * t.tau / x.size))
+
+
+class TestAutoOnShortSeries(unittest.TestCase):
+    """451 records with tau_int = 10 records (a run of the accuracy map: 9 strain units every
+    0.02, a slowly relaxing observable): blocking, at most 28 blocks of 16, finds no plateau and
+    reads low against the exact AR(1) error of the mean; "auto" takes the larger of it and
+    Sokal's estimate then."""
+
+    def test_auto_is_near_the_exact_error_where_blocking_reads_low(self):
+        n, tau = 451, 10.0
+        rho = (2 * tau - 1) / (2 * tau + 1)
+        exact = ar1_sem(n, rho)
+        rng = np.random.default_rng(21)
+        blocking, auto, plateaus = [], [], 0
+        for _ in range(200):
+            s = describe(ar1(rng, n, rho), method="auto")
+            blocking.append(s.err_blocking / exact)
+            auto.append(s.err / exact)
+            plateaus += describe(ar1(rng, n, rho)).converged
+        self.assertLess(np.mean(blocking), 0.8)
+        self.assertAlmostEqual(np.mean(auto), 1.0, delta=0.1)
+        self.assertLess(plateaus, 10)
+
+    def test_choice_between_the_estimators(self):
+        self.assertEqual(auto_error(1.0, True, 2.0, True), (1.0, True))    # blocking's plateau first
+        self.assertEqual(auto_error(1.0, False, 2.0, True), (2.0, True))   # then Sokal's, larger
+        self.assertEqual(auto_error(1.0, False, 0.5, True), (1.0, True))   # blocking's a lower bound
+        self.assertEqual(auto_error(1.0, False, 2.0, False), (2.0, False))  # no window: unconverged
+        self.assertEqual(auto_error(3.0, False, 2.0, False), (3.0, False))
+
+    def test_white_noise_gives_the_naive_error(self):
+        x = np.random.default_rng(22).standard_normal(4096)
+        s = describe(x, method="auto")
+        self.assertAlmostEqual(s.err / (x.std(ddof=1) / np.sqrt(x.size)), 1.0, delta=0.25)
 
 
 class TestDescribe(unittest.TestCase):
