@@ -194,8 +194,9 @@ def make_plan(mode: str) -> Plan:
             # exceeded 3 % (bench/ACCURACY.md), the replicas that bring them under it.
             # The alpha = 1.5 dimers resolve 4.9 % (tau/sigma_r = 1) and 5.1 % (100) from one start
             # (2.7 % and 4.5 % by the paired error): three starts bring the combined error under 3 %
-            # (at tau/sigma_r = 1 they did: 2.6 %). The alpha = 2 dimers at tau/sigma_r = 1 resolve
-            # 5.2 % (4.4 % paired) from one start: four.
+            # (at tau/sigma_r = 1 they did: 2.6 %, 4.0 % with the error bars revised, 1.4 % paired).
+            # The alpha = 2 dimers at tau/sigma_r = 1 resolve 6.9 % (4.8 % paired) from one start:
+            # four starts for 3 % by the paired error.
             replicas={"sphere_phi0.45_tau30": 2, "sphere_phi0.50_tau3": 2, "sphere_phi0.50_tau30": 3,
                       "sphere_phi0.56_tau3": 4, "sphere_phi0.56_tau30": 9, "dimer_phi0.50_tau1": 3,
                       "dimer_phi0.50_tau100": 3, "dimer2_phi0.50_tau1": 4},
