@@ -54,15 +54,23 @@ class ResistanceOperator : public KnownAnswers {};
 class NeighbourList : public KnownAnswers {};
 class StressControl : public KnownAnswers {};
 
+// n frictional spheres (size ratio 1.4) relaxed to no overlap, and contact stiffnesses for the
+// stress tau (code units).
+std::pair<SimulationState, PhysicsParameters> relaxedFrictionalSpheres(int n, double phi,
+                                                                       std::uint64_t seed, double tau) {
+  SimulationState s = randomSpheres(n, phi, 1.4, seed);
+  relaxOverlaps(s, 1e-3, 100000);
+  PhysicsParameters p;
+  p.contactLaw.kn = 5000 * tau;
+  p.contactLaw.kt = 2500 * tau;
+  return {s, p};
+}
+
 // The positions (and the box's shift, last) after `steps` stress-controlled steps of 150 frictional
 // spheres at φ = 0.5, τ/σ_r = 1, with the pair blocks stored or recomputed at every apply.
 std::vector<Vec3> stressControlledTrajectory(std::unique_ptr<Backend> backend, bool storedBlocks, int steps) {
-  SimulationState s = randomSpheres(150, 0.5, 1.4, 11);
-  relaxOverlaps(s, 1e-3, 100000);
-  PhysicsParameters p;
   const double tau = units::stressToCode(1.0);
-  p.contactLaw.kn = 5000 * tau;
-  p.contactLaw.kt = 2500 * tau;
+  auto [s, p] = relaxedFrictionalSpheres(150, 0.5, 11, tau);
   p.storedResistance = storedBlocks;
   Rig rig(std::move(backend), s, p);
   ControlSettings c;
@@ -393,12 +401,8 @@ TEST_P(NeighbourList, ADiluteBoxListsTheSamePairsOnAGridCappedByTheParticleCount
 }
 
 TEST_P(StressControl, ShearStressEqualsTargetAtEveryEvaluation) {
-  SimulationState s = randomSpheres(120, 0.52, 1.4, 21);
-  relaxOverlaps(s, 1e-3, 100000);
-  PhysicsParameters p;
   const double tau = units::stressToCode(10.0);
-  p.contactLaw.kn = 5000 * tau;
-  p.contactLaw.kt = 2500 * tau;
+  const auto [s, p] = relaxedFrictionalSpheres(120, 0.52, 21, tau);
   Rig rig = start(s, p);
   ControlSettings c;
   c.target = tau;
