@@ -701,7 +701,7 @@ def finished_elsewhere(out: Path, summary: dict) -> str:
 
 
 # A run's 9 strain units past the transient are 451 records: blocking with at least 16 blocks
-# stops at blocks of 16 records and finds its plateau in none of the map's runs, reading low
+# stops at blocks of 16 records and finds its plateau in 1 of about 1000 series, reading low
 # where the correlation is long (a dimer's order: 1.5-2.7x below Sokal's estimate); Sokal's
 # window is found in nearly all. The starts' scatter decides between them ("The error bars
 # against the scatter between starts").
