@@ -23,13 +23,16 @@ densus=${DENSUS:-$here/build/densus}
 [ -x "$densus" ] || { echo "finish_map_runs_on_cpu: $densus: not built (scripts/setup.sh)" >&2; exit 2; }
 threads=${THREADS:-$(nproc)}
 
-# Steps left of one stopped run: its last "N steps to strain S" line and the scene's end_strain,
+# Steps left of one stopped run: where its log last says it stopped ("N steps to strain S" at a
+# call's end, "stopped by a signal at step N, strain S" at a deadline) and the scene's end_strain,
 # at the run's own steps per strain unit so far.
 steps_left() {
   local dir=$1 line steps strain end
-  line=$(grep -h "steps to strain" "$dir/run.log" 2>/dev/null | tail -1)
+  line=$(awk '/^densus: [0-9]+ steps to strain / { n = $2; s = $6 }
+              /^densus: stopped by a signal at step / { n = $8; s = $10; sub(/;$/, "", s); sub(/,$/, "", n) }
+              END { if (n != "") print n, s }' "$dir/run.log" 2>/dev/null)
   [ -n "$line" ] || { echo 0; return; }
-  steps=$(awk '{print $2}' <<<"$line"); strain=$(awk '{print $6}' <<<"$line")
+  read -r steps strain <<<"$line"
   end=$(awk -F= '/^[[:space:]]*end_strain[[:space:]]*=/{gsub(/[[:space:]]/, "", $2); print $2; exit}' "$dir/scene.toml")
   awk -v n="$steps" -v s="$strain" -v e="${end:-0}" 'BEGIN { if (s > 0 && e > s) printf "%d\n", n * (e / s - 1); else print 0 }'
 }

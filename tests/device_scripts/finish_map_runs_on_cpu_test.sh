@@ -28,6 +28,8 @@ run_dir "$map/p1/near" 9000 9.0 stopped      # 1000 left
 run_dir "$map/p1/finished" 1000 10 done      # completed: not resumed
 run_dir "$map/p2/middle" 5000 5.0 stopped    # 5000 left
 run_dir "$map/p2/fresh" 0 0 nocheckpoint     # never started: the map driver's, not this script's
+run_dir "$map/p3/signalled" 1000 1.0 stopped  # then stopped at a deadline at strain 8: 2000 left
+echo "densus: stopped by a signal at step 8000, strain 8.0; checkpoint $map/p3/signalled/checkpoint.bin; continue with: densus run --resume $map/p3/signalled" >> "$map/p3/signalled/run.log"
 
 cat > "$t/densus" <<'EOF'
 #!/usr/bin/env bash
@@ -43,7 +45,7 @@ finish() { DENSUS="$t/densus" THREADS=2 CALLS="$t/calls" bash "$here/scripts/fin
 
 check "list: stopped runs, fewest steps left first" \
   "$(finish --list "$map" 100 | awk '{print $1, $2}' | sed "s|$map/||")" \
-  "$(printf '1000 p1/near\n5000 p2/middle\n9000 p1/far')"
+  "$(printf '1000 p1/near\n2000 p3/signalled\n5000 p2/middle\n9000 p1/far')"
 check "list of one point" "$(finish --list "$map" 100 p2 | sed "s|$map/||")" "5000 p2/middle"
 check "list runs nothing" "$(cat "$t/calls" 2>/dev/null)" ""
 
