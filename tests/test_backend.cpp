@@ -323,6 +323,13 @@ TEST_P(ResistanceOperator, StoredAndRecomputedBlocksGiveTheSameTrajectoryBitwise
   const auto stored = stressControlledTrajectory(makeBackend(), true, steps);
   const auto recomputed = stressControlledTrajectory(makeBackend(), false, steps);
   expectBitwiseEqual(stored, recomputed, "recomputed blocks");
+  // ...of a state that moved: a run that never stepped would agree trivially.
+  const auto initial = stressControlledTrajectory(makeBackend(), true, 0);
+  ASSERT_EQ(initial.size(), stored.size());
+  int moved = 0;
+  for (std::size_t p = 0; p + 1 < stored.size(); ++p) moved += norm(stored[p] - initial[p]) > 1e-6;
+  EXPECT_GT(moved, static_cast<int>(stored.size()) / 2);
+  EXPECT_GT(stored.back().x, initial.back().x);  // the box sheared
 }
 
 // The backend's pair list after a rebuild is the brute-force set (the host search is the oracle),
@@ -452,5 +459,5 @@ TEST(Determinism, OneAndTwoThreadsGiveTheSameTrajectory) {
   const auto one = stressControlledTrajectory(std::make_unique<cpu::CpuBackend>(), true, steps);
   omp_set_num_threads(2);
   const auto two = stressControlledTrajectory(std::make_unique<cpu::CpuBackend>(), true, steps);
-  expectBitwiseEqual(one, two, "two threads");
+  expectBitwiseEqual(one, two, "two threads");  // bitwise: every reduction has a fixed order
 }

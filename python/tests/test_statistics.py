@@ -170,7 +170,7 @@ class TestAutoOnShortSeries(unittest.TestCase):
     """451 records with tau_int = 10 records (a run of the accuracy map: 9 strain units every
     0.02, a slowly relaxing observable): blocking, at most 28 blocks of 16, finds no plateau and
     reads low against the exact AR(1) error of the mean; "auto" takes the larger of it and
-    Sokal's estimate then."""
+    Sokal's estimate then, nearer the exact one."""
 
     def test_auto_is_near_the_exact_error_where_blocking_reads_low(self):
         n, tau = 451, 10.0
@@ -179,12 +179,16 @@ class TestAutoOnShortSeries(unittest.TestCase):
         rng = np.random.default_rng(21)
         blocking, auto, plateaus = [], [], 0
         for _ in range(200):
-            s = describe(ar1(rng, n, rho), method="auto")
+            x = ar1(rng, n, rho)
+            s = describe(x, method="auto")
             blocking.append(s.err_blocking / exact)
             auto.append(s.err / exact)
-            plateaus += describe(ar1(rng, n, rho)).converged
+            plateaus += blocking_error(x).plateau
+        # over 1000 series: blocking 0.69 of the exact error, auto 0.90 (Sokal's window is itself
+        # about 10 % low at n = 45 tau_int, docs/analysis.md)
         self.assertLess(np.mean(blocking), 0.8)
-        self.assertAlmostEqual(np.mean(auto), 1.0, delta=0.1)
+        self.assertGreater(np.mean(auto), 0.82)
+        self.assertGreater(np.mean(auto) - np.mean(blocking), 0.15)
         self.assertLess(plateaus, 10)
 
     def test_choice_between_the_estimators(self):
