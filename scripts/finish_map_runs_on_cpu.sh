@@ -5,6 +5,7 @@
 # going at the deadline gets SIGTERM and writes its checkpoint, so a device call or a later
 # call of this script continues it. The map's tables then say "finished on cpu" and give it no
 # cost until its cost alone is measured on its point's card (COST_ONLY=1 bench/device/map_call.sh).
+# A run whose scene the CPU backend refuses (mixed precision) is left for a card, and said so.
 # Usage: scripts/finish_map_runs_on_cpu.sh [--list] MAP_DIR SECONDS [POINT...]
 #   MAP_DIR  e.g. runs/accuracy_full_cuda; POINT: only these points' runs (default: all)
 #   --list   print the stopped runs in the order they would run, with the steps left, and exit
@@ -43,6 +44,15 @@ stopped() {
   ! grep -q '"status": *"completed"' "$1/summary.json" 2>/dev/null
 }
 
+# Whether the CPU backend takes the run's scene (`densus check`, as `run --backend cpu` would
+# see it); a run it refuses waits for a card, and the reason goes to stderr.
+runs_on_cpu() {
+  local why
+  why=$("$densus" check "$1/scene.toml" --set backend.name=cpu 2>&1 >/dev/null) && return 0
+  echo "# needs a card: $1: ${why#densus: error: }" >&2
+  return 1
+}
+
 points=("$@")
 [ ${#points[@]} -gt 0 ] || mapfile -t points < <(cd "$map" && ls -d */ | tr -d /)
 for p in "${points[@]}"; do
@@ -51,7 +61,7 @@ done
 queue=$(for p in "${points[@]}"; do
   for d in "$map/$p"/*/; do
     d=${d%/}
-    if stopped "$d"; then echo "$(steps_left "$d") $d"; fi
+    if stopped "$d" && runs_on_cpu "$d"; then echo "$(steps_left "$d") $d"; fi
   done
 done | sort -n)
 [ -n "$queue" ] || { echo "finish_map_runs_on_cpu: no stopped run under $map"; exit 0; }
