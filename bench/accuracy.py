@@ -810,6 +810,34 @@ def paired_error_over_replicas(r: dict, ref: dict, name: str) -> float:
     return float(math.sqrt(sum((wk * e) ** 2 for wk, e in zip(w, errors))))
 
 
+def compare_to_reference(r: dict, ref_reps: dict, is_reference: bool = False) -> dict:
+    """A setting's row (merge_replicas) against the reference over the starts both have
+    finished: the reference merged over the setting's own starts, so that a setting of one start
+    meets the reference of that start, as its paired error does (against the reference of every
+    start the difference would carry the starts' spread, which that pair's error does not). Per
+    observable: diff, rel_diff, comb_err (the two error bars in quadrature), paired_err (0 for
+    the reference itself) and the verdicts against SIGNIFICANCE times each."""
+    ref = merge_replicas(ref_reps, set(r["_replicas"]))
+    out = {}
+    if ref is None:
+        return out
+    for name, _ in OBSERVABLES:
+        if f"{name}_mean" not in r or f"{name}_mean" not in ref:
+            continue
+        diff = r[f"{name}_mean"] - ref[f"{name}_mean"]
+        comb = math.hypot(r[f"{name}_err"], ref[f"{name}_err"])
+        pe = 0.0 if is_reference else paired_error_over_replicas(r, ref, name)
+        out[f"{name}_diff"] = diff
+        out[f"{name}_comb_err"] = comb
+        out[f"{name}_rel_diff"] = diff / abs(ref[f"{name}_mean"]) if ref[f"{name}_mean"] else float("nan")
+        out[f"{name}_paired_err"] = pe
+        out[f"{name}_paired_verdict"] = (
+            "reference" if is_reference else ("effect" if pe == pe and abs(diff) > SIGNIFICANCE * pe else "noise"))
+        out[f"{name}_verdict"] = (
+            "reference" if is_reference else ("effect" if abs(diff) > SIGNIFICANCE * comb else "noise"))
+    return out
+
+
 def analyse(plan: Plan, jobs: list, velocity: dict, cost_key: str) -> list:
     """One row per point and setting, over its replicas (merge_replicas; a setting is compared
     with the reference over the replicas both have finished). `cost` is the time per strain
@@ -841,26 +869,8 @@ def analyse(plan: Plan, jobs: list, velocity: dict, cost_key: str) -> list:
             if r:
                 row.update({k: v for k, v in r.items() if not k.startswith("_")})
                 row["_replicas"] = r["_replicas"]  # the starts' own rows (start_scatter), not for the CSV
-                for name, _ in OBSERVABLES:
-                    if f"{name}_mean" not in r or not ref or f"{name}_mean" not in ref:
-                        continue
-                    diff = r[f"{name}_mean"] - ref[f"{name}_mean"]
-                    comb = math.hypot(r[f"{name}_err"], ref[f"{name}_err"])
-                    row[f"{name}_diff"] = diff
-                    row[f"{name}_comb_err"] = comb
-                    row[f"{name}_rel_diff"] = diff / abs(ref[f"{name}_mean"]) if ref[f"{name}_mean"] else float("nan")
-                    row[f"{name}_paired_err"] = (
-                        paired_error_over_replicas(r, ref, name) if label != "reference" else 0.0
-                    )
-                    pe = row[f"{name}_paired_err"]
-                    row[f"{name}_paired_verdict"] = (
-                        "reference" if label == "reference"
-                        else ("effect" if pe == pe and abs(diff) > SIGNIFICANCE * pe else "noise")
-                    )
-                    row[f"{name}_verdict"] = (
-                        "reference" if label == "reference"
-                        else ("effect" if abs(diff) > SIGNIFICANCE * comb else "noise")
-                    )
+                if ref:
+                    row.update(compare_to_reference(r, reps["reference"], label == "reference"))
             v = velocity.get((point.name, label))
             if v:
                 row["velocity_error_median"], row["velocity_error_max"] = v
@@ -1312,7 +1322,10 @@ def reference_offsets(rows, min_settings: int = 5) -> list:
     reference's segment is what sits off. Per point and observable with at least min_settings
     compared settings: the median difference, the reference's own error bar and whether the
     median is beyond SIGNIFICANCE of those error bars ('offset': a longer or second reference run
-    would remove it; the knobs' Holm verdicts, which test each setting, are not changed by it)."""
+    would remove it; the knobs' Holm verdicts, which test each setting, are not changed by it).
+    Only the settings of as many starts as the reference count: each is compared with the
+    reference over its own starts (compare_to_reference), and the reference's error bar here is
+    that of all of them."""
     ref = {r["point"]: r for r in rows if r["setting"] == "reference" and r["status"] == "completed"}
     out = []
     for point, rr in ref.items():
@@ -1320,7 +1333,8 @@ def reference_offsets(rows, min_settings: int = 5) -> list:
             err = rr.get(f"{n}_err")
             diffs = [r[f"{n}_diff"] for r in rows
                      if r["point"] == point and r["status"] == "completed" and f"{n}_diff" in r
-                     and (r["setting"] == "baseline" or r["knob"] in CHOSEN_KNOBS)]
+                     and (r["setting"] == "baseline" or r["knob"] in CHOSEN_KNOBS)
+                     and r.get("replicas", 1) == rr.get("replicas", 1)]
             if err is None or len(diffs) < min_settings:
                 continue
             median = float(np.median(diffs))

@@ -67,6 +67,41 @@ class TestCompactSeries(unittest.TestCase):
 
 
 
+    def test_a_setting_of_one_start_meets_the_reference_of_that_start(self):
+        # The reference ran from three starts whose means spread (10, 13, 16); a setting ran from
+        # the first alone, 0.2 above that start's reference record by record. Against the
+        # reference of all three starts it would read -2.8 and its paired error (of the pair of
+        # the first start, 0.2 apart) would call that an effect; over the starts both have, the
+        # difference is the pair's 0.2, within its errors.
+        acc = load_driver()
+        rng = np.random.default_rng(3)
+        strain = np.linspace(1.0, 10.0, 451)
+
+        def rep(series, err):
+            return {"eta_r_mean": float(series.mean()), "eta_r_err": err, "eta_r_converged": 1,
+                    "_series": {"eta_r": (strain, series)}}
+        base = [m + rng.normal(0.0, 1.0, strain.size) for m in (10.0, 13.0, 16.0)]
+        ref_reps = {k + 1: rep(x, 0.5) for k, x in enumerate(base)}
+        setting = acc.merge_replicas({1: rep(base[0] + 0.2 + rng.normal(0.0, 0.05, strain.size), 0.5)},
+                                     keep=set(ref_reps))
+        out = acc.compare_to_reference(setting, ref_reps)
+        self.assertAlmostEqual(out["eta_r_diff"], setting["eta_r_mean"] - ref_reps[1]["eta_r_mean"])
+        self.assertAlmostEqual(out["eta_r_diff"], 0.2, delta=0.02)
+        self.assertAlmostEqual(out["eta_r_comb_err"], math.hypot(0.5, 0.5))
+        self.assertLess(out["eta_r_paired_err"], 0.02)  # the pair shares its start's noise
+        self.assertEqual(out["eta_r_verdict"], "noise")
+        self.assertEqual(out["eta_r_paired_verdict"], "effect")  # 0.2 is resolved by the pair
+        # a setting of every start meets the reference of every start
+        every = acc.merge_replicas({k: rep(x + 0.2, 0.5) for k, x in zip(ref_reps, base)}, keep=set(ref_reps))
+        out = acc.compare_to_reference(every, ref_reps)
+        self.assertAlmostEqual(out["eta_r_diff"], 0.2)
+        self.assertAlmostEqual(out["eta_r_comb_err"], math.hypot(every["eta_r_err"], every["eta_r_err"]))
+        # the reference against itself
+        ref = acc.merge_replicas(ref_reps)
+        out = acc.compare_to_reference(ref, ref_reps, is_reference=True)
+        self.assertEqual((out["eta_r_diff"], out["eta_r_paired_err"], out["eta_r_verdict"]), (0.0, 0.0, "reference"))
+
+
 class TestARunFinishedOnAnotherBackend(unittest.TestCase):
     def test_its_wall_time_is_marked_and_a_run_on_its_own_backend_is_not(self):
         acc = load_driver()
@@ -272,6 +307,13 @@ class TestKnobsOverAllPoints(unittest.TestCase):
         self.assertNotIn("| within |", table)
         # Too few settings compared: no verdict either way.
         self.assertEqual(acc.reference_offsets(rows_of("few", [3.0, 3.0, 3.0])), [])
+        # The reference of three starts: a setting of one start is compared with that start's
+        # reference, not with this error bar, and is left out of the consensus.
+        rows = rows_of("starts", [1.2, 1.3, 1.1, 1.6, 1.4, 1.3, 1.2])
+        for r in rows:
+            r["replicas"] = 1 if r["setting"] in ("s0", "s1") else 3
+        got = {o["point"]: o for o in acc.reference_offsets(rows)}
+        self.assertEqual(got["starts"]["settings"], 5)
 
     def test_the_scatter_between_starts_against_their_error_bars(self):
         acc = load_driver()
