@@ -66,42 +66,6 @@ class TestCompactSeries(unittest.TestCase):
             self.assertIsNone(acc.analyse_run(Path(tmp), transient=1.0))  # no summary: not completed
 
 
-
-    def test_a_setting_of_one_start_meets_the_reference_of_that_start(self):
-        # The reference ran from three starts whose means spread (10, 13, 16); a setting ran from
-        # the first alone, 0.2 above that start's reference record by record. Against the
-        # reference of all three starts it would read -2.8 and its paired error (of the pair of
-        # the first start, 0.2 apart) would call that an effect; over the starts both have, the
-        # difference is the pair's 0.2, within its errors.
-        acc = load_driver()
-        rng = np.random.default_rng(3)
-        strain = np.linspace(1.0, 10.0, 451)
-
-        def rep(series, err):
-            return {"eta_r_mean": float(series.mean()), "eta_r_err": err, "eta_r_converged": 1,
-                    "_series": {"eta_r": (strain, series)}}
-        base = [m + rng.normal(0.0, 1.0, strain.size) for m in (10.0, 13.0, 16.0)]
-        ref_reps = {k + 1: rep(x, 0.5) for k, x in enumerate(base)}
-        setting = acc.merge_replicas({1: rep(base[0] + 0.2 + rng.normal(0.0, 0.05, strain.size), 0.5)},
-                                     keep=set(ref_reps))
-        out = acc.compare_to_reference(setting, ref_reps)
-        self.assertAlmostEqual(out["eta_r_diff"], setting["eta_r_mean"] - ref_reps[1]["eta_r_mean"])
-        self.assertAlmostEqual(out["eta_r_diff"], 0.2, delta=0.02)
-        self.assertAlmostEqual(out["eta_r_comb_err"], math.hypot(0.5, 0.5))
-        self.assertLess(out["eta_r_paired_err"], 0.02)  # the pair shares its start's noise
-        self.assertEqual(out["eta_r_verdict"], "noise")
-        self.assertEqual(out["eta_r_paired_verdict"], "effect")  # 0.2 is resolved by the pair
-        # a setting of every start meets the reference of every start
-        every = acc.merge_replicas({k: rep(x + 0.2, 0.5) for k, x in zip(ref_reps, base)}, keep=set(ref_reps))
-        out = acc.compare_to_reference(every, ref_reps)
-        self.assertAlmostEqual(out["eta_r_diff"], 0.2)
-        self.assertAlmostEqual(out["eta_r_comb_err"], math.hypot(every["eta_r_err"], every["eta_r_err"]))
-        # the reference against itself
-        ref = acc.merge_replicas(ref_reps)
-        out = acc.compare_to_reference(ref, ref_reps, is_reference=True)
-        self.assertEqual((out["eta_r_diff"], out["eta_r_paired_err"], out["eta_r_verdict"]), (0.0, 0.0, "reference"))
-
-
 class TestARunFinishedOnAnotherBackend(unittest.TestCase):
     def test_its_wall_time_is_marked_and_a_run_on_its_own_backend_is_not(self):
         acc = load_driver()
@@ -800,6 +764,41 @@ class TestReplicas(unittest.TestCase):
         merged = acc.merge_replicas({1: one, 2: later})
         self.assertEqual((merged["mu_M_mean"], merged["mu_M_err"]), (0.4, 0.01))
         self.assertAlmostEqual(merged["eta_r_mean"], (10.0 + 2 * 13.0) / 3)
+
+
+    def test_a_setting_of_one_start_meets_the_reference_of_that_start(self):
+        # The reference ran from three starts whose means spread (10, 13, 16); a setting ran from
+        # the first alone, 0.2 above that start's reference record by record. Against the
+        # reference of all three starts it would read -2.8 and its paired error (of the pair of
+        # the first start, 0.2 apart) would call that an effect; over the starts both have, the
+        # difference is the pair's 0.2, within its errors.
+        acc = load_driver()
+        rng = np.random.default_rng(3)
+        strain = np.linspace(1.0, 10.0, 451)
+
+        def rep(series, err):
+            return {"eta_r_mean": float(series.mean()), "eta_r_err": err, "eta_r_converged": 1,
+                    "_series": {"eta_r": (strain, series)}}
+        base = [m + rng.normal(0.0, 1.0, strain.size) for m in (10.0, 13.0, 16.0)]
+        ref_reps = {k + 1: rep(x, 0.5) for k, x in enumerate(base)}
+        setting = acc.merge_replicas({1: rep(base[0] + 0.2 + rng.normal(0.0, 0.05, strain.size), 0.5)},
+                                     keep=set(ref_reps))
+        out = acc.compare_to_reference(setting, ref_reps)
+        self.assertAlmostEqual(out["eta_r_diff"], setting["eta_r_mean"] - ref_reps[1]["eta_r_mean"])
+        self.assertAlmostEqual(out["eta_r_diff"], 0.2, delta=0.02)
+        self.assertAlmostEqual(out["eta_r_comb_err"], math.hypot(0.5, 0.5))
+        self.assertLess(out["eta_r_paired_err"], 0.02)  # the pair shares its start's noise
+        self.assertEqual(out["eta_r_verdict"], "noise")
+        self.assertEqual(out["eta_r_paired_verdict"], "effect")  # 0.2 is resolved by the pair
+        # a setting of every start meets the reference of every start
+        every = acc.merge_replicas({k: rep(x + 0.2, 0.5) for k, x in zip(ref_reps, base)}, keep=set(ref_reps))
+        out = acc.compare_to_reference(every, ref_reps)
+        self.assertAlmostEqual(out["eta_r_diff"], 0.2)
+        self.assertAlmostEqual(out["eta_r_comb_err"], math.hypot(every["eta_r_err"], every["eta_r_err"]))
+        # the reference against itself
+        ref = acc.merge_replicas(ref_reps)
+        out = acc.compare_to_reference(ref, ref_reps, is_reference=True)
+        self.assertEqual((out["eta_r_diff"], out["eta_r_paired_err"], out["eta_r_verdict"]), (0.0, 0.0, "reference"))
 
 
 class TestReplicasOption(unittest.TestCase):
