@@ -1435,22 +1435,51 @@ def _chi2_about_weighted_mean(m, err) -> float:
     return float(np.sum(w * (m - np.sum(w * m) / np.sum(w)) ** 2))
 
 
-def start_scatter(rows, min_starts: int = 3) -> list:
+def _start_pair_error(rep: dict, ref_rep: dict, name: str) -> float:
+    """The paired error of one start's setting against that start's reference."""
+    a, b = rep.get("_series", {}).get(name), ref_rep.get("_series", {}).get(name)
+    return paired_error(a, b) if a is not None and b is not None else float("nan")
+
+
+def _difference_scatter(setting: dict, ref: dict, name: str, min_starts: int, pair_error) -> tuple:
+    """chi^2 and dof of one setting's start-by-start differences from the reference about their
+    weighted mean, with the paired error bars and with the combined ones; (0, 0, 0) with fewer
+    than min_starts starts shared with the reference or an error bar missing."""
+    common = [k for k in setting["_replicas"] if k in ref["_replicas"]
+              and f"{name}_mean" in setting["_replicas"][k] and f"{name}_mean" in ref["_replicas"][k]]
+    if len(common) < min_starts:
+        return 0.0, 0.0, 0
+    s, r = setting["_replicas"], ref["_replicas"]
+    d = np.array([s[k][f"{name}_mean"] - r[k][f"{name}_mean"] for k in common])
+    paired = np.array([pair_error(s[k], r[k], name) for k in common], dtype=float)
+    comb = np.array([math.hypot(s[k][f"{name}_err"], r[k][f"{name}_err"]) for k in common])
+    if not (np.all(paired > 0) and np.all(comb > 0)):
+        return 0.0, 0.0, 0
+    return _chi2_about_weighted_mean(d, paired), _chi2_about_weighted_mean(d, comb), len(common) - 1
+
+
+def start_scatter(rows, min_starts: int = 3, pair_error=_start_pair_error) -> list:
     """The error bars against the scatter between independent starts: per point with settings of
     at least min_starts starts and per observable, chi^2 / dof of each setting's start means
     about their weighted mean, sum_k (m_k - m)^2 / err_k^2 over dof = starts - 1, summed over
     the settings, with the error bars the map uses (ERROR_METHOD) and with blocking's alone.
     About 1 where the error bars are right, above where they read low. The settings of one start
     share its segment, so the settings' sums are not independent: the ratio's own noise is that
-    of about (starts - 1) degrees of freedom, not of the sum."""
+    of about (starts - 1) degrees of freedom, not of the sum.
+    The verdicts rest on differences, so the same is done for each setting's start-by-start
+    differences from the reference, with the paired error bars (chi2_paired) and the combined ones
+    (chi2_combined): a start's memory that both runs of a pair share cancels in the difference,
+    so these can be right where the means' error bars read low."""
     out = []
     for point in dict.fromkeys(r["point"] for r in rows):
         have = [r for r in rows if r["point"] == point and r["status"] == "completed"
                 and len(r.get("_replicas", {})) >= min_starts]
         if not have:
             continue
+        ref = next((r for r in have if r["setting"] == "reference"), None)
         for n, _ in OBSERVABLES:
             chi, chi_blocking, dof = 0.0, 0.0, 0
+            chi_paired, chi_combined, dof_diff = 0.0, 0.0, 0
             for r in have:
                 reps = [x for x in r["_replicas"].values() if f"{n}_mean" in x]
                 if len(reps) < min_starts:
@@ -1463,11 +1492,21 @@ def start_scatter(rows, min_starts: int = 3) -> list:
                 chi += _chi2_about_weighted_mean(m, used)
                 chi_blocking += _chi2_about_weighted_mean(m, blocking)
                 dof += len(m) - 1
+                if ref is not None and r is not ref:
+                    cp, cc, dd = _difference_scatter(r, ref, n, min_starts, pair_error)
+                    chi_paired, chi_combined, dof_diff = chi_paired + cp, chi_combined + cc, dof_diff + dd
             if dof:
                 out.append({"point": point, "observable": n, "settings": len(have), "dof": dof,
                             "starts": max(len(r["_replicas"]) for r in have),
-                            "chi2_used": chi / dof, "chi2_blocking": chi_blocking / dof})
+                            "chi2_used": chi / dof, "chi2_blocking": chi_blocking / dof,
+                            "dof_diff": dof_diff,
+                            "chi2_paired": chi_paired / dof_diff if dof_diff else float("nan"),
+                            "chi2_combined": chi_combined / dof_diff if dof_diff else float("nan")})
     return out
+
+
+def _ratio_or_dash(v: float) -> str:
+    return f"{v:.2f}" if v == v else "–"
 
 
 def start_scatter_markdown(rows) -> list:
@@ -1485,10 +1524,17 @@ def start_scatter_markdown(rows) -> list:
            "451 records a run stops at blocks of 16 records, short of a plateau. The settings of one "
            "start share its segment, so each ratio is about as noisy as a χ² of (starts − 1) degrees "
            "of freedom.", "",
-           "| point | observable | starts | settings | χ²/dof, map's error bars | χ²/dof, blocking alone |",
-           "|---|---|---|---|---|---|"]
+           "The last two columns ask the same of the differences the verdicts rest on: each setting's "
+           "start-by-start difference from the reference about its weighted mean, with the paired "
+           "error bars and with the combined ones (the settings of one start share its reference, so "
+           "these too are about as noisy as (starts − 1) degrees of freedom). Below 1 with the combined "
+           "error bars: a start's memory, shared by the two runs of a pair, cancels in the difference.", "",
+           "| point | observable | starts | settings | χ²/dof, map's error bars | χ²/dof, blocking alone "
+           "| differences: χ²/dof, paired | differences: χ²/dof, combined |",
+           "|---|---|---|---|---|---|---|---|"]
     out += [f"| {r['point']} | {titles[r['observable']]} | {r['starts']} | {r['settings']} | "
-            f"{r['chi2_used']:.2f} | {r['chi2_blocking']:.2f} |" for r in res]
+            f"{r['chi2_used']:.2f} | {r['chi2_blocking']:.2f} | {_ratio_or_dash(r['chi2_paired'])} | "
+            f"{_ratio_or_dash(r['chi2_combined'])} |" for r in res]
     return out + [""]
 
 

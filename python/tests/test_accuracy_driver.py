@@ -297,14 +297,45 @@ class TestKnobsOverAllPoints(unittest.TestCase):
             setting("p", "tol=1e-03", [start(0.0, 1.0, 1.0), start(9.0, 1.0, 1.0)]),
             setting("q", "reference", [start(1.0, 1.0, 1.0), start(4.0, 1.0, 1.0)]),
         ]
-        got = acc.start_scatter(rows)
+        # The differences baseline - reference, 4, 3, 2 about 3: chi^2 = 2 / 0.5^2 = 8 with the
+        # paired error bars (0.5 each, given here), 2 / (sqrt 2)^2 = 1 with the combined ones.
+        def pair_error(rep, ref, name):
+            self.assertEqual(name, "eta_r")
+            return 0.5
+        got = acc.start_scatter(rows, pair_error=pair_error)
         self.assertEqual(len(got), 1)  # point q has no setting of three starts
         g = got[0]
         self.assertEqual((g["point"], g["observable"], g["settings"], g["dof"], g["starts"]), ("p", "eta_r", 2, 4, 3))
         self.assertAlmostEqual(g["chi2_used"], 2 / 4)
         self.assertAlmostEqual(g["chi2_blocking"], 8 / 4)
+        self.assertEqual(g["dof_diff"], 2)  # the reference is no difference of its own
+        self.assertAlmostEqual(g["chi2_paired"], 8 / 2)
+        self.assertAlmostEqual(g["chi2_combined"], 1 / 2)
+        # The table's own paired errors come from the runs' series, which these rows lack: no ratio.
         table = "\n".join(acc.start_scatter_markdown(rows))
-        self.assertIn("| p | η_r | 3 | 2 | 0.50 | 2.00 |", table)
+        self.assertIn("| p | η_r | 3 | 2 | 0.50 | 2.00 | – | – |", table)
+
+    def test_a_starts_memory_shared_by_a_pair_cancels_in_the_difference(self):
+        acc = load_driver()
+        rng = np.random.default_rng(7)
+        strain = np.linspace(1.0, 10.0, 451)
+
+        def start(values):
+            return {"eta_r_mean": float(values.mean()), "eta_r_err": 0.1,
+                    "_blocking_err": {"eta_r": 0.1}, "_series": {"eta_r": (strain, values)}}
+        # Each start's offset (its memory, 10 error bars) is shared by both runs of its pair;
+        # the setting adds its own white noise of 0.1 per record.
+        offsets = [0.0, 1.0, -1.0]
+        ref = [start(5.0 + o + np.zeros_like(strain)) for o in offsets]
+        setting = [start(5.0 + o + 0.1 * rng.standard_normal(strain.size)) for o in offsets]
+        rows = [{"point": "p", "setting": "reference", "status": "completed", "_replicas": dict(enumerate(ref, 1))},
+                {"point": "p", "setting": "baseline", "status": "completed", "_replicas": dict(enumerate(setting, 1))}]
+        g = acc.start_scatter(rows)[0]
+        self.assertGreater(g["chi2_used"], 50)  # the means scatter by their offsets
+        self.assertLess(g["chi2_combined"], 0.2)  # the differences do not
+        # The paired error bars (0.1 / sqrt(451) per start) describe the differences' scatter.
+        self.assertGreater(g["chi2_paired"], 0.05)
+        self.assertLess(g["chi2_paired"], 5.0)
 
     def test_the_candidate_takes_each_knobs_cheapest_setting_that_is_noise_everywhere(self):
         acc = load_driver()
