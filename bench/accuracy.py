@@ -795,6 +795,12 @@ def merge_replicas(reps: dict, keep=None) -> dict | None:
     return row
 
 
+def _start_pair_error(rep: dict, ref_rep: dict, name: str) -> float:
+    """The paired error of one start's setting against that start's reference."""
+    a, b = rep.get("_series", {}).get(name), ref_rep.get("_series", {}).get(name)
+    return paired_error(a, b) if a is not None and b is not None else float("nan")
+
+
 def paired_error_over_replicas(r: dict, ref: dict, name: str) -> float:
     """The paired error of a setting against the reference, replica by replica (each pair of
     runs shares its start), combined as the merged means are."""
@@ -802,7 +808,7 @@ def paired_error_over_replicas(r: dict, ref: dict, name: str) -> float:
               and name in ref["_replicas"][k]["_series"]]
     if not common:
         return float("nan")
-    errors = [paired_error(r["_replicas"][k]["_series"][name], ref["_replicas"][k]["_series"][name]) for k in common]
+    errors = [_start_pair_error(r["_replicas"][k], ref["_replicas"][k], name) for k in common]
     if len(common) == 1:
         return errors[0]
     w = np.array([len(r["_replicas"][k]["_series"][name][0]) for k in common], dtype=float)
@@ -1433,12 +1439,6 @@ def reference_offsets_markdown(rows) -> list:
 def _chi2_about_weighted_mean(m, err) -> float:
     w = 1 / err ** 2
     return float(np.sum(w * (m - np.sum(w * m) / np.sum(w)) ** 2))
-
-
-def _start_pair_error(rep: dict, ref_rep: dict, name: str) -> float:
-    """The paired error of one start's setting against that start's reference."""
-    a, b = rep.get("_series", {}).get(name), ref_rep.get("_series", {}).get(name)
-    return paired_error(a, b) if a is not None and b is not None else float("nan")
 
 
 def _difference_scatter(setting: dict, ref: dict, name: str, min_starts: int, pair_error) -> tuple:
